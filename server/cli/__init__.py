@@ -1,0 +1,1 @@
+"""The ``apogee`` command line: one module per command, each a thin layer over a library call."""

@@ -103,8 +103,20 @@ class SensorLog:
     baro_time_s: FloatArray = field(default_factory=lambda: np.zeros(0))
     baro_pressure_pa: FloatArray = field(default_factory=lambda: np.zeros(0))
     baro_temperature_c: FloatArray = field(default_factory=lambda: np.zeros(0))
+    gps_h_acc_m: FloatArray | None = None
+    """Horizontal 1σ position accuracy per fix (m, (M,)); None → all NaN (unknown)."""
+    gps_v_acc_m: FloatArray | None = None
+    """Vertical 1σ position accuracy per fix (m, (M,)); None → all NaN (unknown)."""
+    gps_vel_acc_mps: FloatArray | None = None
+    """1σ speed accuracy per fix (m/s, (M,)); None → all NaN (unknown)."""
 
     def __post_init__(self) -> None:
+        m = len(self.gps_time_s)
+        for name in ("gps_h_acc_m", "gps_v_acc_m", "gps_vel_acc_mps"):
+            if getattr(self, name) is None:
+                setattr(self, name, np.full(m, np.nan))
+            elif len(getattr(self, name)) != m:
+                raise ValueError(f"SensorLog: {name} has {len(getattr(self, name))} rows, gps_time_s {m}")
         n = len(self.imu_time_s)
         if self.accel_mps2.shape != (n, 3) or self.gyro_rps.shape != (n, 3):
             raise ValueError(
@@ -141,6 +153,9 @@ class SensorLog:
                         self.gps_vel_ned_mps[i].copy(),
                         int(self.gps_fix_type[i]),
                         int(self.gps_satellites[i]),
+                        float(self.gps_h_acc_m[i]),
+                        float(self.gps_v_acc_m[i]),
+                        float(self.gps_vel_acc_mps[i]),
                     ),
                 )
             )

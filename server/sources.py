@@ -1,0 +1,448 @@
+"""MAVLink sources: UDP, TCP and serial receivers, each on its own thread.
+
+A connection string uses the MAVProxy/pymavlink forms (``udpin:0.0.0.0:14550``, ``udpout:H:P``,
+``tcp:H:P``, ``tcpin:H:P``, ``/dev/ttyUSB0,57600``, or a ``.tlog`` path, which the station
+replays through the replay clock). The sockets and the serial port are opened here with the
+standard library, never through ``mavutil.mavlink_connection`` (which takes a new file for a serial
+port and executes paths containing ``/bin/``).
+
+The receive thread of a source only reads, parses (its own :class:`~server.framing.PacketParser`)
+and hands the packets to a non-blocking sink; it never waits on the estimator, the browser or the
+disk. When the sink is full the packets are counted as ``drops``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import selectors
+import socket
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from server.framing import Packet, PacketParser
+
+PacketSink = Callable[[list[Packet]], bool]
+"""Takes the packets of one read; returns False when it had to drop them (queue full)."""
+
+KINDS = ("udpin", "udpout", "tcp", "tcpin", "serial", "tlog")
+_DEFAULT_BAUD = 57600
+_POLL_S = 0.2
+
+
+@dataclass(frozen=True, slots=True)
+class SourceSpec:
+    """A parsed connection string."""
+
+    kind: str
+    """One of :data:`KINDS`."""
+    conn: str
+    """The string as the user gave it."""
+    host: str = ""
+    port: int = 0
+    path: str = ""
+    """Serial device or .tlog file."""
+    baud: int = 0
+
+
+def parse_conn(conn: str) -> SourceSpec:
+    """Parse a MAVProxy-style connection string; ValueError naming the string and the allowed forms."""
+    allowed = (
+        "udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT, /dev/ttyX[,BAUD] or FILE.tlog"
+    )
+    text = conn.strip()
+    if not text:
+        raise ValueError(f"source '': empty connection string; allowed: {allowed}")
+    if text.lower().endswith(".tlog"):
+        return SourceSpec("tlog", conn, path=text)
+    head, sep, rest = text.partition(":")
+    kind = {"udp": "udpin"}.get(head, head)
+    if sep and kind in ("udpin", "udpout", "tcp", "tcpin"):
+        host, sep2, port_text = rest.rpartition(":")
+        if not sep2 or not host:
+            raise ValueError(f"source '{conn}': expected {kind}:HOST:PORT")
+        try:
+            port = int(port_text)
+        except ValueError:
+            raise ValueError(f"source '{conn}': port '{port_text}' is not a number") from None
+        if not 0 <= port <= 65535 or (port == 0 and kind in ("udpout", "tcp")):
+            raise ValueError(f"source '{conn}': port {port} out of range 1-65535")
+        return SourceSpec(kind, conn, host=host.strip("[]"), port=port)
+    if text.startswith("/dev/") or text.startswith("serial:"):
+        device = text.removeprefix("serial:")
+        path, _, baud_text = device.partition(",")
+        try:
+            baud = int(baud_text) if baud_text else _DEFAULT_BAUD
+        except ValueError:
+            raise ValueError(f"source '{conn}': baud rate '{baud_text}' is not a number") from None
+        if baud <= 0:
+            raise ValueError(f"source '{conn}': baud rate must be positive")
+        return SourceSpec("serial", conn, path=path, baud=baud)
+    raise ValueError(f"source '{conn}': not a connection string; allowed: {allowed}")
+
+
+def gcs_heartbeat_factory() -> Callable[[], bytes]:
+    """A function returning the next ground-station HEARTBEAT packet (sysid 255, compid 190)."""
+    mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+
+    def next_packet() -> bytes:
+        msg = mav.heartbeat_encode(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        packet = bytes(msg.pack(mav))
+        mav.seq = (mav.seq + 1) % 256
+        return packet
+
+    return next_packet
+
+
+class Source:
+    """Base of the receivers: a daemon thread, counters, ``start()``/``stop()``/``status()``."""
+
+    datagrams = False
+    sends_heartbeat = False
+
+    def __init__(self, spec: SourceSpec, *, source_id: int, sink: PacketSink) -> None:
+        self.spec = spec
+        self.source_id = source_id
+        self._sink = sink
+        self.parser = PacketParser(source_id=source_id, datagrams=self.datagrams)
+        self.drops = 0
+        self.connected = False
+        self.last_error: str | None = None
+        self.started_s = time.time()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run_guarded, name=f"source-{source_id}", daemon=True)
+        self._heartbeat = gcs_heartbeat_factory()
+        self._last_heartbeat_s = 0.0
+
+    # -- lifecycle -------------------------------------------------------------------------------
+    def open(self) -> None:
+        """Open the socket/port now, so that a bad address fails at start-up with a clear error."""
+
+    def start(self) -> Source:
+        self.open()
+        self._thread.start()
+        return self
+
+    def stop(self, timeout_s: float = 2.0) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout_s)
+        self.close()
+
+    def close(self) -> None:
+        """Release the socket/port."""
+
+    @property
+    def alive(self) -> bool:
+        return self._thread.is_alive()
+
+    # -- receive path ----------------------------------------------------------------------------
+    def _run_guarded(self) -> None:
+        while not self._stop.is_set():
+            try:
+                self._run()
+            except OSError as exc:
+                self.connected = False
+                self.last_error = f"{type(exc).__name__}: {exc}"
+                self._stop.wait(1.0)
+
+    def _run(self) -> None:
+        raise NotImplementedError
+
+    def _deliver(self, data: bytes, parser: PacketParser | None = None) -> None:
+        packets = (parser or self.parser).feed(data, time.time())
+        if packets and not self._sink(packets):
+            self.drops += len(packets)
+
+    def _maybe_heartbeat(self, send: Callable[[bytes], object]) -> None:
+        now = time.monotonic()
+        if self.sends_heartbeat and now - self._last_heartbeat_s >= 1.0:
+            self._last_heartbeat_s = now
+            with contextlib.suppress(OSError):
+                send(self._heartbeat())
+
+    def status(self) -> dict:
+        c = self.parser.counts
+        return {
+            "id": self.source_id,
+            "conn": self.spec.conn,
+            "kind": self.spec.kind,
+            "connected": self.connected,
+            "alive": self.alive,
+            "packets": c.packets,
+            "bytes": c.bytes,
+            "bad_bytes": c.bad_bytes,
+            "bad_crc": c.bad_crc,
+            "drops": self.drops,
+            "last_error": self.last_error,
+        }
+
+
+class UdpInSource(Source):
+    """``udpin:HOST:PORT`` — bind and listen; port 0 binds any free port (see :attr:`address`)."""
+
+    datagrams = True
+
+    def open(self) -> None:
+        family = socket.AF_INET6 if ":" in self.spec.host else socket.AF_INET
+        sock = socket.socket(family, socket.SOCK_DGRAM)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        with contextlib.suppress(OSError):
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 8 * 1024 * 1024)
+        try:
+            sock.bind((self.spec.host, self.spec.port))
+        except OSError as exc:
+            sock.close()
+            raise OSError(
+                f"source '{self.spec.conn}': cannot bind UDP {self.spec.host}:{self.spec.port}: {exc}"
+            ) from exc
+        sock.settimeout(_POLL_S)
+        self.sock = sock
+        self.address = sock.getsockname()[:2]
+        self.connected = True
+
+    def _run(self) -> None:
+        sock = self.sock
+        while not self._stop.is_set():
+            try:
+                data, _ = sock.recvfrom(65535)
+            except TimeoutError:
+                continue
+            self._deliver(data)
+
+    def close(self) -> None:
+        with contextlib.suppress(OSError, AttributeError):
+            self.sock.close()
+
+
+class UdpOutSource(UdpInSource):
+    """``udpout:HOST:PORT`` — send heartbeats to the vehicle's address and receive its replies."""
+
+    sends_heartbeat = True
+
+    def open(self) -> None:
+        family = socket.AF_INET6 if ":" in self.spec.host else socket.AF_INET
+        sock = socket.socket(family, socket.SOCK_DGRAM)
+        with contextlib.suppress(OSError):
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 8 * 1024 * 1024)
+        sock.settimeout(_POLL_S)
+        self.sock = sock
+        self.remote = (self.spec.host, self.spec.port)
+        self.connected = True
+
+    def _run(self) -> None:
+        sock = self.sock
+        while not self._stop.is_set():
+            self._maybe_heartbeat(lambda b: sock.sendto(b, self.remote))
+            try:
+                data, _ = sock.recvfrom(65535)
+            except TimeoutError:
+                continue
+            self._deliver(data)
+
+
+class TcpSource(Source):
+    """``tcp:HOST:PORT`` — connect (and reconnect every second) to a TCP server."""
+
+    sends_heartbeat = True
+
+    def _run(self) -> None:
+        sock = socket.create_connection((self.spec.host, self.spec.port), timeout=2.0)
+        sock.settimeout(_POLL_S)
+        self.sock = sock
+        self.connected = True
+        self.last_error = None
+        try:
+            while not self._stop.is_set():
+                self._maybe_heartbeat(sock.sendall)
+                try:
+                    data = sock.recv(65536)
+                except TimeoutError:
+                    continue
+                if not data:
+                    raise ConnectionResetError("connection closed by the remote end")
+                self._deliver(data)
+        finally:
+            self.connected = False
+            sock.close()
+
+    def close(self) -> None:
+        with contextlib.suppress(OSError, AttributeError):
+            self.sock.close()
+
+
+class TcpInSource(Source):
+    """``tcpin:HOST:PORT`` — listen and read every client that connects (one parser per client)."""
+
+    def open(self) -> None:
+        family = socket.AF_INET6 if ":" in self.spec.host else socket.AF_INET
+        sock = socket.socket(family, socket.SOCK_STREAM)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            sock.bind((self.spec.host, self.spec.port))
+        except OSError as exc:
+            sock.close()
+            raise OSError(
+                f"source '{self.spec.conn}': cannot listen on TCP {self.spec.host}:{self.spec.port}: {exc}"
+            ) from exc
+        sock.listen(4)
+        sock.setblocking(False)
+        self.sock = sock
+        self.address = sock.getsockname()[:2]
+        self.clients = 0
+
+    def _run(self) -> None:
+        sel = selectors.DefaultSelector()
+        sel.register(self.sock, selectors.EVENT_READ, None)
+        try:
+            while not self._stop.is_set():
+                for key, _ in sel.select(_POLL_S):
+                    if key.data is None:
+                        conn, _ = self.sock.accept()
+                        conn.setblocking(False)
+                        parser = PacketParser(source_id=self.source_id)
+                        parser.counts = self.parser.counts  # one set of counters for the source
+                        sel.register(conn, selectors.EVENT_READ, parser)
+                        self.clients += 1
+                        self.connected = True
+                        continue
+                    conn = key.fileobj
+                    try:
+                        data = conn.recv(65536)
+                    except (BlockingIOError, InterruptedError):
+                        continue
+                    except OSError:
+                        data = b""
+                    if not data:
+                        sel.unregister(conn)
+                        conn.close()
+                        self.clients -= 1
+                        self.connected = self.clients > 0
+                        continue
+                    self._deliver(data, key.data)
+        finally:
+            for key in list(sel.get_map().values()):
+                if key.data is not None:
+                    key.fileobj.close()
+            sel.close()
+
+    def close(self) -> None:
+        with contextlib.suppress(OSError, AttributeError):
+            self.sock.close()
+
+
+class SerialSource(Source):
+    """``/dev/ttyX,BAUD`` — a serial port in raw mode (termios; no pyserial needed on POSIX)."""
+
+    def open(self) -> None:
+        import termios
+
+        speed = getattr(termios, f"B{self.spec.baud}", None)
+        if speed is None:
+            raise ValueError(f"source '{self.spec.conn}': baud rate {self.spec.baud} is not supported")
+        try:
+            fd = os.open(self.spec.path, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+        except OSError as exc:
+            raise OSError(
+                f"source '{self.spec.conn}': cannot open serial port {self.spec.path}: {exc}"
+            ) from exc
+        if not os.isatty(fd):
+            os.close(fd)
+            raise ValueError(f"source '{self.spec.conn}': {self.spec.path} is not a serial port")
+        attrs = termios.tcgetattr(fd)
+        # cfmakeraw: no echo, no line editing, no signal characters, 8 data bits, no parity.
+        attrs[0] &= ~(
+            termios.IGNBRK
+            | termios.BRKINT
+            | termios.PARMRK
+            | termios.ISTRIP
+            | termios.INLCR
+            | termios.IGNCR
+            | termios.ICRNL
+            | termios.IXON
+            | termios.IXOFF
+        )
+        attrs[1] &= ~termios.OPOST
+        attrs[2] &= ~(termios.CSIZE | termios.PARENB | termios.CRTSCTS)
+        attrs[2] |= termios.CS8 | termios.CREAD | termios.CLOCAL
+        attrs[3] &= ~(termios.ECHO | termios.ECHONL | termios.ICANON | termios.ISIG | termios.IEXTEN)
+        attrs[4] = attrs[5] = speed
+        termios.tcsetattr(fd, termios.TCSANOW, attrs)
+        self.fd = fd
+        self.connected = True
+
+    def _run(self) -> None:
+        sel = selectors.DefaultSelector()
+        sel.register(self.fd, selectors.EVENT_READ)
+        try:
+            while not self._stop.is_set():
+                if not sel.select(_POLL_S):
+                    continue
+                try:
+                    data = os.read(self.fd, 65536)
+                except BlockingIOError:
+                    continue
+                if data:
+                    self._deliver(data)
+        finally:
+            sel.close()
+
+    def close(self) -> None:
+        with contextlib.suppress(OSError, AttributeError):
+            os.close(self.fd)
+
+
+_CLASSES: dict[str, type[Source]] = {
+    "udpin": UdpInSource,
+    "udpout": UdpOutSource,
+    "tcp": TcpSource,
+    "tcpin": TcpInSource,
+    "serial": SerialSource,
+}
+
+
+def open_source(spec: SourceSpec, *, source_id: int, sink: PacketSink) -> Source:
+    """Create, open and start the receiver for a live ``spec`` (not ``tlog``: the station replays those)."""
+    cls = _CLASSES.get(spec.kind)
+    if cls is None:
+        raise ValueError(f"source '{spec.conn}': kind '{spec.kind}' is not a live source")
+    return cls(spec, source_id=source_id, sink=sink).start()
+
+
+class Forwarder:
+    """``--out udp:HOST:PORT``: relays raw packets unchanged (non-blocking; failures counted)."""
+
+    def __init__(self, target: str) -> None:
+        head, _, rest = target.partition(":")
+        if head not in ("udp", "udpout"):
+            raise ValueError(f"--out '{target}': expected udp:HOST:PORT")
+        host, _, port_text = rest.rpartition(":")
+        try:
+            port = int(port_text)
+        except ValueError:
+            raise ValueError(f"--out '{target}': port '{port_text}' is not a number") from None
+        if not host or not 1 <= port <= 65535:
+            raise ValueError(f"--out '{target}': expected udp:HOST:PORT with a port 1-65535")
+        self.target = target
+        self.address = (host, port)
+        self.sock = socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setblocking(False)
+        self.sent = 0
+        self.failed = 0
+
+    def send(self, raw: bytes) -> None:
+        try:
+            self.sock.sendto(raw, self.address)
+            self.sent += 1
+        except OSError:
+            self.failed += 1
+
+    def close(self) -> None:
+        self.sock.close()
+
+    def status(self) -> dict:
+        return {"target": self.target, "sent": self.sent, "failed": self.failed}

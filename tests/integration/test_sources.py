@@ -1,0 +1,244 @@
+"""Receivers on real loopback sockets and a real pty, fed real pymavlink packets."""
+
+from __future__ import annotations
+
+import os
+import socket
+import threading
+import time
+
+import pytest
+from mavtools import PacketMaker, pad_stream
+
+from server.framing import PacketParser
+from server.link import DuplicateFilter, LinkQuality, SequenceTracker
+from server.sources import Forwarder, open_source, parse_conn
+
+
+class Collector:
+    def __init__(self, capacity: int = 10**6) -> None:
+        self.packets = []
+        self.capacity = capacity
+        self.lock = threading.Lock()
+
+    def __call__(self, packets) -> bool:
+        with self.lock:
+            if len(self.packets) + len(packets) > self.capacity:
+                return False
+            self.packets.extend(packets)
+        return True
+
+    def wait(self, n: int, timeout_s: float = 5.0) -> list:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline and len(self.packets) < n:
+            time.sleep(0.01)
+        return list(self.packets)
+
+
+@pytest.mark.parametrize(
+    ("conn", "kind", "detail"),
+    [
+        ("udpin:0.0.0.0:14550", "udpin", ("0.0.0.0", 14550)),
+        ("udp:127.0.0.1:0", "udpin", ("127.0.0.1", 0)),
+        ("udpout:10.0.0.2:14550", "udpout", ("10.0.0.2", 14550)),
+        ("tcp:127.0.0.1:5760", "tcp", ("127.0.0.1", 5760)),
+        ("tcpin:0.0.0.0:5760", "tcpin", ("0.0.0.0", 5760)),
+    ],
+)
+def test_parse_conn_network_forms(conn, kind, detail) -> None:
+    spec = parse_conn(conn)
+    assert (spec.kind, (spec.host, spec.port)) == (kind, detail)
+
+
+def test_parse_conn_serial_and_tlog() -> None:
+    assert (parse_conn("/dev/ttyUSB0,115200").path, parse_conn("/dev/ttyUSB0,115200").baud) == (
+        "/dev/ttyUSB0",
+        115200,
+    )
+    assert parse_conn("/dev/ttyACM0").baud == 57600
+    assert parse_conn("flights/a b.tlog").kind == "tlog"
+
+
+@pytest.mark.parametrize(
+    ("conn", "message"),
+    [
+        ("udpin:14550", "expected udpin:HOST:PORT"),
+        ("tcp:host:port", "is not a number"),
+        ("udpout:h:0", "out of range"),
+        ("/dev/ttyUSB0,fast", "baud rate 'fast'"),
+        ("http://x", "not a connection string"),
+        ("", "empty"),
+    ],
+)
+def test_parse_conn_rejects_with_a_clear_message(conn, message) -> None:
+    with pytest.raises(ValueError, match=message):
+        parse_conn(conn)
+
+
+def test_parser_keeps_exact_bytes_and_counts_garbage() -> None:
+    maker = PacketMaker(7, 9)
+    packets = [maker.heartbeat(), maker.highres_imu(1.0), maker.gps_raw_int(1.0)]
+    parser = PacketParser()
+    junk = b"\x01\x02hello\xfd\x03junk"  # contains a start marker whose "frame" fails
+    got = parser.feed(b"".join(packets[:2]) + junk + packets[2])
+    assert [p.raw for p in got] == packets, "good packets around the junk must come through byte-exact"
+    assert [(p.system_id, p.component_id, p.seq) for p in got] == [(7, 9, 0), (7, 9, 1), (7, 9, 2)]
+    assert parser.counts.packets == 3
+    assert parser.counts.bad_bytes >= len(junk) - 2, parser.counts
+
+
+def test_parser_resyncs_after_a_corrupt_frame_in_a_stream() -> None:
+    maker = PacketMaker()
+    good = [maker.highres_imu(i * 0.0025) for i in range(5)]
+    corrupt = bytearray(good[1])
+    corrupt[20] ^= 0xFF  # CRC now fails
+    stream = good[0] + bytes(corrupt) + good[2] + good[3] + good[4]
+    parser = PacketParser()
+    got = [p.raw for p in parser.feed(stream)]
+    assert got == [good[0], good[2], good[3], good[4]]
+    assert parser.counts.bad_crc == 1
+
+
+def test_sequence_tracker_counts_gaps_and_wraparound() -> None:
+    t = SequenceTracker()
+    for seq in [250, 251, 253, 254, 255, 0, 3, 2]:
+        t.observe(seq)
+    assert (t.received, t.lost, t.reordered) == (8, 3, 1)
+    assert t.loss_pct == pytest.approx(100 * 3 / 11)
+
+
+def test_duplicate_filter_window() -> None:
+    f = DuplicateFilter(window_s=1.0)
+    key = (1, 1, 5, 105, 123)
+    assert f.is_new(key, 0.0)
+    assert not f.is_new(key, 0.5)
+    assert f.is_new(key, 2.0), "a key outside the window is new again (seq wraps every 256 packets)"
+    assert f.duplicates == 1
+
+
+def test_udpin_receives_datagrams_and_counts_garbage() -> None:
+    sink = Collector()
+    src = open_source(parse_conn("udpin:127.0.0.1:0"), source_id=3, sink=sink)
+    try:
+        records = [raw for _, raw in pad_stream(0.5)]
+        tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        for i, raw in enumerate(records):
+            tx.sendto(raw, src.address)
+            if i % 50 == 0:
+                tx.sendto(b"\xfd\x20garbage-datagram", src.address)
+        got = sink.wait(len(records))
+        assert [p.raw for p in got] == records
+        assert all(p.source_id == 3 for p in got)
+        status = src.status()
+        assert status["packets"] == len(records)
+        assert status["bad_bytes"] >= 16 * (len(records) // 50), status
+    finally:
+        src.stop()
+
+
+def test_udpin_counts_drops_when_the_sink_is_full() -> None:
+    sink = Collector(capacity=10)
+    src = open_source(parse_conn("udpin:127.0.0.1:0"), source_id=0, sink=sink)
+    try:
+        maker = PacketMaker()
+        tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        for i in range(30):
+            tx.sendto(maker.highres_imu(i * 0.01), src.address)
+        deadline = time.monotonic() + 3
+        while src.parser.counts.packets < 30 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert (len(sink.packets), src.drops) == (10, 20)
+    finally:
+        src.stop()
+
+
+def test_udpout_sends_heartbeats_and_receives_replies() -> None:
+    vehicle = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    vehicle.bind(("127.0.0.1", 0))
+    vehicle.settimeout(3)
+    sink = Collector()
+    src = open_source(parse_conn(f"udpout:127.0.0.1:{vehicle.getsockname()[1]}"), source_id=0, sink=sink)
+    try:
+        data, gcs_address = vehicle.recvfrom(1000)
+        hb = PacketParser().feed(data)
+        assert hb and hb[0].msg_type == "HEARTBEAT" and hb[0].system_id == 255
+        reply = PacketMaker().highres_imu(2.0)
+        vehicle.sendto(reply, gcs_address)
+        assert [p.raw for p in sink.wait(1)] == [reply]
+    finally:
+        src.stop()
+        vehicle.close()
+
+
+def test_tcp_client_and_tcpin_server_stream_split_packets() -> None:
+    sink = Collector()
+    server = open_source(parse_conn("tcpin:127.0.0.1:0"), source_id=1, sink=sink)
+    try:
+        records = [raw for _, raw in pad_stream(0.2)]
+        stream = b"".join(records)
+        with socket.create_connection(server.address) as c:
+            for i in range(0, len(stream), 37):  # split across packet boundaries
+                c.sendall(stream[i : i + 37])
+            got = sink.wait(len(records))
+        assert [p.raw for p in got] == records
+    finally:
+        server.stop()
+
+    listener = socket.create_server(("127.0.0.1", 0))
+    sink2 = Collector()
+    client = open_source(parse_conn(f"tcp:127.0.0.1:{listener.getsockname()[1]}"), source_id=2, sink=sink2)
+    try:
+        listener.settimeout(3)
+        conn, _ = listener.accept()
+        with conn:
+            conn.sendall(stream)
+            got = sink2.wait(len(records))
+            assert [p.raw for p in got] == records
+    finally:
+        client.stop()
+        listener.close()
+
+
+def test_serial_source_reads_a_real_pty() -> None:
+    master, slave = os.openpty()
+    path = os.ttyname(slave)
+    sink = Collector()
+    src = open_source(parse_conn(f"{path},115200"), source_id=4, sink=sink)
+    try:
+        records = [raw for _, raw in pad_stream(0.1)]
+        for raw in records:
+            os.write(master, raw)
+        got = sink.wait(len(records))
+        assert [p.raw for p in got] == records
+    finally:
+        src.stop()
+        os.close(master)
+        os.close(slave)
+
+
+def test_serial_source_refuses_a_regular_file(tmp_path) -> None:
+    f = tmp_path / "not-a-tty"
+    f.write_bytes(b"")
+    with pytest.raises(ValueError, match="not a serial port"):
+        open_source(parse_conn(f"/dev/../{f},57600"), source_id=0, sink=Collector())
+
+
+def test_link_quality_snapshot_and_forwarder() -> None:
+    link = LinkQuality()
+    for seq in (0, 1, 2, 5):
+        link.observe(1, 1, seq, 40, 10.0)
+    snap = link.snapshot(vehicle=(1, 1), now_s=10.5)
+    assert (snap["packets"], snap["lost"], snap["last_packet_age_s"]) == (4, 2, 0.5)
+    assert snap["loss_pct"] == pytest.approx(100 * 2 / 6, abs=1e-3)
+
+    rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    rx.bind(("127.0.0.1", 0))
+    rx.settimeout(2)
+    fwd = Forwarder(f"udp:127.0.0.1:{rx.getsockname()[1]}")
+    raw = PacketMaker().heartbeat()
+    fwd.send(raw)
+    assert rx.recvfrom(1000)[0] == raw
+    fwd.close()
+    rx.close()
+    with pytest.raises(ValueError, match="expected udp:HOST:PORT"):
+        Forwarder("tcp:1.2.3.4:5")

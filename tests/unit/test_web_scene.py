@@ -1,0 +1,122 @@
+"""web.scene.RocketScene on a real viser server (loopback, no browser)."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+import viser
+from viser import _messages as viser_messages
+
+from estimator import quaternion as quat
+from estimator.state import FlightState, Phase
+from web.scene import PHASE_COLORS, TRAIL_CHUNK, RocketScene
+
+
+@pytest.fixture
+def server():
+    s = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    yield s
+    s.stop()
+
+
+def _state(t_s, pos, *, q=(1.0, 0.0, 0.0, 0.0), phase=Phase.BOOST, sigma=2.0, apogee=math.nan, landing=None):
+    return FlightState(
+        time_s=t_s,
+        q_nb=np.asarray(q, float),
+        pos_ned_m=np.asarray(pos, float),
+        vel_ned_mps=np.zeros(3),
+        phase=phase,
+        tilt_deg=0.0,
+        tilt_sigma_deg=sigma,
+        predicted_apogee_m=apogee,
+        predicted_landing_ne_m=landing,
+    )
+
+
+def test_rocket_follows_state_and_mesh_points_along_rocket_axis(server):
+    scene = RocketScene(server, rocket_axis_b=(0.0, 0.0, -1.0))
+    q = quat.exp(np.array([0.2, -0.4, 1.0]))
+    scene.update(_state(1.0, (10.0, -5.0, -300.0), q=q))
+    scene.flush()
+    assert np.allclose(scene._rocket.position, (10.0, -5.0, -300.0)), scene._rocket.position
+    assert np.allclose(scene._rocket.wxyz, q) or np.allclose(scene._rocket.wxyz, -q)
+    body = scene._rocket_parts[0]
+    nose_b = quat.rotate(body.wxyz, np.array([1.0, 0.0, 0.0]))
+    assert np.allclose(nose_b, (0.0, 0.0, -1.0), atol=1e-9), f"mesh +x in body frame: {nose_b}"
+    nose_ned = quat.rotate(q, nose_b)
+    expected = quat.rotate(q, np.array([0.0, 0.0, -1.0]))
+    assert np.allclose(nose_ned, expected), f"nose in NED expected {expected}, got {nose_ned}"
+    scene.close()
+
+
+def test_share_tunnel_handler_is_removed(server):
+    RocketScene(server).close()
+    assert viser_messages.ShareUrlRequest not in server._websock_server._incoming_handlers
+
+
+def test_trail_is_chunked_coloured_by_phase_and_capped(server):
+    scene = RocketScene(server, trail_spacing_m=2.0, max_trail_chunks=3, max_draw_hz=1e9)
+    n = 1000
+    for i in range(n):
+        phase = Phase.BOOST if i < 500 else Phase.COAST
+        scene.update(_state(i * 0.01, (0.0, 0.0, -1.0 * i), phase=phase))
+    trail = scene._trail
+    assert scene.updates == n, f"every state drawn with max_draw_hz=1e9: {scene.updates}/{n}"
+    assert trail.points_total == pytest.approx(n / 2, abs=2), trail.points_total
+    assert len(trail.chunks) == 3, f"cap of 3 closed chunks, got {len(trail.chunks)}"
+    assert all(c.points.shape == (TRAIL_CHUNK, 2, 3) for c in trail.chunks)
+    assert scene.trail_points <= 4 * TRAIL_CHUNK
+    newest = trail.open_handle if trail.open_handle is not None else trail.chunks[-1]
+    assert tuple(newest.colors[-1, 0]) == PHASE_COLORS[Phase.COAST]
+    scene.reset()
+    assert scene.trail_points == 0 and not server.scene.get_handle_by_name(trail.chunks[0].name)
+    scene.close()
+
+
+def test_predictions_and_tilt_cone_show_and_hide(server):
+    scene = RocketScene(server, max_draw_hz=1e9)
+    scene.update(_state(0.0, (0, 0, -100), apogee=2500.0, landing=(120.0, -40.0), sigma=3.0))
+    assert scene._apogee_marker.visible and np.allclose(scene._apogee_marker.position, (0, 0, -2500))
+    assert scene._landing_marker.visible and np.allclose(scene._landing_marker.position[:2], (120, -40))
+    assert scene._tilt_cone.visible
+    sy = scene._tilt_cone.scale[1] / scene._tilt_cone.scale[0]
+    assert sy == pytest.approx(math.tan(math.radians(6.0)), rel=1e-6), "cone half-angle = 2σ"
+    scene.update(_state(0.1, (0, 0, -101), sigma=math.nan))
+    assert not scene._apogee_marker.visible and not scene._landing_marker.visible
+    assert not scene._tilt_cone.visible
+    scene.close()
+
+
+def test_vehicle_ghost_only_when_the_vehicle_sends_attitude(server):
+    scene = RocketScene(server, max_draw_hz=1e9)
+    scene.update(_state(0.0, (0, 0, -1)))
+    assert not scene._vehicle.visible
+    q = quat.exp(np.array([0.0, 0.3, 0.0]))
+    scene.update(_state(0.1, (0, 0, -2)), vehicle_q_nb=q)
+    assert scene._vehicle.visible and np.allclose(scene._vehicle.wxyz, q)
+    scene.close()
+
+
+def test_burst_of_states_is_coalesced_and_the_newest_is_drawn(server):
+    scene = RocketScene(server, max_draw_hz=50.0)
+    for i in range(400):
+        scene.update(_state(i / 400, (0.0, 0.0, -float(i))))
+    assert scene.received == 400
+    assert scene.updates < 20, f"a 400-state burst should be coalesced, drew {scene.updates}"
+    deadline = time.monotonic() + 2.0
+    while time.monotonic() < deadline and not np.allclose(scene._rocket.position, (0, 0, -399)):
+        time.sleep(0.01)
+    assert np.allclose(scene._rocket.position, (0, 0, -399)), f"newest not drawn: {scene._rocket.position}"
+    scene.close()
+
+
+def test_bad_state_is_refused_with_a_message(server):
+    scene = RocketScene(server)
+    with pytest.raises(ValueError, match="pos_ned_m"):
+        scene.update(_state(0.0, (0.0, math.nan, 0.0)))
+    with pytest.raises(ValueError, match="camera mode"):
+        scene.set_camera_mode(0, "orbit")
+    scene.close()

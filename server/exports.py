@@ -1,0 +1,77 @@
+"""Downloads made from a recording: the KML track for Google Earth and the estimates CSV."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from xml.sax.saxutils import escape
+
+from replay.tlog import read_tlog
+
+_GPS_TYPES = {"GPS_RAW_INT", "GLOBAL_POSITION_INT"}
+
+
+def gps_track(path: Path) -> list[tuple[float, float, float]]:
+    """(lon °, lat °, alt m MSL) of the GPS fixes in a tlog, in file order.
+
+    GPS_RAW_INT fixes with fix_type ≥ 2 are used; when a log has none, GLOBAL_POSITION_INT
+    (the autopilot's fused position) is used instead. Zero lat/lon (no fix) is skipped.
+    """
+    raw: list[tuple[float, float, float]] = []
+    fused: list[tuple[float, float, float]] = []
+    for record in read_tlog(path, types=_GPS_TYPES):
+        m = record.msg
+        if m.lat == 0 and m.lon == 0:
+            continue
+        point = (m.lon / 1e7, m.lat / 1e7, m.alt / 1e3)
+        if m.get_type() == "GPS_RAW_INT":
+            if m.fix_type >= 2:
+                raw.append(point)
+        else:
+            fused.append(point)
+    return raw or fused
+
+
+def kml_document(name: str, track: list[tuple[float, float, float]]) -> str:
+    """A KML 2.2 document with the track as an absolute-altitude LineString and launch/landing pins."""
+    coords = "\n".join(f"{lon:.7f},{lat:.7f},{alt:.1f}" for lon, lat, alt in track if math.isfinite(lat))
+    title = escape(name)
+    pins = ""
+    if track:
+        (lon0, lat0, alt0), (lon1, lat1, alt1) = track[0], track[-1]
+        top = max(track, key=lambda p: p[2])
+        pins = "".join(
+            f"<Placemark><name>{label}</name><Point><altitudeMode>absolute</altitudeMode>"
+            f"<coordinates>{lon:.7f},{lat:.7f},{alt:.1f}</coordinates></Point></Placemark>\n"
+            for label, (lon, lat, alt) in (
+                ("pad", (lon0, lat0, alt0)),
+                ("apogee", top),
+                ("landing", (lon1, lat1, alt1)),
+            )
+        )
+    return (
+        '<?xml version="1.0" encoding="UTF-8"?>\n'
+        '<kml xmlns="http://www.opengis.net/kml/2.2"><Document>\n'
+        f"<name>{title}</name>\n"
+        '<Style id="track"><LineStyle><color>ff0080ff</color><width>3</width></LineStyle></Style>\n'
+        f"<Placemark><name>{title} GPS track</name><styleUrl>#track</styleUrl><LineString>"
+        "<altitudeMode>absolute</altitudeMode><extrude>0</extrude>\n"
+        f"<coordinates>\n{coords}\n</coordinates></LineString></Placemark>\n"
+        f"{pins}</Document></kml>\n"
+    )
+
+
+def write_kml(tlog: Path, out: Path, *, name: str) -> int:
+    """Write the KML track of ``tlog`` to ``out``; returns the number of track points."""
+    track = gps_track(tlog)
+    out.write_text(kml_document(name, track), encoding="utf-8")
+    return len(track)
+
+
+def write_estimates_csv(tlog: Path, out: Path) -> Path:
+    """Run the headless estimator over ``tlog`` and write est.csv (+ est.events.json beside it)."""
+    from replay.estimate import estimate_file, write_estimate_csv  # issue 4 (helper "filter")
+
+    estimate = estimate_file(tlog)
+    write_estimate_csv(estimate, out)
+    return out

@@ -1,0 +1,524 @@
+"""The estimator in its own process, fed samples by a queue, returning flight states.
+
+Why a process: the estimator is a tight per-sample loop; in the main process it would take the GIL
+from the receive threads, the websocket and viser. The main process keeps every sample of the
+session in a :class:`SampleHistory`; a feeder thread sends them to the worker in order (batches,
+each tagged with its first index and a *generation*), the worker returns
+
+* ``state``: a :class:`~estimator.state.FlightState` at most every ``emit_period_s`` (the newest
+  one; the states in between are decimated away — always sent when the phase changes, and the
+  newest one is sent at the latest ``emit_period_s`` after it was made),
+* ``events``: the estimator's flight events whenever they change,
+* ``checkpoint``: the pickled estimator every ``checkpoint_every`` samples.
+
+Checkpoints make two things cheap and exact: a *seek* in a replay (load the latest checkpoint at or
+before the target, re-run the samples from there to the target without emitting, then go on —
+never a stale state), and a *restart* after the worker died (same thing up to the newest sample;
+ingest and recording never noticed, they do not depend on the worker).
+"""
+
+from __future__ import annotations
+
+import bisect
+import contextlib
+import dataclasses
+import importlib
+import math
+import multiprocessing as mp
+import os
+import pickle
+import queue
+import signal
+import threading
+import time
+import traceback
+from collections.abc import Callable, Sequence
+from typing import Any
+
+DEFAULT_FACTORY = "estimator.filter:Estimator"
+
+
+# ---------------------------------------------------------------------------------------------------
+# The worker process
+# ---------------------------------------------------------------------------------------------------
+def _load_factory(spec: str) -> Callable[..., Any]:
+    module, _, name = spec.partition(":")
+    return getattr(importlib.import_module(module), name)
+
+
+def _make(factory: Callable[..., Any], config: Any) -> Any:
+    return factory() if config is None else factory(config)
+
+
+def _events_dict(events: Any) -> dict | None:
+    if events is None:
+        return None
+    if hasattr(events, "to_dict"):
+        return dict(events.to_dict())
+    if dataclasses.is_dataclass(events):
+        return dataclasses.asdict(events)
+    if isinstance(events, dict):
+        return dict(events)
+    return None
+
+
+def _axis(est: Any) -> list[float] | None:
+    axis = getattr(est, "rocket_axis_b", None)
+    if axis is None:
+        return None
+    try:
+        return [float(v) for v in axis]
+    except (TypeError, ValueError):
+        return None
+
+
+def worker_main(
+    in_q: mp.Queue,
+    out_q: mp.Queue,
+    factory_spec: str,
+    config: Any,
+    emit_period_s: float,
+    checkpoint_every: int,
+) -> None:
+    """The worker process: ``load``/``samples``/``stop`` in, ``state``/``events``/``checkpoint`` out."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the main process's to handle
+    try:
+        factory = _load_factory(factory_spec)
+        est = _make(factory, config)
+    except Exception:
+        out_q.put(("fatal", traceback.format_exc()))
+        return
+    out_q.put(("ready", os.getpid()))
+    gen = 0
+    processed = -1
+    max_altitude_m = -math.inf
+    pending = None  # (idx, state, recv_time_s, extras) not yet sent
+    last_emit = 0.0
+    last_phase = None
+    last_events: dict | None = None
+    may_emit = True
+    can_checkpoint = checkpoint_every > 0
+    errors = 0
+    while True:
+        timeout = None
+        if pending is not None and may_emit:
+            timeout = max(0.0, last_emit + emit_period_s - time.monotonic())
+        try:
+            msg = in_q.get(timeout=timeout)
+        except queue.Empty:
+            out_q.put(("state", gen, *pending))
+            pending = None
+            last_emit = time.monotonic()
+            continue
+        kind = msg[0]
+        if kind == "stop":
+            break
+        if kind == "load":
+            _, gen, idx, blob = msg
+            est, max_altitude_m = (
+                pickle.loads(blob) if blob is not None else (_make(factory, config), -math.inf)
+            )
+            processed = idx
+            pending = None
+            last_phase = None
+            last_events = None
+            continue
+        if kind != "samples":
+            continue
+        _, batch_gen, first, samples, may_emit = msg
+        if batch_gen != gen:
+            continue
+        if first != processed + 1:
+            out_q.put(("gap", gen, processed, first))
+            continue
+        phase_changed = False
+        for sample in samples:
+            processed += 1
+            try:
+                state = est.step(sample)
+            except Exception:
+                errors += 1
+                if errors <= 3:
+                    out_q.put(("error", gen, processed, traceback.format_exc()))
+                state = None
+            if state is not None:
+                altitude_m = -float(state.pos_ned_m[2])
+                if altitude_m > max_altitude_m:
+                    max_altitude_m = altitude_m
+                extras = {"max_altitude_m": max_altitude_m, "rocket_axis_b": _axis(est)}
+                pending = (processed, state, getattr(sample, "recv_time_s", math.nan), extras)
+                if state.phase != last_phase:
+                    phase_changed = last_phase is not None or phase_changed
+                    last_phase = state.phase
+            if can_checkpoint and (processed + 1) % checkpoint_every == 0:
+                try:
+                    blob = pickle.dumps((est, max_altitude_m), protocol=pickle.HIGHEST_PROTOCOL)
+                    out_q.put(("checkpoint", processed, blob))
+                except Exception as exc:
+                    can_checkpoint = False
+                    out_q.put(("no_checkpoint", f"{type(exc).__name__}: {exc}"))
+        try:
+            events = _events_dict(getattr(est, "events", None))
+        except Exception:
+            events = None
+        if events is not None and events != last_events:
+            last_events = events
+            out_q.put(("events", gen, events))
+        now = time.monotonic()
+        if may_emit and pending is not None and (phase_changed or now - last_emit >= emit_period_s):
+            out_q.put(("state", gen, *pending))
+            pending = None
+            last_emit = now
+
+
+# ---------------------------------------------------------------------------------------------------
+# The main-process side
+# ---------------------------------------------------------------------------------------------------
+class SampleHistory:
+    """Every sample of the session, in order, addressed by an absolute index (thread-safe).
+
+    In a live session the history may be trimmed below the older of the last two checkpoints
+    (``trim_before``); in a replay it holds the whole file, so any time can be sought.
+    """
+
+    def __init__(self, samples: Sequence[Any] = (), times_s: Sequence[float] | None = None) -> None:
+        self._items: list[Any] = list(samples)
+        self._times: list[float] = [s.time_s for s in self._items] if times_s is None else list(times_s)
+        if len(self._times) != len(self._items):
+            raise ValueError(f"SampleHistory: {len(self._times)} times for {len(self._items)} samples")
+        self._base = 0
+        self._cond = threading.Condition()
+
+    def append(self, sample: Any) -> None:
+        with self._cond:
+            self._items.append(sample)
+            self._times.append(sample.time_s)
+            self._cond.notify_all()
+
+    def __len__(self) -> int:
+        return self._base + len(self._items)
+
+    @property
+    def base(self) -> int:
+        return self._base
+
+    def slice(self, start: int, stop: int) -> list[Any]:
+        with self._cond:
+            if start < self._base:
+                raise IndexError(f"sample {start} was trimmed (history starts at {self._base})")
+            return self._items[start - self._base : stop - self._base]
+
+    def time_of(self, idx: int) -> float:
+        return self._times[idx - self._base]
+
+    def count_until(self, time_s: float) -> int:
+        """Absolute end index of the samples with ``time_s`` ≤ the given time (sorted histories)."""
+        return self._base + bisect.bisect_right(self._times, time_s)
+
+    def trim_before(self, idx: int) -> None:
+        with self._cond:
+            n = max(0, min(idx - self._base, len(self._items)))
+            if n:
+                del self._items[:n]
+                del self._times[:n]
+                self._base += n
+
+    def wait_for(self, count: int, timeout_s: float) -> None:
+        """Block until the history holds more than ``count`` samples, or ``timeout_s`` passes."""
+        with self._cond:
+            if len(self) <= count:
+                self._cond.wait(timeout_s)
+
+    def kick(self) -> None:
+        with self._cond:
+            self._cond.notify_all()
+
+
+@dataclasses.dataclass(slots=True)
+class WorkerStats:
+    started: int = 0
+    restarts: int = 0
+    states: int = 0
+    errors: int = 0
+    last_error: str | None = None
+    checkpoints: int = 0
+    checkpoint_note: str | None = None
+    gaps: int = 0
+
+
+class EstimatorWorker:
+    """Owns the worker process, feeds it from a :class:`SampleHistory` and restarts it when it dies.
+
+    Args:
+        history: the samples to feed.
+        on_state: called (receiver thread) with ``(state, recv_time_s, extras)`` per state; extras
+            holds ``max_altitude_m`` (since the start, through seeks) and ``rocket_axis_b``.
+        on_events: called with the events dict when it changes.
+        on_reset: called after a backwards seek or a restart (derived state must be rebuilt).
+        limit: how many samples may be fed now (default: all of the history; a replay passes the
+            clock's position); ``wait(next_index)`` sleeps until more may be fed.
+        keep_history: False (live) lets the history be trimmed below the older kept checkpoint.
+    """
+
+    def __init__(
+        self,
+        history: SampleHistory,
+        *,
+        on_state: Callable[[Any, float, dict], None],
+        on_events: Callable[[dict], None] = lambda events: None,
+        on_reset: Callable[[], None] = lambda: None,
+        factory: str = DEFAULT_FACTORY,
+        config: Any = None,
+        limit: Callable[[], int] | None = None,
+        wait: Callable[[int], None] | None = None,
+        keep_history: bool = True,
+        emit_period_s: float = 0.01,
+        checkpoint_every: int = 2000,
+        batch: int = 256,
+        start_method: str = "spawn",
+    ) -> None:
+        self.history = history
+        self._on_state = on_state
+        self._on_events = on_events
+        self._on_reset = on_reset
+        self._factory = factory
+        self._config = config
+        self._limit = limit or history.__len__
+        self._wait = wait or (lambda n: history.wait_for(n, 0.05))
+        self._keep_history = keep_history
+        self._emit_period_s = emit_period_s
+        self._checkpoint_every = checkpoint_every
+        self._batch = batch
+        self._ctx = mp.get_context(start_method)
+        self.stats = WorkerStats()
+        self._lock = threading.Lock()
+        self._checkpoints: dict[int, bytes] = {}
+        self._checkpoint_idx: list[int] = []
+        self._gen = 0
+        self._next = 0
+        self._catchup_until = -1
+        self._seek_to: int | None = None
+        self._stopping = threading.Event()
+        self._proc: mp.process.BaseProcess | None = None
+        self._in_q: mp.Queue | None = None
+        self._out_q: mp.Queue | None = None
+        self._receiver: threading.Thread | None = None
+        self._feeder = threading.Thread(target=self._feed_loop, name="estimator-feeder", daemon=True)
+        self.fed = 0
+        self.last_state_index = -1
+        self._spawned_at = 0.0
+        self._backoff_s = 0.0
+
+    # -- public ----------------------------------------------------------------------------------
+    def start(self) -> EstimatorWorker:
+        self._spawn()
+        self._feeder.start()
+        return self
+
+    def stop(self, timeout_s: float = 3.0) -> None:
+        self._stopping.set()
+        self.history.kick()
+        if self._feeder.is_alive():
+            self._feeder.join(timeout_s)
+        proc, in_q = self._proc, self._in_q
+        if proc is not None and proc.is_alive():
+            with contextlib.suppress(queue.Full, OSError, ValueError):
+                in_q.put(("stop",), timeout=0.5)
+            proc.join(timeout_s)
+            if proc.is_alive():
+                proc.kill()
+                proc.join(1.0)
+        self._close_queues()
+
+    def seek(self, count: int) -> None:
+        """After a replay seek: the state wanted is the one after the first ``count`` samples."""
+        with self._lock:
+            self._seek_to = count
+        self.history.kick()
+
+    @property
+    def pid(self) -> int | None:
+        return None if self._proc is None else self._proc.pid
+
+    @property
+    def alive(self) -> bool:
+        return self._proc is not None and self._proc.is_alive()
+
+    @property
+    def catching_up(self) -> bool:
+        return self._next <= self._catchup_until
+
+    def status(self) -> dict:
+        s = self.stats
+        return {
+            "alive": self.alive,
+            "pid": self.pid,
+            "restarts": s.restarts,
+            "states": s.states,
+            "fed": self.fed,
+            "behind": max(0, self._limit() - self._next),
+            "catching_up": self.catching_up,
+            "errors": s.errors,
+            "last_error": s.last_error,
+            "checkpoints": len(self._checkpoint_idx),
+            "checkpoint_note": s.checkpoint_note,
+        }
+
+    # -- process management ----------------------------------------------------------------------
+    def _spawn(self) -> None:
+        self._close_queues()
+        self._in_q = self._ctx.Queue(maxsize=64)
+        self._out_q = self._ctx.Queue()
+        self._proc = self._ctx.Process(
+            target=worker_main,
+            args=(
+                self._in_q,
+                self._out_q,
+                self._factory,
+                self._config,
+                self._emit_period_s,
+                self._checkpoint_every,
+            ),
+            name="apogee-estimator",
+            daemon=True,
+        )
+        self._proc.start()
+        self._spawned_at = time.monotonic()
+        self.stats.started += 1
+        self._receiver = threading.Thread(
+            target=self._receive_loop, args=(self._out_q, self._proc), name="estimator-receiver", daemon=True
+        )
+        self._receiver.start()
+
+    def _close_queues(self) -> None:
+        for q in (self._in_q, self._out_q):
+            if q is not None:
+                q.cancel_join_thread()
+                q.close()
+
+    def _restart(self) -> None:
+        """The worker died: start a new one from the newest checkpoint and catch up to now."""
+        lived_s = time.monotonic() - self._spawned_at
+        if lived_s < 2.0:  # dying at start-up (a broken estimator): back off, don't spin
+            self._backoff_s = min(5.0, max(0.25, 2 * self._backoff_s))
+            if self._stopping.wait(self._backoff_s):
+                return
+        else:
+            self._backoff_s = 0.0
+        self.stats.restarts += 1
+        self._spawn()
+        self._gen += 1
+        self._reload(self._limit() - 1)
+
+    def _reload(self, target: int) -> None:
+        """Load the newest checkpoint at or before sample ``target`` and catch up to it."""
+        with self._lock:
+            i = bisect.bisect_right(self._checkpoint_idx, target) - 1
+            while i >= 0 and self._checkpoint_idx[i] < self.history.base - 1:
+                i -= 1  # its samples were trimmed (cannot happen with the trimming rule; be safe)
+            idx = self._checkpoint_idx[i] if i >= 0 else -1
+            blob = self._checkpoints.get(idx)
+        if idx < 0 and self.history.base > 0:
+            idx = self.history.base - 1  # nothing to resume from: start fresh on what is kept
+            blob = None
+        self._put(("load", self._gen, idx, blob))
+        self._next = idx + 1
+        self._catchup_until = target
+        self._on_reset()
+
+    def _put(self, msg: tuple) -> bool:
+        while not self._stopping.is_set():
+            if not self.alive:
+                return False
+            try:
+                self._in_q.put(msg, timeout=0.2)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    # -- feeder thread -----------------------------------------------------------------------------
+    def _feed_loop(self) -> None:
+        while not self._stopping.is_set():
+            if not self.alive:
+                self._restart()
+                continue
+            with self._lock:
+                seek_to, self._seek_to = self._seek_to, None
+            if seek_to is not None:
+                target = seek_to - 1
+                if target >= self._next - 1:  # forward: keep the state, run through to the target
+                    self._catchup_until = target
+                else:
+                    self._gen += 1
+                    self._reload(target)
+            limit = self._limit()
+            if self._next < limit:
+                end = min(limit, self._next + self._batch)
+                try:
+                    batch = self.history.slice(self._next, end)
+                except IndexError:
+                    self._gen += 1
+                    self._reload(limit - 1)
+                    continue
+                emit = end - 1 >= self._catchup_until
+                if self._put(("samples", self._gen, self._next, batch, emit)):
+                    self._next = end
+                    self.fed = end
+            else:
+                self._wait(self._next)
+
+    # -- receiver thread ---------------------------------------------------------------------------
+    def _receive_loop(self, out_q: mp.Queue, proc: mp.process.BaseProcess) -> None:
+        while not self._stopping.is_set():
+            try:
+                msg = out_q.get(timeout=0.2)
+            except queue.Empty:
+                if not proc.is_alive():
+                    return
+                continue
+            except (OSError, ValueError, EOFError):
+                return
+            kind = msg[0]
+            if kind == "state":
+                _, gen, idx, state, recv_time_s, extras = msg
+                if gen == self._gen:
+                    self.stats.states += 1
+                    self.last_state_index = idx
+                    self._on_state(state, recv_time_s, extras)
+            elif kind == "events":
+                if msg[1] == self._gen:
+                    self._on_events(msg[2])
+            elif kind == "checkpoint":
+                self._store_checkpoint(msg[1], msg[2])
+            elif kind == "no_checkpoint":
+                self.stats.checkpoint_note = msg[1]
+            elif kind in ("error", "fatal"):
+                self.stats.errors += 1
+                self.stats.last_error = msg[-1].strip().splitlines()[-1]
+                if kind == "fatal":
+                    self.stats.checkpoint_note = msg[-1]
+            elif kind == "gap":
+                self.stats.gaps += 1
+
+    def _store_checkpoint(self, idx: int, blob: bytes) -> None:
+        with self._lock:
+            if idx in self._checkpoints:
+                return
+            self._checkpoints[idx] = blob
+            bisect.insort(self._checkpoint_idx, idx)
+            self.stats.checkpoints += 1
+            if not self._keep_history and len(self._checkpoint_idx) > 2:
+                for old in self._checkpoint_idx[:-2]:
+                    del self._checkpoints[old]
+                del self._checkpoint_idx[:-2]
+                trim = self._checkpoint_idx[0] + 1
+            else:
+                trim = None
+        if trim is not None:
+            self.history.trim_before(min(trim, self._next))
+
+    def kill_for_test(self) -> None:
+        """SIGKILL the worker process (the restart path's test)."""
+        if self._proc is not None and self._proc.pid:
+            os.kill(self._proc.pid, signal.SIGKILL)

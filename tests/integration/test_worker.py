@@ -1,0 +1,166 @@
+"""The estimator worker process: states at a decimated rate, exact state after seeks and restarts."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from estimator.samples import BaroSample, ImuSample
+from server.worker import EstimatorWorker, SampleHistory
+
+TOY = "toy_estimator:ToyEstimator"
+
+
+def flight_samples(n: int, rate_hz: float = 400.0) -> list:
+    """A pad, then a 5 g boost along −down: IMU every sample, baro every 8th."""
+    out = []
+    for i in range(n):
+        t = i / rate_hz
+        up = 5 * 9.80665 if t > 1.0 else 0.0
+        out.append(ImuSample(t, np.array([0.1 * np.sin(i), 0.0, -9.80665 - up]), np.zeros(3)))
+        if i % 8 == 0:
+            out.append(BaroSample(t, 101325.0))
+    return out
+
+
+def straight_run(samples: list, count: int):
+    from toy_estimator import ToyEstimator
+
+    est = ToyEstimator()
+    last = None
+    for s in samples[:count]:
+        last = est.step(s) or last
+    return last
+
+
+class States:
+    def __init__(self) -> None:
+        self.items = []
+        self.resets = 0
+        self.lock = threading.Lock()
+
+    def on_state(self, state, recv_time_s, extras) -> None:
+        with self.lock:
+            self.items.append((time.monotonic(), state, extras))
+
+    def on_reset(self) -> None:
+        self.resets += 1
+
+    def wait_for_time(self, time_s: float, timeout_s: float = 20.0):
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            with self.lock:
+                if self.items and self.items[-1][1].time_s >= time_s - 1e-9:
+                    return self.items[-1]
+            time.sleep(0.01)
+        raise AssertionError(f"no state at {time_s} s within {timeout_s} s; last {self.items[-1:]}")
+
+
+def test_worker_emits_decimated_states_and_the_last_one() -> None:
+    samples = flight_samples(2000)
+    history = SampleHistory()
+    got = States()
+    worker = EstimatorWorker(history, on_state=got.on_state, factory=TOY, emit_period_s=0.01).start()
+    try:
+        t0 = time.monotonic()
+        for s in samples:  # live: 400 Hz IMU at 4× real time
+            history.append(s)
+            if isinstance(s, ImuSample):
+                time.sleep(max(0.0, t0 + s.time_s / 4 - time.monotonic()))
+        _, last, extras = got.wait_for_time(samples[-1].time_s)
+        expected = straight_run(samples, len(samples))
+        np.testing.assert_allclose(last.pos_ned_m, expected.pos_ned_m, rtol=1e-12)
+        assert extras["max_altitude_m"] == pytest.approx(-expected.pos_ned_m[2])
+        assert extras["rocket_axis_b"] == [0.0, 0.0, -1.0]
+        span = got.items[-1][0] - got.items[0][0]
+        rate = (len(got.items) - 1) / span
+        assert 50 <= rate <= 110, f"states at {rate:.0f} Hz from 1600 Hz of IMU; want 50-100 Hz decimated"
+    finally:
+        worker.stop()
+
+
+def test_seek_backwards_and_forwards_gives_the_state_of_a_straight_run() -> None:
+    samples = flight_samples(6000)
+    history = SampleHistory(samples)
+    got = States()
+    limit = {"n": len(samples)}
+    worker = EstimatorWorker(
+        history,
+        on_state=got.on_state,
+        on_reset=got.on_reset,
+        factory=TOY,
+        limit=lambda: limit["n"],
+        wait=lambda n: time.sleep(0.005),
+        checkpoint_every=1000,
+    ).start()
+    try:
+        got.wait_for_time(samples[-1].time_s)
+        assert worker.status()["checkpoints"] >= 6
+        for count in (1234, 5100, 40):
+            limit["n"] = count
+            worker.seek(count)
+            target = samples[count - 1].time_s
+            _, state, _ = got.wait_for_time(target)
+            time.sleep(0.1)
+            _, state, _ = got.items[-1]
+            expected = straight_run(samples, count)
+            assert state.time_s == pytest.approx(expected.time_s), f"seek to {count}: at {state.time_s}"
+            np.testing.assert_allclose(
+                state.vel_ned_mps, expected.vel_ned_mps, rtol=1e-12, err_msg=f"seek {count}"
+            )
+        assert got.resets == 2, "backwards seeks reload a checkpoint; the forward one runs on"
+    finally:
+        worker.stop()
+
+
+def test_killed_worker_is_restarted_and_catches_up(tmp_path) -> None:
+    samples = flight_samples(4000)
+    history = SampleHistory()
+    got = States()
+    worker = EstimatorWorker(
+        history,
+        on_state=got.on_state,
+        on_reset=got.on_reset,
+        factory=TOY,
+        keep_history=False,
+        checkpoint_every=500,
+    ).start()
+    try:
+        for s in samples[:2500]:
+            history.append(s)
+        got.wait_for_time(samples[2499].time_s)
+        pid = worker.pid
+        worker.kill_for_test()
+        for s in samples[2500:]:  # ingest goes on while the worker is dead
+            history.append(s)
+        _, state, _ = got.wait_for_time(samples[-1].time_s, timeout_s=30)
+        assert worker.pid != pid and worker.status()["restarts"] == 1
+        expected = straight_run(samples, len(samples))
+        np.testing.assert_allclose(state.pos_ned_m, expected.pos_ned_m, rtol=1e-12)
+        assert history.base > 0, "a live history is trimmed below the older kept checkpoint"
+    finally:
+        worker.stop()
+
+
+def test_worker_that_crashes_mid_flight_recovers(tmp_path) -> None:
+    marker = tmp_path / "die"
+    marker.write_text("once")
+    samples = flight_samples(3000)
+    history = SampleHistory(samples)
+    got = States()
+    worker = EstimatorWorker(
+        history,
+        on_state=got.on_state,
+        factory=TOY,
+        config={"die_at": 1700, "die_once_file": str(marker)},
+        checkpoint_every=400,
+    ).start()
+    try:
+        _, state, _ = got.wait_for_time(samples[-1].time_s, timeout_s=30)
+        assert not marker.exists() and worker.status()["restarts"] == 1
+        np.testing.assert_allclose(state.pos_ned_m, straight_run(samples, len(samples)).pos_ned_m, rtol=1e-12)
+    finally:
+        worker.stop()

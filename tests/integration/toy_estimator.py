@@ -1,0 +1,54 @@
+"""A small deterministic estimator for the worker-machinery tests (restart, checkpoints, seek).
+
+It is not a filter: it integrates the IMU's specific force minus gravity (NED, body = NED) so that
+its state depends on every sample fed before — exactly what makes a stale state after a seek or a
+restart visible. The real estimator (estimator.filter.Estimator) is tested through the station.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from estimator.samples import ImuSample
+from estimator.state import FlightState, Phase
+
+
+class ToyEstimator:
+    def __init__(self, config=None) -> None:
+        self.vel = np.zeros(3)
+        self.pos = np.zeros(3)
+        self.count = 0
+        self.last_t: float | None = None
+        self.rocket_axis_b = (0.0, 0.0, -1.0)
+        config = config or {}
+        self.die_at = config.get("die_at")
+        self.die_once_file = config.get("die_once_file")
+
+    def step(self, sample):
+        if not isinstance(sample, ImuSample):
+            return None
+        self.count += 1
+        if self.count == self.die_at and self.die_once_file and os.path.exists(self.die_once_file):
+            os.remove(self.die_once_file)
+            os._exit(3)  # a crash in the middle of a flight (once)
+        if self.last_t is not None:
+            dt = sample.time_s - self.last_t
+            a = np.asarray(sample.accel_mps2) + np.array([0.0, 0.0, 9.80665])
+            self.vel = self.vel + a * dt
+            self.pos = self.pos + self.vel * dt
+        self.last_t = sample.time_s
+        phase = Phase.PAD if self.vel[2] > -1.0 else Phase.BOOST
+        return FlightState(
+            time_s=sample.time_s,
+            q_nb=np.array([1.0, 0.0, 0.0, 0.0]),
+            pos_ned_m=self.pos.copy(),
+            vel_ned_mps=self.vel.copy(),
+            phase=phase,
+            tilt_deg=0.0,
+        )
+
+    @property
+    def events(self):
+        return {"liftoff_s": None, "samples": self.count}

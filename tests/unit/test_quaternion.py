@@ -102,3 +102,18 @@ def test_non_unit_quaternion_rejected_by_matrix_conversion() -> None:
 def test_reflection_rejected_by_from_matrix() -> None:
     with pytest.raises(ValueError, match="not a rotation"):
         quat.from_matrix(np.diag([1.0, 1.0, -1.0]))
+
+
+@given(arrays(np.float64, (4, 5, 3), elements=st.floats(-3.0, 3.0, allow_nan=False)))
+@settings(max_examples=50)
+def test_exp_log_vectorised_equal_elementwise(rotvecs_stack: np.ndarray) -> None:
+    q = quat.exp(rotvecs_stack)
+    assert q.shape == (4, 5, 4)
+    back = quat.log(q)
+    for i in range(4):
+        for j in range(5):
+            np.testing.assert_allclose(q[i, j], quat.exp(rotvecs_stack[i, j]), atol=1e-15)
+            np.testing.assert_allclose(back[i, j], quat.log(q[i, j]), atol=1e-15)
+    # Angles below π come back unchanged, as a stack.
+    short = np.linalg.norm(rotvecs_stack, axis=-1) < np.pi - 1e-3
+    np.testing.assert_allclose(back[short], rotvecs_stack[short], atol=1e-9)

@@ -358,8 +358,8 @@ def import_tars(inputs: Sequence[str | Path], *, tick_hz: float | None = None) -
             f"gps: altitude in mm (pad {alt[0]:.1f} m MSL), {int((fix == 3).sum())} of {len(fix)} fixes "
             "with ≥ 4 satellites"
         )
-        steps = np.diff(np.unique(np.round(lat, 7)))
-        if len(steps) and float(np.min(steps)) >= 0.99e-4:
+        coords = np.concatenate([lat, lon]) * 1e4
+        if len(coords) > 4 and np.all(np.abs(coords - np.round(coords)) < 1e-6):
             report.warn(
                 "gps: latitude/longitude are rounded to 1e-4° (≈ 11 m): landing position to ±6 m at best"
             )

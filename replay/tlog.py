@@ -19,6 +19,7 @@ dialect (which also reads MAVLink 1 frames).
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import os
 import re
@@ -144,6 +145,7 @@ class TlogWriter:
         """Records given to :meth:`write` so far."""
         self.bytes_written = 0
         """Bytes written to the file so far (timestamps included)."""
+        atexit.register(self._flush_at_exit)  # an interpreter exit without close() loses nothing
 
     def write(self, packet: bytes | bytearray | memoryview, timestamp_us: int | None = None) -> None:
         """Append one packet with its timestamp (µs since the UNIX epoch; now when None)."""
@@ -180,11 +182,16 @@ class TlogWriter:
         self._wake.set()
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join()
+        atexit.unregister(self._flush_at_exit)
         with self._lock:
             try:
                 self._flush_locked()
             finally:
                 self._file.close()
+
+    def _flush_at_exit(self) -> None:
+        with contextlib.suppress(OSError, ValueError):
+            self.close()
 
     def __enter__(self) -> TlogWriter:
         return self

@@ -301,3 +301,19 @@ def test_timestamps_on_another_clock_re_anchor(tmp_path):
     assert [r.raw for r in records] == packets
     assert stats.bad_timestamps == 2
     assert [r.timestamp_us for r in records[12:]] == [5_000_000 + 10_000 * i for i in range(2, 10)]
+
+
+def test_writer_flushes_at_interpreter_exit_without_close(tmp_path):
+    import subprocess
+    import sys
+
+    path = tmp_path / "exit.tlog"
+    packet = _packets(1)[0]
+    code = (
+        "from replay.tlog import TlogWriter\n"
+        f"w = TlogWriter({str(path)!r}, flush_interval_s=3600)\n"
+        f"w.write({packet!r}, {T0_US})\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=Path(__file__).resolve().parents[2])
+    records, _ = _read_all(path)
+    assert [r.raw for r in records] == [packet]

@@ -1,0 +1,430 @@
+"""Real flights: Apogee's estimate against what the flight computer (or autopilot) computed itself.
+
+For every real flight of ``../shared/data/real`` (the committed MIT cuts in ``tests/data`` when the
+shared folder is absent):
+
+- rocket flight computers (CATS, AltOS TeleMega and TeleMetrum, TARS): import → tlog →
+  ``replay.decode.read_sensor_log`` → ``estimator.run.run`` — the same path the ground station
+  replays — then apogee height vs the onboard maximum, phase event times vs the onboard states,
+  the number of boosts (stages), tilt vs the onboard tilt where there is one, and our position at
+  the last GPS fix vs that fix;
+- MAVLink tlogs with an autopilot's own ATTITUDE (dronekit radio log, ArduPilot SITL VTOL): our
+  attitude vs the autopilot's, RMS of the rotation angle between them and of the roll, pitch and
+  yaw differences.
+
+Prints one table per kind and writes a PNG per flight into ``bench/out/``.
+
+Run: ``python -m bench real_flights`` (or ``python -m bench.real_flights``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED = REPO.parent / "shared" / "data" / "real"
+TEST_DATA = REPO / "tests" / "data"
+OUT = REPO / "bench" / "out"
+EARTH_RADIUS_M = 6_371_000.0
+
+ROCKET_FLIGHTS = (
+    # name, format, shared inputs, committed-cut inputs
+    ("CATS Hedy", "cats", [SHARED / "cats_hedy"], [TEST_DATA / "cats_hedy_cut"]),
+    (
+        "AltOS TeleMega Prometheus",
+        "altos",
+        [SHARED / "altos_prometheus" / "2022-06-24-serial-6583-flight-0003-TeleMega.csv"],
+        [TEST_DATA / "altos_prometheus_cut" / "2022-06-24-serial-6583-flight-0003-TeleMega.csv.gz"],
+    ),
+    (
+        "AltOS TeleMetrum Prometheus",
+        "altos",
+        [SHARED / "altos_prometheus" / "2022-06-24-serial-5115-flight-0001-TeleMetrum.csv"],
+        [TEST_DATA / "altos_prometheus_cut" / "2022-06-24-serial-5115-flight-0001-TeleMetrum.csv.gz"],
+    ),
+    ("TARS Intrepid III", "tars", [SHARED / "tars_intrepid3"], []),
+)
+TLOGS = (
+    (
+        "dronekit radio log",
+        SHARED / "tlog" / "dronekit_flight.tlog",
+        TEST_DATA / "tlog" / "dronekit_flight_cut.tlog",
+    ),
+    ("ArduPilot SITL VTOL", SHARED / "tlog" / "uavlogviewer_vtol.tlog", None),
+)
+EVENTS = ("liftoff_s", "burnout_s", "apogee_s", "drogue_s", "main_s", "landing_s")
+
+
+@dataclass
+class RocketResult:
+    name: str
+    source: str
+    ok: bool = False
+    error: str = ""
+    apogee_m: float = math.nan
+    onboard_apogee_m: float = math.nan
+    event_dt: dict[str, float | None] = field(default_factory=dict)
+    ours_events: dict = field(default_factory=dict)
+    onboard_events: dict = field(default_factory=dict)
+    stages: int = 0
+    onboard_stages: int = 0
+    tilt_rms_deg: float | None = None
+    last_fix_distance_m: float = math.nan
+    attitude: bool = True
+    seconds: float = 0.0
+    warnings: int = 0
+    png: str = ""
+
+
+@dataclass
+class AttitudeResult:
+    name: str
+    source: str
+    ok: bool = False
+    error: str = ""
+    rows: int = 0
+    imu_hz: float = math.nan
+    imu_type: str = ""
+    angle_rms_deg: float = math.nan
+    angle_p95_deg: float = math.nan
+    roll_rms_deg: float = math.nan
+    pitch_rms_deg: float = math.nan
+    yaw_rms_deg: float = math.nan
+    tilt_rms_deg: float = math.nan
+    seconds: float = 0.0
+    png: str = ""
+
+
+# ----------------------------------------------------------------------------- helpers
+
+
+def _first_existing(*candidates: list[Path]) -> tuple[list[Path], str] | None:
+    for label, paths in zip(("shared", "cut"), candidates, strict=True):
+        if paths and all(p.exists() for p in paths):
+            return paths, label
+    return None
+
+
+def _euler_zyx_deg(q: np.ndarray) -> np.ndarray:
+    """ZYX roll, pitch, yaw (°) of q_nb (w, x, y, z); the aerospace convention of ATTITUDE."""
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
+    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return np.degrees(np.column_stack([roll, pitch, yaw]))
+
+
+def _wrap_deg(a: np.ndarray) -> np.ndarray:
+    return (a + 180.0) % 360.0 - 180.0
+
+
+def _angle_deg(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Rotation angle between two stacks of unit quaternions (°)."""
+    dot = np.abs(np.sum(p * q, axis=1))
+    return np.degrees(2 * np.arccos(np.clip(dot, 0.0, 1.0)))
+
+
+def _body_z_down_deg(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Angle between the two attitudes' body z axes in NED (°): the tilt difference, yaw-free."""
+
+    def z_axis(qq: np.ndarray) -> np.ndarray:
+        w, x, y, z = qq[:, 0], qq[:, 1], qq[:, 2], qq[:, 3]
+        return np.column_stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])
+
+    c = np.sum(z_axis(p) * z_axis(q), axis=1)
+    return np.degrees(np.arccos(np.clip(c, -1.0, 1.0)))
+
+
+def _ne_from(lat0: float, lon0: float, lat: np.ndarray, lon: np.ndarray) -> np.ndarray:
+    """Local north/east (m) of lat/lon from an origin (equirectangular: < 1 mm error at a few km)."""
+    north = np.radians(lat - lat0) * EARTH_RADIUS_M
+    east = np.radians(lon - lon0) * EARTH_RADIUS_M * math.cos(math.radians(lat0))
+    return np.column_stack([north, east])
+
+
+def _rms(x: np.ndarray) -> float:
+    x = x[np.isfinite(x)]
+    return float(np.sqrt(np.mean(x**2))) if x.size else math.nan
+
+
+def _fmt(value: float | None, spec: str = "+.2f") -> str:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "—"
+    return format(value, spec)
+
+
+# ----------------------------------------------------------------------------- rocket flights
+
+
+def rocket_flight(name: str, fmt: str, inputs: list[Path], label: str, workdir: Path) -> RocketResult:
+    from estimator.run import run
+    from replay.decode import read_sensor_log
+    from replay.importers import import_flight, read_onboard_reference, reference_events, write_imported_tlog
+
+    result = RocketResult(name=name, source=label)
+    t0 = time.perf_counter()
+    flight = import_flight(fmt, inputs)
+    slug = name.lower().replace(" ", "_")
+    tlog = workdir / f"{slug}.tlog"
+    write_imported_tlog(flight, tlog)
+    log = read_sensor_log(tlog)
+    ref = read_onboard_reference(tlog)
+    result.attitude = flight.report.attitude_available
+    result.warnings = len(flight.report.warnings)
+    onboard = reference_events(ref)
+    result.onboard_events = onboard
+    result.onboard_apogee_m = onboard["apogee_m"] if onboard["apogee_m"] is not None else math.nan
+    result.onboard_stages = len(onboard["burnout_s"] or [])
+    try:
+        est = run(log)
+    except Exception as exc:  # the bench reports a failure of the estimator, it does not hide it
+        result.error = f"estimator failed: {type(exc).__name__}: {exc}"
+        result.seconds = time.perf_counter() - t0
+        traceback.print_exc(file=sys.stderr)
+        return result
+    ours = est.events.to_dict()
+    result.ours_events = ours
+    result.apogee_m = ours["apogee_m"] if ours["apogee_m"] is not None else math.nan
+    result.stages = len(ours["burnout_s"] or [])
+    for key in EVENTS:
+        a, b = ours.get(key), onboard.get(key)
+        if key == "burnout_s":
+            a = a[0] if a else None
+            b = b[0] if b else None
+        result.event_dt[key] = (a - b) if (a is not None and b is not None) else None
+    # tilt vs onboard tilt during the ascent, where the flight computer gives one
+    has_tilt = np.isfinite(ref.tilt_deg)
+    if has_tilt.any() and result.attitude:
+        idx = np.clip(np.searchsorted(est.time_s, ref.time_s[has_tilt]), 0, len(est.time_s) - 1)
+        result.tilt_rms_deg = _rms(est.tilt_deg[idx] - ref.tilt_deg[has_tilt])
+    # our position at the last GPS fix vs that fix (horizontal)
+    good = log.gps_fix_type >= 2
+    if good.any() and len(est.time_s):
+        lat, lon, t_fix = log.gps_lat_deg[good], log.gps_lon_deg[good], log.gps_time_s[good]
+        liftoff = ours["liftoff_s"]
+        on_pad = t_fix < liftoff if liftoff is not None else np.zeros(len(t_fix), dtype=bool)
+        origin = (lat[on_pad].mean(), lon[on_pad].mean()) if on_pad.any() else (lat[0], lon[0])
+        ne_fix = _ne_from(origin[0], origin[1], lat[-1:], lon[-1:])[0]
+        i = min(int(np.searchsorted(est.time_s, t_fix[-1])), len(est.time_s) - 1)
+        result.last_fix_distance_m = float(np.hypot(*(est.pos_ned_m[i, :2] - ne_fix)))
+    result.ok = True
+    result.seconds = time.perf_counter() - t0
+    result.png = _plot_rocket(name, est, ref, ours, onboard, flight.report.attitude_available, slug)
+    return result
+
+
+def _plot_rocket(name, est, ref, ours, onboard, attitude: bool, slug: str) -> str:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(3, 1, figsize=(11, 9), sharex=True)
+    axes[0].plot(est.time_s, -est.pos_ned_m[:, 2], label="Apogee (ours)")
+    axes[0].plot(ref.time_s, ref.height_m, "--", label="onboard")
+    axes[0].set_ylabel("height above pad (m)")
+    axes[1].plot(est.time_s, -est.vel_ned_mps[:, 2], label="Apogee (ours)")
+    if np.isfinite(ref.vertical_speed_mps).any():
+        axes[1].plot(ref.time_s, ref.vertical_speed_mps, "--", label="onboard")
+    axes[1].set_ylabel("vertical speed (m/s)")
+    axes[2].plot(est.time_s, est.tilt_deg, label="Apogee (ours)" + ("" if attitude else " — no usable gyro"))
+    if np.isfinite(ref.tilt_deg).any():
+        axes[2].plot(ref.time_s, ref.tilt_deg, "--", label="onboard")
+    axes[2].set_ylabel("tilt (°)")
+    axes[2].set_xlabel("vehicle time (s)")
+    for key, colour in zip(EVENTS, ("g", "m", "r", "c", "b", "k"), strict=True):
+        for events, style in ((ours, "-"), (onboard, ":")):
+            value = events.get(key)
+            values = value if isinstance(value, list) else [value]
+            for v in values:
+                if v is not None:
+                    for ax in axes:
+                        ax.axvline(v, color=colour, linestyle=style, linewidth=0.8, alpha=0.7)
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper right", fontsize=8)
+    fig.suptitle(f"{name}: Apogee vs onboard (event lines: solid ours, dotted onboard)")
+    fig.tight_layout()
+    OUT.mkdir(parents=True, exist_ok=True)
+    path = OUT / f"real_{slug}.png"
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return str(path.relative_to(REPO))
+
+
+# ----------------------------------------------------------------------------- autopilot tlogs
+
+
+def attitude_flight(name: str, path: Path, label: str) -> AttitudeResult:
+    from estimator.run import run
+    from replay.decode import DecodeStats, read_sensor_log, read_vehicle_attitude
+
+    result = AttitudeResult(name=name, source=label)
+    t0 = time.perf_counter()
+    stats = DecodeStats()
+    log = read_sensor_log(path, stats=stats)
+    result.imu_type = stats.imu_source or ""
+    if len(log.imu_time_s) > 1:
+        result.imu_hz = 1.0 / float(np.median(np.diff(log.imu_time_s)))
+    t_att, q_att = read_vehicle_attitude(path)
+    try:
+        est = run(log)
+    except Exception as exc:
+        result.error = f"estimator failed: {type(exc).__name__}: {exc}"
+        result.seconds = time.perf_counter() - t0
+        traceback.print_exc(file=sys.stderr)
+        return result
+    from estimator.run import ROW_PRE_ALIGN
+
+    aligned = est.row_kind != ROW_PRE_ALIGN
+    inside = (t_att >= est.time_s[aligned][0]) & (t_att <= est.time_s[-1]) if aligned.any() else t_att < 0
+    t_cmp, q_ref = t_att[inside], q_att[inside]
+    idx = np.clip(np.searchsorted(est.time_s, t_cmp), 0, len(est.time_s) - 1)
+    q_ours = est.q_nb[idx]
+    result.rows = int(len(t_cmp))
+    if result.rows:
+        angle = _angle_deg(q_ours, q_ref)
+        result.angle_rms_deg = _rms(angle)
+        result.angle_p95_deg = float(np.percentile(angle, 95))
+        e_ours, e_ref = _euler_zyx_deg(q_ours), _euler_zyx_deg(q_ref)
+        d = _wrap_deg(e_ours - e_ref)
+        result.roll_rms_deg, result.pitch_rms_deg, result.yaw_rms_deg = (_rms(d[:, k]) for k in range(3))
+        result.tilt_rms_deg = _rms(_body_z_down_deg(q_ours, q_ref))
+        result.png = _plot_attitude(name, t_cmp, e_ours, e_ref)
+    result.ok = True
+    result.seconds = time.perf_counter() - t0
+    return result
+
+
+def _plot_attitude(name: str, t: np.ndarray, ours: np.ndarray, ref: np.ndarray) -> str:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(3, 1, figsize=(11, 8), sharex=True)
+    for k, label in enumerate(("roll", "pitch", "yaw")):
+        axes[k].plot(t, ours[:, k], ".", markersize=2, label="Apogee (ours)")
+        axes[k].plot(t, ref[:, k], ".", markersize=2, label="autopilot ATTITUDE")
+        axes[k].set_ylabel(f"{label} (°)")
+        axes[k].grid(True, alpha=0.3)
+        axes[k].legend(loc="upper right", fontsize=8)
+    axes[2].set_xlabel("vehicle time (s)")
+    fig.suptitle(f"{name}: Apogee attitude vs the autopilot's")
+    fig.tight_layout()
+    OUT.mkdir(parents=True, exist_ok=True)
+    slug = name.lower().replace(" ", "_")
+    path = OUT / f"real_{slug}.png"
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return str(path.relative_to(REPO))
+
+
+# ----------------------------------------------------------------------------- tables
+
+
+def rocket_table(results: list[RocketResult]) -> str:
+    head = (
+        "| flight | data | apogee ours / onboard (m) | Δ apogee | Δt liftoff | Δt burnout | Δt apogee "
+        "| Δt drogue | Δt main | Δt landing | boosts ours/onboard | tilt rms vs onboard | at last fix "
+        "| attitude |"
+    )
+    lines = [head, "|" + "---|" * 14]
+    for r in results:
+        if not r.ok:
+            lines.append(f"| {r.name} | {r.source} | {r.error} |" + " |" * 12)
+            continue
+        d_apo = r.apogee_m - r.onboard_apogee_m
+        pct = 100 * d_apo / r.onboard_apogee_m if math.isfinite(r.onboard_apogee_m) else math.nan
+        dts = " | ".join(
+            _fmt(r.event_dt.get(k), "+.2f") + (" s" if r.event_dt.get(k) is not None else "") for k in EVENTS
+        )
+        lines.append(
+            f"| {r.name} | {r.source} | {_fmt(r.apogee_m, '.0f')} / {_fmt(r.onboard_apogee_m, '.0f')} "
+            f"| {_fmt(d_apo, '+.0f')} m ({_fmt(pct, '+.1f')} %) | {dts} | {r.stages}/{r.onboard_stages} "
+            f"| {_fmt(r.tilt_rms_deg, '.1f')} | {_fmt(r.last_fix_distance_m, '.0f')} m "
+            f"| {'yes' if r.attitude else 'no gyro'} |"
+        )
+    return "\n".join(lines)
+
+
+def attitude_table(results: list[AttitudeResult]) -> str:
+    head = (
+        "| tlog | data | IMU stream | IMU rate | compared rows | angle rms (p95) | roll rms | pitch rms "
+        "| yaw rms | tilt rms |"
+    )
+    lines = [head, "|" + "---|" * 10]
+    for r in results:
+        if not r.ok:
+            lines.append(f"| {r.name} | {r.source} | {r.error} |" + " |" * 7)
+            continue
+        lines.append(
+            f"| {r.name} | {r.source} | {r.imu_type} | {_fmt(r.imu_hz, '.1f')} Hz | {r.rows} "
+            f"| {_fmt(r.angle_rms_deg, '.1f')}° ({_fmt(r.angle_p95_deg, '.1f')}°) "
+            f"| {_fmt(r.roll_rms_deg, '.1f')}° | {_fmt(r.pitch_rms_deg, '.1f')}° "
+            f"| {_fmt(r.yaw_rms_deg, '.1f')}° | {_fmt(r.tilt_rms_deg, '.1f')}° |"
+        )
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m bench.real_flights", description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--cuts", action="store_true", help="use the committed cuts even when the shared data exists"
+    )
+    args = parser.parse_args(argv)
+    import tempfile
+
+    rockets: list[RocketResult] = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, fmt, shared, cut in ROCKET_FLIGHTS:
+            found = _first_existing([], cut) if args.cuts else _first_existing(shared, cut)
+            if found is None:
+                print(f"{name}: data not found, skipped", file=sys.stderr)
+                continue
+            paths, label = found
+            print(f"{name}: {label} data …", file=sys.stderr, flush=True)
+            try:
+                rockets.append(rocket_flight(name, fmt, paths, label, Path(tmp)))
+            except Exception as exc:
+                traceback.print_exc(file=sys.stderr)
+                rockets.append(RocketResult(name=name, source=label, error=f"{type(exc).__name__}: {exc}"))
+    tlogs: list[AttitudeResult] = []
+    for name, shared, cut in TLOGS:
+        path, label = (shared, "shared") if shared.exists() and not args.cuts else (cut, "cut")
+        if path is None or not path.exists():
+            print(f"{name}: data not found, skipped", file=sys.stderr)
+            continue
+        print(f"{name}: {label} data …", file=sys.stderr, flush=True)
+        try:
+            tlogs.append(attitude_flight(name, path, label))
+        except Exception as exc:
+            traceback.print_exc(file=sys.stderr)
+            tlogs.append(AttitudeResult(name=name, source=label, error=f"{type(exc).__name__}: {exc}"))
+
+    print("Rocket flights: Apogee's estimate vs the flight computer's own (Δ = ours − onboard)")
+    print(rocket_table(rockets))
+    for r in rockets:
+        if r.ok:
+            print(f"  {r.name}: ours {r.ours_events}")
+            print(f"  {r.name}: onboard {r.onboard_events}")
+            print(f"  {r.name}: {r.warnings} import warnings; {r.seconds:.1f} s; plot {r.png}")
+    print()
+    print("Autopilot tlogs: Apogee's attitude vs the autopilot's ATTITUDE (at the ATTITUDE times)")
+    print(attitude_table(tlogs))
+    for r in tlogs:
+        if r.ok:
+            print(f"  {r.name}: {r.seconds:.1f} s; plot {r.png}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -267,7 +267,6 @@ def _fast_decoder_table() -> dict[int, tuple[type, struct.Struct, int, tuple[int
 
 
 _FAST = _fast_decoder_table()
-_Header = mavlink2.MAVLink_header
 
 
 class _MessageBuilder:
@@ -297,10 +296,22 @@ class _MessageBuilder:
         msg._msgbuf = bytearray(frame)
         msg._payload = payload
         msg._crc = _CRC.unpack_from(frame, end)[0]
+        header = msg._header  # made by MAVLink_message.__init__ with the message id; fill it in
         if v2:
-            msg._header = _Header(msgid, frame[2], frame[3], frame[1], frame[4], frame[5], frame[6])
+            header.incompat_flags, header.compat_flags = frame[2], frame[3]
+            header.mlen, header.seq, header.srcSystem, header.srcComponent = (
+                frame[1],
+                frame[4],
+                frame[5],
+                frame[6],
+            )
         else:
-            msg._header = _Header(msgid, 0, 0, frame[1], frame[2], frame[3], frame[4])
+            header.mlen, header.seq, header.srcSystem, header.srcComponent = (
+                frame[1],
+                frame[2],
+                frame[3],
+                frame[4],
+            )
         if signed:
             msg._link_id = frame[-13]
         return msg

@@ -450,3 +450,11 @@ def test_real_radio_log_cut_decodes_the_ardupilot_vehicle():
     assert len(t_att) == len({m.time_boot_ms for m in att})
     m0 = att[0]
     np.testing.assert_allclose(q_att[0], euler_zyx_to_q_nb(np.array([m0.roll, m0.pitch, m0.yaw])), atol=1e-6)
+
+
+def test_read_sensor_log_reports_progress_on_stderr(tmp_path, rng, capsys):
+    path = tmp_path / "p.tlog"
+    write_sensor_log(_flight(rng, duration_s=1.0), path)
+    read_sensor_log(path, progress=True)
+    err = capsys.readouterr().err
+    assert "100.0%" in err and str(path) in err

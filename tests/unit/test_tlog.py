@@ -317,3 +317,34 @@ def test_writer_flushes_at_interpreter_exit_without_close(tmp_path):
     subprocess.run([sys.executable, "-c", code], check=True, cwd=Path(__file__).resolve().parents[2])
     records, _ = _read_all(path)
     assert [r.raw for r in records] == [packet]
+
+
+def test_random_flips_inserts_and_deletions_never_invent_messages(tmp_path):
+    """Seeded fuzzing: each mutation costs at most the two records it touches; nothing is invented."""
+    rng = np.random.default_rng(2024)
+    packets = _packets(2000, seed=9)
+    data = bytearray(_tlog_bytes(packets))
+    mutations = 150
+    for _ in range(mutations):
+        at = int(rng.integers(0, len(data)))
+        kind = rng.integers(0, 3)
+        if kind == 0:
+            data[at] ^= int(rng.integers(1, 256))
+        elif kind == 1:
+            data[at:at] = rng.integers(0, 256, size=int(rng.integers(1, 20)), dtype=np.uint8).tobytes()
+        else:
+            del data[at : at + int(rng.integers(1, 20))]
+    path = tmp_path / "fuzz.tlog"
+    path.write_bytes(bytes(data))
+    records, stats = _read_all(path)
+    written = set(packets)
+    # A frame whose message id was hit is not in the dialect, so its CRC cannot be checked: it is
+    # yielded as UNKNOWN_<id> (as pymavlink does) only at a confirmed record boundary, and counted.
+    unknown = [r for r in records if r.msg.get_type().startswith("UNKNOWN_")]
+    assert len(unknown) == stats.unknown_messages <= 3
+    invented = [r.raw for r in records if r.raw not in written and r not in unknown]
+    assert not invented, f"{len(invented)} messages read that were never written"
+    assert len(records) >= len(packets) - 2 * mutations, f"read {len(records)} of {len(packets)}"
+    assert stats.bad_bytes + stats.truncated_tail_bytes + sum(len(r.raw) + 8 for r in records) >= len(
+        data
+    ) - 8 * (stats.bad_timestamps), "every byte is either in a record or counted as skipped"

@@ -82,6 +82,8 @@ class DecodeStats:
 
     messages: int = 0
     """Messages given to the decoder."""
+    bad_data: int = 0
+    """pymavlink BAD_DATA pseudo-messages given to the streaming decoder (skipped)."""
     imu: int = 0
     gps: int = 0
     baro: int = 0
@@ -171,6 +173,9 @@ class Decoder:
         st = self.stats
         st.messages += 1
         mtype = msg.get_type()
+        if mtype == "BAD_DATA":  # pymavlink's robust parser hands these out; they have no sender
+            st.bad_data += 1
+            return None
         sender = (msg.get_srcSystem(), msg.get_srcComponent())
         if not self._is_vehicle(sender, mtype):
             st.other_senders += 1

@@ -458,3 +458,10 @@ def test_read_sensor_log_reports_progress_on_stderr(tmp_path, rng, capsys):
     read_sensor_log(path, progress=True)
     err = capsys.readouterr().err
     assert "100.0%" in err and str(path) in err
+
+
+def test_decoder_skips_pymavlinks_bad_data():
+    decoder = Decoder()
+    bad = mavlink2.MAVLink_bad_data(bytearray(b"\xfd\x01garbage"), "invalid MAVLink CRC")
+    assert decoder.decode(bad) is None
+    assert decoder.stats.bad_data == 1 and decoder.others == [] and decoder.vehicle is None

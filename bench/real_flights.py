@@ -67,6 +67,7 @@ EVENTS = ("liftoff_s", "burnout_s", "apogee_s", "drogue_s", "main_s", "landing_s
 class RocketResult:
     name: str
     source: str
+    variant: str = "default"
     ok: bool = False
     error: str = ""
     apogee_m: float = math.nan
@@ -164,12 +165,20 @@ def _fmt(value: float | None, spec: str = "+.2f") -> str:
 # ----------------------------------------------------------------------------- rocket flights
 
 
-def rocket_flight(name: str, fmt: str, inputs: list[Path], label: str, workdir: Path) -> RocketResult:
-    from estimator.run import run
-    from replay.decode import read_sensor_log
-    from replay.importers import import_flight, read_onboard_reference, reference_events, write_imported_tlog
+SHORT_PAD = {"align_time_s": 0.03, "static_accel_tol_mps2": 2.0}
+"""The ``short pad`` variant: the estimator's still-pad requirement relaxed, because the real logs
+start 0.05–0.7 s before liftoff (AltOS's axial accelerometer also scatters ±1.5 m/s² on the pad)
+while the default asks for 1 s of data within 1 m/s² of g."""
 
-    result = RocketResult(name=name, source=label)
+
+def rocket_flights(name: str, fmt: str, inputs: list[Path], label: str, workdir: Path) -> list[RocketResult]:
+    """Import once, estimate with the default configuration and with :data:`SHORT_PAD`."""
+    from dataclasses import replace
+
+    from estimator.config import EstimatorConfig
+    from replay.decode import read_sensor_log
+    from replay.importers import import_flight, read_onboard_reference, write_imported_tlog
+
     t0 = time.perf_counter()
     flight = import_flight(fmt, inputs)
     slug = name.lower().replace(" ", "_")
@@ -177,6 +186,25 @@ def rocket_flight(name: str, fmt: str, inputs: list[Path], label: str, workdir: 
     write_imported_tlog(flight, tlog)
     log = read_sensor_log(tlog)
     ref = read_onboard_reference(tlog)
+    seconds = time.perf_counter() - t0
+    default = EstimatorConfig()
+    short = EstimatorConfig(params=replace(default.params, **SHORT_PAD))
+    out = []
+    for variant, config in (("default", default), ("short pad", short)):
+        tag = slug + ("" if variant == "default" else "_short_pad")
+        r = rocket_flight(name, label, flight, log, ref, config, tag)
+        r.variant = variant
+        r.seconds += seconds
+        out.append(r)
+    return out
+
+
+def rocket_flight(name, label, flight, log, ref, config, slug: str) -> RocketResult:
+    from estimator.run import run
+    from replay.importers import reference_events
+
+    result = RocketResult(name=name, source=label)
+    t0 = time.perf_counter()
     result.attitude = flight.report.attitude_available
     result.warnings = len(flight.report.warnings)
     onboard = reference_events(ref)
@@ -184,7 +212,7 @@ def rocket_flight(name: str, fmt: str, inputs: list[Path], label: str, workdir: 
     result.onboard_apogee_m = onboard["apogee_m"] if onboard["apogee_m"] is not None else math.nan
     result.onboard_stages = len(onboard["burnout_s"] or [])
     try:
-        est = run(log)
+        est = run(log, config=config)
     except Exception as exc:  # the bench reports a failure of the estimator, it does not hide it
         result.error = f"estimator failed: {type(exc).__name__}: {exc}"
         result.seconds = time.perf_counter() - t0
@@ -248,6 +276,17 @@ def _plot_rocket(name, est, ref, ours, onboard, attitude: bool, slug: str) -> st
                 if v is not None:
                     for ax in axes:
                         ax.axvline(v, color=colour, linestyle=style, linewidth=0.8, alpha=0.7)
+    for ax, ours_y, ref_y in (
+        (axes[0], -est.pos_ned_m[:, 2], ref.height_m),
+        (axes[1], -est.vel_ned_mps[:, 2], ref.vertical_speed_mps),
+    ):
+        finite = ref_y[np.isfinite(ref_y)]
+        if finite.size:
+            lo, hi = float(finite.min()), float(finite.max())
+            span = max(hi - lo, 1.0)
+            if np.nanmin(ours_y) < lo - span or np.nanmax(ours_y) > hi + span:
+                ax.set_ylim(lo - 0.3 * span, hi + 0.3 * span)
+                ax.text(0.01, 0.05, "ours leaves the plot", transform=ax.transAxes, color="C0", fontsize=8)
     for ax in axes:
         ax.grid(True, alpha=0.3)
         ax.legend(loc="upper right", fontsize=8)
@@ -331,16 +370,26 @@ def _plot_attitude(name: str, t: np.ndarray, ours: np.ndarray, ref: np.ndarray) 
 # ----------------------------------------------------------------------------- tables
 
 
+def _events_text(events: dict) -> str:
+    parts = []
+    for key, value in events.items():
+        if isinstance(value, list):
+            parts.append(f"{key}=[{', '.join(f'{v:.2f}' for v in value)}]")
+        elif value is not None:
+            parts.append(f"{key}={value:.2f}")
+    return " ".join(parts)
+
+
 def rocket_table(results: list[RocketResult]) -> str:
     head = (
-        "| flight | data | apogee ours / onboard (m) | Δ apogee | Δt liftoff | Δt burnout | Δt apogee "
-        "| Δt drogue | Δt main | Δt landing | boosts ours/onboard | tilt rms vs onboard | at last fix "
-        "| attitude |"
+        "| flight | data | estimator | apogee ours / onboard (m) | Δ apogee | Δt liftoff | Δt burnout "
+        "| Δt apogee | Δt drogue | Δt main | Δt landing | boosts ours/onboard | tilt rms vs onboard "
+        "| at last fix | attitude |"
     )
-    lines = [head, "|" + "---|" * 14]
+    lines = [head, "|" + "---|" * 15]
     for r in results:
         if not r.ok:
-            lines.append(f"| {r.name} | {r.source} | {r.error} |" + " |" * 12)
+            lines.append(f"| {r.name} | {r.source} | {r.variant} | {r.error} |" + " |" * 11)
             continue
         d_apo = r.apogee_m - r.onboard_apogee_m
         pct = 100 * d_apo / r.onboard_apogee_m if math.isfinite(r.onboard_apogee_m) else math.nan
@@ -348,7 +397,8 @@ def rocket_table(results: list[RocketResult]) -> str:
             _fmt(r.event_dt.get(k), "+.2f") + (" s" if r.event_dt.get(k) is not None else "") for k in EVENTS
         )
         lines.append(
-            f"| {r.name} | {r.source} | {_fmt(r.apogee_m, '.0f')} / {_fmt(r.onboard_apogee_m, '.0f')} "
+            f"| {r.name} | {r.source} | {r.variant} "
+            f"| {_fmt(r.apogee_m, '.0f')} / {_fmt(r.onboard_apogee_m, '.0f')} "
             f"| {_fmt(d_apo, '+.0f')} m ({_fmt(pct, '+.1f')} %) | {dts} | {r.stages}/{r.onboard_stages} "
             f"| {_fmt(r.tilt_rms_deg, '.1f')} | {_fmt(r.last_fix_distance_m, '.0f')} m "
             f"| {'yes' if r.attitude else 'no gyro'} |"
@@ -393,7 +443,7 @@ def main(argv: list[str] | None = None) -> int:
             paths, label = found
             print(f"{name}: {label} data …", file=sys.stderr, flush=True)
             try:
-                rockets.append(rocket_flight(name, fmt, paths, label, Path(tmp)))
+                rockets.extend(rocket_flights(name, fmt, paths, label, Path(tmp)))
             except Exception as exc:
                 traceback.print_exc(file=sys.stderr)
                 rockets.append(RocketResult(name=name, source=label, error=f"{type(exc).__name__}: {exc}"))
@@ -414,9 +464,10 @@ def main(argv: list[str] | None = None) -> int:
     print(rocket_table(rockets))
     for r in rockets:
         if r.ok:
-            print(f"  {r.name}: ours {r.ours_events}")
-            print(f"  {r.name}: onboard {r.onboard_events}")
-            print(f"  {r.name}: {r.warnings} import warnings; {r.seconds:.1f} s; plot {r.png}")
+            print(f"  {r.name} [{r.variant}]: ours {_events_text(r.ours_events)}")
+            if r.variant == "default":
+                print(f"  {r.name}: onboard {_events_text(r.onboard_events)}")
+            print(f"  {r.name} [{r.variant}]: {r.warnings} import warnings; {r.seconds:.1f} s; plot {r.png}")
     print()
     print("Autopilot tlogs: Apogee's attitude vs the autopilot's ATTITUDE (at the ATTITUDE times)")
     print(attitude_table(tlogs))

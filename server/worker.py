@@ -62,6 +62,26 @@ def _events_dict(events: Any) -> dict | None:
     return None
 
 
+def _corrector(calibration: dict | None) -> Callable[[Any], Any] | None:
+    if calibration is None:
+        return None
+    from estimator.calibration import Calibration
+    from estimator.samples import ImuSample
+
+    cal = Calibration.from_dict(calibration)
+
+    def correct(sample: Any) -> Any:
+        if not isinstance(sample, ImuSample):
+            return sample
+        return dataclasses.replace(
+            sample,
+            accel_mps2=cal.correct_accel(sample.accel_mps2),
+            gyro_rps=cal.correct_gyro(sample.gyro_rps),
+        )
+
+    return correct
+
+
 def _axis(est: Any) -> list[float] | None:
     axis = getattr(est, "rocket_axis_b", None)
     if axis is None:
@@ -79,12 +99,18 @@ def worker_main(
     config: Any,
     emit_period_s: float,
     checkpoint_every: int,
+    calibration: dict | None = None,
 ) -> None:
-    """The worker process: ``load``/``samples``/``stop`` in, ``state``/``events``/``checkpoint`` out."""
+    """The worker process: ``load``/``samples``/``stop`` in, ``state``/``events``/``checkpoint`` out.
+
+    ``calibration`` (a cal.json object) corrects every IMU sample before the estimator sees it:
+    a = G⁻¹ (a_m − b), ω = ω_m − b_g (estimator.calibration.Calibration).
+    """
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the main process's to handle
     try:
         factory = _load_factory(factory_spec)
         est = _make(factory, config)
+        correct = _corrector(calibration)
     except Exception:
         out_q.put(("fatal", traceback.format_exc()))
         return
@@ -135,7 +161,7 @@ def worker_main(
         for sample in samples:
             processed += 1
             try:
-                state = est.step(sample)
+                state = est.step(correct(sample) if correct is not None else sample)
             except Exception:
                 errors += 1
                 if errors <= 3:
@@ -269,6 +295,7 @@ class EstimatorWorker:
         on_reset: Callable[[], None] = lambda: None,
         factory: str = DEFAULT_FACTORY,
         config: Any = None,
+        calibration: dict | None = None,
         limit: Callable[[], int] | None = None,
         wait: Callable[[int], None] | None = None,
         keep_history: bool = True,
@@ -283,6 +310,7 @@ class EstimatorWorker:
         self._on_reset = on_reset
         self._factory = factory
         self._config = config
+        self._calibration = calibration
         self._limit = limit or history.__len__
         self._wait = wait or (lambda n: history.wait_for(n, 0.05))
         self._keep_history = keep_history
@@ -378,6 +406,7 @@ class EstimatorWorker:
                 self._config,
                 self._emit_period_s,
                 self._checkpoint_every,
+                self._calibration,
             ),
             name="apogee-estimator",
             daemon=True,

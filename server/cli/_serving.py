@@ -1,8 +1,60 @@
-"""Arguments shared by the commands that serve a page (demo, serve, replay)."""
+"""Arguments and start-up shared by the commands that serve a page (demo, serve, replay)."""
+
+from __future__ import annotations
 
 import argparse
+from pathlib import Path
+
+from server.station import StationConfig
+
+AXES = {
+    "+x": (1.0, 0.0, 0.0),
+    "-x": (-1.0, 0.0, 0.0),
+    "+y": (0.0, 1.0, 0.0),
+    "-y": (0.0, -1.0, 0.0),
+    "+z": (0.0, 0.0, 1.0),
+    "-z": (0.0, 0.0, -1.0),
+}
 
 
 def add_serving_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     parser.add_argument("--port", type=int, default=8000, help="HTTP port (default 8000; 0 = any free)")
+    parser.add_argument("--calibration", metavar="cal.json", help="IMU calibration from 'apogee calibrate'")
+    parser.add_argument(
+        "--axis",
+        help="rocket axis in the IMU frame for the 3D view and frames: +x -x +y -y +z -z (default +x)",
+    )
+    parser.add_argument(
+        "--flights",
+        metavar="DIR",
+        help="flight library folder (default $XDG_DATA_HOME/apogee/flights)",
+    )
+    parser.add_argument("--no-viser", action="store_true", help="do not start the viser 3D scene")
+
+
+def parse_axis(text: str | None) -> tuple[float, float, float] | None:
+    if text is None:
+        return None
+    axis = AXES.get(text.strip().lower())
+    if axis is None:
+        raise ValueError(f"--axis {text!r} is not one of {' '.join(AXES)}")
+    return axis
+
+
+def serve(config: StationConfig, args: argparse.Namespace) -> int:
+    """Start the ground station as ``args`` say, print its URL, serve until Ctrl-C/SIGTERM."""
+    from server.serving import GroundStation
+
+    if not 0 <= args.port <= 65535:
+        raise ValueError(f"--port {args.port} is out of range 0-65535")
+    station = GroundStation(config, host=args.host, port=args.port, viser=not args.no_viser)
+    return station.run()
+
+
+def common_config(args: argparse.Namespace) -> dict:
+    return {
+        "calibration": None if args.calibration is None else Path(args.calibration),
+        "rocket_axis_b": parse_axis(args.axis),
+        "flights_dir": None if args.flights is None else Path(args.flights),
+    }

@@ -2,8 +2,9 @@
 
 import argparse
 
-from server.cli._serving import add_serving_arguments
-from server.cli.errors import not_built
+from server.cli._serving import add_serving_arguments, common_config, serve
+from server.cli.errors import CliError
+from server.station import StationConfig
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -12,9 +13,19 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="start the ground station replaying the bundled demo flight and print its URL",
         description="start the ground station replaying the bundled demo flight and print its URL",
     )
+    p.add_argument("--speed", default="1.0", help="replay speed 0.1-20, or 'max' (default 1.0)")
     add_serving_arguments(p)
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    raise not_built("demo", 5)
+    from replay.clock import check_speed
+
+    try:
+        from replay.demo import demo_flight_path
+    except ImportError as exc:
+        raise CliError(f"the bundled demo flight is not available in this build ({exc})") from None
+    config = StationConfig(
+        replay_file=demo_flight_path(), speed=check_speed(args.speed), **common_config(args)
+    )
+    return serve(config, args)

@@ -1,9 +1,10 @@
 """`apogee replay`: run the ground station over a recorded flight"""
 
 import argparse
+from pathlib import Path
 
-from server.cli._serving import add_serving_arguments
-from server.cli.errors import not_built
+from server.cli._serving import add_serving_arguments, common_config, serve
+from server.station import StationConfig
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -13,10 +14,19 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         description="run the ground station over a recorded flight",
     )
     p.add_argument("file", metavar="FILE", help="a .tlog recording")
-    p.add_argument("--speed", type=float, default=1.0, help="replay speed (default 1.0)")
+    p.add_argument("--speed", default="1.0", help="replay speed 0.1-20, or 'max' (default 1.0)")
+    p.add_argument("--paused", action="store_true", help="start paused at the beginning")
     add_serving_arguments(p)
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    raise not_built("replay", 5)
+    from replay.clock import check_speed
+
+    config = StationConfig(
+        replay_file=Path(args.file),
+        speed=check_speed(args.speed),
+        start_paused=args.paused,
+        **common_config(args),
+    )
+    return serve(config, args)

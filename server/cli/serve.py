@@ -1,9 +1,10 @@
 """`apogee serve`: run the ground station on live MAVLink sources"""
 
 import argparse
+from pathlib import Path
 
-from server.cli._serving import add_serving_arguments
-from server.cli.errors import not_built
+from server.cli._serving import add_serving_arguments, common_config, serve
+from server.station import StationConfig
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -19,10 +20,20 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         required=True,
         help="udpin:0.0.0.0:14550, udpout:H:P, tcp:H:P, tcpin:H:P, /dev/ttyUSB0,57600 or a .tlog",
     )
-    p.add_argument("--record", metavar="DIR", help="write one .tlog per session into DIR")
+    p.add_argument(
+        "--record",
+        metavar="DIR",
+        help="write one .tlog per session into DIR (default: the flight library folder)",
+    )
+    p.add_argument("--no-record", action="store_true", help="do not record this session")
+    p.add_argument("--out", metavar="udp:HOST:PORT", help="relay every packet unchanged to another station")
     add_serving_arguments(p)
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    raise not_built("serve", 5)
+    common = common_config(args)
+    if args.record is not None:
+        common["flights_dir"] = Path(args.record)
+    config = StationConfig(sources=tuple(args.source), record=not args.no_record, forward=args.out, **common)
+    return serve(config, args)

@@ -1,0 +1,175 @@
+"""The flight library: list, download (tlog, estimates CSV, KML track), upload a tlog."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from pathlib import Path
+
+from fastapi import APIRouter, HTTPException, Request
+from fastapi.responses import FileResponse
+from starlette.concurrency import run_in_threadpool
+from starlette.datastructures import UploadFile
+
+from server.api.deps import Control, SettingsDep, StationDep
+from server.exports import write_estimates_csv, write_kml
+from server.frames import json_safe
+from server.library import FlightLibrary
+
+router = APIRouter(prefix="/flights", tags=["flights"])
+_CHUNK = 1 << 20
+_MULTIPART_OVERHEAD = 64 * 1024
+
+
+def _library(station) -> FlightLibrary:
+    if station.library is None:
+        raise HTTPException(503, "the flight library is not open")
+    return station.library
+
+
+def _with_urls(row: dict) -> dict:
+    base = f"/api/flights/{row['id']}"
+    return row | {"urls": {"tlog": f"{base}/tlog", "csv": f"{base}/csv", "kml": f"{base}/kml"}}
+
+
+def _flight(station, flight_id: int) -> tuple[dict, Path]:
+    lib = _library(station)
+    row = lib.get(flight_id)
+    if row is None:
+        raise HTTPException(404, f"no flight with id {flight_id}")
+    try:
+        path = lib.path_of(row)
+    except ValueError as exc:
+        raise HTTPException(400, str(exc)) from None
+    if not path.is_file():
+        raise HTTPException(410, f"flight {flight_id}: its file {row['file']} is gone")
+    return row, path
+
+
+def _export_path(station, settings, row: dict, suffix: str) -> Path:
+    folder = settings.exports_dir or (_library(station).flights_dir / "exports")
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder / f"flight-{row['id']}{suffix}"
+
+
+@router.get("")
+def list_flights(station: StationDep) -> dict:
+    return {"flights": [_with_urls(r) for r in _library(station).list()]}
+
+
+@router.get("/{flight_id}")
+def get_flight(flight_id: int, station: StationDep) -> dict:
+    row, _ = _flight(station, flight_id)
+    return json_safe(_with_urls(row))
+
+
+@router.get("/{flight_id}/tlog")
+def download_tlog(flight_id: int, station: StationDep) -> FileResponse:
+    row, path = _flight(station, flight_id)
+    return FileResponse(path, media_type="application/octet-stream", filename=Path(row["file"]).name)
+
+
+def _fresh(export: Path, source: Path, row: dict) -> bool:
+    return (
+        row["status"] != "recording" and export.is_file() and export.stat().st_mtime >= source.stat().st_mtime
+    )
+
+
+@router.get("/{flight_id}/kml")
+async def download_kml(flight_id: int, station: StationDep, settings: SettingsDep) -> FileResponse:
+    row, path = _flight(station, flight_id)
+    out = _export_path(station, settings, row, ".kml")
+    if not _fresh(out, path, row):
+        await run_in_threadpool(write_kml, path, out, name=Path(row["file"]).stem)
+    return FileResponse(
+        out, media_type="application/vnd.google-earth.kml+xml", filename=f"{Path(row['file']).stem}.kml"
+    )
+
+
+@router.get("/{flight_id}/csv")
+async def download_csv(flight_id: int, station: StationDep, settings: SettingsDep) -> FileResponse:
+    row, path = _flight(station, flight_id)
+    out = _export_path(station, settings, row, ".csv")
+    if not _fresh(out, path, row):
+        try:
+            await run_in_threadpool(write_estimates_csv, path, out)
+        except ImportError as exc:
+            raise HTTPException(503, f"estimates are not available in this build: {exc}") from None
+        except ValueError as exc:
+            raise HTTPException(422, f"flight {flight_id}: cannot estimate: {exc}") from None
+    return FileResponse(out, media_type="text/csv", filename=f"{Path(row['file']).stem}.est.csv")
+
+
+@router.post("", status_code=201, dependencies=[Control])
+async def upload_flight(
+    request: Request, station: StationDep, settings: SettingsDep, name: str | None = None
+):
+    """Upload a tlog: multipart form field ``file``, or the raw bytes with ``?name=FLIGHT.tlog``."""
+    lib = _library(station)
+    limit = settings.upload_limit_bytes
+    length = request.headers.get("content-length")
+    ctype = request.headers.get("content-type", "")
+    multipart = ctype.startswith("multipart/form-data")
+    if length is not None:
+        try:
+            declared = int(length)
+        except ValueError:
+            raise HTTPException(400, f"bad Content-Length {length!r}") from None
+        if declared > limit + (_MULTIPART_OVERHEAD if multipart else 0):
+            raise HTTPException(413, f"upload of {declared} bytes is over the limit of {limit} bytes")
+    elif multipart:
+        raise HTTPException(411, "a multipart upload needs a Content-Length")
+
+    upload: UploadFile | None = None
+    if multipart:
+        form = await request.form(max_files=1, max_fields=4)
+        upload = form.get("file")
+        if not isinstance(upload, UploadFile):
+            raise HTTPException(422, "multipart upload: expected a file in the form field 'file'")
+        name = upload.filename or name
+    if not name:
+        raise HTTPException(422, "upload needs a file name ending in .tlog (form filename or ?name=)")
+    try:
+        dest = lib.upload_path(name)
+    except ValueError as exc:
+        raise HTTPException(400, str(exc)) from None
+
+    part = dest.with_name(dest.name + ".part")
+    size = 0
+    try:
+        with open(part, "wb") as f:
+            if upload is not None:
+                while chunk := await upload.read(_CHUNK):
+                    size += len(chunk)
+                    if size > limit:
+                        raise HTTPException(413, f"upload is over the limit of {limit} bytes")
+                    f.write(chunk)
+            else:
+                async for chunk in request.stream():
+                    size += len(chunk)
+                    if size > limit:
+                        raise HTTPException(413, f"upload is over the limit of {limit} bytes")
+                    f.write(chunk)
+        info = await run_in_threadpool(_inspect_tlog, part)
+        if info["messages"] == 0:
+            raise HTTPException(422, f"upload {dest.name}: no MAVLink messages in {size} bytes; not a tlog")
+        os.replace(part, dest)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            part.unlink()
+    flight_id = lib.add(file=dest, source=f"upload:{dest.name}", status="uploaded")
+    lib.update(flight_id, duration_s=info["duration_s"], packets=info["messages"])
+    return json_safe(_with_urls(lib.get(flight_id)) | {"bytes": size, "bad_bytes": info["bad_bytes"]})
+
+
+def _inspect_tlog(path: Path) -> dict:
+    from replay.tlog import TlogStats, read_tlog
+
+    stats = TlogStats()
+    first = last = None
+    for record in read_tlog(path, stats=stats):
+        if first is None:
+            first = record.timestamp_us
+        last = record.timestamp_us
+    duration = None if first is None else max(0.0, (last - first) / 1e6)
+    return {"messages": stats.messages, "bad_bytes": stats.bad_bytes, "duration_s": duration}

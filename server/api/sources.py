@@ -1,0 +1,36 @@
+"""Live sources: list, connect (POST {"conn": "udpin:..."}), disconnect (DELETE /api/sources/{id})."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, HTTPException, Response
+from pydantic import BaseModel
+
+from server.api.deps import Control, StationDep
+
+router = APIRouter(prefix="/sources", tags=["sources"])
+
+
+class SourceBody(BaseModel):
+    conn: str
+
+
+@router.get("")
+def list_sources(station: StationDep) -> dict:
+    return {"sources": station.status()["sources"]}
+
+
+@router.post("", status_code=201, dependencies=[Control])
+def add_source(body: SourceBody, station: StationDep) -> dict:
+    if station.mode == "replay":
+        raise HTTPException(409, "this station is replaying a recording; live sources cannot be added")
+    try:
+        return station.add_source(body.conn)
+    except (ValueError, OSError) as exc:
+        raise HTTPException(400, str(exc)) from None
+
+
+@router.delete("/{source_id}", status_code=204, dependencies=[Control])
+def remove_source(source_id: int, station: StationDep) -> Response:
+    if not station.remove_source(source_id):
+        raise HTTPException(404, f"no source with id {source_id}")
+    return Response(status_code=204)

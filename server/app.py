@@ -1,0 +1,88 @@
+"""The HTTP app: REST under /api, the telemetry websocket, the browser page at "/".
+
+``create_app`` builds a new app around a running :class:`~server.station.Station` — no module-level
+app, no import-time singletons — so tests and benchmarks run several servers on ephemeral ports.
+"""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import Callable
+from contextlib import asynccontextmanager
+
+from fastapi import FastAPI, WebSocket
+from fastapi.responses import FileResponse, HTMLResponse, Response
+from fastapi.staticfiles import StaticFiles
+
+from server.api import flights, replay, sources, status
+from server.api.deps import TOKEN_COOKIE
+from server.hub import TelemetryHub
+from server.settings import Settings, origin_allowed, token_ok
+from server.station import Station
+
+PLACEHOLDER_PAGE = """<!doctype html>
+<html lang="en"><head><meta charset="utf-8"><title>Apogee</title></head>
+<body style="font-family: sans-serif; margin: 3em">
+<h1>Apogee ground station</h1>
+<p>The server is running, but the browser page (<code>web/static/index.html</code>) is not built yet.</p>
+<p>Status: <a href="/api/status">/api/status</a> · telemetry: <code>ws://&lt;this host&gt;/ws/telemetry</code>
+· API: <a href="/api/docs">/api/docs</a></p>
+</body></html>
+"""
+
+
+def create_app(
+    *,
+    pipeline: Station,
+    settings: Settings,
+    hub: TelemetryHub | None = None,
+    on_startup: Callable[[], None] | None = None,
+) -> FastAPI:
+    """A FastAPI app serving ``pipeline`` (a started or startable Station) as ``settings`` say."""
+    hub = hub or TelemetryHub(max_rate_hz=settings.ws_max_rate_hz, send_timeout_s=settings.ws_send_timeout_s)
+    pipeline.attach_hub(hub)
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI):
+        hub.bind_loop(asyncio.get_running_loop())
+        if on_startup is not None:
+            on_startup()
+        yield
+
+    app = FastAPI(
+        title="Apogee ground station",
+        lifespan=lifespan,
+        docs_url="/api/docs",
+        openapi_url="/api/openapi.json",
+        redoc_url=None,
+    )
+    app.state.pipeline = pipeline
+    app.state.settings = settings
+    app.state.hub = hub
+    for module in (status, sources, replay, flights):
+        app.include_router(module.router, prefix="/api")
+
+    @app.websocket("/ws/telemetry")
+    async def telemetry(websocket: WebSocket, rate_hz: float | None = None) -> None:
+        origin = websocket.headers.get("origin")
+        if not origin_allowed(origin, websocket.headers.get("host"), settings.allowed_origins):
+            await websocket.close(code=1008, reason="origin not allowed")
+            return
+        await websocket.accept()
+        await hub.serve(websocket, rate_hz=rate_hz)
+
+    index = settings.static_dir / "index.html"
+
+    @app.get("/", include_in_schema=False)
+    def page(token: str | None = None) -> Response:
+        response: Response
+        response = FileResponse(index) if index.is_file() else HTMLResponse(PLACEHOLDER_PAGE)
+        response.headers["Cache-Control"] = "no-cache"
+        if settings.token and token and token_ok(settings.token, header=token, bearer=None, query=None):
+            # The page opened with ?token= may control the station: keep the token in a same-site cookie.
+            response.set_cookie(TOKEN_COOKIE, token, httponly=True, samesite="strict")
+        return response
+
+    if settings.static_dir.is_dir():
+        app.mount("/", StaticFiles(directory=settings.static_dir, html=True), name="static")
+    return app

@@ -1,0 +1,157 @@
+"""The telemetry hub: fans frames out to every websocket client, each at its own pace.
+
+Each client has one *latest-value slot* per frame type (state, events, replay) instead of a
+queue: a publisher overwrites the slot, the client's sender takes whatever is newest when it is
+ready. So a client is decimated to what it can take (and to at most ``max_rate_hz`` state frames
+per second); one whose socket stops draining has its send time out after ``send_timeout_s`` and
+is dropped. Nothing a client does can stall the publisher, the other clients or ingest.
+
+Publishing is thread-safe (the estimator's receiver thread publishes); the JSON text of a frame
+is made once and shared by every client.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import threading
+import time
+from dataclasses import dataclass, field
+
+from starlette.websockets import WebSocket, WebSocketDisconnect
+
+KINDS = ("events", "replay", "state")  # events and replay first: they are rare and small
+
+
+@dataclass(slots=True)
+class _Client:
+    id: int
+    websocket: WebSocket
+    min_period_s: float
+    slots: dict[str, str] = field(default_factory=dict)
+    wake: asyncio.Event = field(default_factory=asyncio.Event)
+    sent: int = 0
+    connected_s: float = field(default_factory=time.monotonic)
+
+
+class TelemetryHub:
+    """Per-client latest-value fan-out of JSON frames (see module docstring)."""
+
+    def __init__(self, *, max_rate_hz: float = 60.0, send_timeout_s: float = 2.0) -> None:
+        if not 0 < max_rate_hz <= 1000:
+            raise ValueError(f"hub max_rate_hz {max_rate_hz} must be in (0, 1000]")
+        self.max_rate_hz = max_rate_hz
+        self.send_timeout_s = send_timeout_s
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._clients: dict[int, _Client] = {}
+        self._latest: dict[str, str] = {}
+        self._lock = threading.Lock()
+        self._next_id = 1
+        self.published = 0
+        self.dropped_clients = 0
+
+    @property
+    def clients(self) -> int:
+        return len(self._clients)
+
+    def bind_loop(self, loop: asyncio.AbstractEventLoop) -> None:
+        """Called once from the server's event loop at start-up."""
+        self._loop = loop
+
+    def publish(self, frame: dict) -> None:
+        """Offer a frame to every client (any thread; never blocks)."""
+        kind = frame["type"]
+        text = json.dumps(frame, separators=(",", ":"), allow_nan=False)
+        with self._lock:
+            self._latest[kind] = text
+        self.published += 1
+        loop = self._loop
+        if loop is not None and self._clients:
+            with contextlib.suppress(RuntimeError):  # loop closed at shutdown
+                loop.call_soon_threadsafe(self._offer, kind, text)
+
+    def latest(self, kind: str) -> dict | None:
+        with self._lock:
+            text = self._latest.get(kind)
+        return None if text is None else json.loads(text)
+
+    def clear(self, kind: str) -> None:
+        """Forget the newest frame of a kind (after a seek its state is stale)."""
+        with self._lock:
+            self._latest.pop(kind, None)
+
+    def _offer(self, kind: str, text: str) -> None:
+        for client in self._clients.values():
+            client.slots[kind] = text
+            client.wake.set()
+
+    def status(self) -> dict:
+        return {
+            "clients": len(self._clients),
+            "published": self.published,
+            "dropped_clients": self.dropped_clients,
+            "max_rate_hz": self.max_rate_hz,
+        }
+
+    async def serve(self, websocket: WebSocket, *, rate_hz: float | None = None) -> None:
+        """Run one accepted client until it disconnects or is dropped."""
+        if self._loop is None:
+            self._loop = asyncio.get_running_loop()
+        rate = self.max_rate_hz if rate_hz is None else max(0.5, min(float(rate_hz), self.max_rate_hz))
+        client = _Client(self._next_id, websocket, 1.0 / rate)
+        self._next_id += 1
+        with self._lock:
+            client.slots.update(self._latest)
+        if client.slots:
+            client.wake.set()
+        self._clients[client.id] = client
+        reader = asyncio.create_task(self._read(client))
+        try:
+            await self._send_loop(client, reader)
+        finally:
+            self._clients.pop(client.id, None)
+            reader.cancel()
+
+    async def _read(self, client: _Client) -> None:
+        """Drain what the client sends (nothing is expected); returns when it disconnects."""
+        try:
+            while True:
+                message = await client.websocket.receive()
+                if message["type"] == "websocket.disconnect":
+                    return
+        except (WebSocketDisconnect, RuntimeError):
+            return
+
+    async def _send_loop(self, client: _Client, reader: asyncio.Task) -> None:
+        last_state = -1e9
+        while not reader.done():
+            waiter = asyncio.ensure_future(client.wake.wait())
+            done, _ = await asyncio.wait({waiter, reader}, return_when=asyncio.FIRST_COMPLETED)
+            if reader in done:
+                waiter.cancel()
+                return
+            client.wake.clear()
+            for kind in KINDS:
+                if kind == "state" and "state" in client.slots:
+                    delay = last_state + client.min_period_s - time.monotonic()
+                    if delay > 0:
+                        await asyncio.sleep(delay)  # the slot may be overwritten meanwhile: newest wins
+                    last_state = time.monotonic()
+                text = client.slots.pop(kind, None)
+                if text is None:
+                    continue
+                try:
+                    await asyncio.wait_for(client.websocket.send_text(text), self.send_timeout_s)
+                except TimeoutError:
+                    self.dropped_clients += 1
+                    await self._close(client.websocket, 1013)
+                    return
+                except (WebSocketDisconnect, RuntimeError, OSError):
+                    return
+                client.sent += 1
+
+    @staticmethod
+    async def _close(websocket: WebSocket, code: int) -> None:
+        with contextlib.suppress(Exception):  # the peer is gone or stuck: abandoned either way
+            await asyncio.wait_for(websocket.close(code=code), 1.0)

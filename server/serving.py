@@ -1,0 +1,190 @@
+"""Run a ground station: the HTTP socket, the viser server, the station and uvicorn, started and
+stopped together. Used by ``apogee serve/replay/demo`` (``run()``, in the foreground, Ctrl-C or
+SIGTERM shut down cleanly) and by tests and benchmarks (``start_background()`` on port 0).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+import socket
+import sys
+import threading
+import time
+from typing import Any, TextIO
+
+import uvicorn
+
+from server.app import create_app
+from server.settings import Settings
+from server.station import Station, StationConfig
+
+
+class _Terminated(BaseException):
+    """SIGTERM, turned into an exception so that the clean-up below runs."""
+
+
+def bind_http_socket(host: str, port: int) -> socket.socket:
+    """A listening TCP socket on ``host:port`` (0 = any free port); OSError names the address."""
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    sock = socket.socket(family, socket.SOCK_STREAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    try:
+        sock.bind((host, port))
+    except OSError as exc:
+        sock.close()
+        raise OSError(f"cannot listen on {host}:{port}: {exc.strerror or exc}") from None
+    sock.listen(512)
+    sock.set_inheritable(True)
+    return sock
+
+
+class GroundStation:
+    """A :class:`Station` served over HTTP/websocket with its viser 3D scene.
+
+    Args:
+        config: what to ingest or replay.
+        host, port: where to serve (port 0 = any free port; the real one is :attr:`port`).
+        viser: start the viser server and the 3D scene (port = HTTP port + 1 unless busy).
+        settings: extra :class:`Settings` fields (upload limit, websocket rate, ...).
+    """
+
+    def __init__(
+        self,
+        config: StationConfig,
+        *,
+        host: str = "127.0.0.1",
+        port: int = 8000,
+        viser: bool = True,
+        out: TextIO | None = None,
+        **settings: Any,
+    ) -> None:
+        self.station = Station(config)  # checks the configuration before anything is opened
+        self._sock = bind_http_socket(host, port)
+        self.port = self._sock.getsockname()[1]
+        self.host = host
+        self._out = out or sys.stdout
+        self.viser_server = None
+        self.scene = None
+        self._server: uvicorn.Server | None = None
+        self._thread: threading.Thread | None = None
+        self._stopped = False
+        try:
+            viser_port = self._start_viser(config) if viser else None
+            self.settings = Settings.for_bind(host, self.port, viser_port=viser_port, **settings)
+            self.station.viser_port = viser_port
+            self.station.start()
+        except BaseException:
+            self._cleanup()
+            raise
+        self.app = create_app(pipeline=self.station, settings=self.settings, on_startup=self._announce)
+        self._ready = threading.Event()
+
+    @property
+    def url(self) -> str:
+        return self.settings.url()
+
+    @property
+    def token(self) -> str | None:
+        return self.settings.token
+
+    def _start_viser(self, config: StationConfig) -> int:
+        import viser
+
+        port = self.port + 1 if self.port < 65535 else 0
+        with contextlib.redirect_stdout(sys.stderr):  # viser's banner would come before our URL line
+            self.viser_server = viser.ViserServer(host=self.host, port=port, verbose=False)
+        try:
+            from web.scene import RocketScene
+        except ImportError:  # the 3D scene is issue 6's; the viser server runs without it
+            RocketScene = None
+        if RocketScene is not None:
+            self.scene = RocketScene(self.viser_server, rocket_axis_b=config.rocket_axis_b or (1.0, 0.0, 0.0))
+            self.station.attach_scene(self.scene)
+        return int(self.viser_server.get_port())
+
+    def _announce(self) -> None:
+        print(self.url, file=self._out, flush=True)
+        if self.settings.viser_port is not None:
+            print(
+                f"3D view (viser): http://{self.host}:{self.settings.viser_port}/", file=self._out, flush=True
+            )
+        if self.settings.token:
+            print(
+                f"control token: {self.settings.token}  (bound to {self.host}: control and upload need it; "
+                f"open {self.url}?token={self.settings.token})",
+                file=self._out,
+                flush=True,
+            )
+        self._ready.set()
+
+    def _uvicorn(self) -> uvicorn.Server:
+        config = uvicorn.Config(
+            self.app,
+            log_level="warning",
+            access_log=False,
+            lifespan="on",
+            timeout_graceful_shutdown=2,
+            ws_ping_interval=None,
+        )
+        self._server = uvicorn.Server(config)
+        return self._server
+
+    # -- foreground (the CLI) ------------------------------------------------------------------
+    def run(self) -> int:
+        """Serve until Ctrl-C or SIGTERM, then shut everything down (recording closed). Returns 0."""
+
+        def terminate(signum, frame):
+            raise _Terminated()
+
+        previous = signal.signal(signal.SIGTERM, terminate)
+        try:
+            self._uvicorn().run(sockets=[self._sock])
+        except (KeyboardInterrupt, _Terminated):
+            pass
+        finally:
+            signal.signal(signal.SIGTERM, previous)
+            self._cleanup()
+        return 0
+
+    # -- background (tests, benchmarks) ----------------------------------------------------------
+    def start_background(self, timeout_s: float = 30.0) -> GroundStation:
+        server = self._uvicorn()
+        self._thread = threading.Thread(
+            target=server.run, kwargs={"sockets": [self._sock]}, name="uvicorn", daemon=True
+        )
+        self._thread.start()
+        if not self._ready.wait(timeout_s):
+            self.stop()
+            raise RuntimeError(f"the HTTP server did not start within {timeout_s} s")
+        deadline = time.monotonic() + timeout_s
+        while not server.started and time.monotonic() < deadline:
+            time.sleep(0.01)
+        return self
+
+    def stop(self) -> None:
+        if self._server is not None:
+            self._server.should_exit = True
+        if self._thread is not None:
+            self._thread.join(10.0)
+        self._cleanup()
+
+    def __enter__(self) -> GroundStation:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def _cleanup(self) -> None:
+        if self._stopped:
+            return
+        self._stopped = True
+        self.station.stop()
+        if self.scene is not None:
+            with contextlib.suppress(Exception):
+                self.scene.close()
+        if self.viser_server is not None:
+            with contextlib.suppress(Exception), contextlib.redirect_stdout(sys.stderr):
+                self.viser_server.stop()
+        with contextlib.suppress(OSError):
+            self._sock.close()

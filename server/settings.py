@@ -1,0 +1,101 @@
+"""Settings of one running ground station, and its security policy.
+
+Security by default: the server binds 127.0.0.1. Bound to any other address it is reachable
+from the network, so control (sources, replay) and uploads then need a token, made at start-up
+and printed beside the URL; reading telemetry and downloading flights stay open. The websocket
+checks the browser's Origin against the page's own host (a page on another site cannot read the
+stream through a visitor's browser).
+"""
+
+from __future__ import annotations
+
+import hmac
+import ipaddress
+import secrets
+from dataclasses import dataclass, field
+from pathlib import Path
+from urllib.parse import urlsplit
+
+STATIC_DIR = Path(__file__).resolve().parents[1] / "web" / "static"
+TOKEN_HEADER = "X-Apogee-Token"
+
+
+def is_loopback_host(host: str) -> bool:
+    """True for ``localhost`` and loopback addresses (127.0.0.0/8, ::1); False for 0.0.0.0 / :: / others."""
+    name = host.strip().strip("[]").lower()
+    if name == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(name).is_loopback
+    except ValueError:
+        return False  # a host name: may resolve anywhere
+
+
+def token_needed(host: str) -> bool:
+    """The policy: control and upload need a token exactly when bound beyond loopback."""
+    return not is_loopback_host(host)
+
+
+def make_token() -> str:
+    return secrets.token_urlsafe(18)
+
+
+def token_ok(expected: str | None, *, header: str | None, bearer: str | None, query: str | None) -> bool:
+    """Whether a request carries the token (``X-Apogee-Token``, ``Authorization: Bearer`` or ``?token=``)."""
+    if expected is None:
+        return True
+    for given in (header, bearer, query):
+        if given and hmac.compare_digest(given.encode(), expected.encode()):
+            return True
+    return False
+
+
+def origin_allowed(origin: str | None, host_header: str | None, extra: tuple[str, ...] = ()) -> bool:
+    """Websocket Origin check: no Origin (not a browser), the page's own host:port, or listed extras."""
+    if origin is None:
+        return True
+    if origin in extra:
+        return True
+    parts = urlsplit(origin)
+    if parts.scheme not in ("http", "https") or not parts.netloc or host_header is None:
+        return False
+    return parts.netloc.lower() == host_header.strip().lower()
+
+
+@dataclass(frozen=True, slots=True)
+class Settings:
+    """What the HTTP app needs to know about how it is served."""
+
+    host: str = "127.0.0.1"
+    port: int = 8000
+    token: str | None = None
+    """Control/upload token; None = not required (loopback)."""
+    upload_limit_bytes: int = 256 * 1024 * 1024
+    ws_max_rate_hz: float = 60.0
+    ws_send_timeout_s: float = 2.0
+    viser_port: int | None = None
+    static_dir: Path = STATIC_DIR
+    allowed_origins: tuple[str, ...] = ()
+    exports_dir: Path | None = None
+    """Where estimates CSV / KML downloads are cached (default: <flights>/exports)."""
+    extra: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.port <= 65535:
+            raise ValueError(f"port {self.port} out of range 0-65535")
+        if self.upload_limit_bytes <= 0:
+            raise ValueError(f"upload limit {self.upload_limit_bytes} bytes must be positive")
+
+    @property
+    def token_required(self) -> bool:
+        return self.token is not None
+
+    @staticmethod
+    def for_bind(host: str, port: int, **kwargs) -> Settings:
+        """Settings for binding ``host``: a fresh token when that is beyond loopback."""
+        token = make_token() if token_needed(host) else None
+        return Settings(host=host, port=port, token=token, **kwargs)
+
+    def url(self, port: int | None = None) -> str:
+        host = self.host if ":" not in self.host else f"[{self.host}]"
+        return f"http://{host}:{self.port if port is None else port}/"

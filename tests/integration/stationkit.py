@@ -1,0 +1,125 @@
+"""Helpers for the service tests: a ground station on ephemeral loopback ports, a sender process,
+websocket readers (the websockets library) and a raw websocket client that never reads."""
+
+from __future__ import annotations
+
+import base64
+import contextlib
+import json
+import os
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+from websockets.sync.client import connect
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parents[1]
+TOY = "toy_estimator:ToyEstimator"
+
+
+@contextlib.contextmanager
+def running_station(config, **kwargs):
+    from server.serving import GroundStation
+
+    gs = GroundStation(
+        config, host=kwargs.pop("host", "127.0.0.1"), port=0, viser=kwargs.pop("viser", False), **kwargs
+    )
+    gs.start_background()
+    try:
+        yield gs
+    finally:
+        gs.stop()
+
+
+def send_tlog(
+    tlog: Path, port: int, *, speed: float = 1.0, loss: float = 0.0, garbage: float = 0.0, host="127.0.0.1"
+):
+    """Start the sender process (tests/integration/mavtools.py send); returns the Popen."""
+    cmd = [
+        sys.executable,
+        str(HERE / "mavtools.py"),
+        "send",
+        str(tlog),
+        f"udp:{host}:{port}",
+        "--speed",
+        str(speed),
+    ]
+    if loss:
+        cmd += ["--loss", str(loss)]
+    if garbage:
+        cmd += ["--garbage", str(garbage)]
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True, cwd=REPO)
+
+
+def ws_url(gs, query: str = "") -> str:
+    return gs.url.replace("http://", "ws://") + "ws/telemetry" + (f"?{query}" if query else "")
+
+
+class FrameReader:
+    """Reads a websocket on a thread and keeps (arrival time, frame) pairs."""
+
+    def __init__(self, url: str, **connect_kwargs) -> None:
+        self.ws = connect(url, open_timeout=10, max_size=2**22, **connect_kwargs)
+        self.frames: list[tuple[float, dict]] = []
+        self._stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                text = self.ws.recv(timeout=0.2)
+            except TimeoutError:
+                continue
+            except Exception:
+                return
+            self.frames.append((time.monotonic(), json.loads(text)))
+
+    def states(self) -> list[dict]:
+        return [f for _, f in self.frames if f["type"] == "state"]
+
+    def state_times(self) -> list[float]:
+        return [t for t, f in self.frames if f["type"] == "state"]
+
+    def wait_for(self, predicate, timeout_s: float = 20.0):
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            for _, f in reversed(self.frames):
+                if predicate(f):
+                    return f
+            time.sleep(0.02)
+        raise AssertionError(f"no matching frame within {timeout_s} s; last: {self.frames[-1:]}")
+
+    def close(self) -> None:
+        self._stop.set()
+        self.thread.join(2)
+        with contextlib.suppress(Exception):
+            self.ws.close()
+
+
+def stuck_websocket(host: str, port: int, path: str = "/ws/telemetry") -> socket.socket:
+    """Open a websocket by hand and never read from it (a frozen browser tab)."""
+    s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+    s.connect((host, port))
+    key = base64.b64encode(os.urandom(16)).decode()
+    s.sendall(
+        (
+            f"GET {path} HTTP/1.1\r\nHost: {host}:{port}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+            f"Sec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n\r\n"
+        ).encode()
+    )
+    return s
+
+
+def wait_until(predicate, timeout_s: float = 10.0, what: str = "condition") -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return
+        time.sleep(0.02)
+    raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")

@@ -23,6 +23,7 @@ from estimator.calibration import (
     AccelCalibration,
     Calibration,
     fit_accel_calibration,
+    pose_residuals_mg,
     six_position_calibration,
 )
 from estimator.dynamics import STANDARD_GRAVITY_MPS2
@@ -235,7 +236,12 @@ def solve_session(
     held = {p.pose for p in poses}
     missing = [name for name in AXIS_POSES if name not in held]
     n = len(poses)
-    clean_six = n == 6 and not missing and all(p.off_axis_deg <= lim.clean_off_axis_deg for p in poses)
+    on_axis: dict[str, list[PoseReport]] = {}
+    for p in poses:
+        if p.off_axis_deg <= lim.clean_off_axis_deg:
+            on_axis.setdefault(p.pose, []).append(p)
+    # The seed's formulas: each axis pose held once, cleanly, and too few others for least squares.
+    clean_six = n < FULL_FIT_MIN_POSES and all(len(on_axis.get(name, [])) == 1 for name in AXIS_POSES)
     if missing and n < FULL_FIT_MIN_POSES:
         problems.append(
             f"pose{'s' if len(missing) > 1 else ''} {', '.join(missing)} missing: found "
@@ -250,18 +256,29 @@ def solve_session(
         return SessionResult(poses, None, "none", problems, warnings)
     means = np.stack([p.accel_mean_mps2 for p in poses])
     accel_cal: AccelCalibration
+    unused: list[PoseReport] = []
     if clean_six:
+        six = {name: on_axis[name][0] for name in AXIS_POSES}
         accel_cal = six_position_calibration(
-            {p.pose: p.accel_mean_mps2 for p in poses}, gravity_mps2=gravity_mps2
+            {name: p.accel_mean_mps2 for name, p in six.items()}, gravity_mps2=gravity_mps2
         )
         method = "six-position"
         warnings.append(
             "six-position formulas: they assume each pose is exactly on its axis (a cube on a level "
             "table); 1° of placement error biases b by up to 0.09 m/s²"
         )
-        residuals = dict(zip(AXIS_POSES, accel_cal.residuals_mg, strict=True))
-        for p in poses:
-            p.residual_mg = float(residuals[p.pose])
+        unused = [p for p in poses if all(p is not q for q in six.values())]
+        if unused:
+            warnings.append(
+                f"{len(unused)} pose(s) off the axes not used by the six-position formulas, only checked "
+                f"against their result; hold {FULL_FIT_MIN_POSES}+ orientations for least squares"
+            )
+        for p, r in zip(
+            poses,
+            pose_residuals_mg(means, accel_cal.g_matrix, accel_cal.bias_mps2, gravity_mps2),
+            strict=True,
+        ):
+            p.residual_mg = float(r)
     else:
         try:
             accel_cal = fit_accel_calibration(means, gravity_mps2=gravity_mps2)
@@ -283,7 +300,7 @@ def solve_session(
                 f"{lim.max_residual_mg:g} mg — moved, or not the orientation it looks like"
             )
         else:
-            p.verdict = "ok"
+            p.verdict = "unused" if any(p is q for q in unused) else "ok"
     weights = np.array([p.samples for p in poses], dtype=float)
     gyro_bias = (np.stack([p.gyro_mean_rps for p in poses]) * weights[:, None]).sum(0) / weights.sum()
     if np.degrees(np.linalg.norm(gyro_bias)) > 5.0:

@@ -88,3 +88,16 @@ def test_bad_arguments(tmp_path: Path) -> None:
     assert result.returncode == 1 and "does not exist" in result.stderr
     result = run_cli("calibrate", str(tlog), "--out", str(tmp_path / "cal.json"), "--gravity", "1")
     assert result.returncode == 1 and "--gravity 1" in result.stderr
+
+
+def test_wrong_units_in_the_recording(tmp_path: Path) -> None:
+    # A flight computer that puts g, not m/s², into HIGHRES_IMU.
+    log, _ = simulate_calibration_session(seed=4)
+    log.accel_mps2 = log.accel_mps2 / 9.80665
+    path = tmp_path / "in_g.tlog"
+    write_sensor_log(log, path)
+    result = run_cli("calibrate", str(path), "--out", str(tmp_path / "cal.json"), "--quiet")
+    assert result.returncode == 1
+    assert "calibration rejected: wrong units" in result.stderr and "looks like g" in result.stderr, (
+        result.stderr
+    )

@@ -67,6 +67,19 @@ def test_many_hand_held_poses_use_least_squares(seed: int) -> None:
     check(result, errors)
 
 
+def test_an_extra_pause_between_poses_is_checked_but_not_used() -> None:
+    rng = np.random.default_rng(8)
+    errors = random_errors(rng, symmetric=False)
+    pause = np.array([1.0, 1.0, 0.3]) / np.linalg.norm([1.0, 1.0, 0.3])  # held still half-way, 45° off
+    log, _ = simulate_calibration_session(["+x", "-x", pause, "+y", "-y", "+z", "-z"], seed=8, **errors)
+    result = solve_session(log.imu_time_s, log.accel_mps2, log.gyro_rps)
+    assert result.method == "six-position" and result.ok, result.problems
+    assert [p.verdict for p in result.poses] == ["ok", "ok", "unused", "ok", "ok", "ok", "ok"]
+    assert abs(result.poses[2].residual_mg) < 2.0, result.poses[2].residual_mg  # consistent with the six
+    assert any("not used by the six-position formulas" in w for w in result.warnings)
+    np.testing.assert_allclose(result.calibration.accel.g_matrix, errors["g_matrix"], atol=G_TOL)
+
+
 def test_missing_pose_is_rejected() -> None:
     log, _ = simulate_calibration_session(["+x", "-x", "+y", "+z", "-z"], seed=4)
     result = solve_session(log.imu_time_s, log.accel_mps2, log.gyro_rps)

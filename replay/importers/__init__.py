@@ -42,7 +42,8 @@ ob_state   onboard flight state as a Phase code: 0 pad, 1 boost, 2 coast,   —
 The import report travels as STATUSTEXT from the same component, text prefixed ``import: ``
 (severity INFO for the format line, WARNING for each problem and for "attitude unavailable";
 lines longer than 50 characters are split in chunks with MAVLink 2's ``id``/``chunk_seq``), at
-the first vehicle time. Readers: :func:`read_onboard_reference` (→ columns) and
+the first vehicle time. Readers: :func:`read_onboard_reference` (a tlog → columns),
+:func:`decode_reference_message` (one live message → column, time, value) and
 :func:`read_import_notes` (→ lines).
 """
 
@@ -62,6 +63,7 @@ from replay.importers.common import (
 )
 from replay.importers.reference import (
     REFERENCE_COMPONENT_ID,
+    decode_reference_message,
     read_import_notes,
     read_onboard_reference,
     write_imported_tlog,
@@ -96,6 +98,7 @@ __all__ = [
     "REFERENCE_COMPONENT_ID",
     "ImportReport",
     "ImportedFlight",
+    "decode_reference_message",
     "OnboardReference",
     "import_altos",
     "import_cats",

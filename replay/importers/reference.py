@@ -194,6 +194,25 @@ def _reference_messages(path: str | os.PathLike[str]) -> Iterator[mavlink2.MAVLi
             yield msg
 
 
+def decode_reference_message(msg: mavlink2.MAVLink_message) -> tuple[str, float, float | str] | None:
+    """One live message of the reference stream → ``(column, vehicle time s, value)``, else None.
+
+    For the ground station's ingest: ``column`` is an :class:`OnboardReference` field name
+    (``height_m``, ``vertical_speed_mps``, ``tilt_deg``, ``accel_mps2``, or ``state`` with a Phase
+    value as the value); messages that are not the reference stream give None.
+    """
+    if msg.get_type() != "NAMED_VALUE_FLOAT" or msg.get_srcComponent() != REFERENCE_COMPONENT_ID:
+        return None
+    name = msg.name.decode("utf-8", "replace") if isinstance(msg.name, bytes) else str(msg.name)
+    name = name.rstrip("\x00")
+    t = int(msg.time_boot_ms) / 1e3
+    if name == NAME_STATE:
+        code = int(msg.value)
+        return ("state", t, str(PHASE_CODES[code])) if 0 <= code < len(PHASE_CODES) else None
+    column = _COLUMN_OF.get(name)
+    return (column, t, float(msg.value)) if column is not None else None
+
+
 def read_onboard_reference(path: str | os.PathLike[str]) -> OnboardReference:
     """The onboard reference of a tlog written by :func:`write_imported_tlog`, as columns.
 

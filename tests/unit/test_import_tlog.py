@@ -81,3 +81,20 @@ def test_reference_and_report_travel_beside_the_sensors(tmp_path: Path) -> None:
     # the reference comes from its own component, so the vehicle's sequence numbers stay intact
     senders = {(r.msg.get_srcSystem(), r.msg.get_srcComponent()) for r in read_tlog(path)}
     assert senders == {(1, 1), (1, 191)}
+
+
+def test_live_reference_messages_decode_one_by_one(tmp_path: Path) -> None:
+    from replay.importers import decode_reference_message
+
+    flight = import_flight("altos", [TELEMEGA])
+    path = tmp_path / "prometheus.tlog"
+    write_imported_tlog(flight, path)
+    decoded = [d for r in read_tlog(path) if (d := decode_reference_message(r.msg)) is not None]
+    heights = [(t, v) for column, t, v in decoded if column == "height_m"]
+    states = [(t, v) for column, t, v in decoded if column == "state"]
+    table = read_onboard_reference(path)
+    assert len(heights) == int(np.isfinite(table.height_m).sum())
+    assert max(v for _, v in heights) == pytest.approx(reference_events(table)["apogee_m"])
+    assert states[0][1] == "boost" and {"coast", "drogue"} <= {v for _, v in states}
+    # the vehicle's own messages are not reference messages
+    assert all(decode_reference_message(r.msg) is None for r in read_tlog(path, types={"HIGHRES_IMU"}))

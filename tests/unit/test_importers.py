@@ -228,3 +228,57 @@ def test_pad_up_axis_snaps_to_the_nearest_body_axis() -> None:
     a = np.tile([9.81 * math.sin(lean), 0.0, -9.81 * math.cos(lean)], (5, 1))
     axis, angle = pad_up_axis(a)
     assert axis == "-z" and angle == pytest.approx(8.0, abs=1e-9)
+
+
+def _rewrite_altos(src: Path, dst: Path, edit) -> None:
+    """Copy an AltosUI export with ``edit(header, row) -> row`` applied to every data row."""
+    header, rows = _raw_rows(src)
+    with open(dst, "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["#" + header[0], *header[1:]])
+        for row in rows:
+            writer.writerow(edit(header, row))
+
+
+def test_altos_without_gps_columns_says_so(tmp_path: Path) -> None:
+    header, rows = _raw_rows(TELEMEGA)
+    gps = {"nsat", "latitude", "longitude", "hour", "minute", "second", "locked"}
+    keep = [i for i, name in enumerate(header) if name not in gps]
+    path = tmp_path / "easymega.csv"
+    with open(path, "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow([("#" if i == 0 else "") + header[i] for i in keep])
+        for row in rows:
+            writer.writerow([row[i] for i in keep])
+    flight = import_flight("altos", [path])
+    assert len(flight.log.gps_time_s) == 0
+    assert any("no GPS columns" in w for w in flight.report.warnings), flight.report.warnings
+    assert len(flight.log.baro_time_s) > 1000
+
+
+def test_altos_with_a_working_imu_uses_all_three_axes(tmp_path: Path, rng) -> None:
+    """A TeleMega export whose IMU works (values written here): the 3-axis path, units checked."""
+
+    def edit(header: list[str], row: list[str]) -> list[str]:
+        row = list(row)
+        axial = float(row[header.index("acceleration")]) + STANDARD_GRAVITY_MPS2
+        for name, value in (
+            ("accel_x", 0.3 * rng.standard_normal()),
+            ("accel_y", 0.3 * rng.standard_normal()),
+            ("accel_z", axial),
+            ("gyro_roll", 3.0 * rng.standard_normal()),
+            ("gyro_pitch", 3.0 * rng.standard_normal()),
+            ("gyro_yaw", 200.0 + 3.0 * rng.standard_normal()),
+        ):
+            row[header.index(name)] = f"{value:.3f}"
+        return row
+
+    path = tmp_path / "telemega_ok.csv"
+    _rewrite_altos(TELEMEGA, path, edit)
+    flight = import_flight("altos", [path])
+    report = flight.report
+    assert report.attitude_available, report.warnings
+    assert not any("stuck" in w or "all zero" in w for w in report.warnings), report.warnings
+    assert any("accel unit m/s²" in f for f in report.found), report.found
+    assert "pad up axis +z" in report.axis_note
+    assert np.median(np.degrees(flight.log.gyro_rps[:, 2])) == pytest.approx(200.0, abs=1.0)

@@ -339,9 +339,15 @@ class Calibration:
             raise ValueError(f"{source}: accel.{exc}") from None
         bias = array(accel, "bias_mps2", "accel", (3,))
         gyro_bias = array(gyro, "bias_rps", "gyro", (3,))
-        residuals = np.asarray(accel.get("residuals_mg", []), dtype=np.float64).reshape(-1)
-        gravity = float(accel.get("gravity_mps2", STANDARD_GRAVITY_MPS2))
-        _check_gravity(gravity)
+        try:
+            residuals = np.asarray(accel.get("residuals_mg", []), dtype=np.float64).reshape(-1)
+            gravity = float(accel.get("gravity_mps2", STANDARD_GRAVITY_MPS2))
+        except (TypeError, ValueError):
+            raise ValueError(f"{source}: accel.residuals_mg and accel.gravity_mps2 must be numbers") from None
+        try:
+            _check_gravity(gravity)
+        except ValueError as exc:
+            raise ValueError(f"{source}: accel.{exc}") from None
         extra = {k: v for k, v in data.items() if k not in ("model", "accel", "gyro")}
         return Calibration(
             accel=AccelCalibration(

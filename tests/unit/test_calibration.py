@@ -223,6 +223,11 @@ def test_cal_json_round_trip_and_correction() -> None:
         (lambda d: d["accel"].update(G=[[1, 0, 0], [0, 1, 0], [0, 0, 0]]), r"accel\.G: singular"),
         (lambda d: d["gyro"].update(bias_rps=[0, "x", 0]), r"gyro\.bias_rps must be"),
         (lambda d: d["accel"].update(bias_mps2=[0, float("nan"), 0]), r"accel\.bias_mps2 must be finite"),
+        (
+            lambda d: d["accel"].update(residuals_mg="abc"),
+            r"accel\.residuals_mg and accel\.gravity_mps2 must be",
+        ),
+        (lambda d: d["accel"].update(gravity_mps2=1.0), r"accel\.gravity_mps2 = 1\.0"),
     ],
 )
 def test_cal_json_errors_name_the_key(mutate, message: str) -> None:  # type: ignore[no-untyped-def]

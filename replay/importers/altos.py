@@ -3,8 +3,9 @@
 One CSV per flight, one row per recorded sample (AltosUI repeats rows that share a time; the
 first of each time is kept). Columns used, by the names of the export's header (version 6):
 
-- ``time`` (s from boost detection), ``state``/``state_name`` (startup, idle, pad, boost, fast,
-  coast, drogue, main, landed);
+- ``time`` (s from boost detection; the rows before 0 are the pre-launch history, labelled
+  ``boost`` by the export and taken as ``pad`` in the reference), ``state``/``state_name``
+  (startup, idle, pad, boost, fast, coast, drogue, main, landed);
 - ``acceleration`` (m/s², along the rocket, 0 on the pad: AltOS subtracts the pad reading),
   ``pressure`` (Pa), ``temperature`` (°C), ``height`` (m above the pad) and ``speed`` (m/s,
   up) — AltosUI's own estimate, the *reference*;
@@ -272,6 +273,15 @@ def import_altos(inputs: Sequence[str | Path]) -> ImportedFlight:
     if unknown:
         report.warn(f"unknown AltOS state names {unknown}; left blank in the reference")
     states = [STATE_TO_PHASE.get(n) or "" for n in names]
+    # AltOS time counts from its boost detection; the rows before it (the pre-launch history the
+    # log keeps) carry the state "boost" in the export, but the flight computer was on the pad.
+    before = (t - offset < 0) & np.isin(names, ["boost", "fast"])
+    if before.any():
+        states = [Phase.PAD if b else s for s, b in zip(states, before.tolist(), strict=True)]
+        report.found.append(
+            f"reference: the {int(before.sum())} rows before AltOS time 0 (its boost detection) are labelled "
+            "boost in the export; taken as pad, so the onboard liftoff is AltOS time 0"
+        )
     tilt = cols.get("tilt", np.full(len(t), np.nan))
     if "tilt" in cols and not np.isfinite(tilt).any():
         report.warn("tilt column is all NaN: no onboard tilt to compare with")

@@ -95,6 +95,6 @@ def test_live_reference_messages_decode_one_by_one(tmp_path: Path) -> None:
     table = read_onboard_reference(path)
     assert len(heights) == int(np.isfinite(table.height_m).sum())
     assert max(v for _, v in heights) == pytest.approx(reference_events(table)["apogee_m"])
-    assert states[0][1] == "boost" and {"coast", "drogue"} <= {v for _, v in states}
+    assert states[0][1] == "pad" and {"boost", "coast", "drogue"} <= {v for _, v in states}
     # the vehicle's own messages are not reference messages
     assert all(decode_reference_message(r.msg) is None for r in read_tlog(path, types={"HIGHRES_IMU"}))

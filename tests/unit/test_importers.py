@@ -77,6 +77,7 @@ def test_telemega_without_gyro_keeps_altitude_and_phases(telemega) -> None:
     assert 30 <= len(log.gps_time_s) <= 40, len(log.gps_time_s)
     assert np.all(log.gps_fix_type == 3)
     events = reference_events(ref)
+    assert events["liftoff_s"] == pytest.approx(1.0, abs=1e-9)  # AltOS time 0 = its boost detection
     assert events["apogee_m"] == pytest.approx(3898.37, abs=0.01)
     assert events["burnout_s"] == [pytest.approx(5.85, abs=0.011)]
     assert events["drogue_s"] == pytest.approx(29.5, abs=0.011)

@@ -262,6 +262,12 @@ def _plot_rocket(name, est, ref, ours, onboard, attitude: bool, slug: str) -> st
     axes[1].plot(est.time_s, -est.vel_ned_mps[:, 2], label="Apogee (ours)")
     if np.isfinite(ref.vertical_speed_mps).any():
         axes[1].plot(ref.time_s, ref.vertical_speed_mps, "--", label="onboard")
+    ref_vz = ref.vertical_speed_mps
+    if np.isnan(ref_vz).mean() > 0.2 and len(ref.time_s) > 10:
+        # the flight computer's speed is missing in places: show the slope of its height instead
+        ref_vz = np.gradient(ref.height_m, ref.time_s)
+        ref_vz = np.convolve(ref_vz, np.ones(9) / 9, mode="same")
+        axes[1].plot(ref.time_s, ref_vz, ":", linewidth=0.8, label="onboard d(height)/dt")
     axes[1].set_ylabel("vertical speed (m/s)")
     axes[2].plot(est.time_s, est.tilt_deg, label="Apogee (ours)" + ("" if attitude else " — no usable gyro"))
     if np.isfinite(ref.tilt_deg).any():
@@ -278,7 +284,7 @@ def _plot_rocket(name, est, ref, ours, onboard, attitude: bool, slug: str) -> st
                         ax.axvline(v, color=colour, linestyle=style, linewidth=0.8, alpha=0.7)
     for ax, ours_y, ref_y in (
         (axes[0], -est.pos_ned_m[:, 2], ref.height_m),
-        (axes[1], -est.vel_ned_mps[:, 2], ref.vertical_speed_mps),
+        (axes[1], -est.vel_ned_mps[:, 2], ref_vz),
     ):
         finite = ref_y[np.isfinite(ref_y)]
         if finite.size:

@@ -1,0 +1,293 @@
+"""GNSS position and velocity: quality check, latency compensation, gates, heading and resets.
+
+Whether (PX4 ``gps_checks``): a fix is used only with ``fix_type >= gps_min_fix_type`` and at
+least ``gps_min_satellites`` satellites (255 = unknown passes) and a plausible speed.
+
+How (PX4 ``vel_pos_fusion``), per fix, with the fix valid ``gps_delay_s`` before its stamp:
+
+    x_then = the state at t − delay (interpolated in the history ring of past p, v)
+    y_p = p_gps − p_then,  y_v = v_gps − v_then          innovations against the state of then
+    test_ratio = y² / (gate² S) per component;  N/E gated as a pair, D alone (PX4 EKF2)
+    δx = K y applied to the state of now (the error is assumed constant over the delay)
+
+Heading (rotation about NED down) when no launch azimuth is known: held uncertain and not
+used horizontally until the inertial and the GPS horizontal velocity both exceed
+``gps_yaw_align_speed_mps``; then the whole horizontal solution is turned by the angle
+between them (Δψ = atan2(v_ins × v_gps, v_ins · v_gps)) — exact for an inertial solution
+integrated from rest — and the yaw variance set from the GPS velocity noise.
+
+Reset: when every fix has been rejected for ``gps_reset_timeout_s`` (a long dropout or a
+diverged solution) position and velocity are reset to the GPS fix (PX4 ``resetHorizontal…``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from estimator import nbmath
+from estimator.filter_memory import HISTORY_COLS, HISTORY_LEN
+from estimator.fuse_common import FuseResult, fuse_scalar, inject, scalar_test_ratio
+from estimator.params import FilterParams
+from estimator.state_layout import DP_I, DTHETA_I, DV_I, NE, NX, P_I, Q_I, V_I
+
+GPS_FUSED = 0
+GPS_BAD_FIX = 1
+GPS_NAN = 2
+GPS_REJECTED = 3
+GPS_RESET = 4
+GPS_PARTIAL = 5
+"""Some components fused, some rejected."""
+
+GPS_ROWS = 6
+"""Rows of the result array: position N, E, D, velocity N, E, D."""
+
+
+@njit(cache=True)
+def gps_fix_is_good(fix_type: float, satellites: float, speed_mps: float, prm: np.ndarray) -> bool:
+    """PX4-style quality check: fix type, satellites (255 = unknown), plausible speed."""
+    p = prm[0]
+    if fix_type < p.gps_min_fix_type:
+        return False
+    if satellites < p.gps_min_satellites:
+        return False
+    return not (math.isfinite(speed_mps) and speed_mps > p.gps_max_speed_mps)
+
+
+@njit(cache=True)
+def history_push(hist: np.ndarray, mem: np.ndarray, t: float, x: np.ndarray) -> None:
+    """Append (t, p, v) to the ring of past states."""
+    m = mem[0]
+    i = m.hist_i
+    hist[i, 0] = t
+    for k in range(3):
+        hist[i, 1 + k] = x[P_I + k]
+        hist[i, 4 + k] = x[V_I + k]
+    m.hist_i = (i + 1) % hist.shape[0]
+    if m.hist_n < hist.shape[0]:
+        m.hist_n += 1
+
+
+@njit(cache=True)
+def history_state(hist: np.ndarray, mem: np.ndarray, t: float, x: np.ndarray, out: np.ndarray) -> None:
+    """out = (p, v) at time ``t`` from the ring, interpolated; the current state if ``t`` is newer."""
+    m = mem[0]
+    n = m.hist_n
+    size = hist.shape[0]
+    newest = (m.hist_i - 1) % size
+    if n == 0 or t >= hist[newest, 0]:
+        for k in range(3):
+            out[k] = x[P_I + k]
+            out[3 + k] = x[V_I + k]
+        return
+    later = newest
+    for back in range(1, n):
+        j = (newest - back) % size
+        if hist[j, 0] <= t:
+            t0 = hist[j, 0]
+            t1 = hist[later, 0]
+            a = (t - t0) / (t1 - t0) if t1 > t0 else 0.0
+            for k in range(6):
+                out[k] = hist[j, 1 + k] + a * (hist[later, 1 + k] - hist[j, 1 + k])
+            return
+        later = j
+    for k in range(6):  # older than the whole ring: the oldest we have
+        out[k] = hist[later, 1 + k]
+
+
+@njit(cache=True)
+def _rotate_about_down(x: np.ndarray, hist: np.ndarray, mem: np.ndarray, dpsi: float) -> None:
+    """Turn attitude, horizontal velocity, position and the history ring by Δψ about NED down."""
+    q = x[Q_I : Q_I + 4].copy()
+    qn = np.empty(4)
+    nbmath.rotate_about_down(q, dpsi, qn)
+    for i in range(4):
+        x[Q_I + i] = qn[i]
+    c = math.cos(dpsi)
+    s = math.sin(dpsi)
+    for base in (P_I, V_I):
+        n_ = x[base]
+        e_ = x[base + 1]
+        x[base] = c * n_ - s * e_
+        x[base + 1] = s * n_ + c * e_
+    for j in range(mem[0].hist_n):
+        for col in (1, 4):
+            n_ = hist[j, col]
+            e_ = hist[j, col + 1]
+            hist[j, col] = c * n_ - s * e_
+            hist[j, col + 1] = s * n_ + c * e_
+
+
+@njit(cache=True)
+def fuse_gps_kernel(
+    x: np.ndarray,
+    P: np.ndarray,
+    mem: np.ndarray,
+    hist: np.ndarray,
+    prm: np.ndarray,
+    t: float,
+    pos_ned_m: np.ndarray,
+    vel_ned_mps: np.ndarray,
+    sigma_h_m: float,
+    sigma_v_m: float,
+    sigma_vel_mps: float,
+    res: np.ndarray,
+) -> int:
+    """Fuse one GNSS fix already converted to NED from the pad (in place). ``res`` (6, 4).
+
+    Returns a GPS_* code. Updates ``mem`` (yaw alignment, last accepted time, reset counter).
+    """
+    p = prm[0]
+    m = mem[0]
+    for i in range(GPS_ROWS):
+        res[i, 0] = np.nan
+        res[i, 1] = np.nan
+        res[i, 2] = np.nan
+        res[i, 3] = 0.0
+    then = np.empty(6)
+    history_state(hist, mem, t - p.gps_delay_s, x, then)
+    have_vel = (
+        math.isfinite(vel_ned_mps[0]) and math.isfinite(vel_ned_mps[1]) and math.isfinite(vel_ned_mps[2])
+    )
+
+    # heading from GPS velocity when no azimuth was configured
+    horizontal_ok = m.yaw_known == 1 or m.yaw_aligned == 1
+    if not horizontal_ok and have_vel:
+        vi_n, vi_e = then[3], then[4]
+        vg_n, vg_e = vel_ned_mps[0], vel_ned_mps[1]
+        si = math.hypot(vi_n, vi_e)
+        sg = math.hypot(vg_n, vg_e)
+        if si > p.gps_yaw_align_speed_mps and sg > p.gps_yaw_align_speed_mps:
+            dpsi = math.atan2(vi_n * vg_e - vi_e * vg_n, vi_n * vg_n + vi_e * vg_e)
+            _rotate_about_down(x, hist, mem, dpsi)
+            history_state(hist, mem, t - p.gps_delay_s, x, then)
+            yaw_var = (sigma_vel_mps / sg) ** 2 + math.radians(1.0) ** 2
+            iz = DTHETA_I + 2
+            for j in range(NE):
+                P[iz, j] = 0.0
+                P[j, iz] = 0.0
+            P[iz, iz] = yaw_var
+            m.yaw_aligned = 1
+            horizontal_ok = True
+
+    y = np.empty(6)
+    for k in range(3):
+        y[k] = pos_ned_m[k] - then[k]
+        y[3 + k] = vel_ned_mps[k] - then[3 + k]
+    r = np.empty(6)
+    r[0] = sigma_h_m**2
+    r[1] = sigma_h_m**2
+    r[2] = sigma_v_m**2
+    for k in range(3):
+        r[3 + k] = sigma_vel_mps**2
+    idx = np.empty(6, dtype=np.int64)
+    for k in range(3):
+        idx[k] = DP_I + k
+        idx[3 + k] = DV_I + k
+
+    dx = np.zeros(NE)
+    h_idx = np.empty(1, dtype=np.int64)
+    h_val = np.ones(1)
+    gate = p.gps_gate_sigma
+    n_ok = 0
+    n_tried = 0
+    # groups: (N, E) position, D position, (N, E) velocity, D velocity
+    for g in range(4):
+        if g == 0:
+            lo, hi = 0, 2
+        elif g == 1:
+            lo, hi = 2, 3
+        elif g == 2:
+            lo, hi = 3, 5
+        else:
+            lo, hi = 5, 6
+        if g >= 2 and not have_vel:
+            continue
+        if hi - lo == 2 and not horizontal_ok:
+            continue
+        n_tried += hi - lo
+        passed = True
+        for k in range(lo, hi):
+            h_idx[0] = idx[k]
+            y_eff, s, ratio = scalar_test_ratio(P, dx, h_idx, h_val, y[k], r[k], gate)
+            res[k, 0] = y_eff
+            res[k, 1] = s
+            res[k, 2] = ratio
+            if not ratio <= 1.0:
+                passed = False
+        if passed:
+            for k in range(lo, hi):
+                h_idx[0] = idx[k]
+                if fuse_scalar(P, dx, h_idx, h_val, y[k], r[k], 1e6, res[k]):
+                    n_ok += 1
+            # keep the gate's test ratio (fuse_scalar with an open gate overwrote it)
+            for k in range(lo, hi):
+                res[k, 2] = res[k, 0] ** 2 / (gate * gate * res[k, 1])
+    if n_ok > 0:
+        inject(x, dx)
+        m.gps_last_accept_t = t
+        return GPS_FUSED if n_ok == n_tried else GPS_PARTIAL
+    if not math.isfinite(m.gps_last_accept_t):
+        m.gps_last_accept_t = t
+    if t - m.gps_last_accept_t > p.gps_reset_timeout_s and horizontal_ok:
+        # reset position (and velocity) to the fix, shifted by what the state did since "then"
+        for k in range(3):
+            x[P_I + k] += y[k]
+            if have_vel:
+                x[V_I + k] += y[3 + k]
+        for k in range(6):
+            if k >= 3 and not have_vel:
+                continue
+            i = idx[k]
+            for j in range(NE):
+                P[i, j] = 0.0
+                P[j, i] = 0.0
+            P[i, i] = r[k]
+        m.gps_last_accept_t = t
+        m.n_gps_reset += 1
+        return GPS_RESET
+    return GPS_REJECTED
+
+
+def fuse_gps(
+    x: np.ndarray,
+    P: np.ndarray,
+    pos_ned_m: np.ndarray,
+    vel_ned_mps: np.ndarray,
+    params: FilterParams,
+    *,
+    time_s: float = 0.0,
+    sigma_h_m: float | None = None,
+    sigma_v_m: float | None = None,
+    sigma_vel_mps: float | None = None,
+    heading_known: bool = True,
+) -> tuple[np.ndarray, np.ndarray, list[FuseResult]]:
+    """Pure form without history (the fix is valid now): returns new ``(x, P, results)`` (6 rows)."""
+    from estimator.filter_memory import new_memory
+
+    x = np.array(x, dtype=np.float64)
+    P = np.array(P, dtype=np.float64)
+    if x.shape != (NX,) or P.shape != (NE, NE):
+        raise ValueError(f"fuse_gps: x must be ({NX},), P ({NE}, {NE}); got {x.shape}, {P.shape}")
+    mem = new_memory()
+    mem[0]["yaw_known"] = 1 if heading_known else 0
+    mem[0]["gps_last_accept_t"] = time_s
+    hist = np.zeros((HISTORY_LEN, HISTORY_COLS))
+    res = np.zeros((GPS_ROWS, 4))
+    fuse_gps_kernel(
+        x,
+        P,
+        mem,
+        hist,
+        params.to_record(),
+        float(time_s),
+        np.asarray(pos_ned_m, dtype=np.float64),
+        np.asarray(vel_ned_mps, dtype=np.float64),
+        params.gps_pos_sigma_h_m if sigma_h_m is None else float(sigma_h_m),
+        params.gps_pos_sigma_v_m if sigma_v_m is None else float(sigma_v_m),
+        params.gps_vel_sigma_mps if sigma_vel_mps is None else float(sigma_vel_mps),
+        res,
+    )
+    return x, P, [FuseResult.from_row(r) for r in res]

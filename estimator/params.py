@@ -1,0 +1,170 @@
+"""The filter's tuning, noise model and gates in one frozen dataclass, :class:`FilterParams`.
+
+Every field carries its unit in its name. Gates are in standard deviations (σ) as in PX4
+EKF2 (``test_ratio = y² / (gate² · S)``, accepted when ``test_ratio <= 1``). The numba
+kernels read the same fields by name from :meth:`FilterParams.to_record` (a one-row numpy
+record), so there is one source of truth and no positional packing.
+
+Defaults describe a BMI088-class IMU, a u-blox-class GNSS receiver at 5–10 Hz and an
+MS5611-class barometer; change them per flight with ``dataclasses.replace``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields
+
+import numpy as np
+
+ATTITUDE_SEED = 0
+"""Attitude model: the seed's A = I + Δt/2·Ω(ω), then normalised."""
+ATTITUDE_MIDPOINT = 1
+"""Attitude model: q ⊗ Exp(ω̄ Δt) with ω̄ the mid-point (mean of two samples) rate."""
+ATTITUDE_CONING = 2
+"""Attitude model: mid-point exponential plus the two-sample coning term Δt²/12 · ω₀ × ω₁."""
+
+
+@dataclass(frozen=True, slots=True)
+class FilterParams:
+    """Noise densities, initial uncertainties, gates and phase thresholds of the estimator."""
+
+    # --- IMU noise model (process noise) ---
+    gyro_noise_rps_rthz: float = 3.0e-4
+    """Gyro white noise density (rad/s/√Hz); BMI088: 0.014 °/s/√Hz ≈ 2.4e-4."""
+    accel_noise_mps2_rthz: float = 2.0e-3
+    """Accelerometer white noise density (m/s²/√Hz); BMI088: 175 µg/√Hz ≈ 1.7e-3."""
+    accel_noise_flight_mps2_rthz: float = 0.05
+    """Accelerometer noise density after liftoff (m/s²/√Hz): vibration, sculling, lever arm."""
+    gyro_noise_flight_rps_rthz: float = 1.0e-3
+    """Gyro noise density after liftoff (rad/s/√Hz): vibration and the mid-point rule's truncation."""
+    gyro_bias_walk_rps_rts: float = 2.0e-5
+    """Gyro bias random walk (rad/s/√s)."""
+    accel_bias_walk_mps2_rts: float = 2.0e-4
+    """Accelerometer bias random walk (m/s²/√s)."""
+    gyro_scale_walk_rts: float = 1.0e-5
+    """Roll-axis gyro scale factor random walk (1/√s)."""
+    baro_bias_walk_m_rts: float = 0.2
+    """Barometric altitude bias random walk (m/√s)."""
+
+    # --- initial uncertainties (1σ) ---
+    tilt_sigma0_rad: float = math.radians(2.0)
+    yaw_sigma_known_rad: float = math.radians(3.0)
+    """Heading 1σ when the launch azimuth is configured."""
+    yaw_sigma_unknown_rad: float = math.radians(60.0)
+    """Heading 1σ when no azimuth is configured (made observable in flight by GPS velocity)."""
+    gyro_bias_sigma0_rps: float = math.radians(0.3)
+    accel_bias_sigma0_mps2: float = 0.1
+    gyro_scale_sigma0: float = 0.003
+    baro_bias_sigma0_m: float = 2.0
+    estimate_gyro_scale: float = 1.0
+    """1 = estimate the roll-axis gyro scale factor, 0 = hold it at 0."""
+
+    # --- attitude model ---
+    attitude_model: float = float(ATTITUDE_CONING)
+    """ATTITUDE_SEED (0), ATTITUDE_MIDPOINT (1) or ATTITUDE_CONING (2)."""
+
+    # --- alignment ---
+    align_time_s: float = 1.0
+    """The filter starts after this long of still pad data (s)."""
+    align_timeout_s: float = 10.0
+    """… or, never still, after this long from the first sample, from the mean of what there is."""
+    pad_latitude_deg: float = math.nan
+    """Pad latitude (°) for gravity and the Earth rate before a GPS fix; NaN = from GPS (else 45°)."""
+
+    # --- gravity ---
+    gravity_mps2: float = math.nan
+    """Gravity at the pad (m/s²); NaN = WGS-84 normal gravity at the pad latitude (9.80665 without GPS)."""
+
+    # --- GNSS ---
+    use_gps: float = 1.0
+    gps_pos_sigma_h_m: float = 1.5
+    gps_pos_sigma_v_m: float = 3.0
+    gps_vel_sigma_mps: float = 0.3
+    gps_delay_s: float = 0.1
+    """How long before its time stamp a fix was valid (s): fused against the state of then."""
+    gps_gate_sigma: float = 5.0
+    gps_min_fix_type: float = 3.0
+    gps_min_satellites: float = 6.0
+    """Fewer used satellites than this → the fix is not fused (255 = unknown passes)."""
+    gps_reset_timeout_s: float = 4.0
+    """After this long with every fix rejected, position and velocity are reset to GPS."""
+    gps_yaw_align_speed_mps: float = 4.0
+    """With the heading unknown: horizontal speed (GPS and inertial) at which heading is reset from GPS."""
+    gps_max_speed_mps: float = 600.0
+    """Fixes reporting more than this speed are not fused (receiver limits, fake fixes)."""
+
+    # --- barometer ---
+    use_baro: float = 1.0
+    baro_sigma_m: float = 1.0
+    baro_gate_sigma: float = 5.0
+    baro_max_speed_mps: float = 120.0
+    """Above this speed the static port reads wrong (dynamic pressure, transonic shocks): no baro fuse."""
+    baro_hold_after_speed_s: float = 1.0
+    """… and for this long after the speed came back below it."""
+    baro_delay_s: float = 0.05
+    """The barometer's lag (s): a reading is compared with the altitude this long before its stamp."""
+
+    # --- static (pad/landed) updates ---
+    static_window_s: float = 0.1
+    """Static updates fuse the mean accelerometer over windows of this length."""
+    static_gyro_max_rps: float = math.radians(5.0)
+    static_accel_tol_mps2: float = 1.0
+    """|f| must be within this of g for a window to count as static."""
+    zero_velocity_sigma_mps: float = 0.02
+    zero_position_sigma_m: float = 0.05
+    gravity_sigma_mps2: float = 0.05
+    static_pad_bias_window_s: float = 30.0
+    """The gyro bias on the pad is the mean rate over (at most) this last stretch of static samples."""
+
+    # --- bad input ---
+    imu_gap_s: float = 0.5
+    """A step longer than this is a gap: counted, integrated with inflated noise."""
+    accel_range_mps2: float = math.nan
+    """The accelerometer's full scale (m/s²); NaN = detect saturation by flat tops only."""
+    gyro_range_rps: float = math.nan
+    clip_fraction: float = 0.98
+    """A reading at or above this fraction of full scale counts as clipped."""
+    clip_accel_sigma_mps2: float = 30.0
+    """Extra velocity noise (m/s² for the step) injected when the accelerometer clipped."""
+    clip_gyro_sigma_rps: float = 1.0
+    """Extra attitude noise (rad/s for the step) injected when the gyro clipped."""
+
+    # --- phases ---
+    liftoff_accel_mps2: float = 20.0
+    """Axial specific force above this (m/s², ≈ 2 g) for ``liftoff_confirm_s`` confirms liftoff."""
+    liftoff_start_mps2: float = 12.0
+    """… and liftoff is dated to when the axial specific force first rose above this."""
+    liftoff_confirm_s: float = 0.05
+    burnout_accel_mps2: float = 0.0
+    """Axial specific force below this (m/s²) after boost → burnout (drag only)."""
+    burnout_confirm_s: float = 0.05
+    stage_accel_mps2: float = 20.0
+    """Axial specific force above this in coast → a further stage ignites."""
+    stage_confirm_s: float = 0.05
+    deploy_accel_mps2: float = 10.0
+    """Under the drogue, |f| above g + this (m/s²) → the main opened."""
+    main_min_delay_s: float = 2.0
+    """A main deployment is looked for at least this long after the drogue."""
+    landing_speed_mps: float = 2.0
+    landing_gyro_max_rps: float = math.radians(2.0)
+    landing_confirm_s: float = 1.0
+
+    def to_record(self) -> np.ndarray:
+        """One-row numpy record with a float64 field per parameter, for the numba kernels."""
+        values = asdict(self)
+        dtype = np.dtype([(f.name, np.float64) for f in fields(self)])
+        rec = np.zeros(1, dtype=dtype)
+        for name, value in values.items():
+            rec[0][name] = float(value)
+        return rec
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if not isinstance(value, int | float):
+                raise ValueError(f"FilterParams.{f.name} = {value!r}: must be a number")
+        if int(self.attitude_model) not in (ATTITUDE_SEED, ATTITUDE_MIDPOINT, ATTITUDE_CONING):
+            raise ValueError(f"FilterParams.attitude_model = {self.attitude_model}: allowed 0, 1, 2")
+        for name in ("gps_gate_sigma", "baro_gate_sigma", "imu_gap_s", "static_window_s"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"FilterParams.{name} = {getattr(self, name)}: must be > 0")

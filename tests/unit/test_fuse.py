@@ -1,0 +1,131 @@
+"""estimator.fuse_gps / fuse_baro / fuse_static: one fuse step each (GIVEN / WHEN / THEN), and the
+sequential scalar form against the textbook batch Kalman update (filterpy's procedure-form test)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from estimator import quaternion as quat
+from estimator.fuse_baro import altitude_above_pad_m, fuse_baro, isa_pad_temperature_k
+from estimator.fuse_gps import fuse_gps
+from estimator.fuse_static import fuse_static
+from estimator.params import FilterParams
+from estimator.state_layout import BA, BB, DBA, DP, DTHETA, DV, NE, NX, POS, Q, V
+
+G = 9.80665
+
+
+def state(pos=(0.0, 0.0, -100.0), vel=(0.0, 0.0, -50.0)) -> tuple[np.ndarray, np.ndarray]:
+    x = np.zeros(NX)
+    x[Q] = quat.IDENTITY
+    x[POS] = pos
+    x[V] = vel
+    P = np.diag(np.full(NE, 1e-4))
+    P[DP, DP] = np.eye(3) * 4.0
+    P[DV, DV] = np.eye(3) * 1.0
+    P[DTHETA, DTHETA] = np.eye(3) * math.radians(1.0) ** 2
+    return x, P
+
+
+def test_gps_fix_at_the_state_is_accepted_and_shrinks_the_covariance() -> None:
+    # GIVEN a state with 2 m / 1 m/s uncertainty
+    x, P = state()
+    # WHEN a fix agrees exactly
+    x1, P1, res = fuse_gps(x, P, x[POS], x[V], FilterParams(gps_delay_s=0.0))
+    # THEN every component is accepted with zero innovation and the variances drop
+    assert all(r.accepted for r in res), res
+    assert all(abs(r.innovation) < 1e-12 for r in res)
+    assert np.all(np.diag(P1)[DP] < np.diag(P)[DP]) and np.all(np.diag(P1)[DV] < np.diag(P)[DV])
+    assert np.allclose(x1[POS], x[POS])
+
+
+def test_gps_100_m_jump_is_rejected_by_the_gate() -> None:
+    # GIVEN the same state, WHEN a fix 100 m north arrives
+    x, P = state()
+    x1, P1, res = fuse_gps(x, P, x[POS] + [100.0, 0.0, 0.0], x[V], FilterParams(gps_delay_s=0.0))
+    # THEN horizontal position is rejected (test ratio > 1, N and E together), the state is untouched there
+    assert not res[0].accepted and not res[1].accepted
+    assert res[0].test_ratio > 1.0
+    assert x1[POS][0] == pytest.approx(x[POS][0], abs=1e-9)
+    # ... while the vertical and the velocity that agree are still used
+    assert res[2].accepted and res[3].accepted
+
+
+def test_gps_sequential_scalar_update_equals_the_batch_kalman_update() -> None:
+    # GIVEN a correlated covariance and a fix that disagrees by a few σ
+    rng = np.random.default_rng(7)
+    a = rng.standard_normal((NE, NE)) * 0.3
+    x, P = state()
+    P = P + a @ a.T * 0.05
+    z_p = x[POS] + [1.5, -2.0, 3.0]
+    z_v = x[V] + [0.3, 0.2, -0.4]
+    params = FilterParams(gps_delay_s=0.0, gps_gate_sigma=100.0)
+    # WHEN fused by the filter (sequential scalars)
+    x1, P1, _ = fuse_gps(x, P, z_p, z_v, params, sigma_h_m=1.0, sigma_v_m=2.0, sigma_vel_mps=0.5)
+    # THEN it equals K = P Hᵀ (H P Hᵀ + R)⁻¹ on the stacked 6-vector
+    H = np.zeros((6, NE))
+    H[0:3, DP] = np.eye(3)
+    H[3:6, DV] = np.eye(3)
+    R = np.diag([1.0, 1.0, 4.0, 0.25, 0.25, 0.25])
+    y = np.concatenate([z_p - x[POS], z_v - x[V]])
+    S = H @ P @ H.T + R
+    K = P @ H.T @ np.linalg.inv(S)
+    dx = K @ y
+    P_batch = (np.eye(NE) - K @ H) @ P
+    assert np.allclose(x1[POS], x[POS] + dx[DP], atol=1e-9)
+    assert np.allclose(x1[V], x[V] + dx[DV], atol=1e-9)
+    assert np.allclose(P1, P_batch, atol=1e-9)
+
+
+def test_isa_altitude_inverts_the_standard_atmosphere() -> None:
+    # GIVEN the ISA pressure at h above a pad at 1400 m (independent: p = p0 (1 − L h / T0)^(g M / R L))
+    t0, lapse, p_sl = 288.15, 0.0065, 101325.0
+    exponent = G * 0.0289644 / (8.31446 * lapse)
+
+    def p_at(h: float) -> float:
+        return p_sl * (1 - lapse * h / t0) ** exponent
+
+    p_pad = p_at(1400.0)
+    t_pad = isa_pad_temperature_k(p_pad)
+    # WHEN converting back
+    for h_rel in (0.0, 100.0, 1000.0, 3000.0):
+        got = altitude_above_pad_m(p_at(1400.0 + h_rel), p_pad, t_pad)
+        # THEN within 0.5 m over 3 km (the two exponents' rounding)
+        assert got == pytest.approx(h_rel, abs=0.5), (h_rel, got)
+    assert t_pad == pytest.approx(288.15 - 0.0065 * 1400.0, abs=0.05)
+
+
+def test_baro_fuses_toward_the_reading_and_is_gated_at_speed() -> None:
+    # GIVEN a rocket at 100 m, slow
+    x, P = state(vel=(0.0, 0.0, -10.0))
+    # WHEN the barometer reads 103 m
+    x1, P1, res = fuse_baro(x, P, 103.0, FilterParams())
+    # THEN the altitude moves up and the bias takes some of it
+    assert res.accepted and res.innovation == pytest.approx(3.0)
+    assert -x1[POS][2] > 100.0 and x1[BB] > 0.0
+    # WHEN fast (transonic), THEN it is not fused at all
+    x_fast, P_fast = state(vel=(0.0, 0.0, -300.0))
+    x2, _, res2 = fuse_baro(x_fast, P_fast, 103.0, FilterParams())
+    assert not res2.accepted and math.isnan(res2.test_ratio)
+    assert np.array_equal(x2, x_fast)
+
+
+def test_gravity_update_levels_a_tilted_pad_estimate() -> None:
+    # GIVEN the estimate tilted 2° about north while the rocket truly stands level
+    x, P = state(pos=(0.0, 0.0, 0.0), vel=(0.0, 0.0, 0.0))
+    P[DTHETA, DTHETA] = np.eye(3) * math.radians(3.0) ** 2
+    P[DBA, DBA] = np.eye(3) * 0.01**2
+    x[Q] = quat.exp([math.radians(2.0), 0.0, 0.0])
+    f_true_b = np.array([0.0, 0.0, -G])  # level, body z down: reads −g along z
+    # WHEN a few static windows are fused
+    for _ in range(20):
+        x, P, res = fuse_static(x, P, f_true_b, np.zeros(3), FilterParams(), g0=G)
+    # THEN the tilt is gone (to the accelerometer-bias level) and velocity stays zero
+    tilt = math.degrees(quat.angle_between(x[Q], quat.IDENTITY))
+    assert tilt < 0.1, tilt
+    assert np.abs(x[V]).max() < 1e-6
+    assert all(r.accepted for r in res[:9])
+    assert np.abs(x[BA]).max() < 0.05

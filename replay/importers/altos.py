@@ -41,6 +41,7 @@ from replay.importers.common import (
     ImportReport,
     OnboardReference,
     check_gyro_unit,
+    check_reference,
     clean_times,
     column_health,
     describe_timing,
@@ -303,6 +304,7 @@ def import_altos(inputs: Sequence[str | Path]) -> ImportedFlight:
         f"reference: height (max {np.nanmax(cols['height']):.1f} m), speed, tilt, states from "
         f"{names[0]}: " + ", ".join(transitions)
     )
+    check_reference(reference, report)
     return ImportedFlight(log=log, reference=reference, report=report)
 
 

@@ -30,6 +30,7 @@ from replay.importers.common import (
     ImportReport,
     OnboardReference,
     check_gyro_unit,
+    check_reference,
     clean_times,
     describe_timing,
     find_file,
@@ -223,6 +224,7 @@ def import_cats(inputs: Sequence[str | Path]) -> ImportedFlight:
             f"{reference.vertical_speed_mps[-1]:.1f} m/s at t = {reference.time_s[-1]:.1f} s — "
             "no landing recorded"
         )
+    check_reference(reference, report)
     return ImportedFlight(log=log, reference=reference, report=report)
 
 

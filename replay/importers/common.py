@@ -610,3 +610,28 @@ def report_pad_time(stream: str, time_s: FloatArray, accel_mps2: FloatArray, rep
             "estimator's static alignment (gravity, gyro bias) has little to work with"
         )
     return t_liftoff
+
+
+def check_reference(ref: OnboardReference, report: ImportReport) -> None:
+    """Onboard states that contradict the onboard height: landed while still high in the air,
+    main/drogue before the maximum height. Found problems become warnings (nothing is changed)."""
+    if len(ref) == 0 or not np.isfinite(ref.height_m).any():
+        return
+    h = ref.height_m
+    i_top = int(np.nanargmax(h))
+    landed = np.nonzero(ref.state == Phase.LANDED)[0]
+    if landed.size:
+        i = int(landed[0])
+        if np.isfinite(h[i]) and h[i] > max(30.0, 0.02 * h[i_top]):
+            report.warn(
+                f"reference: the flight computer says landed at t = {ref.time_s[i]:.2f} s while its own "
+                f"height reads {h[i]:.0f} m above the pad (it comes down to {np.nanmin(h[i:]):.0f} m by "
+                f"t = {ref.time_s[-1]:.1f} s): its landing time is not a landing"
+            )
+    for phase in (Phase.DROGUE, Phase.MAIN):
+        idx = np.nonzero(ref.state == phase)[0]
+        if idx.size and idx[0] < i_top and h[i_top] - h[idx[0]] > 0.05 * h[i_top]:
+            report.warn(
+                f"reference: {phase} state at t = {ref.time_s[idx[0]]:.2f} s, {h[i_top] - h[idx[0]]:.0f} m "
+                f"below the maximum height reached later at t = {ref.time_s[i_top]:.2f} s"
+            )

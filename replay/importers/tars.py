@@ -40,6 +40,7 @@ from replay.importers.common import (
     ImportReport,
     OnboardReference,
     check_gyro_unit,
+    check_reference,
     clean_times,
     describe_timing,
     infer_accel_unit,
@@ -401,6 +402,7 @@ def import_tars(inputs: Sequence[str | Path], *, tick_hz: float | None = None) -
             report.warn("no fsm file: onboard phase events unavailable")
         nan = np.full(len(baro_t), np.nan)
         reference = OnboardReference(baro_t, ref_height, nan, nan.copy(), nan.copy(), state)
+    check_reference(reference, report)
     return ImportedFlight(log=log, reference=reference, report=report)
 
 

@@ -283,3 +283,17 @@ def test_altos_with_a_working_imu_uses_all_three_axes(tmp_path: Path, rng) -> No
     assert any("accel unit m/s²" in f for f in report.found), report.found
     assert "pad up axis +z" in report.axis_note
     assert np.median(np.degrees(flight.log.gyro_rps[:, 2])) == pytest.approx(200.0, abs=1.0)
+
+
+def test_reference_states_that_contradict_the_height_are_reported() -> None:
+    from replay.importers.common import OnboardReference, check_reference, phase_array
+
+    t = np.arange(0.0, 100.0, 1.0)
+    h = np.where(t < 30, 100.0 * t, np.maximum(3000.0 - 40.0 * (t - 30), 0.0))
+    state = phase_array(["boost"] * 5 + ["coast"] * 20 + ["drogue"] * 30 + ["landed"] * 45)
+    nan = np.full(len(t), np.nan)
+    report = ImportReport(format="test")
+    check_reference(OnboardReference(t, h, nan, nan, nan, state), report)
+    text = "\n".join(report.warnings)
+    assert "says landed at t = 55.00 s while its own height reads 2000 m" in text, text
+    assert "drogue state at t = 25.00 s, 500 m below the maximum height" in text, text

@@ -132,7 +132,7 @@ def test_seed_step_turns_by_twice_atan_of_half_the_angle(q: np.ndarray, w: np.nd
 
 
 @given(quats, rates, st.floats(1e-4, 0.1))
-@settings(max_examples=50)
+@settings(max_examples=50, deadline=None)
 def test_constant_rate_is_exact_for_every_accurate_method(q: np.ndarray, w: np.ndarray, dt: float) -> None:
     expected = quat.multiply(q, Rotation.from_rotvec(w * dt).as_quat(scalar_first=True))
     assert float(quat.angle_between(propagate_exact(q, w, w, dt), expected)) < 1e-9

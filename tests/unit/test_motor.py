@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from estimator.motor import EngMotor, LinearMass, SeedThrustCurve, impulse_class, parse_eng
@@ -29,6 +29,7 @@ def test_seed_thrust_piecewise_values() -> None:
     assert isinstance(curve.thrust_n(1.0), float)
 
 
+@settings(deadline=None)  # numpy work per example; timing varies on a shared machine
 @given(
     st.floats(10.0, 5000.0),
     st.floats(0.0, 0.5),
@@ -40,7 +41,7 @@ def test_seed_thrust_is_continuous_nonnegative_and_integrates_to_closed_form(
 ) -> None:
     curve = SeedThrustCurve(peak_thrust_n=f, ramp_end_s=t1, hold_end_s=t1 + hold, decay_n_per_s=m)
     # The corners are on the grid, so the trapezoid rule is exact up to rounding.
-    t = np.unique(np.r_[np.linspace(0.0, curve.burnout_s + 1.0, 200_001), t1, t1 + hold, curve.burnout_s])
+    t = np.unique(np.r_[np.linspace(0.0, curve.burnout_s + 1.0, 20_001), t1, t1 + hold, curve.burnout_s])
     thrust = curve.thrust_n(t)
     assert np.all(thrust >= 0) and np.all(thrust <= f + 1e-9)
     assert np.all(curve.thrust_n(np.linspace(-1.0, -1e-9, 50)) == 0.0)

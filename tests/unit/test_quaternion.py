@@ -105,7 +105,7 @@ def test_reflection_rejected_by_from_matrix() -> None:
 
 
 @given(arrays(np.float64, (4, 5, 3), elements=st.floats(-3.0, 3.0, allow_nan=False)))
-@settings(max_examples=50)
+@settings(max_examples=50, deadline=None)
 def test_exp_log_vectorised_equal_elementwise(rotvecs_stack: np.ndarray) -> None:
     q = quat.exp(rotvecs_stack)
     assert q.shape == (4, 5, 4)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
@@ -22,6 +22,7 @@ small = arrays(np.float64, (3, 3), elements=st.floats(-0.02, 0.02, allow_nan=Fal
 
 
 @given(series, small, vec3)
+@settings(deadline=None)
 def test_accel_model_matches_element_wise_sum_and_inverts(
     a: np.ndarray, dg: np.ndarray, b: np.ndarray
 ) -> None:

@@ -100,6 +100,10 @@ class AttitudeResult:
     pitch_rms_deg: float = math.nan
     yaw_rms_deg: float = math.nan
     tilt_rms_deg: float = math.nan
+    peer_angle_rms_deg: float = math.nan
+    """The autopilot's second estimator (AHRS2, DCM) vs its ATTITUDE (EKF): what two onboard
+    estimators with the full-rate IMU disagree by, for scale."""
+    peer_tilt_rms_deg: float = math.nan
     seconds: float = 0.0
     png: str = ""
 
@@ -344,9 +348,38 @@ def attitude_flight(name: str, path: Path, label: str) -> AttitudeResult:
         result.roll_rms_deg, result.pitch_rms_deg, result.yaw_rms_deg = (_rms(d[:, k]) for k in range(3))
         result.tilt_rms_deg = _rms(_body_z_down_deg(q_ours, q_ref))
         result.png = _plot_attitude(name, t_cmp, e_ours, e_ref)
+    result.peer_angle_rms_deg, result.peer_tilt_rms_deg = _ahrs2_vs_attitude(path)
     result.ok = True
     result.seconds = time.perf_counter() - t0
     return result
+
+
+def _ahrs2_vs_attitude(path: Path) -> tuple[float, float]:
+    """RMS rotation angle and tilt difference (°) of AHRS2 against ATTITUDE, matched by record time
+    (AHRS2 carries no vehicle time stamp)."""
+    from estimator.euler import quat_from_euler
+    from replay.tlog import read_tlog
+
+    att_t, att, ahrs_t, ahrs = [], [], [], []
+    for record in read_tlog(path, types={"ATTITUDE", "AHRS2"}):
+        msg = record.msg
+        if (msg.get_srcSystem(), msg.get_srcComponent()) != (1, 1):
+            continue
+        target_t, target = (att_t, att) if msg.get_type() == "ATTITUDE" else (ahrs_t, ahrs)
+        target_t.append(record.timestamp_us * 1e-6)
+        target.append((msg.roll, msg.pitch, msg.yaw))
+    if len(att) < 2 or len(ahrs) < 2:
+        return math.nan, math.nan
+    att_t_arr, ahrs_t_arr = np.asarray(att_t), np.asarray(ahrs_t)
+    idx = np.clip(np.searchsorted(att_t_arr, ahrs_t_arr), 1, len(att_t_arr) - 1)
+    prev_closer = np.abs(att_t_arr[idx - 1] - ahrs_t_arr) < np.abs(att_t_arr[idx] - ahrs_t_arr)
+    idx = idx - prev_closer.astype(int)
+    close = np.abs(att_t_arr[idx] - ahrs_t_arr) < 0.05
+    a = np.asarray(att)[idx[close]]
+    b = np.asarray(ahrs)[close]
+    qa = quat_from_euler(a[:, 0], a[:, 1], a[:, 2])
+    qb = quat_from_euler(b[:, 0], b[:, 1], b[:, 2])
+    return _rms(_angle_deg(qa, qb)), _rms(_body_z_down_deg(qa, qb))
 
 
 def _plot_attitude(name: str, t: np.ndarray, ours: np.ndarray, ref: np.ndarray) -> str:
@@ -415,18 +448,19 @@ def rocket_table(results: list[RocketResult]) -> str:
 def attitude_table(results: list[AttitudeResult]) -> str:
     head = (
         "| tlog | data | IMU stream | IMU rate | compared rows | angle rms (p95) | roll rms | pitch rms "
-        "| yaw rms | tilt rms |"
+        "| yaw rms | tilt rms | peer: AHRS2 vs ATTITUDE angle / tilt rms |"
     )
-    lines = [head, "|" + "---|" * 10]
+    lines = [head, "|" + "---|" * 11]
     for r in results:
         if not r.ok:
-            lines.append(f"| {r.name} | {r.source} | {r.error} |" + " |" * 7)
+            lines.append(f"| {r.name} | {r.source} | {r.error} |" + " |" * 8)
             continue
         lines.append(
             f"| {r.name} | {r.source} | {r.imu_type} | {_fmt(r.imu_hz, '.1f')} Hz | {r.rows} "
             f"| {_fmt(r.angle_rms_deg, '.1f')}° ({_fmt(r.angle_p95_deg, '.1f')}°) "
             f"| {_fmt(r.roll_rms_deg, '.1f')}° | {_fmt(r.pitch_rms_deg, '.1f')}° "
-            f"| {_fmt(r.yaw_rms_deg, '.1f')}° | {_fmt(r.tilt_rms_deg, '.1f')}° |"
+            f"| {_fmt(r.yaw_rms_deg, '.1f')}° | {_fmt(r.tilt_rms_deg, '.1f')}° "
+            f"| {_fmt(r.peer_angle_rms_deg, '.1f')}° / {_fmt(r.peer_tilt_rms_deg, '.1f')}° |"
         )
     return "\n".join(lines)
 

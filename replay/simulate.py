@@ -90,6 +90,7 @@ EVENT_KEYS = (
     "landing_east_m",
 )
 MAX_FLIGHT_S = 3600.0
+GUST_DT_S = 0.05
 
 _AXIS_VECTORS = {
     "+x": (1.0, 0.0, 0.0),
@@ -315,43 +316,37 @@ class _Flight:
     landed_state: FloatArray | None  # (13,) the resting state, None if it never landed
 
 
-def _integrate(
-    config: RocketConfig,
-    stages: list[_Stage],
-    *,
-    imu_rate_hz: float,
-    substeps: int,
-    first_index: int,
-    rng_wind: np.random.Generator,
-    progress: bool,
-) -> _Flight:
-    """RK4 from the IMU sample at or before first ignition to touchdown.
+@dataclass
+class FlightModel:
+    """The rocket's equations of motion, as pure-python scalar functions (fast per call).
 
-    Implements: y[n+1] = y[n] + h/6·(k1 + 2k2 + 2k3 + k4) for the 13-state rigid body
-    ẏ = (v, R(q)·F/m + g, ½ q ⊗ (0, ω), I⁻¹(M − ω × Iω)); air density, wind and Cd are
-    evaluated once per step at its start (they change by < 1e-4 over 1 ms).
+    ``free(y, thrust, mass, rho, wn, we, cd, cda)`` and ``rail(...)`` return ``(ẏ, f_r)``: the
+    13-state derivative (pn pe pd, vn ve vd, q_nr, ω_r) and the specific force in the rocket
+    frame; ``environment(t, y)`` gives (ρ, a, wind north, wind east, Cd) and
+    ``canopy_cda(t, drogue_s, main_s)`` the parachutes' Cd·A. The integrator of
+    :func:`simulate` and the benchmark's scipy peer both call these.
+    """
+
+    free: Callable[..., tuple[tuple[float, ...], tuple[float, float, float]]]
+    rail: Callable[..., tuple[tuple[float, ...], tuple[float, float, float]]]
+    environment: Callable[[float, list[float]], tuple[float, float, float, float, float]]
+    canopy_cda: Callable[[float, float | None, float | None], float]
+    q_pad: FloatArray
+    rail_dir_ned: tuple[float, float, float]
+
+
+def flight_model(config: RocketConfig, rng_wind: np.random.Generator) -> FlightModel:
+    """Build the equations of motion of ``config``; gusts are drawn from ``rng_wind``.
+
+    Implements: ẏ = (v, R(q)·F/m + g, ½ q ⊗ (0, ω), I⁻¹(M − ω × Iω)) with, in the rocket frame,
+    F = thrust·x̂ − ½ρV·Cd·A·v_air − ½ρV·CNα·A·v_air⊥ (− ½ρV·CdA_chute·v_air) and
+    M = l·x̂ × N (restoring, l = CP − CG) − ¼ρV·A·d²·Cmq·ω⊥ + (½ρV²·A·d·Cl0 − ¼ρV·A·d²·Clp·p)·x̂
+    (+ attach·x̂ × F_chute − c·ω under a canopy); I = diag(Ixx, Iyy, Iyy)·m/m₀.
+    On the rail: 1-D along the rail, s̈ = (thrust − ½ρṡ²·Cd·A)/m + g·u_d, held while s̈ < 0 at rest.
     """
     rocket, launch, wind, rec = config.rocket, config.launch, config.wind, config.recovery
-    h = 1.0 / (imu_rate_hz * substeps)
-    n0 = first_index * substeps
-    t_ign = stages[0].ignition_s
-    t_motor_end = max(s.burnout_s for s in stages)
-    last_burnout = stages[-1].burnout_s
-
-    # Thrust and mass per step at its start (right limit), middle and end (left limit): RK4 then
-    # integrates each step's smooth piece, and a burnout on a step boundary costs no error.
-    n_motor = int(math.ceil((t_motor_end - n0 * h) / h)) + 4
-    t_steps = (n0 + np.arange(n_motor)) * h
-    edge = 1e-6 * h
-    tables = [_thrust_and_mass(config, stages, t_steps + dt) for dt in (edge, 0.5 * h, h - edge)]
-    thrust_start, thrust_mid, thrust_end = (tab[0].tolist() for tab in tables)
-    mass_start, mass_mid, mass_end = (tab[1].tolist() for tab in tables)
-    n_tab = n_motor
-    final_mass = float(tables[2][1][-1])
-    m_ref = float(tables[0][1][0])
-    peak_thrust = float(np.max(tables[1][0]))
-
-    gust_dt = 0.05
+    m_ref = float(_thrust_and_mass(config, _schedule(config, 0.0), np.array([0.0]))[1][0])
+    gust_dt = GUST_DT_S
     gusts = _gust_series(config, rng_wind, MAX_FLIGHT_S + 10, gust_dt)
     gust_n = gusts[:, 0].tolist()
     gust_e = gusts[:, 1].tolist()
@@ -450,6 +445,85 @@ def _integrate(
             gr[2],
         )
 
+    pad_alt = launch.pad_alt_m
+    ref_alt, shear_exp = wind.reference_alt_m, wind.shear_exponent
+    n_gust = len(gust_n) - 1
+    cd_const = rocket.cd
+    n_cd = len(cd_machs)
+
+    def environment(t: float, y: list[float]) -> tuple[float, float, float, float, float]:
+        alt_agl = -y[2]
+        rho, sound = atmosphere.density_and_sound_speed(pad_alt + alt_agl)
+        shear = (max(alt_agl, 1.0) / ref_alt) ** shear_exp if shear_exp else 1.0
+        gi = min(max(t, 0.0) / gust_dt, n_gust - 1e-9)
+        gk = int(gi)
+        gf = gi - gk
+        wn = wind_n0 * shear + gust_n[gk] + gf * (gust_n[gk + 1] - gust_n[gk])
+        we = wind_e0 * shear + gust_e[gk] + gf * (gust_e[gk + 1] - gust_e[gk])
+        if not n_cd:
+            return rho, sound, wn, we, cd_const
+        mach = math.sqrt((y[3] - wn) ** 2 + (y[4] - we) ** 2 + y[5] ** 2) / sound
+        i = bisect.bisect_right(cd_machs, mach)
+        if i == 0:
+            return rho, sound, wn, we, cd_values[0]
+        if i == n_cd:
+            return rho, sound, wn, we, cd_values[-1]
+        f0 = (mach - cd_machs[i - 1]) / (cd_machs[i] - cd_machs[i - 1])
+        return rho, sound, wn, we, cd_values[i - 1] + f0 * (cd_values[i] - cd_values[i - 1])
+
+    drogue_cda, main_cda, inflation = rec.drogue_cd_area_m2, rec.main_cd_area_m2, rec.inflation_s
+
+    def canopy_cda(t: float, drogue_s: float | None, main_s: float | None) -> float:
+        cda = 0.0
+        if drogue_s is not None and t >= drogue_s:
+            cda += drogue_cda * (min(1.0, (t - drogue_s) / inflation) if inflation else 1.0)
+        if main_s is not None and t >= main_s:
+            cda += main_cda * (min(1.0, (t - main_s) / inflation) if inflation else 1.0)
+        return cda
+
+    return FlightModel(free, rail, environment, canopy_cda, q_pad, (un, ue, ud))
+
+
+def _integrate(
+    config: RocketConfig,
+    stages: list[_Stage],
+    *,
+    imu_rate_hz: float,
+    substeps: int,
+    first_index: int,
+    rng_wind: np.random.Generator,
+    progress: bool | Callable[[float], None],
+) -> _Flight:
+    """RK4 from the IMU sample at or before first ignition to touchdown.
+
+    Implements: y[n+1] = y[n] + h/6·(k1 + 2k2 + 2k3 + k4) on :func:`flight_model`'s equations;
+    air density, wind and Cd are evaluated once per step at its start (they change by < 1e-4
+    over 1 ms); thrust and mass at the step's start, middle and end.
+    """
+    launch, rec = config.launch, config.recovery
+    h = 1.0 / (imu_rate_hz * substeps)
+    n0 = first_index * substeps
+    t_ign = stages[0].ignition_s
+    t_motor_end = max(s.burnout_s for s in stages)
+    last_burnout = stages[-1].burnout_s
+
+    # Thrust and mass per step at its start (right limit), middle and end (left limit): RK4 then
+    # integrates each step's smooth piece, and a burnout on a step boundary costs no error.
+    n_motor = int(math.ceil((t_motor_end - n0 * h) / h)) + 4
+    t_steps = (n0 + np.arange(n_motor)) * h
+    edge = 1e-6 * h
+    tables = [_thrust_and_mass(config, stages, t_steps + dt) for dt in (edge, 0.5 * h, h - edge)]
+    thrust_start, thrust_mid, thrust_end = (tab[0].tolist() for tab in tables)
+    mass_start, mass_mid, mass_end = (tab[1].tolist() for tab in tables)
+    n_tab = n_motor
+    final_mass = float(tables[2][1][-1])
+    peak_thrust = float(np.max(tables[1][0]))
+    g = G0
+
+    model = flight_model(config, rng_wind)
+    free, rail, environment, canopy_cda = model.free, model.rail, model.environment, model.canopy_cda
+    q_pad = model.q_pad
+    un, ue, ud = model.rail_dir_ned
     y = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, *(float(v) for v in q_pad), 0.0, 0.0, 0.0]
     events: dict[str, Any] = {key: None for key in EVENT_KEYS}
     events["burnout_s"] = [s.burnout_s for s in stages]
@@ -468,7 +542,6 @@ def _integrate(
     n_end = n0 + int(MAX_FLIGHT_S / h)
     report = _progress_reporter(progress)
     last_report = n
-    cd = rocket.cd
     while n < n_end:
         t = n * h
         j = n - n0
@@ -478,34 +551,8 @@ def _integrate(
         else:
             th0 = th1 = th2 = 0.0
             m0 = m1 = m2 = final_mass
-        alt_agl = -y[2]
-        rho, sound = atmosphere.density_and_sound_speed(launch.pad_alt_m + alt_agl)
-        shear = (
-            (max(alt_agl, 1.0) / wind.reference_alt_m) ** wind.shear_exponent if wind.shear_exponent else 1.0
-        )
-        gi = t / gust_dt
-        gk = int(gi)
-        gf = gi - gk
-        wn = wind_n0 * shear + gust_n[gk] + gf * (gust_n[gk + 1] - gust_n[gk])
-        we = wind_e0 * shear + gust_e[gk] + gf * (gust_e[gk + 1] - gust_e[gk])
-        if cd_machs:
-            vair = math.sqrt((y[3] - wn) ** 2 + (y[4] - we) ** 2 + y[5] ** 2)
-            mach = vair / sound
-            i = bisect.bisect_right(cd_machs, mach)
-            if i == 0:
-                cd = cd_values[0]
-            elif i == len(cd_machs):
-                cd = cd_values[-1]
-            else:
-                f0 = (mach - cd_machs[i - 1]) / (cd_machs[i] - cd_machs[i - 1])
-                cd = cd_values[i - 1] + f0 * (cd_values[i] - cd_values[i - 1])
-        cda = 0.0
-        if drogue_s is not None and t >= drogue_s:
-            cda += rec.drogue_cd_area_m2 * min(
-                1.0, (t - drogue_s) / rec.inflation_s if rec.inflation_s else 1.0
-            )
-        if main_s is not None and t >= main_s:
-            cda += rec.main_cd_area_m2 * min(1.0, (t - main_s) / rec.inflation_s if rec.inflation_s else 1.0)
+        rho, _, wn, we, cd = environment(t, y)
+        cda = canopy_cda(t, drogue_s, main_s)
 
         deriv = rail if on_rail else free
         k1, sf = deriv(y, th0, m0, rho, wn, we, cd, cda)
@@ -533,7 +580,7 @@ def _integrate(
             if liftoff is None and t_new > t_motor_end:
                 raise ValueError(
                     f"{config.name}: the rocket never left the pad: peak thrust {peak_thrust:.0f} N "
-                    f"vs weight {m_ref * g:.0f} N"
+                    f"vs weight {mass_start[0] * g:.0f} N"
                 )
             if y_new[0] * un + y_new[1] * ue + y_new[2] * ud >= rail_len and liftoff is not None:
                 on_rail = False

@@ -493,7 +493,7 @@ def _seed_diagnostic(log, config, keep, q, v_ned, axis_b, mem) -> tuple[FloatArr
         mass = np.asarray(config.mass.mass_kg(t_rel), dtype=np.float64)
         acc = seed_body_acceleration(thrust[:, None] * axis_b, mass, w_ok, v_b, g_b)
         seed = acc @ axis_b
-        seed[~ok] = np.nan
+        seed[~ok | (np.asarray(log.imu_time_s)[keep] < liftoff)] = np.nan  # the model knows no pad
     return seed, measured
 
 

@@ -1,8 +1,14 @@
 """`apogee estimate`: estimate attitude, trajectory and flight phases of a recording, headless"""
 
-import argparse
+from __future__ import annotations
 
-from server.cli.errors import not_built
+import argparse
+from pathlib import Path
+
+from server.cli.errors import CliError
+
+LONG_FILE_BYTES = 5_000_000
+"""Files larger than this get a progress bar on stderr."""
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -17,8 +23,37 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "--axis", help="rocket axis in the IMU frame: +x -x +y -y +z -z (default: detect on the pad)"
     )
     p.add_argument("--config", metavar="rocket.toml", help="rocket configuration")
+    p.add_argument(
+        "--filter",
+        choices=("eskf", "seed", "gyro"),
+        default="eskf",
+        help="eskf (default), the seed's design as written, or gyro integration only",
+    )
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    raise not_built("estimate", 4)
+    from estimator.alignment import parse_axis
+    from estimator.config import EstimatorConfig
+    from replay.estimate import estimate_file, estimator_config_from_rocket, summary_lines, write_estimate_csv
+
+    path = Path(args.file)
+    if not path.is_file():
+        raise CliError(f"{path}: no such file")
+    if args.axis is not None:
+        parse_axis(args.axis, where="--axis")
+    if args.config:
+        from replay.rocket_config import load_rocket_config
+
+        config = estimator_config_from_rocket(
+            load_rocket_config(args.config), axis=args.axis, filter=args.filter
+        )
+    else:
+        config = EstimatorConfig(axis=args.axis, filter=args.filter)
+    progress = path.stat().st_size > LONG_FILE_BYTES
+    est = estimate_file(path, config=config, progress=progress)
+    out_csv, out_events = write_estimate_csv(est, args.out)
+    for line in summary_lines(est):
+        print(line)
+    print(f"wrote         {out_csv} and {out_events}")
+    return 0

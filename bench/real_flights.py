@@ -169,10 +169,11 @@ def _fmt(value: float | None, spec: str = "+.2f") -> str:
 # ----------------------------------------------------------------------------- rocket flights
 
 
-SHORT_PAD = {"align_time_s": 0.03, "static_accel_tol_mps2": 2.0}
+SHORT_PAD = {"align_time_s": 0.03, "static_accel_tol_mps2": 2.0, "static_gyro_max_rps": math.radians(15.0)}
 """The ``short pad`` variant: the estimator's still-pad requirement relaxed, because the real logs
-start 0.05–0.7 s before liftoff (AltOS's axial accelerometer also scatters ±1.5 m/s² on the pad)
-while the default asks for 1 s of data within 1 m/s² of g."""
+start 0.05–0.7 s before liftoff (AltOS's axial accelerometer scatters ±1.5 m/s² on the pad, TARS's
+LSM9DS1 gyro reads up to 8 °/s at rest) while the default asks for 1 s within 1 m/s² of g and
+below 5 °/s."""
 
 
 def rocket_flights(name: str, fmt: str, inputs: list[Path], label: str, workdir: Path) -> list[RocketResult]:

@@ -36,6 +36,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 DEFAULT_FACTORY = "estimator.filter:Estimator"
+_PARENT_CHECK_S = 0.5
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -125,16 +126,20 @@ def worker_main(
     may_emit = True
     can_checkpoint = checkpoint_every > 0
     errors = 0
+    parent = os.getppid()
     while True:
-        timeout = None
+        timeout = _PARENT_CHECK_S
         if pending is not None and may_emit:
-            timeout = max(0.0, last_emit + emit_period_s - time.monotonic())
+            timeout = max(0.0, min(timeout, last_emit + emit_period_s - time.monotonic()))
         try:
             msg = in_q.get(timeout=timeout)
         except queue.Empty:
-            out_q.put(("state", gen, *pending))
-            pending = None
-            last_emit = time.monotonic()
+            if os.getppid() != parent:
+                return  # the station was killed (kill -9): do not linger as an orphan
+            if pending is not None and may_emit:
+                out_q.put(("state", gen, *pending))
+                pending = None
+                last_emit = time.monotonic()
             continue
         kind = msg[0]
         if kind == "stop":

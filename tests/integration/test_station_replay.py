@@ -1,0 +1,145 @@
+"""Replay through the station: one shared cursor, pause/seek/speed, and no stale state after a seek."""
+
+from __future__ import annotations
+
+import time
+
+import httpx
+import pytest
+from mavtools import read_tlog_raw, write_tlog
+from stationkit import TOY, FrameReader, running_station, wait_until, ws_url
+from test_station_live import boost_stream
+
+from replay.decode import read_sensor_log
+from server.station import StationConfig
+
+
+def toy_state_at(tlog, time_s: float):
+    """The toy estimator run straight through every sample up to ``time_s`` (the truth for a seek)."""
+    from toy_estimator import ToyEstimator
+
+    est = ToyEstimator()
+    last = None
+    for s in read_sensor_log(tlog).samples():
+        if s.time_s > time_s:
+            break
+        last = est.step(s) or last
+    return last
+
+
+@pytest.fixture(scope="module")
+def flight(tmp_path_factory):
+    path = tmp_path_factory.mktemp("replay") / "flight.tlog"
+    write_tlog(path, boost_stream(12.0))
+    return path
+
+
+def replay_config(tmp_path, tlog, **kwargs) -> StationConfig:
+    return StationConfig(
+        replay_file=tlog,
+        flights_dir=tmp_path / "flights",
+        estimator_factory=TOY,
+        hindsight_events=False,
+        **kwargs,
+    )
+
+
+def test_seek_back_and_forth_gives_the_straight_run_state_and_one_shared_cursor(tmp_path, flight) -> None:
+    with running_station(replay_config(tmp_path, flight, start_paused=True)) as gs:
+        c = httpx.Client(base_url=gs.url)
+        a, b = FrameReader(ws_url(gs)), FrameReader(ws_url(gs))
+        status = c.get("/api/status").json()
+        assert status["mode"] == "replay" and status["replay"]["paused"] is True
+        assert status["replay"]["start_s"] == 0.0 and status["replay"]["end_s"] == pytest.approx(11.9975)
+        for target in (6.0, 2.5, 9.0, 0.75):
+            r = c.post("/api/replay/seek", json={"time_s": target})
+            assert r.status_code == 200 and r.json()["cursor_s"] == target
+            truth = toy_state_at(flight, target)
+            for reader in (a, b):
+                frame = reader.wait_for(
+                    lambda f, t=truth: f["type"] == "state" and abs(f["time_s"] - t.time_s) < 1e-6
+                )
+                assert frame["altitude_m"] == pytest.approx(-truth.pos_ned_m[2], abs=1e-3), (
+                    f"seek to {target}: altitude {frame['altitude_m']} vs straight run {-truth.pos_ned_m[2]}"
+                )
+                assert frame["vertical_speed_mps"] == pytest.approx(-truth.vel_ned_mps[2], abs=1e-3)
+                replay = reader.wait_for(lambda f, t=target: f["type"] == "replay" and f["cursor_s"] == t)
+                assert replay["paused"] is True
+        time.sleep(0.3)
+        assert a.states()[-1]["time_s"] == pytest.approx(toy_state_at(flight, 0.75).time_s), (
+            "paused: no newer state"
+        )
+        a.close()
+        b.close()
+
+
+def test_play_pause_speed_and_as_fast_as_possible(tmp_path, flight) -> None:
+    with running_station(replay_config(tmp_path, flight, start_paused=True)) as gs:
+        c = httpx.Client(base_url=gs.url)
+        reader = FrameReader(ws_url(gs))
+        assert c.post("/api/replay/speed", json={"speed": 10}).json()["speed"] == 10
+        t0 = time.monotonic()
+        c.post("/api/replay/play")
+        time.sleep(0.5)
+        cursor = c.post("/api/replay/pause").json()["cursor_s"]
+        elapsed = time.monotonic() - t0
+        assert cursor == pytest.approx(10 * elapsed, abs=1.5), f"10× for {elapsed:.2f} s → {cursor:.2f} s"
+        held = c.get("/api/replay").json()["cursor_s"]
+        time.sleep(0.2)
+        assert c.get("/api/replay").json()["cursor_s"] == held == cursor
+        for bad in (0.05, 50, "fast"):
+            r = c.post("/api/replay/speed", json={"speed": bad})
+            assert r.status_code == 422, (bad, r.text)
+        assert c.post("/api/replay/speed", json={"speed": "max"}).json()["as_fast_as_possible"] is True
+        c.post("/api/replay/play")
+        end = toy_state_at(flight, 12.0)
+        frame = reader.wait_for(
+            lambda f: f["type"] == "state" and abs(f["time_s"] - end.time_s) < 1e-6, timeout_s=20
+        )
+        assert frame["altitude_m"] == pytest.approx(-end.pos_ned_m[2], abs=1e-3)
+        wait_until(
+            lambda: c.get("/api/replay").json()["cursor_s"] == pytest.approx(11.9975), what="cursor at end"
+        )
+        n = len(read_tlog_raw(flight))
+        wait_until(
+            lambda: c.get("/api/status").json()["link"]["packets"] == n, what="every packet replayed once"
+        )
+        status = c.get("/api/status").json()
+        assert status["sources"][0]["kind"] == "tlog" and status["sources"][0]["packets"] == n
+        r = c.post("/api/replay/jump", json={"event": "apogee"})
+        assert r.status_code == 422 and "has not been detected" in r.json()["detail"]
+        r = c.post("/api/replay/jump", json={"event": "ejection"})
+        assert r.status_code == 422 and "liftoff" in r.json()["detail"]
+        reader.close()
+
+
+def test_jump_to_a_known_event(tmp_path, flight) -> None:
+    with running_station(replay_config(tmp_path, flight, start_paused=True)) as gs:
+        gs.station.hindsight = {"liftoff_s": 1.0, "apogee_s": 7.5, "burnout_s": [3.0]}
+        c = httpx.Client(base_url=gs.url)
+        assert c.post("/api/replay/jump", json={"event": "apogee"}).json()["cursor_s"] == 7.5
+        assert c.post("/api/replay/jump", json={"event": "burnout", "lead_s": 0.5}).json()["cursor_s"] == 2.5
+        reader = FrameReader(ws_url(gs))
+        truth = toy_state_at(flight, 2.5)
+        reader.wait_for(lambda f: f["type"] == "state" and abs(f["time_s"] - truth.time_s) < 1e-6)
+        assert c.get("/api/replay").json()["events"]["apogee_s"] == 7.5
+        reader.close()
+
+
+def test_replay_refuses_live_sources_and_bad_files(tmp_path, flight) -> None:
+    with running_station(replay_config(tmp_path, flight)) as gs:
+        r = httpx.post(gs.url + "api/sources", json={"conn": "udpin:127.0.0.1:0"})
+        assert r.status_code == 409
+    with pytest.raises(ValueError, match="cannot be combined"):
+        replay_config(tmp_path, None, sources=(str(flight), "udpin:127.0.0.1:0"))
+        from server.station import Station
+
+        Station(StationConfig(sources=(str(flight), "udpin:127.0.0.1:0")))
+    junk = tmp_path / "junk.tlog"
+    junk.write_bytes(b"\x00" * 1000)
+    from server.station import ReplayData
+
+    with pytest.raises(ValueError, match="no IMU messages"):
+        ReplayData.load(junk)
+    with pytest.raises(ValueError, match="no such file"):
+        ReplayData.load(tmp_path / "missing.tlog")

@@ -58,14 +58,15 @@ def _decimate(ref: OnboardReference, rate_hz: float) -> np.ndarray:
 
 
 def reference_packets(
-    ref: OnboardReference, *, system_id: int = 1, rate_hz: float = 20.0
+    ref: OnboardReference, *, system_id: int = 1, rate_hz: float = 20.0, encoder: MavlinkEncoder | None = None
 ) -> list[tuple[float, bytes]]:
     """NAMED_VALUE_FLOAT packets of the reference, as ``(vehicle time s, packet)`` in time order.
 
     Each kept row sends ``ob_alt``, ``ob_vz``, ``ob_tilt``, ``ob_accel`` (those that are finite)
-    and ``ob_state`` (when known), all with the row's ``time_boot_ms``.
+    and ``ob_state`` (when known), all with the row's ``time_boot_ms``. Pass the ``encoder`` of the
+    reference component when other packets of it come first, so its sequence numbers run on.
     """
-    enc = MavlinkEncoder(system_id=system_id, component_id=REFERENCE_COMPONENT_ID)
+    enc = encoder or MavlinkEncoder(system_id=system_id, component_id=REFERENCE_COMPONENT_ID)
     code_of = {str(p): float(i) for i, p in enumerate(PHASE_CODES)}
     out: list[tuple[float, bytes]] = []
     for i in _decimate(ref, rate_hz).tolist():
@@ -120,10 +121,12 @@ def to_ascii(text: str) -> str:
     return out.encode("ascii", "replace").decode("ascii")
 
 
-def report_packets(report: ImportReport, time_s: float, *, system_id: int = 1) -> list[tuple[float, bytes]]:
+def report_packets(
+    report: ImportReport, time_s: float, *, system_id: int = 1, encoder: MavlinkEncoder | None = None
+) -> list[tuple[float, bytes]]:
     """STATUSTEXT packets carrying the report's warnings (severity WARNING) and, when attitude is
     unavailable, a notice saying so; long lines are split into 50-character chunks sharing an id."""
-    enc = MavlinkEncoder(system_id=system_id, component_id=REFERENCE_COMPONENT_ID)
+    enc = encoder or MavlinkEncoder(system_id=system_id, component_id=REFERENCE_COMPONENT_ID)
     lines = [
         (
             "format " + report.format + (f" ({report.device})" if report.device else ""),
@@ -182,8 +185,9 @@ def write_imported_tlog(
         for a in (log.imu_time_s, log.gps_time_s, log.baro_time_s, flight.reference.time_s)
         if len(a)
     )
-    extra = report_packets(flight.report, start, system_id=system_id)
-    extra += reference_packets(flight.reference, system_id=system_id, rate_hz=reference_hz)
+    enc = MavlinkEncoder(system_id=system_id, component_id=REFERENCE_COMPONENT_ID)
+    extra = report_packets(flight.report, start, encoder=enc)
+    extra += reference_packets(flight.reference, rate_hz=reference_hz, encoder=enc)
     return write_sensor_log(_log_for_wire(log), path, system_id=system_id, component_id=1, extra=extra)
 
 

@@ -79,8 +79,15 @@ def test_reference_and_report_travel_beside_the_sensors(tmp_path: Path) -> None:
     assert "attitude unavailable (no usable gyro)" in notes
     assert len(notes) == 2 + len(flight.report.warnings)
     # the reference comes from its own component, so the vehicle's sequence numbers stay intact
-    senders = {(r.msg.get_srcSystem(), r.msg.get_srcComponent()) for r in read_tlog(path)}
+    records = list(read_tlog(path))
+    senders = {(r.msg.get_srcSystem(), r.msg.get_srcComponent()) for r in records}
     assert senders == {(1, 1), (1, 191)}
+    for sender in senders:
+        seq = np.array(
+            [r.msg.get_seq() for r in records if (r.msg.get_srcSystem(), r.msg.get_srcComponent()) == sender]
+        )
+        steps = np.diff(seq) % 256
+        assert np.all(steps == 1), f"{sender}: sequence numbers jump {sorted(set(steps.tolist()))}"
 
 
 def test_live_reference_messages_decode_one_by_one(tmp_path: Path) -> None:

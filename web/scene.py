@@ -12,7 +12,7 @@ World frame: NED from the pad, up = ``-z`` (see :mod:`web.geometry`). Node tree:
     /apogee/rocket            frame  position = pos_ned_m, wxyz = q_nb
     /apogee/rocket/body|nose|fins  meshes in the body frame (mesh +x turned onto rocket_axis_b)
     /apogee/rocket/tilt_cone  translucent cone of half-angle 2·tilt_sigma about the rocket axis
-    /apogee/vehicle           frame  wxyz = the vehicle's own ATTITUDE (faint ghost), if sent
+    /apogee/vehicle           frame  wxyz = the vehicle's own ATTITUDE (faint wireframe ghost), if sent
     /apogee/trail/NNNN        line segments, one chunk of ≤ TRAIL_CHUNK segments each
     /apogee/ground, pad, north, predicted_apogee, predicted_landing
 
@@ -66,8 +66,8 @@ PHASE_COLORS: dict[Phase, tuple[int, int, int]] = {
 CAMERA_MODES = ("follow", "pad", "free")
 TRAIL_CHUNK = 64
 """Segments per trail chunk (the most the trail resends at once)."""
-FOLLOW_OFFSET_NED_M = np.array([-30.0, -30.0, -12.0])
-"""Initial follow-camera offset from the rocket: south-west of it and above."""
+FOLLOW_OFFSET_NED_M = np.array([-18.0, -18.0, -7.0])
+"""Initial camera offset from the pad (before any state)."""
 PAD_EYE_NED_M = np.array([-25.0, 15.0, -1.7])
 """Where the "pad" camera stands: 25 m south, 15 m east of the pad, eye height."""
 CAMERA_FAR_M = 50_000.0
@@ -167,6 +167,9 @@ class RocketScene:
     def _build_static_scene(self) -> None:
         scene = self.server.scene
         scene.world_axes.visible = False
+        # Shadows cost software-rendered clients dearly; an ambient light keeps the shaded side orange.
+        scene.configure_default_lights(enabled=True, cast_shadow=False)
+        scene.add_light_ambient("/apogee/ambient", intensity=1.2)
         scene.add_grid(
             "/apogee/ground",
             plane="xy",
@@ -215,14 +218,17 @@ class RocketScene:
             visible=False,
         )
         self._vehicle = scene.add_frame("/apogee/vehicle", show_axes=False, visible=False)
-        ghost_v, ghost_f = self._mesh.merged()
+        # A coarse, slightly fatter wireframe: visible beside the rocket, never hiding it.
+        ghost_v, ghost_f = rocket_mesh(
+            diameter_m=1.6 * self._mesh.diameter_m, fin_count=0, segments=6
+        ).merged()
         self._ghost = scene.add_mesh_simple(
             "/apogee/vehicle/ghost",
             ghost_v,
             ghost_f,
             color=GHOST_COLOR,
-            opacity=0.3,
-            side="double",
+            wireframe=True,
+            opacity=0.35,
             cast_shadow=False,
             receive_shadow=False,
             wxyz=q_bm,
@@ -244,17 +250,25 @@ class RocketScene:
         self._landing_label = scene.add_label(
             "/apogee/predicted_landing/label", "landing", position=(0, -2.0, 0)
         )
-        self._apply_size(5.0)
+        self._apply_size(8.0)
 
     def _build_gui(self) -> None:
         gui = self.server.gui
         self._size_slider = gui.add_slider(
-            "Rocket size ×", min=1.0, max=50.0, step=1.0, initial_value=5.0, hint="draw the rocket larger"
+            "Rocket size ×", min=1.0, max=50.0, step=1.0, initial_value=8.0, hint="draw the rocket larger"
+        )
+        self._follow_distance = gui.add_slider(
+            "Follow distance (m)", min=5.0, max=500.0, step=5.0, initial_value=30.0
+        )
+        self._follow_azimuth = gui.add_slider(
+            "Follow from (° from N)", min=0.0, max=355.0, step=5.0, initial_value=225.0
         )
         self._show_trail = gui.add_checkbox("Trail", True)
         self._show_cone = gui.add_checkbox("Tilt cone (2σ)", True)
         self._show_ghost = gui.add_checkbox("Vehicle's attitude", True)
         self._size_slider.on_update(lambda _: self._apply_size(float(self._size_slider.value)))
+        self._follow_distance.on_update(lambda _: self._move_cameras(force=True))
+        self._follow_azimuth.on_update(lambda _: self._move_cameras(force=True))
         self._show_trail.on_update(lambda _: self._apply_visibility())
         self._show_ghost.on_update(lambda _: self._apply_visibility())
 
@@ -546,14 +560,22 @@ class RocketScene:
                     continue  # camera not reported yet, or a degenerate look (target at the eye)
 
     def _follow(self, client: viser.ClientHandle, target: np.ndarray) -> None:
-        """Translate the client's camera with the rocket, keeping the view the user orbited to."""
-        last = self._followed_at.get(client.client_id)
-        if last is None:
-            client.camera.position = target + FOLLOW_OFFSET_NED_M
-            client.camera.look_at = target
-        elif not np.allclose(last, target):
-            client.camera.position = np.asarray(client.camera.position) + (target - last)
+        """Put the camera at the follow offset from the rocket, looking at it.
+
+        The offset comes from the GUI (distance, azimuth), not from the client's camera reports:
+        a report that lags the rocket by one frame would otherwise be taken as the user's view
+        and the camera would drift behind a fast rocket. To orbit freely, choose "free".
+        """
+        client.camera.position = target + self._follow_offset()
+        client.camera.look_at = target
         self._followed_at[client.client_id] = target
+
+    def _follow_offset(self) -> np.ndarray:
+        """Implements: d·(cos el cos az, cos el sin az, -sin el) in NED, el = 20° above the rocket."""
+        distance = float(self._follow_distance.value)
+        az = math.radians(float(self._follow_azimuth.value))
+        el = math.radians(20.0)
+        return distance * np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), -math.sin(el)])
 
 
 def _show(handle: viser.SceneNodeHandle, visible: bool) -> None:

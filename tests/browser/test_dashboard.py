@@ -1,0 +1,173 @@
+"""The dashboard and the 3D view in a real headless Chromium, against a replaying ground station."""
+
+from __future__ import annotations
+
+import json
+import time
+import urllib.request
+
+import pytest
+from browser_util import HIDE_VISER_NOTICES, rocket_pixel_count, wait_for
+
+pytestmark = pytest.mark.browser
+
+
+def post(station, path: str, body: dict | None = None) -> dict:
+    req = urllib.request.Request(
+        station.url.rstrip("/") + path,
+        data=json.dumps(body or {}).encode(),
+        headers={"Content-Type": "application/json"},
+        method="POST",
+    )
+    with urllib.request.urlopen(req, timeout=10) as r:
+        return json.loads(r.read() or b"null")
+
+
+def status(station) -> dict:
+    with urllib.request.urlopen(station.url.rstrip("/") + "/api/status", timeout=10) as r:
+        return json.loads(r.read())
+
+
+def open_dashboard(browser, station):
+    page = browser.new_page()
+    page.goto(station.url)
+    wait_for(
+        lambda: page.evaluate("window.apogee && window.apogee.connected"), what="the telemetry websocket"
+    )
+    wait_for(lambda: page.evaluate("window.apogee.stateFrames") > 0, what="a state frame")
+    return page
+
+
+def text(page, selector: str) -> str:
+    return page.locator(selector).inner_text().strip()
+
+
+def viser_frame(page):
+    def find():
+        return next((f for f in page.frames if f is not page.main_frame and f.url.startswith("http")), None)
+
+    frame = wait_for(find, what="the viser iframe to load")
+    frame.wait_for_selector("canvas", timeout=20_000)
+    frame.add_style_tag(content=HIDE_VISER_NOTICES)
+    return frame
+
+
+@pytest.fixture
+def page(browser, station):
+    p = open_dashboard(browser, station)
+    yield p
+    p.close()
+
+
+def test_page_loads_connects_and_embeds_the_viser_client(page, station):
+    st = status(station)
+    assert text(page, "#conn-status") == "connected"
+    assert text(page, "#mode") == st["mode"]
+    src = page.locator("#viser").get_attribute("src")
+    assert src.endswith(f":{st['viser_port']}/"), f"iframe src {src!r} vs viser_port {st['viser_port']}"
+    frame = viser_frame(page)
+    assert frame.url.startswith(src)
+    for sel in ("#v-altitude", "#v-vspeed", "#v-tilt", "#phase", "#v-gps", "#v-link"):
+        assert text(page, sel) not in ("", "–"), f"{sel} empty: {text(page, sel)!r}"
+
+
+def test_canvas_shows_the_orange_rocket(page, station):
+    post(station, "/api/replay/jump", {"event": "liftoff"})
+    post(station, "/api/replay/play")
+    frame = viser_frame(page)
+    count = wait_for(
+        lambda: (
+            rocket_pixel_count(page.locator("#viser").screenshot()) > 150
+            and rocket_pixel_count(page.locator("#viser").screenshot())
+        ),
+        timeout_s=30,
+        interval_s=0.3,
+        what="rocket-orange pixels in the 3D view",
+    )
+    assert count > 150, f"rocket pixels: {count}"
+    assert frame.locator("canvas").count() >= 1
+
+
+def test_altitude_changes_during_replay_and_pause_stops_it(page, station):
+    post(station, "/api/replay/jump", {"event": "liftoff"})
+    post(station, "/api/replay/speed", {"speed": 1.0})
+    page.locator("#btn-play").click()
+    first = text(page, "#v-altitude")
+    changed = wait_for(
+        lambda: text(page, "#v-altitude") != first and text(page, "#v-altitude"), what="altitude to change"
+    )
+    assert float(changed) >= 0.0, changed
+
+    page.locator("#btn-pause").click()
+    wait_for(
+        lambda: page.evaluate("window.apogee.lastReplay && window.apogee.lastReplay.paused"),
+        what="paused frame",
+    )
+    time.sleep(0.5)
+    held = text(page, "#v-altitude")
+    cursor = page.evaluate("window.apogee.lastReplay.cursor_s")
+    time.sleep(1.5)
+    assert text(page, "#v-altitude") == held, (
+        f"altitude moved while paused: {held} → {text(page, '#v-altitude')}"
+    )
+    later = page.evaluate("window.apogee.lastReplay.cursor_s")
+    assert later == pytest.approx(cursor, abs=1e-6), f"cursor moved while paused: {cursor} → {later}"
+
+
+def test_jump_to_apogee_shows_phase_apogee(page, station):
+    post(station, "/api/replay/pause")
+    jump = page.locator('#jump button[data-event="apogee"]')
+    jump.wait_for(timeout=10_000)
+    jump.click()
+    wait_for(lambda: text(page, "#phase") == "apogee", what='phase badge "apogee"')
+    apogee_s = page.evaluate("window.apogee.lastState.time_s")
+    cursor = page.evaluate("window.apogee.lastReplay.cursor_s")
+    assert abs(apogee_s - cursor) < 2.0, f"state time {apogee_s} far from cursor {cursor}"
+
+
+def test_timeline_click_seeks(page, station):
+    post(station, "/api/replay/pause")
+    mark = page.locator('#timeline .tl-event[data-event="liftoff"]')
+    mark.wait_for(timeout=10_000)
+    liftoff_s = page.evaluate("window.apogee.replayEvents.liftoff_s")
+    mark.click()
+    wait_for(
+        lambda: abs(page.evaluate("window.apogee.lastReplay.cursor_s") - liftoff_s) < 0.05,
+        what=f"the replay cursor at liftoff ({liftoff_s} s) after clicking its mark",
+    )
+
+
+def test_second_browser_sees_the_same_replay_cursor(page, station, launch_browser):
+    other = launch_browser(width=390, height=844)
+    page2 = open_dashboard(other, station)
+    post(station, "/api/replay/pause")
+    target = status(station)["replay"]["start_s"] + 20.0
+    post(station, "/api/replay/seek", {"time_s": target})
+
+    def cursors():
+        a = page.evaluate("window.apogee.lastReplay && window.apogee.lastReplay.cursor_s")
+        b = page2.evaluate("window.apogee.lastReplay && window.apogee.lastReplay.cursor_s")
+        return (
+            (a, b)
+            if a is not None and b is not None and abs(a - target) < 0.05 and abs(b - target) < 0.05
+            else None
+        )
+
+    a, b = wait_for(cursors, what=f"both browsers at cursor {target}")
+    assert a == pytest.approx(b, abs=1e-6)
+    wait_for(lambda: text(page, "#cursor") == text(page2, "#cursor"), what="same cursor text in both pages")
+    page2.close()
+
+
+def test_phone_layout_fits_and_puts_numbers_first(launch_browser, station):
+    phone = launch_browser(width=390, height=844)
+    p = open_dashboard(phone, station)
+    width = p.evaluate("document.documentElement.scrollWidth")
+    assert width <= 390, f"page wider than the phone: {width}px"
+    numbers = p.locator(".numbers").bounding_box()
+    view = p.locator(".view3d").bounding_box()
+    assert numbers["y"] < view["y"], (
+        f"numbers at y={numbers['y']} should come before the 3D view at {view['y']}"
+    )
+    assert view["width"] <= 390 and view["height"] > 300, view
+    p.close()

@@ -1,0 +1,500 @@
+// Apogee dashboard: /ws/telemetry frames → numbers, plots, timeline; REST for replay, sources, flights.
+// The 3D view is viser's own client in an iframe (see web/README.md for why).
+"use strict";
+
+(function () {
+  const $ = (id) => document.getElementById(id);
+  const PLOT_MIN_DT_S = 0.05; // plots keep at most 20 points per second of flight time
+  const PLOT_MAX_POINTS = 4000; // then decimate by two (and double the spacing)
+  const EVENT_NAMES = ["liftoff", "burnout", "apogee", "drogue", "main", "landing"];
+
+  // Counters that the browser tests and bench/browser.py read.
+  const stats = {
+    wsFrames: 0, wsBytes: 0, stateFrames: 0, replayFrames: 0, eventsFrames: 0,
+    connected: false, firstStateAtMs: null, lastState: null, lastReplay: null, renders: 0,
+    openedAtMs: performance.now(), viserUrl: null, status: null,
+  };
+  window.apogee = stats;
+
+  let latest = null; // newest state frame, drawn on the next animation frame
+  let dirty = false;
+  let replay = null;
+  let events = {}; // live events from the websocket (causal)
+  let replayEvents = null; // every event of the recording (GET /api/replay), for jumping ahead
+  let seeking = false;
+
+  // ------------------------------------------------------------------ helpers
+  const fmt = (x, digits = 1) => (x === null || x === undefined || !Number.isFinite(x) ? "–" : x.toFixed(digits));
+  const num = (x) => (x === null || x === undefined || !Number.isFinite(x) ? null : x);
+
+  // A page opened as /?token=… (server bound beyond loopback) sends the token with control calls;
+  // the server also keeps it in a same-site cookie.
+  const TOKEN = new URLSearchParams(location.search).get("token");
+
+  async function api(path, body, method) {
+    const opts = { method: method || (body === undefined ? "GET" : "POST"), headers: {} };
+    if (TOKEN && opts.method !== "GET") opts.headers["X-Apogee-Token"] = TOKEN;
+    if (body !== undefined) {
+      opts.headers["Content-Type"] = "application/json";
+      opts.body = JSON.stringify(body);
+    }
+    const r = await fetch(path, opts);
+    const text = await r.text();
+    let data = null;
+    try { data = text ? JSON.parse(text) : null; } catch (_) { data = text; }
+    if (!r.ok) {
+      const detail = data && data.detail ? data.detail : text || r.statusText;
+      throw new Error(`${path}: ${typeof detail === "string" ? detail : JSON.stringify(detail)}`);
+    }
+    return data;
+  }
+
+  // ------------------------------------------------------------------ plots
+  function makeSeries(names) {
+    return { t: [], cols: names.map(() => []), lastT: -Infinity, dt: PLOT_MIN_DT_S };
+  }
+  const series = {
+    alt: makeSeries(["altitude"]),
+    vs: makeSeries(["vertical speed"]),
+    acc: makeSeries(["measured", "seed model"]),
+    tilt: makeSeries(["tilt", "tilt 2σ"]),
+  };
+
+  function pushPoint(s, t, values) {
+    if (t < s.lastT - 1e-6) truncate(s, t); // replay seek backwards
+    if (t - s.lastT < s.dt) return;
+    s.t.push(t);
+    values.forEach((v, i) => s.cols[i].push(num(v)));
+    s.lastT = t;
+    if (s.t.length > PLOT_MAX_POINTS) {
+      const keep = (_, i) => i % 2 === 0;
+      s.t = s.t.filter(keep);
+      s.cols = s.cols.map((c) => c.filter(keep));
+      s.dt *= 2;
+    }
+  }
+
+  function truncate(s, t) {
+    let n = s.t.length;
+    while (n > 0 && s.t[n - 1] >= t) n--;
+    s.t.length = n;
+    s.cols.forEach((c) => { c.length = n; });
+    s.lastT = n ? s.t[n - 1] : -Infinity;
+  }
+
+  const plots = {};
+  function makePlot(key, el, title, unit, colors) {
+    const width = Math.max(240, el.clientWidth || 300);
+    const opts = {
+      title, width, height: 170,
+      scales: { x: { time: false } },
+      legend: { show: series[key].cols.length > 1 },
+      axes: [{ label: "s", size: 32 }, { label: unit, size: 50 }],
+      series: [{ label: "t" }].concat(
+        series[key].cols.map((_, i) => ({ stroke: colors[i], width: 1.5, spanGaps: false })),
+      ),
+    };
+    const names = {
+      alt: ["altitude (m)"], vs: ["vertical speed (m/s)"],
+      acc: ["measured", "seed model"], tilt: ["tilt (°)", "tilt + 2σ"],
+    }[key];
+    opts.series.slice(1).forEach((s, i) => { s.label = names[i]; });
+    if (key === "tilt") opts.series[2].dash = [4, 4];
+    plots[key] = new uPlot(opts, [[], ...series[key].cols.map(() => [])], el);
+  }
+
+  function initPlots() {
+    if (typeof uPlot === "undefined") return;
+    makePlot("alt", $("plot-alt"), "altitude above pad", "m", ["#eb5014"]);
+    makePlot("vs", $("plot-vs"), "vertical speed", "m/s", ["#3c6eff"]);
+    makePlot("acc", $("plot-acc"), "axial acceleration", "m/s²", ["#1c1f24", "#d68f1f"]);
+    makePlot("tilt", $("plot-tilt"), "tilt", "°", ["#1f9d55", "#9ca3af"]);
+    const ro = new ResizeObserver(() => {
+      for (const [key, p] of Object.entries(plots)) {
+        const w = Math.max(240, $("plot-" + key).clientWidth);
+        if (Math.abs(w - p.width) > 4) p.setSize({ width: w, height: 170 });
+      }
+    });
+    ro.observe(document.querySelector(".plots"));
+  }
+
+  let lastPlotDraw = 0;
+  function drawPlots(now) {
+    if (now - lastPlotDraw < 100) return; // 10 Hz is plenty for a plot
+    lastPlotDraw = now;
+    for (const [key, p] of Object.entries(plots)) {
+      const s = series[key];
+      p.setData([s.t, ...s.cols]);
+    }
+  }
+
+  // ------------------------------------------------------------------ numbers
+  function setText(id, text) {
+    const el = $(id);
+    if (el && el.textContent !== text) el.textContent = text;
+  }
+
+  function drawNumbers(m) {
+    setText("v-altitude", fmt(m.altitude_m, 1));
+    setText("v-vspeed", fmt(m.vertical_speed_mps, 1));
+    setText("v-accel", fmt(m.accel_mps2, 1));
+    setText("v-tilt", fmt(m.tilt_deg, 1));
+    setText("v-tilt-sigma", Number.isFinite(m.tilt_sigma_deg) ? `° ± ${m.tilt_sigma_deg.toFixed(1)}` : "°");
+    setText("v-roll", fmt(m.roll_rate_dps, 0));
+    setText("v-tsl", fmt(m.time_since_liftoff_s, 1));
+    setText("v-maxalt", fmt(m.max_altitude_m, 1));
+    setText("v-papogee", fmt(m.predicted_apogee_m, 0));
+    setText("v-time", fmt(m.time_s, 2));
+    setText("v-age", fmt(m.sample_age_s, 2));
+    const gps = m.gps;
+    setText("v-gps", gps ? `fix ${gps.fix_type ?? "?"}` : "none");
+    setText("v-sats", gps && gps.satellites !== undefined ? `${gps.satellites} sats` : "");
+    const link = m.link;
+    if (link) {
+      setText("v-link", link.packets !== undefined ? `${link.packets}` : "ok");
+      const loss = Number.isFinite(link.loss_pct) ? `${link.loss_pct.toFixed(1)} % loss` : "";
+      const rssi = Number.isFinite(link.rssi) ? ` · rssi ${link.rssi}` : "";
+      setText("v-loss", loss + rssi);
+    } else {
+      setText("v-link", "–");
+      setText("v-loss", "");
+    }
+    const phase = m.phase || "";
+    const badge = $("phase");
+    if (badge.dataset.phase !== phase) {
+      badge.dataset.phase = phase;
+      badge.textContent = phase || "–";
+    }
+  }
+
+  function frame(now) {
+    if (dirty && latest) {
+      dirty = false;
+      drawNumbers(latest);
+      stats.renders++;
+    }
+    drawTimelineCursor();
+    drawPlots(now);
+    requestAnimationFrame(frame);
+  }
+
+  // ------------------------------------------------------------------ telemetry websocket
+  function onState(m) {
+    stats.stateFrames++;
+    if (stats.firstStateAtMs === null) stats.firstStateAtMs = performance.now();
+    stats.lastState = m;
+    latest = m;
+    dirty = true;
+    const t = m.time_s;
+    if (!Number.isFinite(t)) return;
+    pushPoint(series.alt, t, [m.altitude_m]);
+    pushPoint(series.vs, t, [m.vertical_speed_mps]);
+    pushPoint(series.acc, t, [m.accel_mps2, m.seed_accel_mps2]);
+    const sigma = num(m.tilt_sigma_deg);
+    pushPoint(series.tilt, t, [m.tilt_deg, sigma === null ? null : m.tilt_deg + 2 * sigma]);
+  }
+
+  function connect() {
+    const proto = location.protocol === "https:" ? "wss" : "ws";
+    const ws = new WebSocket(`${proto}://${location.host}/ws/telemetry`);
+    ws.onopen = () => {
+      stats.connected = true;
+      const el = $("conn-status");
+      el.textContent = "connected";
+      el.className = "badge ok";
+    };
+    ws.onclose = () => {
+      stats.connected = false;
+      const el = $("conn-status");
+      el.textContent = "disconnected";
+      el.className = "badge bad";
+      setTimeout(connect, 1000);
+    };
+    ws.onmessage = (ev) => {
+      stats.wsFrames++;
+      stats.wsBytes += ev.data.length;
+      let m;
+      try { m = JSON.parse(ev.data); } catch (_) { return; }
+      if (m.type === "state") onState(m);
+      else if (m.type === "replay") onReplay(m);
+      else if (m.type === "events") onEvents(m.events || {});
+    };
+  }
+
+  // ------------------------------------------------------------------ replay
+  function onReplay(m) {
+    stats.replayFrames++;
+    stats.lastReplay = m;
+    replay = m;
+    $("replay-panel").hidden = false;
+    const seek = $("seek");
+    seek.min = String(m.start_s);
+    seek.max = String(m.end_s);
+    if (!seeking) seek.value = String(m.cursor_s);
+    setText("cursor", `${fmt(m.cursor_s - m.start_s, 1)} / ${fmt(m.end_s - m.start_s, 1)} s${m.paused ? " · paused" : ""}`);
+    $("btn-play").classList.toggle("active", !m.paused);
+    $("btn-pause").classList.toggle("active", !!m.paused);
+    const sp = $("speed");
+    if (m.speed === null || m.as_fast_as_possible) setText("cursor", $("cursor").textContent + " · max speed");
+    if (document.activeElement !== sp && Number.isFinite(m.speed)) {
+      const v = String(m.speed);
+      if (![...sp.options].some((o) => o.value === v)) sp.add(new Option(`${m.speed}×`, v));
+      sp.value = v;
+    }
+    drawTimeline();
+  }
+
+  async function replayCall(path, body) {
+    try {
+      const r = await api(path, body);
+      showError("replay-error", null);
+      return r;
+    } catch (e) {
+      showError("replay-error", e);
+      return null;
+    }
+  }
+
+  function initReplayControls() {
+    $("btn-play").onclick = () => replayCall("/api/replay/play", {});
+    $("btn-pause").onclick = () => replayCall("/api/replay/pause", {});
+    $("speed").onchange = (e) => replayCall("/api/replay/speed", { speed: parseFloat(e.target.value) });
+    const seek = $("seek");
+    seek.addEventListener("input", () => { seeking = true; });
+    seek.addEventListener("change", async () => {
+      await replayCall("/api/replay/seek", { time_s: parseFloat(seek.value) });
+      seeking = false;
+    });
+  }
+
+  // ------------------------------------------------------------------ events timeline
+  function eventList() {
+    const out = [];
+    const known = replayEvents || events;
+    for (const name of EVENT_NAMES) {
+      const v = known[name + "_s"] ?? events[name + "_s"];
+      if (Array.isArray(v)) v.forEach((t, i) => Number.isFinite(t) && out.push({ name, label: v.length > 1 ? `${name} ${i + 1}` : name, t }));
+      else if (Number.isFinite(v)) out.push({ name, label: name, t: v });
+    }
+    return out.sort((a, b) => a.t - b.t);
+  }
+
+  function timeRange() {
+    if (replay && Number.isFinite(replay.start_s) && replay.end_s > replay.start_s) return [replay.start_s, replay.end_s];
+    const s = series.alt;
+    const list = eventList();
+    const t0 = Math.min(s.t.length ? s.t[0] : Infinity, list.length ? list[0].t - 5 : Infinity);
+    const t1 = Math.max(s.t.length ? s.t[s.t.length - 1] : -Infinity, list.length ? list[list.length - 1].t + 5 : -Infinity);
+    return Number.isFinite(t0) && t1 > t0 ? [t0, t1] : null;
+  }
+
+  function onEvents(e) {
+    stats.eventsFrames++;
+    stats.events = e;
+    events = e;
+    drawTimeline();
+  }
+
+  function seekTo(t) {
+    if (replay) replayCall("/api/replay/seek", { time_s: t });
+  }
+
+  function drawTimeline() {
+    const bar = $("timeline");
+    const range = timeRange();
+    bar.querySelectorAll(".tl-event").forEach((n) => n.remove());
+    const ul = $("event-list");
+    ul.textContent = "";
+    const jump = $("jump");
+    jump.textContent = "";
+    const list = eventList();
+    list.forEach((ev, i) => { ev.row = i % 2; });
+    for (const ev of list) {
+      const li = document.createElement("li");
+      li.dataset.event = ev.name;
+      li.textContent = `${ev.label} ${fmt(ev.t - (range ? range[0] : 0), 1)} s`;
+      li.onclick = () => seekTo(ev.t);
+      ul.appendChild(li);
+      if (range) {
+        const mark = document.createElement("div");
+        mark.className = "tl-event";
+        mark.dataset.event = ev.name;
+        mark.style.left = `${(100 * (ev.t - range[0])) / (range[1] - range[0])}%`;
+        const label = document.createElement("span");
+        label.textContent = ev.label;
+        label.style.top = ev.row ? "17px" : "2px";
+        mark.appendChild(label);
+        mark.onclick = (e) => { e.stopPropagation(); seekTo(ev.t); };
+        bar.appendChild(mark);
+      }
+    }
+    const seen = new Set();
+    for (const ev of list) {
+      if (seen.has(ev.name)) continue;
+      seen.add(ev.name);
+      const b = document.createElement("button");
+      b.type = "button";
+      b.dataset.event = ev.name;
+      b.textContent = `⇥ ${ev.name}`;
+      b.onclick = () => replayCall("/api/replay/jump", { event: ev.name });
+      jump.appendChild(b);
+    }
+  }
+
+  function drawTimelineCursor() {
+    const range = timeRange();
+    const t = replay ? replay.cursor_s : latest ? latest.time_s : null;
+    if (!range || t === null) return;
+    const x = Math.min(100, Math.max(0, (100 * (t - range[0])) / (range[1] - range[0])));
+    $("timeline-cursor").style.left = `${x}%`;
+  }
+
+  function initTimeline() {
+    $("timeline").addEventListener("click", (e) => {
+      const range = timeRange();
+      if (!range || !replay) return;
+      const box = e.currentTarget.getBoundingClientRect();
+      seekTo(range[0] + ((e.clientX - box.left) / box.width) * (range[1] - range[0]));
+    });
+  }
+
+  // ------------------------------------------------------------------ status, sources, flights
+  function setViser(port) {
+    if (!port || stats.viserUrl) return;
+    const url = `${location.protocol}//${location.hostname}:${port}/`;
+    stats.viserUrl = url;
+    $("viser").src = url;
+    $("viser-missing").hidden = true;
+  }
+
+  function drawSources(list) {
+    const ul = $("source-list");
+    ul.textContent = "";
+    for (const src of list || []) {
+      const li = document.createElement("li");
+      const conn = typeof src === "string" ? src : src.conn || src.name || JSON.stringify(src);
+      li.textContent = conn + (src.packets !== undefined ? ` · ${src.packets} packets` : "");
+      if (src.id !== undefined) {
+        const b = document.createElement("button");
+        b.type = "button";
+        b.textContent = "disconnect";
+        b.onclick = async () => {
+          try { await api(`/api/sources/${encodeURIComponent(src.id)}`, undefined, "DELETE"); } catch (e) { showSourceError(e); }
+          pollStatus();
+        };
+        li.append(" ", b);
+      }
+      ul.appendChild(li);
+    }
+  }
+
+  function showError(id, e) {
+    const p = $(id);
+    p.hidden = !e;
+    p.textContent = e ? String(e.message || e) : "";
+  }
+  const showSourceError = (e) => showError("source-error", e);
+
+  async function pollStatus() {
+    try {
+      const s = await api("/api/status");
+      stats.status = s;
+      setText("mode", s.mode || "–");
+      setViser(s.viser_port);
+      drawSources(s.sources);
+      if (s.mode === "replay") $("replay-panel").hidden = false;
+      const v = s.vehicle;
+      setText("vehicle", v && v.system_id !== undefined && v.system_id !== null ? `vehicle ${v.system_id}/${v.component_id}` : "");
+      const link = s.link;
+      setText("link-detail", link ? Object.entries(link).map(([k, val]) => `${k}=${typeof val === "number" ? +val.toFixed(2) : val}`).join("  ") : "");
+      if (s.replay && !replay) onReplay({ type: "replay", ...s.replay });
+      if (s.mode === "replay" && replayEvents === null) {
+        const r = await api("/api/replay");
+        replayEvents = (r && r.events) || {};
+        stats.replayEvents = replayEvents;
+        drawTimeline();
+      }
+    } catch (e) {
+      console.warn(e);
+    }
+  }
+
+  function humanSize(n) {
+    if (!Number.isFinite(n)) return "";
+    const units = ["B", "kB", "MB", "GB"];
+    let i = 0;
+    while (n >= 1000 && i < units.length - 1) { n /= 1000; i++; }
+    return `${n.toFixed(i ? 1 : 0)} ${units[i]}`;
+  }
+
+  async function loadFlights() {
+    let data;
+    try { data = await api("/api/flights"); } catch (e) { console.warn(e); return; }
+    const flights = Array.isArray(data) ? data : (data && data.flights) || [];
+    const tbody = $("flight-table").querySelector("tbody");
+    tbody.textContent = "";
+    for (const f of flights) {
+      const tr = document.createElement("tr");
+      const id = encodeURIComponent(f.id);
+      const when = f.started_utc ? f.started_utc.replace("T", " ").replace(/\.\d+/, "") : "";
+      const name = [when, f.source || f.file || f.name].filter(Boolean).join(" · ") || `flight ${f.id}`;
+      const td1 = document.createElement("td");
+      td1.textContent = name + (f.status && f.status !== "done" ? ` (${f.status})` : "");
+      const td2 = document.createElement("td");
+      const facts = [];
+      if (Number.isFinite(f.duration_s)) facts.push(`${f.duration_s.toFixed(0)} s`);
+      if (Number.isFinite(f.max_altitude_m)) facts.push(`${f.max_altitude_m.toFixed(0)} m`);
+      if (Number.isFinite(f.size_bytes)) facts.push(humanSize(f.size_bytes));
+      td2.textContent = facts.join(" · ");
+      const td3 = document.createElement("td");
+      for (const kind of ["tlog", "csv", "kml"]) {
+        const a = document.createElement("a");
+        a.href = `/api/flights/${id}/${kind}`;
+        a.textContent = kind;
+        a.setAttribute("download", "");
+        a.className = "download";
+        td3.appendChild(a);
+      }
+      tr.append(td1, td2, td3);
+      tbody.appendChild(tr);
+    }
+  }
+
+  function initForms() {
+    $("source-form").addEventListener("submit", async (e) => {
+      e.preventDefault();
+      const conn = $("source-conn").value.trim();
+      if (!conn) return;
+      try {
+        await api("/api/sources", { conn });
+        showSourceError(null);
+        $("source-conn").value = "";
+      } catch (err) {
+        showSourceError(err);
+      }
+      pollStatus();
+    });
+    $("upload-form").addEventListener("submit", async (e) => {
+      e.preventDefault();
+      const file = $("upload-file").files[0];
+      if (!file) return;
+      const body = new FormData();
+      body.append("file", file);
+      const r = await fetch("/api/flights", { method: "POST", body, headers: TOKEN ? { "X-Apogee-Token": TOKEN } : {} });
+      showError("upload-error", r.ok ? null : new Error(`upload failed: ${await r.text()}`));
+      loadFlights();
+    });
+  }
+
+  // ------------------------------------------------------------------ start
+  initPlots();
+  initReplayControls();
+  initTimeline();
+  initForms();
+  connect();
+  pollStatus();
+  loadFlights();
+  setInterval(pollStatus, 2000);
+  setInterval(loadFlights, 15000);
+  requestAnimationFrame(frame);
+})();

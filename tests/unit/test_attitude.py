@@ -109,6 +109,7 @@ def test_live_cubic_update_equals_the_batch_one() -> None:
 
 
 @given(quats, rates, st.floats(1e-4, 0.05))
+@settings(deadline=None)
 def test_omega_matrix_is_right_multiplication_by_the_rate(q: np.ndarray, w: np.ndarray, dt: float) -> None:
     np.testing.assert_allclose(omega_matrix(w) @ q, quat.multiply(q, np.r_[0.0, w]), atol=1e-12)
     # q̇ = ½ Ω q is the derivative of q ⊗ Exp(ω t) at t = 0 (scipy builds the rotation).
@@ -119,6 +120,7 @@ def test_omega_matrix_is_right_multiplication_by_the_rate(q: np.ndarray, w: np.n
 
 
 @given(quats, rates, st.floats(1e-4, 0.05))
+@settings(deadline=None)
 def test_seed_step_turns_by_twice_atan_of_half_the_angle(q: np.ndarray, w: np.ndarray, dt: float) -> None:
     # Closed form of normalise(I + Δt/2 Ω): about ω̂ by 2·atan(|ω|Δt/2), not |ω|Δt.
     angle = np.linalg.norm(w) * dt

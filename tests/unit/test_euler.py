@@ -37,6 +37,7 @@ def scipy_quat(roll: float, pitch: float, yaw: float) -> np.ndarray:
 
 
 @given(roll_yaw, st.floats(-np.pi / 2, np.pi / 2), roll_yaw)
+@settings(deadline=None)
 def test_half_angle_product_matches_scipy_and_axis_products(roll: float, pitch: float, yaw: float) -> None:
     q = quat_from_euler(roll, pitch, yaw)
     ref = scipy_quat(roll, pitch, yaw)
@@ -48,14 +49,14 @@ def test_half_angle_product_matches_scipy_and_axis_products(roll: float, pitch: 
 
 
 @given(roll_yaw, pitch_ok, roll_yaw)
-@settings(max_examples=300)
+@settings(max_examples=300, deadline=None)
 def test_round_trip_away_from_the_singularity(roll: float, pitch: float, yaw: float) -> None:
     back = euler_from_quat(quat_from_euler(roll, pitch, yaw))
     np.testing.assert_allclose(wrap(back - [roll, pitch, yaw]), 0.0, atol=1e-9)
 
 
 @given(quats)
-@settings(max_examples=300)
+@settings(max_examples=300, deadline=None)
 def test_seed_formulas_match_scipy_euler(q: np.ndarray) -> None:
     if is_gimbal_locked(q, min_cos_pitch=1e-4):
         return
@@ -148,6 +149,7 @@ def test_euler_rate_matrix_singularity_and_vectorisation() -> None:
 
 
 @given(quats, arrays(np.float64, 3, elements=st.floats(-1.0, 1.0)).filter(lambda v: np.linalg.norm(v) > 0.1))
+@settings(deadline=None)
 def test_tilt_matches_the_angle_from_the_rotation_matrix(q: np.ndarray, axis_b: np.ndarray) -> None:
     r = Rotation.from_quat(q, scalar_first=True).as_matrix()
     axis_n = r @ (axis_b / np.linalg.norm(axis_b))

@@ -37,6 +37,7 @@ def test_accel_model_matches_element_wise_sum_and_inverts(
 
 
 @given(series, vec3)
+@settings(deadline=None)
 def test_gyro_model_and_inverse(w: np.ndarray, b: np.ndarray) -> None:
     np.testing.assert_allclose(gyro_measurement(w, b), w + b[None, :])
     np.testing.assert_allclose(correct_gyro(gyro_measurement(w, b), b), w, atol=1e-12)

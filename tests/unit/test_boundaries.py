@@ -11,7 +11,7 @@ REPO = Path(__file__).resolve().parents[2]
 
 ALLOWED = {
     "estimator": {"estimator", "numpy", "numba", "scipy"},
-    "replay": {"estimator", "replay", "numpy", "pymavlink", "scipy"},
+    "replay": {"estimator", "replay", "numpy", "pymavlink", "scipy", "tqdm"},
     "web": {"estimator", "web", "numpy", "viser"},
 }
 STDLIB_FORBIDDEN_IN_ESTIMATOR = {

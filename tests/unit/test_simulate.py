@@ -3,12 +3,14 @@ of the truth, sensor statistics matching their settings, presets' headline numbe
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import json
 import math
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from estimator import quaternion as quat
 from replay.rocket_config import (
@@ -18,6 +20,7 @@ from replay.rocket_config import (
     RocketConfig,
     StageConfig,
     WindConfig,
+    load_preset,
 )
 from replay.simulate import (
     TRUTH_COLUMNS,
@@ -31,11 +34,23 @@ from replay.simulate import (
 G0 = 9.80665
 
 
+def quick(preset: str, **sensor_changes) -> RocketConfig:
+    """A preset with a fast descent (tiny drogue, main at 60 m) and 2 s on the pad: same ascent, less time."""
+    config = load_preset(preset)
+    recovery = dataclasses.replace(
+        config.recovery, drogue_cd_area_m2=0.03, main_alt_m=60.0, main_cd_area_m2=1.0, landed_time_s=2.0
+    )
+    launch = dataclasses.replace(config.launch, pad_time_s=2.0)
+    return dataclasses.replace(config, recovery=recovery, launch=launch, **sensor_changes)
+
+
 @functools.cache
-def flight(
-    preset: str, *, rate: float = 50.0, axis: str = "+x", seed: int = 0, pad: float = 5.0
-) -> SimulatedFlight:
-    return simulate(preset, seed=seed, imu_rate_hz=rate, axis=axis, pad_time_s=pad)
+def quick_flight(preset: str, rate: float = 50.0, axis: str = "+x", seed: int = 0) -> SimulatedFlight:
+    return simulate(quick(preset), imu_rate_hz=rate, axis=axis, seed=seed)
+
+
+def transitions(phase: np.ndarray) -> list[str]:
+    return [str(p) for i, p in enumerate(phase) if i == 0 or p != phase[i - 1]]
 
 
 def vacuum_rocket(*, thrust_n: float, burn_s: float, m0_kg: float, prop_kg: float) -> RocketConfig:
@@ -101,7 +116,7 @@ def test_vacuum_vertical_flight_matches_the_rocket_equation() -> None:
 
 
 def test_truth_is_sampled_at_the_imu_times_and_phases_are_ordered() -> None:
-    sim = flight("high-power")
+    sim = quick_flight("high-power")
     t = sim.truth.time_s
     np.testing.assert_array_equal(t, sim.log.imu_time_s)
     assert np.allclose(np.diff(t), 1 / 50.0)
@@ -121,7 +136,7 @@ def test_truth_is_sampled_at_the_imu_times_and_phases_are_ordered() -> None:
 
 def test_truth_kinematics_are_consistent() -> None:
     """dv/dt = R(q_nb)·f_b + g and q̇ = ½ q ⊗ ω_b, checked by finite differences in coast."""
-    sim = flight("high-power", rate=400.0, pad=1.0)
+    sim = quick_flight("high-power", rate=400.0)
     tr = sim.truth
     coast = np.flatnonzero(tr.phase == "coast")[100:-100]
     dt = tr.time_s[1] - tr.time_s[0]
@@ -139,7 +154,7 @@ def test_truth_kinematics_are_consistent() -> None:
 
 
 def test_truth_csv_and_events_json(tmp_path: Path) -> None:
-    sim = flight("high-power")
+    sim = quick_flight("high-power")
     csv_path, events_path = tmp_path / "t.csv", tmp_path / "t.events.json"
     write_truth_csv(sim.truth, csv_path)
     write_events_json(sim.truth.events, events_path)
@@ -172,11 +187,101 @@ def test_truth_csv_and_events_json(tmp_path: Path) -> None:
 
 
 def test_same_seed_same_flight_other_seed_other_noise() -> None:
-    a = simulate("model", seed=7, imu_rate_hz=50.0, pad_time_s=2.0)
-    b = simulate("model", seed=7, imu_rate_hz=50.0, pad_time_s=2.0)
-    c = simulate("model", seed=8, imu_rate_hz=50.0, pad_time_s=2.0)
+    a = simulate(quick("model"), seed=7, imu_rate_hz=50.0)
+    b = simulate(quick("model"), seed=7, imu_rate_hz=50.0)
+    c = quick_flight("model", seed=8)
     np.testing.assert_array_equal(a.log.accel_mps2, b.log.accel_mps2)
     np.testing.assert_array_equal(a.log.gps_lat_deg, b.log.gps_lat_deg)
     np.testing.assert_array_equal(a.truth.pos_ned_m, b.truth.pos_ned_m)
     assert not np.array_equal(a.log.gyro_rps, c.log.gyro_rps)
     assert not np.array_equal(a.truth.pos_ned_m, c.truth.pos_ned_m)  # gusts differ too
+
+
+# --- presets, rates, mounting ---------------------------------------------------------------------
+
+
+def test_high_power_headline_numbers() -> None:
+    sim = quick_flight("high-power")
+    head, ev = sim.truth.headline(), sim.truth.events
+    assert 2500 < ev["apogee_m"] < 3500, f"apogee {ev['apogee_m']:.0f} m, want ≈ 3 km"
+    assert 11.0 < head["peak_axial_g"] < 14.5, f"peak {head['peak_axial_g']:.1f} g, want ≈ 12 g"
+    assert 850 < head["max_roll_rate_dps"] < 1200, f"roll {head['max_roll_rate_dps']:.0f} °/s, want ≈ 1000"
+    assert head["max_speed_mps"] < 340, "stays subsonic"
+
+
+def test_model_rocket_is_small_slow_and_low() -> None:
+    head, ev = quick_flight("model").truth.headline(), quick_flight("model").truth.events
+    assert 100 < ev["apogee_m"] < 500, f"apogee {ev['apogee_m']:.0f} m"
+    assert head["peak_axial_g"] < 8.0, f"peak {head['peak_axial_g']:.1f} g"
+    assert 20 < head["max_roll_rate_dps"] < 200, f"roll {head['max_roll_rate_dps']:.0f} °/s"
+    assert head["max_speed_mps"] < 100
+
+
+def test_two_stage_has_two_burnouts_and_a_coast_between() -> None:
+    sim = quick_flight("two-stage")
+    ev, stages = sim.truth.events, sim.config.stages
+    assert len(ev["burnout_s"]) == 2, ev["burnout_s"]
+    sustainer_burn = stages[1].eng.burnout_s
+    gap = ev["burnout_s"][1] - ev["burnout_s"][0]
+    assert abs(gap - (stages[1].ignition_delay_s + sustainer_burn)) < 1e-9, gap
+    assert transitions(sim.truth.phase)[:5] == ["pad", "boost", "coast", "boost", "coast"]
+    assert ev["apogee_m"] > quick_flight("high-power").truth.events["apogee_m"]
+    # the booster airframe and spent motor drop at sustainer ignition: the sustainer is lighter
+    head = sim.truth.headline()
+    assert head["max_speed_mps"] > 300, head
+
+
+def test_gentle_does_not_roll() -> None:
+    sim = quick_flight("gentle")
+    head = sim.truth.headline()
+    assert head["max_roll_rate_dps"] < 1e-6, head
+    assert 800 < sim.truth.events["apogee_m"] < 2000
+    assert head["peak_axial_g"] < 10.0
+
+
+@pytest.mark.parametrize("rate", [50.0, 100.0, 400.0])
+def test_imu_rates(rate: float) -> None:
+    sim = quick_flight("high-power", rate=rate)
+    t = sim.log.imu_time_s
+    np.testing.assert_array_equal(sim.truth.time_s, t)
+    np.testing.assert_allclose(np.diff(t), 1.0 / rate, rtol=1e-9)
+    assert t[0] == 0.0
+    ref = quick_flight("high-power", rate=50.0).truth.events
+    ev = sim.truth.events
+    assert abs(ev["apogee_m"] - ref["apogee_m"]) < 0.05, (ev["apogee_m"], ref["apogee_m"])
+    assert abs(ev["landing_s"] - ref["landing_s"]) < 0.05
+
+
+@pytest.mark.parametrize("axis", ["+z", "-y", "-x"])
+def test_mounting_axis_moves_the_readings_not_the_rocket(axis: str) -> None:
+    ref, sim = quick_flight("model", axis="+x"), quick_flight("model", axis=axis)
+    axis_b = {"+z": [0, 0, 1], "-y": [0, -1, 0], "-x": [-1, 0, 0]}[axis]
+    np.testing.assert_array_equal(sim.truth.rocket_axis_b, axis_b)
+    pad = sim.truth.phase == "pad"
+    mean = np.mean(sim.log.accel_mps2[pad], axis=0)
+    assert float(mean @ np.array(axis_b)) > 9.7, f"pad accel {mean} should read +1 g along {axis}"
+    other = np.linalg.norm(mean - (mean @ np.array(axis_b)) * np.array(axis_b))
+    assert other < 1.0, f"off-axis {other:.2f} m/s² (the rail leans 3°)"
+    # the same rocket flew: nose direction in NED and roll rate agree with the +x flight
+    nose = quat.rotate(sim.truth.q_nb, np.broadcast_to(sim.truth.rocket_axis_b, sim.truth.q_nb[:, 1:].shape))
+    nose_ref = quat.rotate(
+        ref.truth.q_nb, np.broadcast_to(ref.truth.rocket_axis_b, ref.truth.q_nb[:, 1:].shape)
+    )
+    assert np.max(np.abs(nose - nose_ref)) < 1e-9
+    np.testing.assert_allclose(
+        sim.truth.omega_b_rps @ axis_b, ref.truth.omega_b_rps @ ref.truth.rocket_axis_b
+    )
+    np.testing.assert_allclose(sim.truth.pos_ned_m, ref.truth.pos_ned_m)
+
+
+def test_landed_rocket_stays_put() -> None:
+    sim = quick_flight("model")
+    landed = sim.truth.phase == "landed"
+    assert landed.sum() >= 2 * 50 - 1
+    pos = sim.truth.pos_ned_m[landed]
+    assert np.all(pos == pos[0]) and pos[0, 2] == 0.0
+    assert np.all(sim.truth.vel_ned_mps[landed] == 0) and np.all(sim.truth.omega_b_rps[landed] == 0)
+    f = np.linalg.norm(sim.truth.specific_force_b_mps2[landed], axis=1)
+    np.testing.assert_allclose(f, G0)
+    ev = sim.truth.events
+    np.testing.assert_allclose(pos[0, :2], [ev["landing_north_m"], ev["landing_east_m"]])

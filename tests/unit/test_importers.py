@@ -297,3 +297,18 @@ def test_reference_states_that_contradict_the_height_are_reported() -> None:
     text = "\n".join(report.warnings)
     assert "says landed at t = 55.00 s while its own height reads 2000 m" in text, text
     assert "drogue state at t = 25.00 s, 500 m below the maximum height" in text, text
+
+
+def test_cats_second_imu_and_reordered_rows_are_reported(tmp_path: Path) -> None:
+    with gzip.open(CATS / "imu.csv.gz", "rt") as f:
+        header, *rows = f.readlines()
+    rows = rows[:400]
+    second = [r.replace("IMU0", "IMU1", 1) for r in rows[:100]]
+    shuffled = rows[:200] + rows[250:260] + rows[200:250] + rows[260:]  # ten rows late
+    (tmp_path / "imu.csv").write_text(header + "".join(shuffled + second))
+    flight = import_flight("cats", [tmp_path / "imu.csv"])
+    text = "\n".join(flight.report.warnings)
+    assert "several sensors in the file; using IMU0, ignoring IMU1 (100 rows)" in text, text
+    assert "time goes backwards 1 times; rows sorted by time" in text, text
+    assert len(flight.log.imu_time_s) == 400
+    assert np.all(np.diff(flight.log.imu_time_s) > 0)

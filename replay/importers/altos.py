@@ -183,11 +183,15 @@ def import_altos(inputs: Sequence[str | Path]) -> ImportedFlight:
         if stuck:
             level = np.mean([health[c].value for c in stuck])
             others = [f"{c} {health[c].problem}" for c in dead_gyro if c not in stuck]
+            detail = ", ".join(
+                f"{c} within ±1.5 °/s of {health[c].value:.1f} °/s in {100 * health[c].fraction:.0f} % "
+                "of the rows"
+                for c in stuck
+            )
+            pad = ", ".join(f"{c} {cols[c][: min(20, len(t))].mean():.1f}" for c in stuck)
             report.warn(
-                f"gyro columns stuck at {level:.0f} — attitude unavailable ({', '.join(stuck)} sit at "
-                f"{', '.join(f'{health[c].value:.1f}' for c in stuck)} °/s through the flight, pad included"
-                + (f"; {', '.join(others)}" if others else "")
-                + ")"
+                f"gyro columns stuck at {level:.0f} — attitude unavailable ({detail}; on the pad {pad} °/s, "
+                "where a working gyro reads ≈ 0" + (f"; {', '.join(others)}" if others else "") + ")"
             )
         elif dead_gyro:
             report.warn(

@@ -462,6 +462,8 @@ class ColumnHealth:
     """``None`` when usable; ``"all zero"``, ``"all NaN"``, ``"constant"``, ``"stuck"``."""
     value: float = math.nan
     """The constant / stuck value."""
+    fraction: float = math.nan
+    """Share of the samples at the stuck value (within about ±1.5 bands)."""
 
 
 def column_health(
@@ -493,7 +495,8 @@ def column_health(
     centre = float(vals[k]) * stuck_band
     mode = float(np.median(finite[np.abs(finite - centre) <= 1.5 * stuck_band]))
     if best_count >= 0.4 * finite.size and abs(mode) >= stuck_min_abs:
-        return ColumnHealth(name, "stuck", mode)
+        near = float(np.mean(np.abs(finite - mode) <= 1.5 * stuck_band))
+        return ColumnHealth(name, "stuck", mode, near)
     return ColumnHealth(name, None)
 
 

@@ -53,8 +53,15 @@ def serve(config: StationConfig, args: argparse.Namespace) -> int:
 
 
 def common_config(args: argparse.Namespace) -> dict:
+    axis = parse_axis(args.axis)
+    estimator_config = None
+    if axis is not None:
+        from estimator.config import EstimatorConfig
+
+        estimator_config = EstimatorConfig(axis=args.axis.strip().lower())
     return {
         "calibration": None if args.calibration is None else Path(args.calibration),
-        "rocket_axis_b": parse_axis(args.axis),
+        "rocket_axis_b": axis,
+        "estimator_config": estimator_config,
         "flights_dir": None if args.flights is None else Path(args.flights),
     }

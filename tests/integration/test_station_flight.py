@@ -1,0 +1,105 @@
+"""A simulated flight through the whole station with the real estimator: UDP at 10× and a real-time cut.
+
+Sender process → UDP → station (receive, record, decode, estimator process) → websocket. Checked
+against the simulator's truth: every packet recorded byte-identical, the phases in flight order,
+liftoff/apogee within a fraction of a second, apogee height within a few percent.
+"""
+
+from __future__ import annotations
+
+import struct
+
+import httpx
+import pytest
+from mavtools import read_tlog_raw
+from stationkit import FrameReader, running_station, send_tlog, ws_url
+
+from server.station import StationConfig
+
+ORDER = ["pad", "boost", "coast", "apogee", "drogue", "main", "landed"]
+
+
+@pytest.fixture(scope="module")
+def simulated(tmp_path_factory):
+    from replay.encode import write_sensor_log
+    from replay.simulate import simulate
+
+    flight = simulate("model", seed=3, pad_time_s=5.0, imu_rate_hz=400.0)
+    folder = tmp_path_factory.mktemp("flight")
+    path = folder / "model.tlog"
+    write_sensor_log(flight.log, path)
+    return flight, path
+
+
+def phases_in_order(states: list[dict]) -> list[str]:
+    seen: list[str] = []
+    for f in states:
+        if not seen or seen[-1] != f["phase"]:
+            seen.append(f["phase"])
+    return seen
+
+
+def cut_tlog(src, dst, *, until_s: float) -> int:
+    """The records of ``src`` up to ``until_s`` after the first one (a short real-time cut)."""
+    records = read_tlog_raw(src)
+    t0 = records[0][0]
+    keep = [(ts, raw) for ts, raw in records if ts - t0 <= until_s * 1e6]
+    with open(dst, "wb") as f:
+        for ts, raw in keep:
+            f.write(struct.pack(">Q", ts) + raw)
+    return len(keep)
+
+
+def live(tmp_path) -> StationConfig:
+    return StationConfig(sources=("udpin:127.0.0.1:0",), flights_dir=tmp_path / "flights")
+
+
+@pytest.mark.slow
+def test_simulated_flight_over_udp_at_10x(tmp_path, simulated) -> None:
+    flight, tlog = simulated
+    truth = flight.truth.events
+    sent = [raw for _, raw in read_tlog_raw(tlog)]
+    last_t = float(flight.log.imu_time_s[-1])
+    with running_station(live(tmp_path)) as gs:
+        reader = FrameReader(ws_url(gs))
+        sender = send_tlog(tlog, gs.station.sources[1].address[1], speed=10.0)
+        assert sender.wait(60) == 0
+        final = reader.wait_for(lambda f: f["type"] == "state" and f["time_s"] >= last_t - 1e-6, timeout_s=30)
+        events = reader.wait_for(lambda f: f["type"] == "events" and f["events"]["landing_s"] is not None)
+        status = httpx.get(gs.url + "api/status").json()
+        recording = gs.station.recorder.path
+        reader.close()
+    assert [raw for _, raw in read_tlog_raw(recording)] == sent, "every packet recorded byte-identical"
+    phases = phases_in_order(reader.states())
+    assert phases[0] == "pad" and phases[-1] == "landed", phases
+    assert [p for p in ORDER if p in phases] == phases, f"phases out of flight order: {phases}"
+    assert {"boost", "coast", "drogue"} <= set(phases), phases
+    ev = events["events"]
+    assert abs(ev["liftoff_s"] - truth["liftoff_s"]) < 0.2, (ev["liftoff_s"], truth["liftoff_s"])
+    assert abs(ev["apogee_s"] - truth["apogee_s"]) < 0.5, (ev["apogee_s"], truth["apogee_s"])
+    assert ev["apogee_m"] == pytest.approx(truth["apogee_m"], rel=0.05), (ev["apogee_m"], truth["apogee_m"])
+    assert final["max_altitude_m"] == pytest.approx(truth["apogee_m"], rel=0.05)
+    assert final["time_since_liftoff_s"] == pytest.approx(last_t - ev["liftoff_s"], abs=0.01)
+    assert status["phase"] == "landed" and status["link"]["loss_pct"] == 0.0
+    assert status["worker"]["restarts"] == 0 and status["worker"]["errors"] == 0
+
+
+@pytest.mark.slow
+def test_real_time_cut_of_the_flight(tmp_path, simulated) -> None:
+    flight, tlog = simulated
+    truth = flight.truth.events
+    cut = tmp_path / "cut.tlog"
+    n = cut_tlog(tlog, cut, until_s=truth["liftoff_s"] + 3.0)  # pad, liftoff, boost, into coast
+    with running_station(live(tmp_path)) as gs:
+        reader = FrameReader(ws_url(gs))
+        sender = send_tlog(cut, gs.station.sources[1].address[1], speed=1.0)
+        assert sender.wait(60) == 0
+        reader.wait_for(lambda f: f["type"] == "state" and f["time_s"] >= truth["liftoff_s"] + 2.9)
+        recording = gs.station.recorder.path
+        reader.close()
+    assert len(read_tlog_raw(recording)) == n
+    states = reader.states()
+    phases = phases_in_order(states)
+    assert phases[:3] == ["pad", "boost", "coast"], phases
+    ages = sorted(f["sample_age_s"] for f in states if f["sample_age_s"] is not None)
+    assert ages[len(ages) // 2] < 0.05, f"median sample age {ages[len(ages) // 2]:.3f} s at real time"

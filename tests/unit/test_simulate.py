@@ -14,6 +14,10 @@ import pytest
 
 from estimator import quaternion as quat
 from replay.rocket_config import (
+    AccelConfig,
+    BaroConfig,
+    GpsConfig,
+    GyroConfig,
     LaunchConfig,
     RecoveryConfig,
     RocketBody,
@@ -285,3 +289,170 @@ def test_landed_rocket_stays_put() -> None:
     np.testing.assert_allclose(f, G0)
     ev = sim.truth.events
     np.testing.assert_allclose(pos[0, :2], [ev["landing_north_m"], ev["landing_east_m"]])
+
+
+# --- sensor models --------------------------------------------------------------------------------
+
+EARTH_RATE = 7.2921159e-5
+
+
+def sensor_flight(
+    *, rate: float = 400.0, pad: float = 20.0, seed: int = 1, **sensors: object
+) -> SimulatedFlight:
+    config = quick("model")
+    config = dataclasses.replace(
+        config,
+        launch=dataclasses.replace(config.launch, pad_time_s=pad),
+        sensors=dataclasses.replace(config.sensors, **sensors),
+    )
+    return simulate(config, imu_rate_hz=rate, seed=seed)
+
+
+def pad_rows(sim: SimulatedFlight, margin_s: float = 0.5) -> np.ndarray:
+    return np.flatnonzero(sim.truth.time_s < sim.truth.events["liftoff_s"] - margin_s)
+
+
+@pytest.mark.parametrize("rate", [100.0, 400.0])
+def test_pad_noise_and_bias_match_their_settings(rate: float) -> None:
+    gyro = GyroConfig(bias_dps=(0.5, -0.3, 0.2), noise_density_dps_per_rthz=0.01)
+    accel = AccelConfig(bias_mps2=(0.1, -0.2, 0.15), noise_density_mps2_per_rthz=0.003)
+    sim = sensor_flight(rate=rate, gyro=gyro, accel=accel)
+    rows = pad_rows(sim)
+    n = len(rows)
+    lat = math.radians(sim.truth.pad_lat_deg)
+    earth_b = quat.rotate(
+        quat.conjugate(sim.truth.q_nb[0]), EARTH_RATE * np.array([math.cos(lat), 0, -math.sin(lat)])
+    )
+
+    sigma_g = math.radians(0.01) * math.sqrt(rate)  # density · sqrt(rate)
+    mean_g = np.mean(sim.log.gyro_rps[rows], axis=0)
+    want_g = np.radians(gyro.bias_dps) + earth_b
+    assert np.all(np.abs(mean_g - want_g) < 4 * sigma_g / math.sqrt(n)), (
+        np.degrees(mean_g),
+        np.degrees(want_g),
+    )
+    std_g = np.std(sim.log.gyro_rps[rows], axis=0)
+    assert np.all(np.abs(std_g / sigma_g - 1) < 0.06), f"gyro std {std_g} vs {sigma_g:.5f} rad/s"
+
+    sigma_a = 0.003 * math.sqrt(rate)
+    resid = sim.log.accel_mps2[rows] - sim.truth.specific_force_b_mps2[rows]
+    assert np.all(np.abs(np.mean(resid, axis=0) - accel.bias_mps2) < 4 * sigma_a / math.sqrt(n)), resid.mean(
+        0
+    )
+    std_a = np.std(resid, axis=0)
+    assert np.all(np.abs(std_a / sigma_a - 1) < 0.06), f"accel std {std_a} vs {sigma_a:.5f} m/s²"
+    # the pad reading itself is +1 g up, i.e. along the leaning rocket axis
+    assert abs(np.linalg.norm(np.mean(sim.log.accel_mps2[rows], axis=0) - accel.bias_mps2) - G0) < 0.01
+
+
+def test_scale_misalignment_and_g_sensitivity_follow_the_drawn_errors() -> None:
+    gyro = GyroConfig(
+        scale_error=(0.01, -0.02, 0.005),
+        misalignment_deg=0.5,
+        g_sensitivity_dps_per_g=0.1,
+        noise_density_dps_per_rthz=0,
+    )
+    accel = AccelConfig(
+        scale_error=(0.02, -0.01, 0.03), misalignment_deg=0.5, noise_density_mps2_per_rthz=0.0
+    )
+    sim = sensor_flight(rate=100.0, pad=2.0, gyro=gyro, accel=accel)
+    err = sim.imu_errors
+    np.testing.assert_allclose(np.diag(err.accel_g), 1 + np.array(accel.scale_error), atol=0.001)
+    off = err.accel_g[~np.eye(3, dtype=bool)]
+    assert 0 < np.max(np.abs(off)) < 5 * math.radians(0.5)
+    f, w = sim.truth.specific_force_b_mps2, sim.truth.omega_b_rps
+    np.testing.assert_allclose(sim.log.accel_mps2, np.clip(f @ err.accel_g.T, -16 * G0, 16 * G0), atol=1e-9)
+    # in flight the gyro reads G_g·(w + Earth rate) + k_g·f
+    rows = np.flatnonzero(sim.truth.phase == "coast")
+    want = w[rows] @ err.gyro_g.T + math.radians(0.1) / G0 * f[rows]
+    assert np.max(np.abs(sim.log.gyro_rps[rows] - want)) < 2 * EARTH_RATE
+    # on the pad: g-sensitivity shows as a bias along the axis that senses gravity
+    pad = pad_rows(sim)
+    assert (
+        abs(np.mean(sim.log.gyro_rps[pad, 0]) - math.radians(0.1) * np.mean(f[pad, 0]) / G0) < 2 * EARTH_RATE
+    )
+
+
+def test_bias_random_walk_grows_as_sqrt_time() -> None:
+    gyro = GyroConfig(bias_random_walk_dps_per_rts=0.05, noise_density_dps_per_rthz=0.0)
+    sim = sensor_flight(rate=100.0, pad=30.0, gyro=gyro, seed=3)
+    rows = pad_rows(sim)
+    steps = np.diff(sim.log.gyro_rps[rows], axis=0)
+    sigma = math.radians(0.05) * math.sqrt(1 / 100.0)
+    assert np.all(np.abs(np.std(steps, axis=0) / sigma - 1) < 0.05), (np.std(steps, axis=0), sigma)
+
+
+def test_readings_clip_at_full_scale() -> None:
+    config = quick("high-power")
+    sensors = dataclasses.replace(
+        config.sensors, gyro=GyroConfig(range_dps=500.0), accel=AccelConfig(range_g=8.0)
+    )
+    sim = simulate(dataclasses.replace(config, sensors=sensors), imu_rate_hz=50.0)
+    assert math.isclose(float(np.max(np.abs(sim.log.gyro_rps))), math.radians(500.0))
+    assert math.isclose(float(np.max(sim.log.accel_mps2[:, 0])), 8 * G0)
+    assert sim.truth.headline()["peak_axial_g"] > 11, "the truth is not clipped"
+
+
+def _geodetic_to_ned(lat, lon, alt, lat0, lon0, alt0):
+    """WGS-84 local tangent plane, inverted independently of the simulator's forward map."""
+    a, e2 = 6378137.0, 6.69437999014e-3
+    s2 = math.sin(math.radians(lat0)) ** 2
+    m = a * (1 - e2) / (1 - e2 * s2) ** 1.5
+    n = a / math.sqrt(1 - e2 * s2)
+    north = np.radians(lat - lat0) * (m + alt0)
+    east = np.radians(lon - lon0) * (n + alt0) * math.cos(math.radians(lat0))
+    return np.column_stack([north, east, alt0 - alt])
+
+
+def test_gps_fixes_arrive_latency_late_and_hold_during_outages() -> None:
+    gps = GpsConfig(
+        horizontal_sigma_m=0.0, vertical_sigma_m=0.0, drift_sigma_m=0.0, velocity_sigma_mps=0.0,
+        dropout_rate_per_min=0.0, latency_s=0.1,
+    )  # fmt: skip
+    sim = sensor_flight(rate=100.0, pad=2.0, gps=gps)
+    log, tr = sim.log, sim.truth
+    np.testing.assert_allclose(np.diff(log.gps_time_s), 0.1, atol=1e-9)
+    ned = _geodetic_to_ned(
+        log.gps_lat_deg, log.gps_lon_deg, log.gps_alt_m, tr.pad_lat_deg, tr.pad_lon_deg, tr.pad_alt_m
+    )
+    valid = log.gps_time_s - 0.1
+    truth_then = np.column_stack([np.interp(valid, tr.time_s, tr.pos_ned_m[:, i]) for i in range(3)])
+    truth_now = np.column_stack([np.interp(log.gps_time_s, tr.time_s, tr.pos_ned_m[:, i]) for i in range(3)])
+    assert np.max(np.abs(ned - truth_then)) < 0.01, np.max(np.abs(ned - truth_then))
+    assert np.max(np.abs(ned - truth_now)) > 3.0, "a fix describes the rocket 0.1 s before its stamp"
+    assert set(log.gps_fix_type.tolist()) == {3}
+
+    outages = GpsConfig(dropout_rate_per_min=6.0, dropout_duration_s=1.0)
+    sim = sensor_flight(rate=50.0, pad=2.0, gps=outages, seed=5)
+    fix = sim.log.gps_fix_type
+    lost = fix == 1
+    expected = 6.0 * sim.truth.time_s[-1] / 60 * 10  # outages × fixes per outage, before overlaps
+    assert 0.3 * expected < lost.sum() < 1.3 * expected, (lost.sum(), expected)
+    assert set(fix.tolist()) == {1, 3}
+    starts = np.flatnonzero(lost[1:] & ~lost[:-1]) + 1
+    for i in starts:  # held at the last fix
+        assert sim.log.gps_lat_deg[i] == sim.log.gps_lat_deg[i - 1]
+    assert np.all(sim.log.gps_satellites[lost] < 4) and np.all(sim.log.gps_satellites[~lost] >= 4)
+
+
+def test_baro_reads_isa_pressure_with_its_lag() -> None:
+    def isa(h_msl):  # ISO 2533 troposphere, written out here
+        return 101325.0 * (1 - 0.0065 * h_msl / 288.15) ** (9.80665 / (287.05287 * 0.0065))
+
+    sim = sensor_flight(rate=50.0, pad=2.0, baro=BaroConfig(noise_pa=0.0, lag_s=0.0))
+    log, tr = sim.log, sim.truth
+    h = tr.pad_alt_m - np.interp(log.baro_time_s, tr.time_s, tr.pos_ned_m[:, 2])
+    np.testing.assert_allclose(log.baro_pressure_pa, isa(h), rtol=1e-9)
+
+    lag = sensor_flight(rate=50.0, pad=2.0, baro=BaroConfig(noise_pa=0.0, lag_s=0.5))
+    tb, tr = lag.log.baro_time_s, lag.truth
+
+    def true_p(t):
+        return isa(tr.pad_alt_m - np.interp(t, tr.time_s, tr.pos_ned_m[:, 2]))
+
+    coast = (tb > tr.events["burnout_s"][0] + 1.0) & (tb < tr.events["apogee_s"] - 1.0)
+    # a first-order lag on a smooth input reads about the input τ earlier: y(t) ≈ p(t − τ)
+    excess = lag.log.baro_pressure_pa[coast] - true_p(tb[coast])
+    delayed = true_p(tb[coast] - 0.5) - true_p(tb[coast])
+    assert np.all(excess > 0), "pressure falls on the way up: the lagged reading stays above it"
+    np.testing.assert_allclose(excess, delayed, rtol=0.25)

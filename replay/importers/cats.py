@@ -316,3 +316,69 @@ def _states(table: CsvTable | None, t_ref: np.ndarray, offset: float, report: Im
         + ", ".join(f"{n} at {t:.2f} s" for n, t in zip(names, t_state, strict=True))
     )
     return out.astype("<U8")
+
+
+def write_cats(
+    log: SensorLog,
+    directory: str | Path,
+    *,
+    reference: OnboardReference | None = None,
+    time_shift_s: float = 0.0,
+) -> list[Path]:
+    """Write a SensorLog (and a reference) in the CATS file layout — the inverse of :func:`import_cats`.
+
+    For round-trip tests and for feeding simulated flights through the importer. ``ts`` = vehicle
+    time + ``time_shift_s``; accel m/s², gyro °/s, pressure Pa (whole pascals, as CATS logs),
+    latitude/longitude as given (no altitude: CATS has none), satellites; flightInfo from the
+    reference's height, vertical speed and acceleration.
+
+    Returns:
+        The files written.
+    """
+    out = Path(directory)
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    gyro_dps = np.degrees(log.gyro_rps)
+    path = out / "imu.csv"
+    with open(path, "w") as f:
+        f.write("ts,id,Ax,Ay,Az,Gx,Gy,Gz\n")
+        for t, a, g in zip(log.imu_time_s + time_shift_s, log.accel_mps2, gyro_dps, strict=True):
+            f.write(f"{t:.3f},IMU0,{a[0]:.10g},{a[1]:.10g},{a[2]:.10g},{g[0]:.10g},{g[1]:.10g},{g[2]:.10g}\n")
+    written.append(path)
+    if len(log.baro_time_s):
+        path = out / "baro.csv"
+        with open(path, "w") as f:
+            f.write("ts,id,T,P\n")
+            for t, p, c in zip(
+                log.baro_time_s + time_shift_s, log.baro_pressure_pa, log.baro_temperature_c, strict=True
+            ):
+                f.write(f"{t:.3f},BARO0,{c:.2f},{p:.0f}\n")
+        written.append(path)
+    if len(log.gps_time_s):
+        path = out / "gnssInfo.csv"
+        with open(path, "w") as f:
+            f.write("ts,latitude,longitude,satellites\n")
+            for t, lat, lon, n in zip(
+                log.gps_time_s + time_shift_s,
+                log.gps_lat_deg,
+                log.gps_lon_deg,
+                log.gps_satellites,
+                strict=True,
+            ):
+                f.write(f"{t:.3f},{lat:.10g},{lon:.10g},{int(n)}\n")
+        written.append(path)
+    if reference is not None and len(reference):
+        path = out / "flightInfo.csv"
+        with open(path, "w") as f:
+            f.write("ts,height,velocity,acceleration\n")
+            accel = np.nan_to_num(reference.accel_mps2)
+            for t, h, v, a in zip(
+                reference.time_s + time_shift_s,
+                reference.height_m,
+                reference.vertical_speed_mps,
+                accel,
+                strict=True,
+            ):
+                f.write(f"{t:.3f},{h:.10g},{v:.10g},{a:.10g}\n")
+        written.append(path)
+    return written

@@ -312,3 +312,16 @@ def test_cats_second_imu_and_reordered_rows_are_reported(tmp_path: Path) -> None
     assert "time goes backwards 1 times; rows sorted by time" in text, text
     assert len(flight.log.imu_time_s) == 400
     assert np.all(np.diff(flight.log.imu_time_s) > 0)
+
+
+def test_write_cats_then_import_gives_the_log_back(tmp_path: Path, cats) -> None:
+    from replay.importers.cats import write_cats
+
+    write_cats(cats.log, tmp_path, reference=cats.reference, time_shift_s=-cats.report.time_offset_s)
+    back = import_flight("cats", [tmp_path])
+    assert back.report.time_offset_s == cats.report.time_offset_s
+    np.testing.assert_allclose(back.log.imu_time_s, cats.log.imu_time_s, atol=1e-9)
+    np.testing.assert_allclose(back.log.accel_mps2, cats.log.accel_mps2, rtol=1e-9)
+    np.testing.assert_allclose(back.log.gyro_rps, cats.log.gyro_rps, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(back.log.baro_pressure_pa, cats.log.baro_pressure_pa)
+    np.testing.assert_allclose(back.reference.height_m, cats.reference.height_m, rtol=1e-9)

@@ -407,6 +407,48 @@ def _plot_attitude(name: str, t: np.ndarray, ours: np.ndarray, ref: np.ndarray) 
     return str(path.relative_to(REPO))
 
 
+# ----------------------------------------------------------------------------- pad length
+
+PAD_LENGTHS_S = (0.3, 3.0)
+"""Pad data before liftoff in the simulated check: as short as the real logs, and comfortable."""
+
+
+def pad_length_check() -> list[str]:
+    """The simulator's two-stage flight with a real log's short pad and with a long one, through
+    the CATS files and importer: is the pad length what separates the real flights from the sims?"""
+    from estimator.run import run
+    from replay.decode import read_sensor_log
+    from replay.importers import import_flight, write_imported_tlog
+    from replay.importers.cats import write_cats
+    from replay.simulate import simulate
+
+    lines = [
+        "| pad before liftoff | apogee ours / truth (m) | Δ apogee | boosts ours / truth | burnouts ours "
+        "| truth |",
+        "|---|---|---|---|---|---|",
+    ]
+    import tempfile
+
+    for pad_s in PAD_LENGTHS_S:
+        sim = simulate("two-stage", seed=0, imu_rate_hz=100.0, pad_time_s=pad_s)
+        with tempfile.TemporaryDirectory() as tmp:
+            write_cats(sim.log, Path(tmp) / "cats", time_shift_s=-sim.truth.events["liftoff_s"])
+            flight = import_flight("cats", [Path(tmp) / "cats"])
+            write_imported_tlog(flight, Path(tmp) / "f.tlog")
+            est = run(read_sensor_log(Path(tmp) / "f.tlog"))
+        shift = flight.report.time_offset_s - sim.truth.events["liftoff_s"]
+        truth_apo = sim.truth.events["apogee_m"]
+        ours_apo = est.events.apogee_m if est.events.apogee_m is not None else math.nan
+        truth_b = [b + shift for b in sim.truth.events["burnout_s"]]
+        ours_b = ", ".join(f"{b:.2f}" for b in est.events.burnout_s)
+        lines.append(
+            f"| {pad_s:g} s | {_fmt(ours_apo, '.0f')} / {truth_apo:.0f} "
+            f"| {_fmt(ours_apo - truth_apo, '+.0f')} m | {len(est.events.burnout_s)} / {len(truth_b)} "
+            f"| {ours_b} | {', '.join(f'{b:.2f}' for b in truth_b)} |"
+        )
+    return lines
+
+
 # ----------------------------------------------------------------------------- tables
 
 
@@ -471,6 +513,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--cuts", action="store_true", help="use the committed cuts even when the shared data exists"
     )
+    parser.add_argument("--no-sim", action="store_true", help="skip the simulated pad-length check (~1 min)")
     args = parser.parse_args(argv)
     import tempfile
 
@@ -515,6 +558,12 @@ def main(argv: list[str] | None = None) -> int:
     for r in tlogs:
         if r.ok:
             print(f"  {r.name}: {r.seconds:.1f} s; plot {r.png}")
+    if not args.no_sim:
+        print()
+        print(
+            "Pad length: the simulated two-stage flight through the CATS files, with a real log's short pad"
+        )
+        print("\n".join(pad_length_check()))
     return 0
 
 

@@ -318,7 +318,7 @@ def rate_segments(
     for s0, s1, d in segments:
         rate = 1.0 / d if d > 0 else math.inf
         if merged and abs(merged[-1][2] - rate) < 0.15 * merged[-1][2]:
-            merged[-1] = (merged[-1][0], s1, rate)
+            merged[-1] = (merged[-1][0], s1, merged[-1][2])  # within 15 %: the same rate
         else:
             merged.append((s0, s1, rate))
     return merged

@@ -321,7 +321,13 @@ def rate_segments(
             merged[-1] = (merged[-1][0], s1, merged[-1][2])  # within 15 %: the same rate
         else:
             merged.append((s0, s1, rate))
-    return merged
+    # each stretch's rate from its own samples: 1 / the median interval inside it
+    out = []
+    for s0, s1, rate in merged:
+        inside = dt[(time_s[:-1] >= s0) & (time_s[1:] <= s1)]
+        med = float(np.median(inside)) if inside.size else 0.0
+        out.append((s0, s1, 1.0 / med if med > 0 else rate))
+    return out
 
 
 def describe_timing(

@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import gzip
 import math
+import re
 import shutil
 from pathlib import Path
 
@@ -219,7 +220,7 @@ def test_timing_reports_rate_changes_gaps_and_jitter(rng) -> None:
     report = ImportReport(format="test")
     describe_timing("imu", t, report)
     text = "\n".join(report.warnings)
-    assert "the sample rate changes once (100 Hz → 10 Hz)" in text, text
+    assert re.search(r"the sample rate changes once \((99|100|101) Hz → 10 Hz\)", text), text
     assert "1 gaps longer than 3× the local sample interval; the largest is 1.100 s" in text, text
     assert "uneven sample times" in text, text
 

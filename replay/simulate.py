@@ -37,7 +37,7 @@ import csv
 import json
 import math
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -484,6 +484,46 @@ def flight_model(config: RocketConfig, rng_wind: np.random.Generator) -> FlightM
     return FlightModel(free, rail, environment, canopy_cda, q_pad, (un, ue, ud))
 
 
+def _axpy(y: Sequence[float], c: float, k: Sequence[float]) -> tuple[float, ...]:
+    """y + c·k for the 13-state vector, written out (3x faster than a comprehension)."""
+    y0, y1, y2, y3, y4, y5, y6, y7, y8, y9, y10, y11, y12 = y
+    k0, k1, k2, k3, k4, k5, k6, k7, k8, k9, k10, k11, k12 = k
+    return (
+        y0 + c * k0,
+        y1 + c * k1,
+        y2 + c * k2,
+        y3 + c * k3,
+        y4 + c * k4,
+        y5 + c * k5,
+        y6 + c * k6,
+        y7 + c * k7,
+        y8 + c * k8,
+        y9 + c * k9,
+        y10 + c * k10,
+        y11 + c * k11,
+        y12 + c * k12,
+    )
+
+
+def _rk4_update(y: Sequence[float], h6: float, a, b, c, d) -> tuple[float, ...]:
+    """y + h/6·(k1 + 2k2 + 2k3 + k4), then the quaternion (elements 6–9) renormalised."""
+    s0 = y[0] + h6 * (a[0] + 2.0 * (b[0] + c[0]) + d[0])
+    s1 = y[1] + h6 * (a[1] + 2.0 * (b[1] + c[1]) + d[1])
+    s2 = y[2] + h6 * (a[2] + 2.0 * (b[2] + c[2]) + d[2])
+    s3 = y[3] + h6 * (a[3] + 2.0 * (b[3] + c[3]) + d[3])
+    s4 = y[4] + h6 * (a[4] + 2.0 * (b[4] + c[4]) + d[4])
+    s5 = y[5] + h6 * (a[5] + 2.0 * (b[5] + c[5]) + d[5])
+    s6 = y[6] + h6 * (a[6] + 2.0 * (b[6] + c[6]) + d[6])
+    s7 = y[7] + h6 * (a[7] + 2.0 * (b[7] + c[7]) + d[7])
+    s8 = y[8] + h6 * (a[8] + 2.0 * (b[8] + c[8]) + d[8])
+    s9 = y[9] + h6 * (a[9] + 2.0 * (b[9] + c[9]) + d[9])
+    inv = 1.0 / math.sqrt(s6 * s6 + s7 * s7 + s8 * s8 + s9 * s9)
+    s10 = y[10] + h6 * (a[10] + 2.0 * (b[10] + c[10]) + d[10])
+    s11 = y[11] + h6 * (a[11] + 2.0 * (b[11] + c[11]) + d[11])
+    s12 = y[12] + h6 * (a[12] + 2.0 * (b[12] + c[12]) + d[12])
+    return (s0, s1, s2, s3, s4, s5, s6 * inv, s7 * inv, s8 * inv, s9 * inv, s10, s11, s12)
+
+
 def _integrate(
     config: RocketConfig,
     stages: list[_Stage],
@@ -542,6 +582,8 @@ def _integrate(
     n_end = n0 + int(MAX_FLIGHT_S / h)
     report = _progress_reporter(progress)
     last_report = n
+    main_armed = rec.main_cd_area_m2 > 0
+    main_alt = rec.main_alt_m
     while n < n_end:
         t = n * h
         j = n - n0
@@ -559,18 +601,13 @@ def _integrate(
         if (n - n0) % substeps == 0:
             states.append(tuple(y))
             forces.append(sf)
-        y2 = [a + h2 * b for a, b in zip(y, k1, strict=True)]
+        y2 = _axpy(y, h2, k1)
         k2, _ = deriv(y2, th1, m1, rho, wn, we, cd, cda)
-        y3 = [a + h2 * b for a, b in zip(y, k2, strict=True)]
+        y3 = _axpy(y, h2, k2)
         k3, _ = deriv(y3, th1, m1, rho, wn, we, cd, cda)
-        y4 = [a + h * b for a, b in zip(y, k3, strict=True)]
+        y4 = _axpy(y, h, k3)
         k4, _ = deriv(y4, th2, m2, rho, wn, we, cd, cda)
-        y_new = [
-            a + h6 * (b1 + 2.0 * (b2 + b3) + b4) for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4, strict=True)
-        ]
-        norm = math.sqrt(y_new[6] ** 2 + y_new[7] ** 2 + y_new[8] ** 2 + y_new[9] ** 2)
-        for i in (6, 7, 8, 9):
-            y_new[i] /= norm
+        y_new = _rk4_update(y, h6, k1, k2, k3, k4)
         t_new = t + h
         n += 1
 
@@ -585,7 +622,8 @@ def _integrate(
             if y_new[0] * un + y_new[1] * ue + y_new[2] * ud >= rail_len and liftoff is not None:
                 on_rail = False
         else:
-            max_alt = max(max_alt, -y_new[2])
+            if -y_new[2] > max_alt:
+                max_alt = -y_new[2]
             if apogee_s is None and t_new > last_burnout and y[5] < 0 <= y_new[5]:
                 frac = -y[5] / (y_new[5] - y[5])
                 apogee_s = t + frac * h
@@ -594,14 +632,9 @@ def _integrate(
                 if rec.drogue_cd_area_m2 > 0:
                     drogue_s = apogee_s + rec.drogue_delay_s
                     events["drogue_s"] = drogue_s
-            if (
-                apogee_s is not None
-                and main_s is None
-                and rec.main_cd_area_m2 > 0
-                and y_new[5] > 0
-                and -y_new[2] <= rec.main_alt_m
-            ):
+            if main_armed and apogee_s is not None and y_new[5] > 0 and -y_new[2] <= main_alt:
                 main_s = t_new
+                main_armed = False
                 events["main_s"] = main_s
             if y_new[2] >= 0 and y_new[5] > 0:
                 frac = -y[2] / (y_new[2] - y[2]) if y_new[2] != y[2] else 1.0

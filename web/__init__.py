@@ -15,7 +15,7 @@ same-origin relay of viser's websocket and not viser's GUI alone. Why:
 * The cost: the browser must reach a second port (viser's). On a field laptop both ports are
   served from the same host, and the page uses its own host name for the iframe, so a phone
   that reaches the page reaches the 3D view too; if only the page's port is forwarded, the
-  dashboard still works and the 3D panel says it is waiting.
+  dashboard still works, without the 3D panel.
 
 See ``web/README.md`` for the page's structure and the tests that drive it in Chromium.
 """

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import io
+import os
 import time
 from pathlib import Path
 
 import numpy as np
 
-CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM = Path(os.environ.get("APOGEE_CHROMIUM", "/usr/bin/chromium"))
+"""Debian's Chromium (``APOGEE_CHROMIUM`` overrides the path, e.g. to check the skip/fail logic)."""
 BROWSER_ARGS = [
     "--headless=new",
     "--no-sandbox",

@@ -5,8 +5,8 @@ DESIGN.md and a fresh user-data-dir per browser; never a browser download. Where
 test cannot run (no Chromium, no Playwright) it is skipped — except in CI (``CI=true``),
 where it fails instead.
 
-The ground station is the real ``apogee demo`` (a subprocess on an ephemeral port), or
-``apogee replay`` of a flight from ``apogee simulate`` while the demo flight is not bundled.
+The ground station is the real ``apogee replay`` (a subprocess on an ephemeral port) of a
+flight made by ``apogee simulate``.
 """
 
 from __future__ import annotations
@@ -157,15 +157,14 @@ def simulated_tlog(folder: Path, *, preset: str = "model", pad_time_s: float = 1
 
 @pytest.fixture(scope="session")
 def station(playwright_instance, tmp_path_factory) -> Iterator[Station]:
-    """One real ground station for the whole browser session (tests set the replay state they need).
+    """One real ground station for the whole browser session: ``apogee replay`` of a simulated flight.
 
-    ``apogee demo``; while the demo flight is not bundled, ``apogee replay`` of a simulated flight.
+    The small "model" rocket with 15 s on the pad (not the 270 s demo flight): the station's
+    pre-pass and catch-up after seeks stay short on a busy 2-core machine. Tests set the
+    replay state they need.
     """
     work = tmp_path_factory.mktemp("station")
-    flights = ["--flights", str(work / "flights")]
-    st = start_station(["demo", *flights], cwd=work)
-    if st is None:
-        st = start_station(["replay", str(simulated_tlog(work)), *flights], cwd=work)
+    st = start_station(["replay", str(simulated_tlog(work)), "--flights", str(work / "flights")], cwd=work)
     assert st is not None, "apogee replay is not built"
     yield st
     st.stop()

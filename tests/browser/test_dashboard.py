@@ -34,7 +34,7 @@ def open_dashboard(browser, station):
     wait_for(
         lambda: page.evaluate("window.apogee && window.apogee.connected"), what="the telemetry websocket"
     )
-    wait_for(lambda: page.evaluate("window.apogee.stateFrames") > 0, what="a state frame")
+    wait_for(lambda: page.evaluate("window.apogee.stateFrames") > 0, timeout_s=45, what="a state frame")
     return page
 
 
@@ -52,9 +52,18 @@ def viser_frame(page):
     return frame
 
 
-@pytest.fixture
+@pytest.fixture(scope="session")
 def page(browser, station):
+    """One dashboard for the session (each load of viser's client costs seconds of software WebGL)."""
     p = open_dashboard(browser, station)
+    yield p
+    p.close()
+
+
+@pytest.fixture(scope="session")
+def phone_page(launch_browser, station):
+    """The dashboard in a second, phone-sized browser (its own profile)."""
+    p = open_dashboard(launch_browser(width=390, height=844), station)
     yield p
     p.close()
 
@@ -115,21 +124,40 @@ def test_altitude_changes_during_replay_and_pause_stops_it(page, station):
 
 
 def test_jump_to_apogee_shows_phase_apogee(page, station):
+    """The jump button seeks to the recording's apogee; playing on from there shows phase "apogee".
+
+    The jump target is the headless (hindsight) apogee time; the live, causal estimator marks
+    apogee a moment after it, so the badge is checked while the replay runs through it.
+    """
     post(station, "/api/replay/pause")
     jump = page.locator('#jump button[data-event="apogee"]')
-    jump.wait_for(timeout=10_000)
+    jump.wait_for(timeout=30_000)
+    apogee_s = page.evaluate("window.apogee.replayEvents.apogee_s")
     jump.click()
-    wait_for(lambda: text(page, "#phase") == "apogee", what='phase badge "apogee"')
-    apogee_s = page.evaluate("window.apogee.lastState.time_s")
-    cursor = page.evaluate("window.apogee.lastReplay.cursor_s")
-    assert abs(apogee_s - cursor) < 2.0, f"state time {apogee_s} far from cursor {cursor}"
+    wait_for(
+        lambda: abs(page.evaluate("window.apogee.lastReplay.cursor_s") - apogee_s) < 0.05,
+        what=f"the cursor at apogee ({apogee_s} s)",
+    )
+    post(station, "/api/replay/speed", {"speed": 0.5})
+    post(station, "/api/replay/play")
+    wait_for(
+        lambda: text(page, "#phase") == "apogee", timeout_s=20, interval_s=0.05, what='phase badge "apogee"'
+    )
+    post(station, "/api/replay/pause")
+    shown_s = page.evaluate("window.apogee.lastState.time_s")
+    assert abs(shown_s - apogee_s) < 3.0, (
+        f"phase apogee shown at {shown_s} s, recording's apogee at {apogee_s} s"
+    )
 
 
 def test_timeline_click_seeks(page, station):
     post(station, "/api/replay/pause")
+    liftoff_s = wait_for(
+        lambda: page.evaluate("window.apogee.replayEvents && window.apogee.replayEvents.liftoff_s"),
+        what="the recording's events from GET /api/replay",
+    )
     mark = page.locator('#timeline .tl-event[data-event="liftoff"]')
     mark.wait_for(timeout=10_000)
-    liftoff_s = page.evaluate("window.apogee.replayEvents.liftoff_s")
     mark.click()
     wait_for(
         lambda: abs(page.evaluate("window.apogee.lastReplay.cursor_s") - liftoff_s) < 0.05,
@@ -137,9 +165,8 @@ def test_timeline_click_seeks(page, station):
     )
 
 
-def test_second_browser_sees_the_same_replay_cursor(page, station, launch_browser):
-    other = launch_browser(width=390, height=844)
-    page2 = open_dashboard(other, station)
+def test_second_browser_sees_the_same_replay_cursor(page, phone_page, station):
+    page2 = phone_page
     post(station, "/api/replay/pause")
     target = status(station)["replay"]["start_s"] + 20.0
     post(station, "/api/replay/seek", {"time_s": target})
@@ -156,12 +183,10 @@ def test_second_browser_sees_the_same_replay_cursor(page, station, launch_browse
     a, b = wait_for(cursors, what=f"both browsers at cursor {target}")
     assert a == pytest.approx(b, abs=1e-6)
     wait_for(lambda: text(page, "#cursor") == text(page2, "#cursor"), what="same cursor text in both pages")
-    page2.close()
 
 
-def test_phone_layout_fits_and_puts_numbers_first(launch_browser, station):
-    phone = launch_browser(width=390, height=844)
-    p = open_dashboard(phone, station)
+def test_phone_layout_fits_and_puts_numbers_first(phone_page):
+    p = phone_page
     width = p.evaluate("document.documentElement.scrollWidth")
     assert width <= 390, f"page wider than the phone: {width}px"
     numbers = p.locator(".numbers").bounding_box()
@@ -170,4 +195,4 @@ def test_phone_layout_fits_and_puts_numbers_first(launch_browser, station):
         f"numbers at y={numbers['y']} should come before the 3D view at {view['y']}"
     )
     assert view["width"] <= 390 and view["height"] > 300, view
-    p.close()
+    assert p.locator("#v-altitude").is_visible() and p.locator("#btn-pause").is_visible()

@@ -319,10 +319,12 @@
         const mark = document.createElement("div");
         mark.className = "tl-event";
         mark.dataset.event = ev.name;
-        mark.style.left = `${(100 * (ev.t - range[0])) / (range[1] - range[0])}%`;
+        const x = (100 * (ev.t - range[0])) / (range[1] - range[0]);
+        mark.style.left = `${x}%`;
         const label = document.createElement("span");
         label.textContent = ev.label;
         label.style.top = ev.row ? "17px" : "2px";
+        if (x > 75) { label.style.left = "auto"; label.style.right = "5px"; }
         mark.appendChild(label);
         mark.onclick = (e) => { e.stopPropagation(); seekTo(ev.t); };
         bar.appendChild(mark);
@@ -408,11 +410,15 @@
       const link = s.link;
       setText("link-detail", link ? Object.entries(link).map(([k, val]) => `${k}=${typeof val === "number" ? +val.toFixed(2) : val}`).join("  ") : "");
       if (s.replay && !replay) onReplay({ type: "replay", ...s.replay });
-      if (s.mode === "replay" && replayEvents === null) {
+      // The recording's events come from the station's pre-pass: ask until it has them.
+      const complete = replayEvents && Number.isFinite(replayEvents.liftoff_s) && Number.isFinite(replayEvents.landing_s);
+      if (s.mode === "replay" && !complete) {
         const r = await api("/api/replay");
-        replayEvents = (r && r.events) || {};
-        stats.replayEvents = replayEvents;
-        drawTimeline();
+        if (r && r.events) {
+          replayEvents = r.events;
+          stats.replayEvents = replayEvents;
+          drawTimeline();
+        }
       }
     } catch (e) {
       console.warn(e);

@@ -654,6 +654,8 @@ def _integrate(
         raise ValueError(f"{config.name}: the flight did not land within {MAX_FLIGHT_S:.0f} s")
     if report is not None:
         report(n * h - t_ign)
+        if hasattr(report, "close"):
+            report.close()
     events["liftoff_s"] = liftoff
     if events["apogee_m"] is None:
         events["apogee_m"] = max_alt if liftoff is not None else None
@@ -667,15 +669,23 @@ def _integrate(
 
 
 def _progress_reporter(progress: bool | Callable[[float], None]) -> Callable[[float], None] | None:
-    """A callback taking the flight time simulated so far (s): the caller's, a plain stderr line, or none."""
+    """A callback taking the flight time simulated so far (s): the caller's, a tqdm bar on stderr, or none."""
     if callable(progress):
         return progress
     if not progress:
         return None
+    from tqdm import tqdm
+
+    bar = tqdm(
+        desc="simulating", file=sys.stderr, leave=False, bar_format="{desc}: {n:.0f} s of flight [{elapsed}]"
+    )
+    done = [0.0]
 
     def report(flight_s: float) -> None:
-        print(f"\rsimulating flight: {flight_s:6.1f} s", end="", file=sys.stderr, flush=True)
+        bar.update(flight_s - done[0])
+        done[0] = flight_s
 
+    report.close = bar.close  # type: ignore[attr-defined]
     return report
 
 
@@ -927,8 +937,6 @@ def simulate(
         rng_wind=rng_wind,
         progress=progress,
     )
-    if progress is True:
-        print(file=sys.stderr)
     events = flight.events
     q_pad = _pad_attitude(config)
     rail_r = quat.to_matrix(q_pad)

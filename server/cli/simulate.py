@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
 from pathlib import Path
 
 from server.cli.errors import CliError
@@ -58,35 +57,14 @@ def run(args: argparse.Namespace) -> int:
         if not path.parent.is_dir():
             raise CliError(f"{path}: directory {path.parent} does not exist")
 
-    progress: object = False
-    bar = None
-    if not args.quiet:
-        from tqdm import tqdm
-
-        bar = tqdm(
-            desc=f"simulating {config.name}",
-            file=sys.stderr,
-            leave=False,
-            bar_format="{desc}: {n:.0f} s of flight simulated [{elapsed}]",
-        )
-        done = [0.0]
-
-        def progress(flight_s: float) -> None:
-            bar.update(flight_s - done[0])
-            done[0] = flight_s
-
-    try:
-        sim = simulate(
-            config,
-            seed=args.seed,
-            imu_rate_hz=args.imu_rate,
-            axis=args.axis,
-            pad_time_s=args.pad_time,
-            progress=progress,
-        )
-    finally:
-        if bar is not None:
-            bar.close()
+    sim = simulate(
+        config,
+        seed=args.seed,
+        imu_rate_hz=args.imu_rate,
+        axis=args.axis,
+        pad_time_s=args.pad_time,
+        progress=not args.quiet,  # a tqdm bar on stderr
+    )
     packets = write_sensor_log(sim.log, out)
     write_truth_csv(sim.truth, truth_path)
     events_path = events_path_for(truth_path)

@@ -456,3 +456,82 @@ def test_baro_reads_isa_pressure_with_its_lag() -> None:
     delayed = true_p(tb[coast] - 0.5) - true_p(tb[coast])
     assert np.all(excess > 0), "pressure falls on the way up: the lagged reading stays above it"
     np.testing.assert_allclose(excess, delayed, rtol=0.25)
+
+
+# --- motors, aerodynamics -------------------------------------------------------------------------
+
+
+def test_mass_follows_burnt_impulse_and_drops_at_separation() -> None:
+    from replay.simulate import _schedule, _thrust_and_mass
+
+    config = load_preset("two-stage")
+    stages = _schedule(config, 10.0)
+    booster, sustainer = config.stages[0].eng, config.stages[1].eng
+    full = config.rocket.dry_mass_kg + booster.total_mass_kg + sustainer.total_mass_kg
+    t = np.array([5.0, stages[0].burnout_s + 0.5, stages[1].ignition_s + 1e-9, 1000.0])
+    thrust, mass = _thrust_and_mass(config, stages, t)
+    np.testing.assert_allclose(mass[0], full)
+    np.testing.assert_allclose(mass[1], full - booster.propellant_mass_kg)  # coasting between stages
+    dropped = config.stages[0].separation_mass_kg + booster.dry_mass_kg
+    np.testing.assert_allclose(mass[2], full - booster.propellant_mass_kg - dropped, atol=1e-6)
+    np.testing.assert_allclose(mass[3], mass[2] - sustainer.propellant_mass_kg)
+    assert thrust[0] == 0 and thrust[1] == 0 and thrust[3] == 0
+    # half the impulse delivered = half the propellant burnt (RASP practice)
+    tt = np.linspace(10.0, stages[0].burnout_s, 20001)
+    f, m = _thrust_and_mass(config, stages, tt)
+    impulse = np.concatenate([[0.0], np.cumsum(np.diff(tt) * (f[1:] + f[:-1]) / 2)])
+    half = np.searchsorted(impulse, impulse[-1] / 2)
+    np.testing.assert_allclose(m[half], full - booster.propellant_mass_kg / 2, atol=1e-3)
+
+
+def test_cd_follows_the_mach_table() -> None:
+    from replay.simulate import flight_model
+
+    config = load_preset("high-power")
+    model = flight_model(config, np.random.default_rng(0))
+    still = dataclasses.replace(config, wind=WindConfig(speed_mps=0.0, gust_sigma_mps=0.0))
+    model = flight_model(still, np.random.default_rng(0))
+    rho, sound, wn, we, cd = model.environment(0.0, [0, 0, -1000.0, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0])
+    assert wn == 0 and we == 0 and cd == config.rocket.cd_mach[0][1]
+    state = [0, 0, -1000.0, 0, 0, -0.9 * sound, 1, 0, 0, 0, 0, 0, 0]
+    _, _, _, _, cd = model.environment(0.0, state)
+    (m0, c0), (m1, c1) = config.rocket.cd_mach[1], config.rocket.cd_mach[2]
+    np.testing.assert_allclose(cd, c0 + (0.9 - m0) / (m1 - m0) * (c1 - c0))
+    h = config.launch.pad_alt_m + 1000.0
+    t_k = 288.15 - 0.0065 * h
+    rho_isa = 101325.0 * (t_k / 288.15) ** (9.80665 / (287.05287 * 0.0065)) / (287.05287 * t_k)
+    np.testing.assert_allclose(rho, rho_isa, rtol=1e-9)
+    np.testing.assert_allclose(sound, math.sqrt(1.4 * 287.05287 * t_k), rtol=1e-9)
+
+
+def test_fin_cant_roll_peaks_at_its_steady_rate() -> None:
+    """Roll obeys Ixx·ṗ = q̄·A·d·(Cl0 − Clp·p·d/2V): at its peak (ṗ = 0) p = 2·V·Cl0/(d·Clp)."""
+    config = quick("high-power")
+    config = dataclasses.replace(config, wind=WindConfig(speed_mps=0.0, gust_sigma_mps=0.0))
+    sim = simulate(config, imu_rate_hz=100.0)
+    rocket, tr = sim.config.rocket, sim.truth
+    roll = tr.omega_b_rps @ tr.rocket_axis_b
+    i = int(np.argmax(roll))
+    v = float(np.linalg.norm(tr.vel_ned_mps[i]))
+    steady = 2 * v * rocket.fin_cant_roll_coeff / (rocket.diameter_m * rocket.roll_damping_coeff)
+    assert abs(roll[i] / steady - 1) < 0.005, (
+        f"peak roll {math.degrees(roll[i]):.1f} °/s vs {math.degrees(steady):.1f}"
+    )
+    assert tr.phase[i] == "coast", "the roll lags the speed: it peaks after burnout"
+
+
+def test_crosswind_weathercocks_upwind_and_drifts_downwind() -> None:
+    config = load_preset("gentle")
+    config = dataclasses.replace(
+        config,
+        launch=dataclasses.replace(config.launch, inclination_deg=0.0, pad_time_s=1.0),
+        wind=WindConfig(speed_mps=6.0, from_deg=270.0, shear_exponent=0.0, gust_sigma_mps=0.0),
+    )
+    sim = simulate(config, imu_rate_hz=50.0)
+    tr = sim.truth
+    n = len(tr.time_s)
+    nose = quat.rotate(tr.q_nb, np.broadcast_to(tr.rocket_axis_b, (n, 3)))
+    coast = tr.phase == "coast"
+    assert np.all(nose[coast, 1] < 0), "nose turns west, into a wind from the west"
+    assert np.max(np.abs(nose[coast, 0])) < 0.02, "no north-south component in a west wind"
+    assert tr.events["landing_east_m"] > 200, "drifts east under the canopies"

@@ -353,9 +353,16 @@ class GpsConfig:
     """Length of each outage (s): fix_type drops to 1, position held at the last fix."""
     satellites: int = 12
     fix_type: int = 3
+    lock_loss_g: float = 0.0
+    """The receiver loses lock while the specific force exceeds this many g0 (0 = never; a
+    u-blox in its "airborne < 4 g" model: about 4)."""
+    reacquire_s: float = 3.0
+    """Time to regain the fix after the acceleration falls below ``lock_loss_g`` (s)."""
 
     def __post_init__(self) -> None:
         _positive("[sensors.gps] rate_hz", self.rate_hz)
+        _positive("[sensors.gps] lock_loss_g", self.lock_loss_g, allow_zero=True)
+        _positive("[sensors.gps] reacquire_s", self.reacquire_s, allow_zero=True)
         for name in (
             "latency_s",
             "horizontal_sigma_m",

@@ -837,6 +837,14 @@ def _gps_model(config: RocketConfig, truth: Truth, rng: np.random.Generator) -> 
     n_out = rng.poisson(gps.dropout_rate_per_min * (t1 - t0) / 60.0) if gps.dropout_duration_s > 0 else 0
     for start in rng.uniform(t0, t1, n_out):
         outage |= (valid >= start) & (valid < start + gps.dropout_duration_s)
+    if gps.lock_loss_g > 0:
+        # lock lost while |f| > lock_loss_g, regained reacquire_s after it falls back
+        high = np.flatnonzero(np.linalg.norm(truth.specific_force_b_mps2, axis=1) > gps.lock_loss_g * G0)
+        if len(high):
+            t_high = truth.time_s[high]
+            last = np.searchsorted(t_high, valid, side="right") - 1
+            seen = last >= 0
+            outage[seen] |= valid[seen] - t_high[last[seen]] < gps.reacquire_s
     # During an outage the receiver reports no fix and holds its last position and velocity.
     good = np.flatnonzero(~outage)
     if len(good):

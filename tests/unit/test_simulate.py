@@ -535,3 +535,17 @@ def test_crosswind_weathercocks_upwind_and_drifts_downwind() -> None:
     assert np.all(nose[coast, 1] < 0), "nose turns west, into a wind from the west"
     assert np.max(np.abs(nose[coast, 0])) < 0.02, "no north-south component in a west wind"
     assert tr.events["landing_east_m"] > 200, "drifts east under the canopies"
+
+
+def test_gps_loses_lock_under_high_g_and_reacquires() -> None:
+    gps = GpsConfig(dropout_rate_per_min=0.0, lock_loss_g=4.0, reacquire_s=3.0)
+    sim = sensor_flight(rate=50.0, pad=2.0, gps=gps)
+    log, tr = sim.log, sim.truth
+    f = np.linalg.norm(tr.specific_force_b_mps2, axis=1)
+    high_t = tr.time_s[f > 4.0 * G0]
+    assert len(high_t), "the model rocket's boost exceeds 4 g"
+    valid = log.gps_time_s - gps.latency_s
+    lost = log.gps_fix_type == 1
+    want = np.array([np.any((high_t <= v) & (high_t > v - 3.0)) for v in valid])
+    assert np.array_equal(lost, want), (valid[lost], high_t)
+    assert lost.sum() >= 30, "at least the boost and 3 s after it"

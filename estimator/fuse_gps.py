@@ -10,8 +10,8 @@ How (PX4 ``vel_pos_fusion``), per fix, with the fix valid ``gps_delay_s`` before
     test_ratio = y² / (gate² S) per component;  N/E gated as a pair, D alone (PX4 EKF2)
     δx = K y applied to the state of now (the error is assumed constant over the delay)
 
-Heading (rotation about NED down) when no launch azimuth is known: held uncertain and not
-used horizontally until the inertial and the GPS horizontal velocity both exceed
+Heading (rotation about NED down) when no launch azimuth is known: no fix is fused until the
+inertial and the GPS horizontal velocity both exceed
 ``gps_yaw_align_speed_mps``; then the whole horizontal solution is turned by the angle
 between them (Δψ = atan2(v_ins × v_gps, v_ins · v_gps)) — exact for an inertial solution
 integrated from rest — and the yaw variance set from the GPS velocity noise.
@@ -40,6 +40,8 @@ GPS_REJECTED = 3
 GPS_RESET = 4
 GPS_PARTIAL = 5
 """Some components fused, some rejected."""
+GPS_NO_HEADING = 6
+"""Not fused: waiting for the heading reset (no launch azimuth configured)."""
 
 GPS_ROWS = 6
 """Rows of the result array: position N, E, D, velocity N, E, D."""
@@ -171,6 +173,11 @@ def fuse_gps_kernel(
             P[iz, iz] = yaw_var
             m.yaw_aligned = 1
             horizontal_ok = True
+
+    if not horizontal_ok:
+        # before the heading reset the inertial solution is a rotated copy of the truth; fusing even
+        # the vertical would bend it (the gains assume the heading is known), so wait for the reset
+        return GPS_NO_HEADING
 
     y = np.empty(6)
     for k in range(3):

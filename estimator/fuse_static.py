@@ -9,22 +9,31 @@ window's mean accelerometer and gyro readings:
   (R(f − b_a) = −g_n − [g_n]× δθ + R δb_a when still: the tilt and the accelerometer bias)
 - gyro bias (pad only, the seed's gyro model ω_m = ω + b with ω = 0):
                   z = ω̄_m − b_g,             H = [0 0 0 I …],        r = σ_ω² / T_window
+- launch azimuth (pad only, when configured and the rail leans): the nose u = R a must point
+  toward the azimuth α₀:  z = α₀ − atan2(u_E, u_N),
+                  H_θ = (−u_D u_N / h², −u_D u_E / h², 1),  h² = u_N² + u_E²,  r = σ_α²
+  (from δu = δθ × u). Fused together with gravity, it ties the heading to the tilt and the
+  accelerometer bias in P, so that when flight data correct those, the heading follows.
 
 Never in flight: in flight the accelerometer measures thrust and drag, not gravity.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
 from estimator import nbmath
+from estimator.alignment import MIN_LEAN_FOR_AZIMUTH_RAD
 from estimator.fuse_common import FuseResult, fuse_scalar, inject
 from estimator.params import FilterParams
 from estimator.state_layout import BA_I, BG_I, DBA_I, DBG_I, DP_I, DTHETA_I, DV_I, NE, NX, P_I, Q_I, V_I
 
-STATIC_ROWS = 12
-"""Rows of the result array: zero velocity N/E/D, zero position N/E/D, gravity N/E/D, gyro bias x/y/z."""
+STATIC_ROWS = 13
+"""Rows of the result array: zero velocity N/E/D, zero position N/E/D, gravity N/E/D, gyro bias x/y/z,
+launch azimuth."""
 
 
 @njit(cache=True)
@@ -37,6 +46,8 @@ def fuse_static_kernel(
     w_mean_b: np.ndarray,
     window_s: float,
     on_pad: bool,
+    axis_b: np.ndarray,
+    azimuth_rad: float,
     res: np.ndarray,
 ) -> int:
     """Fuse one static window (in place); returns the number of accepted scalars. ``res`` (12, 4)."""
@@ -88,6 +99,23 @@ def fuse_static_kernel(
             h_idx[0] = DBG_I + i
             if fuse_scalar(P, dx, h_idx, h_val, w_mean_b[i] - x[BG_I + i], r_bias, gate, res[9 + i]):
                 accepted += 1
+    if on_pad and math.isfinite(azimuth_rad):
+        u = np.empty(3)
+        nbmath.mat_vec(R, axis_b, u)
+        h2 = u[0] * u[0] + u[1] * u[1]
+        if h2 > math.sin(MIN_LEAN_FOR_AZIMUTH_RAD) ** 2:
+            a_idx = np.empty(3, dtype=np.int64)
+            a_val = np.empty(3)
+            a_idx[0] = DTHETA_I
+            a_idx[1] = DTHETA_I + 1
+            a_idx[2] = DTHETA_I + 2
+            a_val[0] = -u[2] * u[0] / h2
+            a_val[1] = -u[2] * u[1] / h2
+            a_val[2] = 1.0
+            y = azimuth_rad - math.atan2(u[1], u[0])
+            y = (y + math.pi) % (2.0 * math.pi) - math.pi
+            if fuse_scalar(P, dx, a_idx, a_val, y, p.launch_azimuth_sigma_rad**2, gate, res[12]):
+                accepted += 1
     inject(x, dx)
     return accepted
 
@@ -102,6 +130,8 @@ def fuse_static(
     window_s: float = 0.1,
     on_pad: bool = True,
     g0: float = 9.80665,
+    axis_b: np.ndarray | None = None,
+    launch_azimuth_deg: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray, list[FuseResult]]:
     """Pure form: returns new ``(x, P, results)``; ``results`` has the 12 rows of :data:`STATIC_ROWS`."""
     x = np.array(x, dtype=np.float64)
@@ -118,6 +148,8 @@ def fuse_static(
         np.asarray(w_mean_b, dtype=np.float64),
         float(window_s),
         bool(on_pad),
+        np.array([1.0, 0.0, 0.0]) if axis_b is None else np.asarray(axis_b, dtype=np.float64),
+        math.nan if launch_azimuth_deg is None else math.radians(launch_azimuth_deg),
         res,
     )
     return x, P, [FuseResult.from_row(r) for r in res]

@@ -48,13 +48,23 @@ class FilterParams:
 
     # --- initial uncertainties (1σ) ---
     tilt_sigma0_rad: float = math.radians(2.0)
-    yaw_sigma_known_rad: float = math.radians(3.0)
+    yaw_sigma_known_rad: float = math.radians(10.0)
     """Heading 1σ when the launch azimuth is configured."""
-    yaw_sigma_unknown_rad: float = math.radians(60.0)
-    """Heading 1σ when no azimuth is configured (made observable in flight by GPS velocity)."""
+    launch_azimuth_sigma_rad: float = math.radians(1.0)
+    """1σ of the configured launch azimuth (the direction the rail leans), fused on the pad."""
+    yaw_sigma_unknown_rad: float = math.radians(10.0)
+    """Heading 1σ held while no azimuth is known: the heading is then a guess that GPS is not
+    compared with horizontally until the in-flight reset from GPS velocity (fuse_gps) turns the
+    whole solution onto the right heading; a small σ keeps the linearisation valid until then."""
     gyro_bias_sigma0_rps: float = math.radians(0.3)
     accel_bias_sigma0_mps2: float = 0.1
     gyro_scale_sigma0: float = 0.003
+    accel_bias_x0_mps2: float = 0.0
+    """Initial accelerometer bias, body x (m/s²): 0, a calibration, or the hindsight pass's estimate."""
+    accel_bias_y0_mps2: float = 0.0
+    accel_bias_z0_mps2: float = 0.0
+    gyro_scale0: float = 0.0
+    """Initial roll-axis gyro scale factor: 0, a calibration, or the hindsight pass's estimate."""
     baro_bias_sigma0_m: float = 2.0
     estimate_gyro_scale: float = 1.0
     """1 = estimate the roll-axis gyro scale factor, 0 = hold it at 0."""

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numba import njit
@@ -26,9 +26,10 @@ from estimator.euler import euler_from_quat
 from estimator.filter_memory import HISTORY_COLS, HISTORY_LEN, MAX_STAGES, PHASES, counters, new_memory
 from estimator.fuse_gps import GPS_ROWS
 from estimator.fuse_static import STATIC_ROWS
+from estimator.params import FilterParams
 from estimator.samples import SensorLog
 from estimator.state import Phase
-from estimator.state_layout import DP_I, DTHETA_I, DV_I, NE, NX, P_I, Q_I, V_I
+from estimator.state_layout import BA_I, DBA_I, DP_I, DSG_I, DTHETA_I, DV_I, NE, NX, P_I, Q_I, SG_I, V_I
 from estimator.step import (
     IMU_ALIGNED,
     IMU_NOT_ALIGNED,
@@ -316,14 +317,22 @@ def run(
     *,
     config: EstimatorConfig | None = None,
     progress: Callable[[float], None] | None = None,
+    hindsight: bool = True,
 ) -> Estimate:
     """Estimate attitude, trajectory, phases and events of a whole flight.
+
+    Hindsight (headless only, DESIGN.md allows it): the sensor errors the flight itself makes
+    observable — the accelerometer bias (separated from the pad tilt by the boost) and the
+    roll-axis gyro scale factor (observable once the rocket tumbles under its parachute) —
+    are taken from a first causal pass and the flight is estimated again starting from them.
+    The live :class:`~estimator.filter.Estimator` equals ``run(..., hindsight=False)``.
 
     Args:
         log: the flight's samples (any order within a stream is tolerated: backwards and
             repeated time stamps are counted and skipped).
         config: what is known about the flight (axis, launch azimuth, filter kind, params).
         progress: called with the fraction done (0..1) now and then.
+        hindsight: allow the second pass described above.
 
     Returns:
         An :class:`Estimate` (columns, events, counters).
@@ -333,6 +342,40 @@ def run(
         from estimator.seed_filter import run_seed
 
         return run_seed(log, config=config, progress=progress)
+    if not hindsight or config.filter != "eskf":
+        return _run_once(log, config, progress)
+    half = None if progress is None else (lambda f: progress(0.5 * f))
+    first, x_end, P_end = _run_once(log, config, half, want_state=True)
+    refined = _hindsight_params(config.kernel_params(), first, x_end, P_end)
+    if refined is None:
+        if progress is not None:
+            progress(1.0)
+        return first
+    second = None if progress is None else (lambda f: progress(0.5 + 0.5 * f))
+    return _run_once(log, replace(config, params=refined), second)
+
+
+def _hindsight_params(
+    params: FilterParams, first: Estimate, x: np.ndarray, P: np.ndarray
+) -> FilterParams | None:
+    """Initial accelerometer bias and roll-axis scale from the end of a first pass, when it learnt them."""
+    if first.events.liftoff_s is None or not np.all(np.isfinite(x)):
+        return None
+    changes: dict[str, float] = {}
+    sg_sigma = math.sqrt(max(P[DSG_I, DSG_I], 0.0))
+    if params.estimate_gyro_scale > 0.5 and sg_sigma < 0.5 * params.gyro_scale_sigma0:
+        changes["gyro_scale0"] = float(x[SG_I])
+        changes["gyro_scale_sigma0"] = max(2.0 * sg_sigma, 5e-5)
+    ba_sigma = np.sqrt(np.maximum(np.diag(P)[DBA_I : DBA_I + 3], 0.0))
+    if np.all(ba_sigma < 0.5 * params.accel_bias_sigma0_mps2):
+        changes["accel_bias_x0_mps2"] = float(x[BA_I])
+        changes["accel_bias_y0_mps2"] = float(x[BA_I + 1])
+        changes["accel_bias_z0_mps2"] = float(x[BA_I + 2])
+        changes["accel_bias_sigma0_mps2"] = max(2.0 * float(ba_sigma.max()), 0.005)
+    return replace(params, **changes) if changes else None
+
+
+def _run_once(log, config, progress, want_state: bool = False):
     params = config.kernel_params()
     prm = params.to_record()
     n = len(log.imu_time_s)
@@ -394,7 +437,8 @@ def run(
             progress(stop / n if n else 1.0)
         if stop >= n:
             break
-    return _assemble(log, config, mem, axis_b, cursor, outs, gps_res, baro_res)
+    est = _assemble(log, config, mem, axis_b, cursor, outs, gps_res, baro_res)
+    return (est, x, P) if want_state else est
 
 
 def _assemble(log, config, mem, axis_b, cursor, outs, gps_res, baro_res) -> Estimate:

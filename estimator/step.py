@@ -123,6 +123,10 @@ def _initialise(
         x[Q_I + i] = q[i]
     for i in range(3):
         x[BG_I + i] = w_mean[i] if still_s > 0 else 0.0
+    x[BA_I] = p.accel_bias_x0_mps2
+    x[BA_I + 1] = p.accel_bias_y0_mps2
+    x[BA_I + 2] = p.accel_bias_z0_mps2
+    x[SG_I] = p.gyro_scale0
     for i in range(NE):
         for j in range(NE):
             P[i, j] = 0.0
@@ -322,7 +326,10 @@ def imu_step(
                 for i in range(3):
                     f_mean[i] = m.st_f_sum[i] / m.st_n
                     w_mean[i] = m.st_w_sum[i] / m.st_n
-                fuse_static_kernel(x, P, m.g0, prm, f_mean, w_mean, t - m.st_t0, m.phase == PAD, static_res)
+                az = azimuth_rad if m.yaw_known == 1 else math.nan
+                fuse_static_kernel(
+                    x, P, m.g0, prm, f_mean, w_mean, t - m.st_t0, m.phase == PAD, axis_b, az, static_res
+                )
                 m.n_static_fuse += 1
                 m.st_n = 0
         else:
@@ -435,8 +442,8 @@ def gps_step(
     code = fuse_gps_kernel(x, P, mem, hist, prm, t, ned, vel_ned_mps, sig_h, sig_v, sig_vel, res)
     if code in (GPS_FUSED, GPS_PARTIAL):
         m.n_gps_fused += 1
-    elif code == GPS_REJECTED:
-        m.n_gps_rejected += 1
+    if code in (GPS_REJECTED, GPS_PARTIAL):
+        m.n_gps_rejected += 1  # at least one component failed its gate
     return code
 
 

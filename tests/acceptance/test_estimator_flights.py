@@ -1,0 +1,226 @@
+"""The flight estimator against the simulator's truth: accuracy, events, live = headless, bad input.
+
+Short flights: 2 s on the pad, 100 Hz (one at 400 Hz, +z mounting), and for the boost/coast
+checks a recovery cut short (a small drogue, no main) so the descent does not cost test time.
+Thresholds are DESIGN's goals (issue 4); every assert says expected vs actual.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from functools import cache
+
+import numpy as np
+import pytest
+
+from estimator import quaternion as quat
+from estimator.config import EstimatorConfig
+from estimator.filter import Estimator
+from estimator.run import Estimate, run
+from estimator.samples import SensorLog
+from replay.estimate import estimator_config_from_rocket
+from replay.rocket_config import load_preset
+from replay.simulate import SimulatedFlight, simulate
+
+pytestmark = pytest.mark.slow
+
+
+@cache
+def flight(
+    preset: str, *, rate: float = 100.0, axis: str = "+x", short: bool = True, seed: int = 1
+) -> SimulatedFlight:
+    cfg = load_preset(preset)
+    if short:
+        rec = replace(cfg.recovery, drogue_cd_area_m2=0.02, main_cd_area_m2=0.0, landed_time_s=1.0)
+        cfg = replace(cfg, recovery=rec)
+    return simulate(cfg, seed=seed, imu_rate_hz=rate, pad_time_s=2.0, axis=axis)
+
+
+@cache
+def estimate(
+    preset: str, *, rate: float = 100.0, axis: str = "+x", short: bool = True, axis_known: bool = False
+) -> Estimate:
+    sim = flight(preset, rate=rate, axis=axis, short=short)
+    cfg = estimator_config_from_rocket(sim.config, axis=axis)
+    if not axis_known:
+        cfg = replace(cfg, axis=None)  # detected on the pad
+    return run(sim.log, config=cfg)
+
+
+def boost_coast(sim: SimulatedFlight) -> np.ndarray:
+    ev = sim.truth.events
+    return (sim.truth.time_s >= ev["liftoff_s"]) & (sim.truth.time_s <= ev["apogee_s"])
+
+
+def pointing_deg(sim: SimulatedFlight, est: Estimate) -> np.ndarray:
+    n = len(sim.truth.time_s)
+    u_true = quat.rotate(sim.truth.q_nb, np.broadcast_to(sim.truth.rocket_axis_b, (n, 3)))
+    u_est = quat.rotate(est.q_nb, np.broadcast_to(est.rocket_axis_b, (n, 3)))
+    return np.degrees(np.arccos(np.clip(np.sum(u_true * u_est, axis=1), -1.0, 1.0)))
+
+
+CASES = [
+    ("high-power", 100.0, "+x"),
+    ("high-power", 400.0, "+z"),
+    ("two-stage", 100.0, "+x"),
+]
+
+
+@pytest.mark.parametrize(("preset", "rate", "axis"), CASES)
+def test_attitude_accuracy_liftoff_to_apogee(preset: str, rate: float, axis: str) -> None:
+    sim = flight(preset, rate=rate, axis=axis)
+    est = estimate(preset, rate=rate, axis=axis)
+    assert np.array_equal(est.time_s, sim.truth.time_s), "one estimate row per IMU sample"
+    assert np.allclose(est.rocket_axis_b, sim.truth.rocket_axis_b), (
+        est.rocket_axis_b,
+        sim.truth.rocket_axis_b,
+    )
+    sel = boost_coast(sim)
+    err = np.abs(est.tilt_deg - sim.truth.tilt_deg())[sel]
+    rms, worst = float(np.sqrt(np.mean(err**2))), float(err.max())
+    assert rms <= 0.5, f"{preset} {rate} Hz {axis}: tilt error RMS {rms:.3f}° > 0.5°"
+    assert worst <= 1.0, f"{preset} {rate} Hz {axis}: tilt error max {worst:.3f}° > 1°"
+    i_apogee = int(np.searchsorted(sim.truth.time_s, sim.truth.events["apogee_s"]))
+    point = float(pointing_deg(sim, est)[i_apogee])
+    assert point <= 2.0, f"{preset}: pointing error at apogee {point:.3f}° > 2°"
+
+
+@pytest.mark.parametrize(("preset", "rate", "axis"), CASES)
+def test_apogee_and_liftoff_events(preset: str, rate: float, axis: str) -> None:
+    truth = flight(preset, rate=rate, axis=axis).truth.events
+    ev = estimate(preset, rate=rate, axis=axis).events
+    assert ev.apogee_m == pytest.approx(truth["apogee_m"], rel=0.01), (ev.apogee_m, truth["apogee_m"])
+    assert ev.apogee_s == pytest.approx(truth["apogee_s"], abs=0.1), (ev.apogee_s, truth["apogee_s"])
+    assert ev.liftoff_s == pytest.approx(truth["liftoff_s"], abs=0.05), (ev.liftoff_s, truth["liftoff_s"])
+    assert len(ev.burnout_s) == len(truth["burnout_s"]), (ev.burnout_s, truth["burnout_s"])
+    for got, want in zip(ev.burnout_s, truth["burnout_s"], strict=True):
+        assert got == pytest.approx(want, abs=0.15), (ev.burnout_s, truth["burnout_s"])
+
+
+def test_full_flight_events_and_phases_model_rocket() -> None:
+    sim = flight("model", short=False)
+    est = estimate("model", short=False)
+    truth, ev = sim.truth.events, est.events
+    assert ev.liftoff_s == pytest.approx(truth["liftoff_s"], abs=0.05), (ev.liftoff_s, truth["liftoff_s"])
+    assert ev.apogee_s == pytest.approx(truth["apogee_s"], abs=0.2), (ev.apogee_s, truth["apogee_s"])
+    assert ev.apogee_m == pytest.approx(truth["apogee_m"], rel=0.01)
+    assert ev.drogue_s == pytest.approx(truth["drogue_s"], abs=0.2), (ev.drogue_s, truth["drogue_s"])
+    assert ev.landing_s == pytest.approx(truth["landing_s"], abs=0.5), (ev.landing_s, truth["landing_s"])
+    landing_err = math.hypot(
+        ev.landing_north_m - truth["landing_north_m"], ev.landing_east_m - truth["landing_east_m"]
+    )
+    assert landing_err < 10.0, f"landing point off by {landing_err:.1f} m"
+    agree = float(np.mean(est.phase == sim.truth.phase))
+    assert agree > 0.97, f"phase column agrees with the truth on {agree:.1%} of rows"
+    # the prediction made in coast, 1 s after burnout, is within 5 % of the apogee that followed
+    i = int(np.searchsorted(est.time_s, truth["burnout_s"][0] + 1.0))
+    assert est.predicted_apogee_m[i] == pytest.approx(truth["apogee_m"], rel=0.05), est.predicted_apogee_m[i]
+    # under the drogue the predicted landing point is within 30 m of the real one
+    j = int(np.searchsorted(est.time_s, truth["drogue_s"] + 5.0))
+    pn, pe = est.predicted_landing_ne_m[j]
+    assert math.hypot(pn - truth["landing_north_m"], pe - truth["landing_east_m"]) < 30.0, (pn, pe)
+
+
+def test_live_estimator_equals_the_headless_run() -> None:
+    sim = flight("model", short=False)
+    cfg = estimator_config_from_rocket(sim.config)
+    est = run(sim.log, config=cfg, hindsight=False)
+    live = Estimator(cfg)
+    states = [s for s in map(live.step, sim.log.samples()) if s is not None]
+    q = np.array([s.q_nb for s in states])
+    first = int(np.searchsorted(est.time_s, states[0].time_s))
+    assert np.array_equal(q, est.q_nb[first:]), np.abs(q - est.q_nb[first:]).max()
+    assert np.array_equal(np.array([s.pos_ned_m for s in states]), est.pos_ned_m[first:])
+    assert live.events == est.events
+    assert all(s.phase == p for s, p in zip(states, est.phase[first:], strict=True))
+
+
+def _corrupt(log: SensorLog, rng: np.random.Generator, liftoff_s: float) -> tuple[SensorLog, dict[str, int]]:
+    """NaN samples, a repeated and a backwards stamp, a 0.5 s IMU gap, 100 m GPS jumps, a 10 s GPS dropout."""
+    t, f, w = log.imu_time_s.copy(), log.accel_mps2.copy(), log.gyro_rps.copy()
+    n = len(t)
+    nan_idx = rng.choice(np.arange(300, n - 10), 12, replace=False)
+    f[nan_idx[:6], 1] = np.nan
+    w[nan_idx[6:], 2] = np.nan
+    dup = int(np.searchsorted(t, liftoff_s + 20.0))
+    t[dup] = t[dup - 1]  # a duplicate stamp
+    back = int(np.searchsorted(t, liftoff_s + 30.0))
+    t[back] = t[back - 1] - 0.05  # time going backwards
+    gap0 = int(np.searchsorted(t, liftoff_s + 6.0))
+    keep = np.ones(n, dtype=bool)
+    keep[gap0 : gap0 + int(0.5 / np.median(np.diff(log.imu_time_s)))] = False  # a 0.5 s gap in coast
+    gt, gps_lat, gps_lon = log.gps_time_s, log.gps_lat_deg.copy(), log.gps_lon_deg.copy()
+    jumps = np.flatnonzero((gt > liftoff_s + 2) & (gt < liftoff_s + 40))[::37][:5]
+    gps_lat[jumps] += 100.0 / 111_320.0  # 100 m north
+    gps_keep = ~((gt > liftoff_s + 8.0) & (gt < liftoff_s + 18.0))  # a 10 s dropout, in flight
+    bad = replace(
+        log,
+        imu_time_s=t[keep],
+        accel_mps2=f[keep],
+        gyro_rps=w[keep],
+        gps_time_s=gt[gps_keep],
+        gps_lat_deg=gps_lat[gps_keep],
+        gps_lon_deg=gps_lon[gps_keep],
+        gps_alt_m=log.gps_alt_m[gps_keep],
+        gps_vel_ned_mps=log.gps_vel_ned_mps[gps_keep],
+        gps_fix_type=log.gps_fix_type[gps_keep],
+        gps_satellites=log.gps_satellites[gps_keep],
+        gps_h_acc_m=None if log.gps_h_acc_m is None else log.gps_h_acc_m[gps_keep],
+        gps_v_acc_m=None if log.gps_v_acc_m is None else log.gps_v_acc_m[gps_keep],
+        gps_vel_acc_mps=None if log.gps_vel_acc_mps is None else log.gps_vel_acc_mps[gps_keep],
+    )
+    jumps_left = int(np.sum(gps_keep[jumps]))
+    return bad, {"nan": 12, "jumps": jumps_left}
+
+
+def test_bad_input_is_counted_and_survived() -> None:
+    sim = flight("high-power")
+    truth = sim.truth.events
+    bad, injected = _corrupt(sim.log, np.random.default_rng(5), truth["liftoff_s"])
+    est = run(bad, config=estimator_config_from_rocket(sim.config))
+    c = est.counters
+    assert c["n_imu_nan"] == injected["nan"], c
+    assert c["n_imu_duplicate"] == 1 and c["n_imu_backwards"] == 1, c
+    assert c["n_imu_gap"] == 1, c
+    assert c["n_gps_rejected"] >= injected["jumps"], (c, injected)
+    assert np.all(np.diff(est.time_s) > 0), "time_s must be strictly increasing"
+    assert np.all(np.isfinite(est.q_nb)) and np.all(np.isfinite(est.pos_ned_m))
+    # the flight is still estimated: apogee within 2 %, liftoff exact
+    assert est.events.apogee_m == pytest.approx(truth["apogee_m"], rel=0.02), (est.events.apogee_m, truth)
+    assert est.events.liftoff_s == pytest.approx(truth["liftoff_s"], abs=0.05)
+    # and the live filter takes the same garbage one sample at a time
+    live = Estimator(estimator_config_from_rocket(sim.config))
+    n_states = sum(live.step(s) is not None for s in bad.samples())
+    assert n_states > 0.9 * len(est.time_s)
+    assert live.counters["n_imu_nan"] == injected["nan"]
+
+
+def test_heading_unknown_is_recovered_from_gps_velocity() -> None:
+    sim = flight("high-power")
+    cfg = replace(estimator_config_from_rocket(sim.config), launch_azimuth_deg=None)
+    est = run(sim.log, config=cfg)
+    sel = boost_coast(sim)
+    err = np.abs(est.tilt_deg - sim.truth.tilt_deg())[sel]
+    assert float(np.sqrt(np.mean(err**2))) <= 0.5, f"tilt RMS {np.sqrt(np.mean(err**2)):.3f}° without azimuth"
+    i_apogee = int(np.searchsorted(sim.truth.time_s, sim.truth.events["apogee_s"]))
+    assert pointing_deg(sim, est)[i_apogee] <= 2.0
+    assert est.events.apogee_m == pytest.approx(sim.truth.events["apogee_m"], rel=0.01)
+
+
+def test_gyro_only_reference_is_worse_than_the_filter() -> None:
+    sim = flight("high-power")
+    cfg = estimator_config_from_rocket(sim.config)
+    eskf = estimate("high-power")
+    gyro = run(sim.log, config=replace(cfg, filter="gyro"))
+    sel = boost_coast(sim)
+    e_eskf = np.abs(eskf.tilt_deg - sim.truth.tilt_deg())[sel].max()
+    e_gyro = np.abs(gyro.tilt_deg - sim.truth.tilt_deg())[sel].max()
+    assert e_gyro > e_eskf, (e_gyro, e_eskf)
+
+
+def test_estimator_rejects_a_bad_config() -> None:
+    with pytest.raises(ValueError, match="filter"):
+        EstimatorConfig(filter="kalman")
+    with pytest.raises(ValueError, match="axis"):
+        EstimatorConfig(axis="+q")

@@ -950,7 +950,6 @@ def simulate(
     rail_r = quat.to_matrix(q_pad)
     pad_force_r = -G0 * rail_r[2]  # R^T (0, 0, −g): the rail holds the rocket up
     pad_state = np.array([0, 0, 0, 0, 0, 0, *q_pad, 0, 0, 0], dtype=np.float64)
-    n_flight = len(flight.states)
     landed = flight.landed_state if flight.landed_state is not None else flight.states[-1]
     n_landed = int(math.ceil(config.recovery.landed_time_s * rate))
     states = np.vstack([np.tile(pad_state, (first_index, 1)), flight.states, np.tile(landed, (n_landed, 1))])
@@ -1000,7 +999,6 @@ def simulate(
         baro_temperature_c=baro_temp,
         **_gps_model(config, truth, rng_gps),
     )
-    del n_flight
     return SimulatedFlight(log=log, truth=truth, config=config, imu_errors=imu_errors)
 
 

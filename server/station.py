@@ -637,7 +637,7 @@ class Station:
         return {
             "mode": self.mode,
             "sources": self._source_statuses(),
-            "link": self.link.snapshot(vehicle=vehicle) | self._link_brief,
+            "link": self.link.snapshot(vehicle=vehicle) | self._link_summary(),
             "vehicle": {
                 "system_id": None if vehicle is None else vehicle[0],
                 "component_id": None if vehicle is None else vehicle[1],

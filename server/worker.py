@@ -29,6 +29,7 @@ import os
 import pickle
 import queue
 import signal
+import sys
 import threading
 import time
 import traceback
@@ -83,6 +84,18 @@ def _corrector(calibration: dict | None) -> Callable[[Any], Any] | None:
     return correct
 
 
+def _die_with_parent() -> None:
+    """Linux: have the kernel kill this process when the station dies (even by kill -9)."""
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            pass  # the getppid() check in the loop still ends an orphan
+
+
 def _axis(est: Any) -> list[float] | None:
     axis = getattr(est, "rocket_axis_b", None)
     if axis is None:
@@ -108,6 +121,7 @@ def worker_main(
     a = G⁻¹ (a_m − b), ω = ω_m − b_g (estimator.calibration.Calibration).
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the main process's to handle
+    _die_with_parent()
     try:
         factory = _load_factory(factory_spec)
         est = _make(factory, config)

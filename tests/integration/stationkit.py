@@ -123,3 +123,42 @@ def wait_until(predicate, timeout_s: float = 10.0, what: str = "condition") -> N
             return
         time.sleep(0.02)
     raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+
+
+_READERS = r"""
+import asyncio, json, sys, time
+from websockets.asyncio.client import connect
+
+async def one(url, seconds, out):
+    async with connect(url, max_size=2**22) as ws:
+        print("connected", flush=True)
+        times = []
+        end = None
+        while True:
+            timeout = None if end is None else max(0.0, end - time.monotonic())
+            try:
+                text = await asyncio.wait_for(ws.recv(), timeout)
+            except (asyncio.TimeoutError, TimeoutError):
+                break
+            frame = json.loads(text)
+            if frame["type"] == "state":
+                times.append(time.monotonic())
+                if end is None:
+                    end = time.monotonic() + seconds
+        out.append(times)
+
+async def main(url, n, seconds):
+    out = []
+    await asyncio.gather(*(one(url, seconds, out) for _ in range(n)))
+    print(json.dumps(out), flush=True)
+
+asyncio.run(main(sys.argv[1], int(sys.argv[2]), float(sys.argv[3])))
+"""
+
+
+def reader_process(url: str, n: int, seconds: float) -> subprocess.Popen:
+    """``n`` websocket clients in another process (asyncio); each records its state-frame arrival times
+    for ``seconds`` after its first one, then the process prints them all as JSON."""
+    return subprocess.Popen(
+        [sys.executable, "-c", _READERS, url, str(n), str(seconds)], stdout=subprocess.PIPE, text=True
+    )

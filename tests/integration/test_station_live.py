@@ -7,6 +7,7 @@ and websocket clients. The real estimator's phase sequence is checked in test_st
 
 from __future__ import annotations
 
+import json
 import socket
 import threading
 import time
@@ -14,7 +15,16 @@ import time
 import httpx
 import pytest
 from mavtools import PacketMaker, pad_stream, read_tlog_raw, write_tlog
-from stationkit import TOY, FrameReader, running_station, send_tlog, stuck_websocket, wait_until, ws_url
+from stationkit import (
+    TOY,
+    FrameReader,
+    reader_process,
+    running_station,
+    send_tlog,
+    stuck_websocket,
+    wait_until,
+    ws_url,
+)
 
 from server.station import StationConfig
 
@@ -129,29 +139,34 @@ def test_two_receivers_hearing_one_rocket_are_deduplicated_and_forwarded(tmp_pat
 
 def test_twenty_clients_one_never_reading_the_others_keep_their_rate(tmp_path) -> None:
     tlog = tmp_path / "send.tlog"
-    write_tlog(tlog, boost_stream(3.5))
+    write_tlog(tlog, boost_stream(4.0))
     with running_station(live_config(tmp_path), ws_send_timeout_s=1.0) as gs:
         port = gs.station.sources[1].address[1]
+        hub = gs.app.state.hub
         stuck = stuck_websocket("127.0.0.1", gs.port)
-        readers = [FrameReader(ws_url(gs)) for _ in range(19)]
-        wait_until(lambda: gs.app.state.hub.clients == 20, what="20 clients")
+        readers = reader_process(ws_url(gs), 19, 2.0)  # 19 clients in another process, like browsers
+        for _ in range(19):
+            assert readers.stdout.readline().strip() == "connected"
+        wait_until(lambda: hub.clients == 20, what="20 clients")
         sender = send_tlog(tlog, port, speed=1.0)
+        time.sleep(1.0)
+        published0, t0 = hub.published, time.monotonic()
+        time.sleep(2.0)
+        publish_rate = (hub.published - published0) / (time.monotonic() - t0)
         assert sender.wait(30) == 0
-        time.sleep(0.2)
+        out, _ = readers.communicate(timeout=30)
         ingest = gs.station.status()
-        hub = gs.app.state.hub.status()
-        for r in readers:
-            r.close()
+        hub_status = hub.status()
         stuck.close()
-    rates = []
-    for r in readers:
-        times = [t for t in r.state_times() if t > r.state_times()[0] + 1.0]  # after the first second
-        rates.append((len(times) - 1) / (times[-1] - times[0]))
-    assert min(rates) >= 30, f"state frames per second per client: {sorted(rates)[:5]} (want ≥ 30, cap 60)"
-    assert max(rates) <= 62, f"the per-client cap is 60 Hz: {max(rates):.1f}"
+    rates = sorted((len(t) - 1) / (t[-1] - t[0]) for t in json.loads(out))
+    expected = min(60.0, publish_rate)
+    assert len(rates) == 19 and rates[0] >= 0.7 * expected, (
+        f"slowest clients {rates[:3]} frames/s; station published {publish_rate:.0f}/s (cap 60 per client)"
+    )
+    assert rates[-1] <= 62, f"the per-client cap is 60 Hz: {rates[-1]:.1f}"
     # The stuck client holds one latest-value slot per frame type, nothing more; it is dropped when its
-    # socket buffers are full and a send times out (which takes longer than this test on loopback).
-    assert hub["clients"] == 20 and hub["dropped_clients"] <= 1, hub
+    # socket buffers are full and a send times out (test_a_client_whose_socket_is_full_is_dropped...).
+    assert hub_status["dropped_clients"] <= 1, hub_status
     assert ingest["sources"][0]["drops"] == 0 and ingest["link"]["lost"] == 0
 
 

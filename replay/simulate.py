@@ -1051,13 +1051,16 @@ def write_events_json(events: dict[str, Any], path: str | Path) -> None:
 
 
 def read_truth_csv(path: str | Path) -> dict[str, NDArray[Any]]:
-    """Read a truth (or est.csv) file back as columns: floats, and ``phase`` as strings."""
+    """Read a truth (or est.csv) file back as columns: floats (empty cells NaN), text columns as strings."""
     with open(path, newline="", encoding="utf-8") as fh:
         reader = csv.reader(fh)
         header = next(reader)
         rows = list(reader)
     out: dict[str, NDArray[Any]] = {}
     for i, name in enumerate(header):
-        column = [row[i] for row in rows]
-        out[name] = np.array(column) if name == "phase" else np.array(column, dtype=np.float64)
+        column = [row[i] if i < len(row) else "" for row in rows]
+        try:
+            out[name] = np.array([float(v) if v else math.nan for v in column])  # empty = NaN
+        except ValueError:
+            out[name] = np.array(column)  # phase, or any other text column
     return out

@@ -549,3 +549,12 @@ def test_gps_loses_lock_under_high_g_and_reacquires() -> None:
     want = np.array([np.any((high_t <= v) & (high_t > v - 3.0)) for v in valid])
     assert np.array_equal(lost, want), (valid[lost], high_t)
     assert lost.sum() >= 30, "at least the boost and 3 s after it"
+
+
+def test_read_truth_csv_takes_est_csv_extras(tmp_path: Path) -> None:
+    path = tmp_path / "est.csv"
+    path.write_text("time_s,tilt_deg,phase,tilt_sigma_deg,note\n0.0,5.0,pad,,a\n0.01,5.1,boost,0.3,b\n")
+    cols = read_truth_csv(path)
+    np.testing.assert_array_equal(cols["tilt_deg"], [5.0, 5.1])
+    assert np.isnan(cols["tilt_sigma_deg"][0]) and cols["tilt_sigma_deg"][1] == 0.3
+    assert cols["phase"].tolist() == ["pad", "boost"] and cols["note"].tolist() == ["a", "b"]

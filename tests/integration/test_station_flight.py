@@ -103,3 +103,64 @@ def test_real_time_cut_of_the_flight(tmp_path, simulated) -> None:
     assert phases[:3] == ["pad", "boost", "coast"], phases
     ages = sorted(f["sample_age_s"] for f in states if f["sample_age_s"] is not None)
     assert ages[len(ages) // 2] < 0.05, f"median sample age {ages[len(ages) // 2]:.3f} s at real time"
+
+
+@pytest.mark.slow
+def test_replay_jumps_to_apogee_and_the_library_exports_the_flight(tmp_path, simulated) -> None:
+    from stationkit import wait_until
+
+    flight, tlog = simulated
+    truth = flight.truth.events
+    config = StationConfig(replay_file=tlog, flights_dir=tmp_path / "flights", start_paused=True)
+    with running_station(config) as gs:
+        c = httpx.Client(base_url=gs.url, timeout=60)
+        wait_until(lambda: gs.station.hindsight is not None, 60, "the headless events")
+        events = c.get("/api/replay").json()["events"]
+        assert abs(events["apogee_s"] - truth["apogee_s"]) < 0.5, (events, truth)
+        reader = FrameReader(ws_url(gs))
+        cursor = c.post("/api/replay/jump", json={"event": "apogee"}).json()["cursor_s"]
+        assert cursor == events["apogee_s"]
+        state = reader.wait_for(
+            lambda f: f["type"] == "state" and abs(f["time_s"] - cursor) < 0.01, timeout_s=30
+        )
+        assert state["altitude_m"] == pytest.approx(truth["apogee_m"], rel=0.05), (state["altitude_m"], truth)
+        assert state["phase"] in ("coast", "apogee", "drogue")
+        reader.close()
+
+        row = c.post("/api/flights?name=model.tlog", content=tlog.read_bytes()).json()
+        csv = c.get(row["urls"]["csv"])
+        assert csv.status_code == 200, csv.text
+        lines = csv.text.splitlines()
+        header = (
+            "time_s,qw,qx,qy,qz,tilt_deg,roll_deg,pitch_deg,yaw_deg,"
+            "north_m,east_m,down_m,vn_mps,ve_mps,vd_mps,phase"
+        )
+        assert lines[0].startswith(header) and len(lines) > 10_000
+        kml = c.get(row["urls"]["kml"])
+        assert kml.status_code == 200 and kml.text.count("\n") > 100
+
+
+@pytest.mark.slow
+def test_apogee_demo_serves_the_bundled_flight(tmp_path) -> None:
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    from stationkit import REPO
+
+    exe = [sys.executable, "-m", "server.cli.main"]
+    env = {**os.environ, "APOGEE_CACHE_DIR": str(tmp_path / "cache"), "XDG_DATA_HOME": str(tmp_path)}
+    proc = subprocess.Popen(
+        [*exe, "demo", "--port", "0", "--no-viser"], stdout=subprocess.PIPE, text=True, cwd=REPO, env=env
+    )
+    try:
+        url = proc.stdout.readline().strip()
+        assert url.startswith("http://127.0.0.1:") and url.endswith("/"), url
+        status = httpx.get(url + "api/status", timeout=10).json()
+        assert status["mode"] == "replay" and "demo" in status["replay"]["file"]
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(30) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()

@@ -438,7 +438,9 @@ def _toml_fields(cls: type) -> dict[str, tuple[dataclasses.Field, Any]]:
     return {f.name: (f, hints[f.name]) for f in dataclasses.fields(cls) if f.metadata.get("toml", True)}
 
 
-def _convert(value: Any, hint: Any, where: str) -> Any:
+def _convert(value: Any, hint: Any, section: str, key: str) -> Any:
+    """``value`` as ``hint``; errors read ``[section] key = value must be ...``."""
+    where = f"{_section_label(section)} {key}"
     origin = typing.get_origin(hint)
     if hint is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
@@ -456,18 +458,18 @@ def _convert(value: Any, hint: Any, where: str) -> Any:
         return value
     if dataclasses.is_dataclass(hint):
         if not isinstance(value, dict):
-            raise ValueError(f"{where} must be a table")
-        return _build(hint, value, where)
+            raise ValueError(f"{where} must be a table ([{section + '.' if section else ''}{key}])")
+        return _build(hint, value, f"{section}.{key}" if section else key)
     if origin is tuple:
         args = typing.get_args(hint)
         if not isinstance(value, list):
             raise ValueError(f"{where} = {value!r} must be an array")
         if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(_convert(v, args[0], f"{where}[{i}]") for i, v in enumerate(value))
+            return tuple(_convert(v, args[0], section, f"{key}[{i}]") for i, v in enumerate(value))
         if len(value) != len(args):
             raise ValueError(f"{where} = {value!r} must have {len(args)} elements")
         return tuple(
-            _convert(v, a, f"{where}[{i}]") for i, (v, a) in enumerate(zip(value, args, strict=True))
+            _convert(v, a, section, f"{key}[{i}]") for i, (v, a) in enumerate(zip(value, args, strict=True))
         )
     if origin in (typing.Union, types.UnionType):
         raise TypeError(f"{where}: union types are not loadable from TOML")  # pragma: no cover
@@ -489,9 +491,8 @@ def _build(cls: type, table: dict[str, Any], where: str) -> Any:
             )
     kwargs: dict[str, Any] = {}
     for name, (f, hint) in known.items():
-        sub = f"{where}.{name}" if where else name
         if name in table:
-            kwargs[name] = _convert(table[name], hint, sub)
+            kwargs[name] = _convert(table[name], hint, where, name)
         elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
             raise ValueError(f"{_section_label(where)} {name} is required")
     return cls(**kwargs)
@@ -546,7 +547,7 @@ def _build_top(rest: dict[str, Any], stages: tuple[StageConfig, ...]) -> RocketC
     kwargs: dict[str, Any] = {"stages": stages}
     for name, (_, hint) in _toml_fields(RocketConfig).items():
         if name in rest:
-            kwargs[name] = _convert(rest[name], hint, name)
+            kwargs[name] = _convert(rest[name], hint, "", name)
     return RocketConfig(**kwargs)
 
 

@@ -84,7 +84,7 @@ def test_bad_axis_lists_the_choices(tmp_path: Path) -> None:
 
 
 def test_wrong_type_and_missing_key(tmp_path: Path) -> None:
-    with pytest.raises(ValueError, match=r"rocket.diameter_m = 'wide' must be a number"):
+    with pytest.raises(ValueError, match=r"\[rocket\] diameter_m = 'wide' must be a number"):
         load_rocket_config(write(tmp_path, MINIMAL.replace("diameter_m = 0.05", 'diameter_m = "wide"')))
     with pytest.raises(ValueError, match=r"\[rocket\] length_m is required"):
         load_rocket_config(write(tmp_path, MINIMAL.replace("length_m = 0.8\n", "")))
@@ -108,3 +108,16 @@ def test_bad_toml_and_unknown_preset(tmp_path: Path) -> None:
         load_rocket_config(write(tmp_path, "[rocket\n"))
     with pytest.raises(ValueError, match=r'unknown preset "nope" \(presets: .*high-power'):
         load_preset("nope")
+
+
+def test_bad_values_name_their_section(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match=r"\[sensors.gyro\] bias_dps\[1\] = 'x' must be a number"):
+        load_rocket_config(write(tmp_path, MINIMAL + '[sensors.gyro]\nbias_dps = [0, "x", 0]\n'))
+    with pytest.raises(ValueError, match=r"\[sensors.gyro\] bias_dps needs 3 values"):
+        load_rocket_config(write(tmp_path, MINIMAL + "[sensors.gyro]\nbias_dps = [0, 0]\n"))
+    with pytest.raises(ValueError, match=r"\[launch\] inclination_deg must be in \[0, 45\)"):
+        load_rocket_config(write(tmp_path, MINIMAL + "[launch]\ninclination_deg = 60.0\n"))
+    with pytest.raises(ValueError, match=r"top level sensors must be a table"):
+        load_rocket_config(write(tmp_path, "sensors = 3\n" + MINIMAL))
+    with pytest.raises(ValueError, match=r'\[\[stages\]\] mass_model = "burn" is not one of'):
+        load_rocket_config(write(tmp_path, MINIMAL + 'mass_model = "burn"\n'))

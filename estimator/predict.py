@@ -21,8 +21,8 @@ roll rate does not appear in Φ), to first order in Δt:
     P ← Φ P Φᵀ + Q,   Φ = I + F Δt,
     Q = diag(σ_g² Δt I₃, σ_a² Δt I₃, 0, σ_bg² Δt I₃, σ_ba² Δt I₃, σ_s² Δt, σ_bb² Δt)
 
-Φ is sparse (identity plus four blocks), so Φ P Φᵀ is formed row- and column-block-wise
-in ``O(9·NE)`` instead of ``O(NE³)``.
+Φ is sparse (identity plus five blocks), so Φ P Φᵀ is formed in place, row- and then
+column-block-wise, in ``O(9·NE)`` instead of ``O(NE³)``.
 """
 
 from __future__ import annotations
@@ -182,45 +182,36 @@ def predict_kernel(
     A_vt[2, 1] = -fx
     A_vt[2, 2] = 0.0
 
+    # In place, in an order that reads every block before it is overwritten: the p rows need the old
+    # v rows, the v rows the old θ rows, the θ rows only b_g and s (never updated here). Rows first
+    # (P ← Φ P), then the same on columns (P ← P Φᵀ).
     n = NE
-    M = np.empty((9, n))  # the rows θ, v, p of Φ P (the other rows of Φ are identity rows)
     for j in range(n):
         for i in range(3):
-            # θ rows
-            acc = P[DTHETA_I + i, j] + c_ts[i] * P[DSG_I, j]
-            for k in range(3):
-                acc += A_tb[i, k] * P[DBG_I + k, j]
-            M[i, j] = acc
-            # v rows
-            acc = P[DV_I + i, j]
+            P[DP_I + i, j] += dt * P[DV_I + i, j]
+        for i in range(3):
+            acc = 0.0
             for k in range(3):
                 acc += A_vt[i, k] * P[DTHETA_I + k, j] + A_tb[i, k] * P[DBA_I + k, j]
-            M[3 + i, j] = acc
-            # p rows
-            M[6 + i, j] = P[DP_I + i, j] + dt * P[DV_I + i, j]
-    # the θ, v, p rows of P ← M; then columns: P ← (Φ P) Φᵀ, the same combination on columns
-    for i in range(3):
-        for j in range(n):
-            P[DTHETA_I + i, j] = M[i, j]
-            P[DV_I + i, j] = M[3 + i, j]
-            P[DP_I + i, j] = M[6 + i, j]
-    C = np.empty((n, 9))
+            P[DV_I + i, j] += acc
+        for i in range(3):
+            acc = c_ts[i] * P[DSG_I, j]
+            for k in range(3):
+                acc += A_tb[i, k] * P[DBG_I + k, j]
+            P[DTHETA_I + i, j] += acc
     for r in range(n):
         for i in range(3):
-            acc = P[r, DTHETA_I + i] + c_ts[i] * P[r, DSG_I]
-            for k in range(3):
-                acc += A_tb[i, k] * P[r, DBG_I + k]
-            C[r, i] = acc
-            acc = P[r, DV_I + i]
+            P[r, DP_I + i] += dt * P[r, DV_I + i]
+        for i in range(3):
+            acc = 0.0
             for k in range(3):
                 acc += A_vt[i, k] * P[r, DTHETA_I + k] + A_tb[i, k] * P[r, DBA_I + k]
-            C[r, 3 + i] = acc
-            C[r, 6 + i] = P[r, DP_I + i] + dt * P[r, DV_I + i]
-    for r in range(n):
+            P[r, DV_I + i] += acc
         for i in range(3):
-            P[r, DTHETA_I + i] = C[r, i]
-            P[r, DV_I + i] = C[r, 3 + i]
-            P[r, DP_I + i] = C[r, 6 + i]
+            acc = c_ts[i] * P[r, DSG_I]
+            for k in range(3):
+                acc += A_tb[i, k] * P[r, DBG_I + k]
+            P[r, DTHETA_I + i] += acc
 
     # process noise
     if in_flight:

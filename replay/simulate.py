@@ -632,7 +632,13 @@ def _integrate(
                 if rec.drogue_cd_area_m2 > 0:
                     drogue_s = apogee_s + rec.drogue_delay_s
                     events["drogue_s"] = drogue_s
-            if main_armed and apogee_s is not None and y_new[5] > 0 and -y_new[2] <= main_alt:
+            if (
+                main_armed
+                and apogee_s is not None
+                and y_new[5] > 0
+                and -y_new[2] <= main_alt
+                and t_new >= (drogue_s or 0.0)
+            ):
                 main_s = t_new
                 main_armed = False
                 events["main_s"] = main_s

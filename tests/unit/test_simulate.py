@@ -558,3 +558,16 @@ def test_read_truth_csv_takes_est_csv_extras(tmp_path: Path) -> None:
     np.testing.assert_array_equal(cols["tilt_deg"], [5.0, 5.1])
     assert np.isnan(cols["tilt_sigma_deg"][0]) and cols["tilt_sigma_deg"][1] == 0.3
     assert cols["phase"].tolist() == ["pad", "boost"] and cols["note"].tolist() == ["a", "b"]
+
+
+def test_main_set_above_apogee_opens_with_the_drogue() -> None:
+    config = quick("model")
+    config = dataclasses.replace(
+        config, recovery=dataclasses.replace(config.recovery, main_cd_area_m2=0.5, main_alt_m=1000.0)
+    )
+    sim = simulate(config, imu_rate_hz=50.0)
+    ev = sim.truth.events
+    assert ev["drogue_s"] <= ev["main_s"] < ev["drogue_s"] + 0.01, ev
+    order = ["pad", "boost", "coast", "apogee", "drogue", "main", "landed"]
+    ranks = [order.index(p) for p in transitions(sim.truth.phase)]
+    assert ranks == sorted(ranks), transitions(sim.truth.phase)

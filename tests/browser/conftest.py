@@ -12,19 +12,13 @@ flight made by ``apogee simulate``.
 from __future__ import annotations
 
 import os
-import re
-import subprocess
-import sys
-import threading
-from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from browser_util import BROWSER_ARGS, CHROMIUM
+from browser_util import BROWSER_ARGS, CHROMIUM, Station, simulated_tlog, start_station
 
 REPO = Path(__file__).resolve().parents[2]
-URL_RE = re.compile(r"(http://[0-9.]+:\d+/)")
 
 
 def unavailable(reason: str) -> None:
@@ -72,87 +66,6 @@ def launch_browser(playwright_instance, tmp_path_factory):
 @pytest.fixture(scope="session")
 def browser(launch_browser):
     return launch_browser()
-
-
-@dataclass
-class Station:
-    url: str
-    command: list[str]
-    stop: Callable[[], None]
-
-
-def start_station(args: list[str], *, cwd: Path, timeout_s: float = 90.0) -> Station | None:
-    """Run ``apogee ARGS --host 127.0.0.1 --port 0`` and wait for the URL it prints.
-
-    Returns None when the command says it is not built yet.
-    """
-    apogee = Path(sys.executable).with_name("apogee")
-    cmd = [str(apogee), *args, "--host", "127.0.0.1", "--port", "0"]
-    proc = subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    lines: list[str] = []
-    found: list[str] = []
-    ready = threading.Event()
-
-    def read() -> None:
-        assert proc.stdout is not None
-        for line in proc.stdout:
-            lines.append(line)
-            m = URL_RE.search(line)
-            if m and not found:
-                found.append(m.group(1))
-                ready.set()
-        ready.set()
-
-    def drain_stderr() -> None:
-        assert proc.stderr is not None
-        for line in proc.stderr:
-            errors.append(line)
-
-    errors: list[str] = []
-    threading.Thread(target=read, daemon=True).start()
-    threading.Thread(target=drain_stderr, daemon=True).start()
-    ready.wait(timeout=timeout_s)
-    if not found:
-        proc.kill()
-        proc.wait(timeout=10)
-        err = "".join(errors)
-        if "not built yet" in err or "not available in this build" in err:
-            return None
-        raise RuntimeError(
-            f"{' '.join(cmd)} printed no URL within {timeout_s} s; stdout={lines!r} stderr={err[-2000:]}"
-        )
-
-    def stop() -> None:
-        proc.terminate()
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(timeout=10)
-
-    return Station(url=found[0], command=cmd, stop=stop)
-
-
-def simulated_tlog(folder: Path, *, preset: str = "model", pad_time_s: float = 15.0) -> Path:
-    """A flight from ``apogee simulate`` (the stand-in while ``apogee demo`` has no bundled flight)."""
-    apogee = Path(sys.executable).with_name("apogee")
-    tlog = folder / f"{preset}.tlog"
-    subprocess.run(
-        [
-            str(apogee),
-            "simulate",
-            "--out",
-            str(tlog),
-            "--truth",
-            str(folder / "truth.csv"),
-            "--preset",
-            preset,
-        ],
-        check=True,
-        capture_output=True,
-        timeout=120,
-    )
-    return tlog
 
 
 @pytest.fixture(scope="session")

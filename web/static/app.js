@@ -152,7 +152,7 @@
     const link = m.link;
     if (link) {
       setText("v-link", link.packets !== undefined ? `${link.packets}` : "ok");
-      const loss = Number.isFinite(link.loss_pct) ? `${link.loss_pct.toFixed(1)} % loss` : "";
+      const loss = `packets${Number.isFinite(link.loss_pct) ? ` · ${link.loss_pct.toFixed(1)} % loss` : ""}`;
       const rssi = Number.isFinite(link.rssi) ? ` · rssi ${link.rssi}` : "";
       setText("v-loss", loss + rssi);
     } else {
@@ -408,7 +408,9 @@
       const v = s.vehicle;
       setText("vehicle", v && v.system_id !== undefined && v.system_id !== null ? `vehicle ${v.system_id}/${v.component_id}` : "");
       const link = s.link;
-      setText("link-detail", link ? Object.entries(link).map(([k, val]) => `${k}=${typeof val === "number" ? +val.toFixed(2) : val}`).join("  ") : "");
+      const scalar = (v) => v === null || ["number", "string", "boolean"].includes(typeof v);
+      setText("link-detail", link ? Object.entries(link).filter(([, v]) => scalar(v) && v !== null)
+        .map(([k, v]) => `${k}=${typeof v === "number" ? +v.toFixed(2) : v}`).join("  ") : "");
       if (s.replay && !replay) onReplay({ type: "replay", ...s.replay });
       // The recording's events come from the station's pre-pass: ask until it has them.
       const complete = replayEvents && Number.isFinite(replayEvents.liftoff_s) && Number.isFinite(replayEvents.landing_s);

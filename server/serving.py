@@ -19,6 +19,8 @@ from server.app import create_app
 from server.settings import Settings
 from server.station import Station, StationConfig
 
+SWITCH_INTERVAL_S = 0.001
+
 
 class _Terminated(BaseException):
     """SIGTERM, turned into an exception so that the clean-up below runs."""
@@ -60,6 +62,9 @@ class GroundStation:
         **settings: Any,
     ) -> None:
         self.station = Station(config)  # checks the configuration before anything is opened
+        # Many short-lived threads (receive, dispatcher, recorder, feeder, websocket loop): a 1 ms GIL
+        # switch interval instead of 5 ms keeps one busy thread from delaying the others' next frame.
+        sys.setswitchinterval(SWITCH_INTERVAL_S)
         self._sock = bind_http_socket(host, port)
         self.port = self._sock.getsockname()[1]
         self.host = host

@@ -62,6 +62,8 @@ class StationConfig:
     """Nose direction in the IMU frame for the frames and the scene; None = the estimator's."""
     ingest_queue_reads: int = 100_000
     worker_start_method: str = "spawn"
+    worker_emit_period_s: float = 0.01
+    """The estimator sends its newest state at most this often (the websocket decimates to ≤ 60 Hz)."""
     hindsight_events: bool = True
     """Replay: compute the flight's events headless in the background (jump targets for the whole file)."""
 
@@ -306,6 +308,7 @@ class Station:
             wait=self._replay_wait if replay else None,
             keep_history=replay,
             start_method=self.config.worker_start_method,
+            emit_period_s=self.config.worker_emit_period_s,
         ).start()
         if replay:
             self.feeder = ReplayFeeder(self.replay, self.clock, self._replay_sink).start()

@@ -11,14 +11,12 @@ import math
 
 import numpy as np
 
-from estimator import quaternion as quat
 from estimator.config import EstimatorConfig
-from estimator.dynamics import seed_body_acceleration
 from estimator.filter_memory import HISTORY_COLS, HISTORY_LEN, PHASES, counters, new_memory
 from estimator.fuse_common import FuseResult
 from estimator.fuse_gps import GPS_ROWS
 from estimator.fuse_static import STATIC_ROWS
-from estimator.run import FlightEvents
+from estimator.run import FlightEvents, _seed_row, _thrust_table
 from estimator.samples import BaroSample, GpsSample, ImuSample, Sample
 from estimator.state import FlightState, Phase
 from estimator.state_layout import BA_I, BG_I, NE, NX, P_I, Q_I, SG_I, V_I
@@ -58,6 +56,8 @@ class Estimator:
         self._baro_res = np.zeros(4)
         self._summary = np.empty(5)
         self._vel = np.empty(3)
+        self._thrust_t, self._thrust_over_mass = _thrust_table(self.config)
+        self._seed_out = np.empty(2)
         self.last_gps: list[FuseResult] = []
         """The last fix's fuse results (p_N, p_E, p_D, v_N, v_E, v_D)."""
         self.last_baro: FuseResult | None = None
@@ -111,6 +111,13 @@ class Estimator:
         )
         self.last_baro = FuseResult.from_row(self._baro_res)
 
+    def _seed(self, t: float, f: np.ndarray, w: np.ndarray) -> float:
+        """The seed's (thrust + ω×v + gravity)/m along the axis (the same kernel as the headless run)."""
+        _seed_row(
+            self._x, f, w, self._axis, self._mem, t, self._thrust_t, self._thrust_over_mass, self._seed_out
+        )
+        return float(self._seed_out[0])
+
     def _state(self, t: float, f: np.ndarray, w: np.ndarray) -> FlightState:
         x = self._x
         m = self._mem[0]
@@ -135,22 +142,8 @@ class Estimator:
             predicted_apogee_m=float(m["pred_apogee_m"]),
             predicted_apogee_s=float(m["pred_apogee_s"]),
             predicted_landing_ne_m=pred_land,
-            seed_accel_mps2=self._seed_accel(t, q, w_b),
+            seed_accel_mps2=self._seed(t, f, w),
         )
-
-    def _seed_accel(self, t: float, q: np.ndarray, w_b: np.ndarray) -> float:
-        """The seed's (thrust + ω×v + gravity)/m along the axis, when a thrust and mass model are given."""
-        cfg = self.config
-        liftoff = float(self._mem[0]["liftoff_s"])
-        if cfg.thrust is None or cfg.mass is None or not math.isfinite(liftoff):
-            return math.nan
-        t_rel = max(t - liftoff, 0.0)
-        qc = quat.conjugate(q)
-        v_b = quat.rotate(qc, self._x[V_I : V_I + 3])
-        g_b = quat.rotate(qc, np.array([0.0, 0.0, float(self._mem[0]["g0"])]))
-        thrust = float(cfg.thrust.thrust_n(t_rel)) * self._axis
-        acc = seed_body_acceleration(thrust, float(cfg.mass.mass_kg(t_rel)), w_b, v_b, g_b)
-        return float(acc @ self._axis)
 
     # --- what the server shows -------------------------------------------------------------------
     @property

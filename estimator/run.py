@@ -21,6 +21,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from estimator import nbmath
 from estimator.config import EstimatorConfig
 from estimator.euler import euler_from_quat
 from estimator.filter_memory import HISTORY_COLS, HISTORY_LEN, MAX_STAGES, PHASES, counters, new_memory
@@ -29,7 +30,7 @@ from estimator.fuse_static import STATIC_ROWS
 from estimator.params import FilterParams
 from estimator.samples import SensorLog
 from estimator.state import Phase
-from estimator.state_layout import BA_I, DBA_I, DP_I, DSG_I, DTHETA_I, DV_I, NE, NX, P_I, Q_I, SG_I, V_I
+from estimator.state_layout import BA_I, BG_I, DBA_I, DP_I, DSG_I, DTHETA_I, DV_I, NE, NX, P_I, Q_I, SG_I, V_I
 from estimator.step import (
     IMU_ALIGNED,
     IMU_NOT_ALIGNED,
@@ -154,6 +155,37 @@ class Estimate:
 
 
 @njit(cache=True)
+def _seed_row(x, f_m, w_m, axis_b, mem, t, thrust_t, thrust_over_mass, out) -> None:
+    """out = (seed axial acceleration, measured axial acceleration) (m/s²), one row of the diagnostic.
+
+    Implements: a_seed = [T/m a − ω×v_b + g_b]·a (the seed's (thrust + Coriolis + gravity)/m) and
+    a_meas = [f − b_a − ω×v_b + g_b]·a, with v_b = Rᵀ v, g_b = Rᵀ (0, 0, g), ω = ω_m − b_g.
+    """
+    R = np.empty((3, 3))
+    nbmath.q_to_R(x[Q_I : Q_I + 4].copy(), R)
+    v_b = np.empty(3)
+    nbmath.mat_t_vec(R, x[V_I : V_I + 3].copy(), v_b)
+    g0 = mem[0].g0
+    w = np.empty(3)
+    for c in range(3):
+        w[c] = w_m[c] - x[BG_I + c]
+    wxv0 = w[1] * v_b[2] - w[2] * v_b[1]
+    wxv1 = w[2] * v_b[0] - w[0] * v_b[2]
+    wxv2 = w[0] * v_b[1] - w[1] * v_b[0]
+    common = -(wxv0 * axis_b[0] + wxv1 * axis_b[1] + wxv2 * axis_b[2])
+    common += g0 * (R[2, 0] * axis_b[0] + R[2, 1] * axis_b[1] + R[2, 2] * axis_b[2])
+    f_axial = 0.0
+    for c in range(3):
+        f_axial += (f_m[c] - x[BA_I + c]) * axis_b[c]
+    out[1] = f_axial + common
+    liftoff = mem[0].liftoff_s
+    if thrust_t.shape[0] > 1 and math.isfinite(liftoff) and t >= liftoff:
+        out[0] = np.interp(t - liftoff, thrust_t, thrust_over_mass) + common
+    else:
+        out[0] = math.nan
+
+
+@njit(cache=True)
 def run_kernel(
     imu_t,
     imu_f,
@@ -189,6 +221,9 @@ def run_kernel(
     out_pred,
     out_patt,
     out_sig,
+    out_seed,
+    thrust_t,
+    thrust_over_mass,
     gps_res,
     baro_res,
 ):
@@ -261,6 +296,7 @@ def run_kernel(
             out_sum[i, 0] = summ[0]
             out_sum[i, 1] = summ[1]
             out_axial[i] = mem[0].last_axial_mps2
+            _seed_row(x, imu_f[i], imu_w[i], axis_b, mem, ti, thrust_t, thrust_over_mass, out_seed[i])
             out_pred[i, 0] = mem[0].pred_apogee_m
             out_pred[i, 1] = mem[0].pred_apogee_s
             out_pred[i, 2] = mem[0].pred_land_n_m
@@ -427,12 +463,26 @@ def _run_once(log, config, progress, want_state: bool = False):
         axis_b,
         config.azimuth_rad(),
     )
-    outs = (out_kind, out_q, out_p, out_v, out_phase, out_sum, out_axial, out_pred, out_patt, out_sig)
+    out_seed = np.full((n, 2), np.nan)
+    thrust_t, thrust_over_mass = _thrust_table(config)
+    outs = (
+        out_kind,
+        out_q,
+        out_p,
+        out_v,
+        out_phase,
+        out_sum,
+        out_axial,
+        out_pred,
+        out_patt,
+        out_sig,
+        out_seed,
+    )
     chunk = n if progress is None else max(20_000, n // 50)
     stop = 0
     while True:
         stop = min(n, stop + chunk)
-        run_kernel(*args, cursor, stop, *outs, gps_res, baro_res)
+        run_kernel(*args, cursor, stop, *outs, thrust_t, thrust_over_mass, gps_res, baro_res)
         if progress is not None:
             progress(stop / n if n else 1.0)
         if stop >= n:
@@ -442,7 +492,7 @@ def _run_once(log, config, progress, want_state: bool = False):
 
 
 def _assemble(log, config, mem, axis_b, cursor, outs, gps_res, baro_res) -> Estimate:
-    out_kind, out_q, out_p, out_v, out_phase, out_sum, out_axial, out_pred, out_patt, out_sig = outs
+    out_kind, out_q, out_p, out_v, out_phase, out_sum, out_axial, out_pred, out_patt, out_sig, out_seed = outs
     first = int(cursor[3])
     # NaN samples hold the previous row's state
     held = np.flatnonzero(out_kind == ROW_HELD)
@@ -451,7 +501,18 @@ def _assemble(log, config, mem, axis_b, cursor, outs, gps_res, baro_res) -> Esti
         while prev >= 0 and out_kind[prev] not in (ROW_STATE,):
             prev -= 1
         if prev >= 0:
-            for arr in (out_q, out_p, out_v, out_phase, out_sum, out_axial, out_pred, out_patt, out_sig):
+            for arr in (
+                out_q,
+                out_p,
+                out_v,
+                out_phase,
+                out_sum,
+                out_axial,
+                out_pred,
+                out_patt,
+                out_sig,
+                out_seed,
+            ):
                 arr[i] = arr[prev]
     if first >= 0:
         pre = np.flatnonzero(out_kind[:first] == ROW_PRE_ALIGN)
@@ -472,7 +533,7 @@ def _assemble(log, config, mem, axis_b, cursor, outs, gps_res, baro_res) -> Esti
     phase_names = np.array([p.value for p in PHASES])
     time_s = np.asarray(log.imu_time_s, dtype=np.float64)[keep]
     est_axis = axis_b.copy()
-    seed_acc, meas_acc = _seed_diagnostic(log, config, keep, q, out_v[keep], est_axis, mem)
+    seed_acc, meas_acc = out_seed[keep, 0], out_seed[keep, 1]
     return Estimate(
         time_s=time_s,
         q_nb=q,
@@ -507,38 +568,14 @@ def _assemble(log, config, mem, axis_b, cursor, outs, gps_res, baro_res) -> Esti
     )
 
 
-def _seed_diagnostic(log, config, keep, q, v_ned, axis_b, mem) -> tuple[FloatArray, FloatArray]:
-    """The seed's axial acceleration (thrust + ω×v + gravity)/m next to the measured one."""
-    from estimator import quaternion as quat
-    from estimator.dynamics import seed_body_acceleration
-
-    n = len(q)
-    nan = np.full(n, np.nan)
-    if n == 0 or not np.any(np.isfinite(q[:, 0])):
-        return nan, nan.copy()
-    ok = np.all(np.isfinite(q), axis=1) & np.all(np.isfinite(v_ned), axis=1)
-    f = np.asarray(log.accel_mps2, dtype=np.float64)[keep]
-    w = np.asarray(log.gyro_rps, dtype=np.float64)[keep]
-    ok &= np.all(np.isfinite(f), axis=1) & np.all(np.isfinite(w), axis=1)
-    g0 = float(mem[0]["g0"])
-    qc = quat.conjugate(np.where(ok[:, None], q, [1.0, 0, 0, 0]))
-    v_b = quat.rotate(qc, np.where(ok[:, None], v_ned, 0.0))
-    g_b = quat.rotate(qc, np.broadcast_to([0.0, 0.0, g0], (n, 3)))
-    w_ok = np.where(ok[:, None], w, 0.0)
-    f_ok = np.where(ok[:, None], f, 0.0)
-    measured = (f_ok + g_b - np.cross(w_ok, v_b)) @ axis_b
-    measured[~ok] = np.nan
-    seed = nan.copy()
-    liftoff = mem[0]["liftoff_s"]
-    if config.thrust is not None and config.mass is not None and math.isfinite(liftoff):
-        t_rel = np.clip(np.asarray(log.imu_time_s, dtype=np.float64)[keep] - liftoff, 0.0, None)
-        thrust = np.asarray(config.thrust.thrust_n(t_rel), dtype=np.float64)
-        thrust = np.where(np.asarray(log.imu_time_s)[keep] >= liftoff, thrust, 0.0)
-        mass = np.asarray(config.mass.mass_kg(t_rel), dtype=np.float64)
-        acc = seed_body_acceleration(thrust[:, None] * axis_b, mass, w_ok, v_b, g_b)
-        seed = acc @ axis_b
-        seed[~ok | (np.asarray(log.imu_time_s)[keep] < liftoff)] = np.nan  # the model knows no pad
-    return seed, measured
+def _thrust_table(config: EstimatorConfig) -> tuple[np.ndarray, np.ndarray]:
+    """The seed's T(t)/m(t) on a 2 ms grid from liftoff (empty without a thrust model)."""
+    if config.thrust is None or config.mass is None:
+        return np.zeros(1), np.zeros(1)
+    grid = np.arange(0.0, 60.0, 0.002)
+    thrust = np.asarray(config.thrust.thrust_n(grid), dtype=np.float64)
+    mass = np.asarray(config.mass.mass_kg(grid), dtype=np.float64)
+    return grid, thrust / mass
 
 
 __all__ = ["Estimate", "FlightEvents", "Phase", "run", "run_kernel"]

@@ -61,6 +61,8 @@ class Station:
     url: str
     command: list[str]
     stop: Callable[[], None]
+    tlog: Path | None = None
+    """The recording being replayed, when the command replays a file."""
 
 
 def start_station(args: list[str], *, cwd: Path, timeout_s: float = 90.0) -> Station | None:

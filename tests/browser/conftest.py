@@ -77,7 +77,9 @@ def station(playwright_instance, tmp_path_factory) -> Iterator[Station]:
     replay state they need.
     """
     work = tmp_path_factory.mktemp("station")
-    st = start_station(["replay", str(simulated_tlog(work)), "--flights", str(work / "flights")], cwd=work)
+    tlog = simulated_tlog(work)
+    st = start_station(["replay", str(tlog), "--flights", str(work / "flights")], cwd=work)
     assert st is not None, "apogee replay is not built"
+    st.tlog = tlog
     yield st
     st.stop()

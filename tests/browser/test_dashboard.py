@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import time
 import urllib.request
+from pathlib import Path
 
 import pytest
 from browser_util import HIDE_VISER_NOTICES, rocket_pixel_count, wait_for
@@ -196,3 +197,27 @@ def test_phone_layout_fits_and_puts_numbers_first(phone_page):
     )
     assert view["width"] <= 390 and view["height"] > 300, view
     assert p.locator("#v-altitude").is_visible() and p.locator("#btn-pause").is_visible()
+
+
+def test_source_form_shows_the_servers_answer(page):
+    page.locator("#source-conn").fill("udpin:127.0.0.1:0")
+    page.locator("#source-form button[type=submit]").click()
+    error = page.locator("#source-error")
+    error.wait_for(state="visible", timeout=10_000)
+    assert "replaying" in error.inner_text(), (
+        f"a replaying station refuses live sources: {error.inner_text()!r}"
+    )
+
+
+def test_upload_lists_the_flight_and_its_tlog_downloads_intact(page, station):
+    page.locator("#upload-file").set_input_files(str(station.tlog))
+    page.locator("#upload-form button[type=submit]").click()
+    row = page.locator("#flight-table tbody tr", has_text=station.tlog.name)
+    row.wait_for(timeout=30_000)
+    with page.expect_download(timeout=30_000) as download:
+        row.locator("a.download", has_text="tlog").click()
+    got = Path(download.value.path()).read_bytes()
+    assert got == station.tlog.read_bytes(), (
+        f"downloaded {len(got)} bytes, recorded {station.tlog.stat().st_size}"
+    )
+    assert {a.inner_text() for a in row.locator("a.download").all()} == {"tlog", "csv", "kml"}

@@ -453,11 +453,12 @@
       if (Number.isFinite(f.duration_s)) facts.push(`${f.duration_s.toFixed(0)} s`);
       if (Number.isFinite(f.max_altitude_m)) facts.push(`${f.max_altitude_m.toFixed(0)} m`);
       if (Number.isFinite(f.size_bytes)) facts.push(humanSize(f.size_bytes));
+      if (Number.isFinite(f.packets)) facts.push(`${f.packets} packets`);
       td2.textContent = facts.join(" · ");
       const td3 = document.createElement("td");
       for (const kind of ["tlog", "csv", "kml"]) {
         const a = document.createElement("a");
-        a.href = `/api/flights/${id}/${kind}`;
+        a.href = (f.urls && f.urls[kind]) || `/api/flights/${id}/${kind}`;
         a.textContent = kind;
         a.setAttribute("download", "");
         a.className = "download";
@@ -490,6 +491,7 @@
       body.append("file", file);
       const r = await fetch("/api/flights", { method: "POST", body, headers: TOKEN ? { "X-Apogee-Token": TOKEN } : {} });
       showError("upload-error", r.ok ? null : new Error(`upload failed: ${await r.text()}`));
+      if (r.ok) $("upload-file").value = "";
       loadFlights();
     });
   }

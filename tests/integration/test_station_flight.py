@@ -60,14 +60,20 @@ def test_simulated_flight_over_udp_at_10x(tmp_path, simulated) -> None:
     truth = flight.truth.events
     sent = [raw for _, raw in read_tlog_raw(tlog)]
     last_t = float(flight.log.imu_time_s[-1])
-    with running_station(live(tmp_path)) as gs:
+    with running_station(live(tmp_path), viser=True) as gs:
         reader = FrameReader(ws_url(gs))
         sender = send_tlog(tlog, gs.station.sources[1].address[1], speed=10.0)
+        # Under the drogue, the estimator process dies: it must come back and catch up, unnoticed by ingest.
+        reader.wait_for(lambda f: f["type"] == "state" and f["time_s"] > truth["drogue_s"] + 5, timeout_s=60)
+        gs.station.worker.kill_for_test()
         assert sender.wait(60) == 0
-        final = reader.wait_for(lambda f: f["type"] == "state" and f["time_s"] >= last_t - 1e-6, timeout_s=30)
+        final = reader.wait_for(lambda f: f["type"] == "state" and f["time_s"] >= last_t - 1e-6, timeout_s=60)
         events = reader.wait_for(lambda f: f["type"] == "events" and f["events"]["landing_s"] is not None)
         status = httpx.get(gs.url + "api/status").json()
         recording = gs.station.recorder.path
+        scene_updates = gs.scene.updates
+        viser_port, http_port = gs.settings.viser_port, gs.port
+        flight_id = gs.station.flight_id
         reader.close()
     assert [raw for _, raw in read_tlog_raw(recording)] == sent, "every packet recorded byte-identical"
     phases = phases_in_order(reader.states())
@@ -81,7 +87,15 @@ def test_simulated_flight_over_udp_at_10x(tmp_path, simulated) -> None:
     assert final["max_altitude_m"] == pytest.approx(truth["apogee_m"], rel=0.05)
     assert final["time_since_liftoff_s"] == pytest.approx(last_t - ev["liftoff_s"], abs=0.01)
     assert status["phase"] == "landed" and status["link"]["loss_pct"] == 0.0
-    assert status["worker"]["restarts"] == 0 and status["worker"]["errors"] == 0
+    assert status["worker"]["restarts"] == 1 and status["worker"]["errors"] == 0
+    assert status["worker"]["checkpoints"] > 0, "the real estimator is checkpointed (pickled)"
+    assert scene_updates > 100, "the viser scene was fed"
+    assert status["viser_port"] == viser_port and viser_port >= http_port + 1
+    from server.library import FlightLibrary
+
+    row = FlightLibrary(tmp_path / "flights").get(flight_id)
+    assert row["status"] == "complete" and row["packets"] == len(sent)
+    assert row["max_altitude_m"] == pytest.approx(truth["apogee_m"], rel=0.05)
 
 
 @pytest.mark.slow

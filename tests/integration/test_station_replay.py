@@ -130,11 +130,13 @@ def test_replay_refuses_live_sources_and_bad_files(tmp_path, flight) -> None:
     with running_station(replay_config(tmp_path, flight)) as gs:
         r = httpx.post(gs.url + "api/sources", json={"conn": "udpin:127.0.0.1:0"})
         assert r.status_code == 409
-    with pytest.raises(ValueError, match="cannot be combined"):
-        replay_config(tmp_path, None, sources=(str(flight), "udpin:127.0.0.1:0"))
-        from server.station import Station
+    from server.station import Station
 
+    with pytest.raises(ValueError, match="cannot be combined"):
         Station(StationConfig(sources=(str(flight), "udpin:127.0.0.1:0")))
+    from server.station import Station
+
+    assert Station(StationConfig(sources=(str(flight),), flights_dir=tmp_path)).mode == "replay"
     junk = tmp_path / "junk.tlog"
     junk.write_bytes(b"\x00" * 1000)
     from server.station import ReplayData

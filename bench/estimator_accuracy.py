@@ -41,7 +41,8 @@ VARIANTS = (  # (imu rate, axis, wind scale)
     (400.0, "+x", 2.0),
     (100.0, "+x", 0.0),
 )
-METHODS = ("eskf", "seed", "gyro", "ahrs-EKF", "Madgwick")
+METHODS = ("eskf", "eskf-causal", "seed", "gyro", "ahrs-EKF", "Madgwick")
+"""eskf = the headless estimate (hindsight pass); eskf-causal = the live filter (one causal pass)."""
 
 
 def flights(quick: bool) -> list[tuple[str, int, float, str, float]]:
@@ -56,7 +57,7 @@ def make_flight(preset: str, seed: int, rate: float, axis: str, wind: float) -> 
     cfg = load_preset(preset)
     cfg = replace(
         cfg,
-        recovery=replace(cfg.recovery, drogue_cd_area_m2=0.02, main_cd_area_m2=0.0, landed_time_s=1.0),
+        recovery=replace(cfg.recovery, drogue_cd_area_m2=0.02, main_cd_area_m2=0.0, landed_time_s=3.0),
         wind=replace(
             cfg.wind, speed_mps=cfg.wind.speed_mps * wind, gust_sigma_mps=cfg.wind.gust_sigma_mps * wind
         ),
@@ -98,8 +99,9 @@ def evaluate(sim: SimulatedFlight) -> dict[str, dict[str, float]]:
     axis_true = tr.rocket_axis_b
     estimates: dict[str, Estimate] = {}
     attitudes: dict[str, np.ndarray] = {}
-    for method in ("eskf", "seed", "gyro"):
-        est = run(sim.log, config=replace(cfg, filter=method))
+    for method in ("eskf", "eskf-causal", "seed", "gyro"):
+        kind = "eskf" if method == "eskf-causal" else method
+        est = run(sim.log, config=replace(cfg, filter=kind), hindsight=method == "eskf")
         estimates[method] = est
         attitudes[method] = est.q_nb
     pad = slice(0, int(np.searchsorted(tr.time_s, ev["liftoff_s"])))
@@ -110,7 +112,7 @@ def evaluate(sim: SimulatedFlight) -> dict[str, dict[str, float]]:
         q = attitudes[method]
         m = min(len(q), len(tr.time_s))
         s = sel[:m]
-        axis = estimates["eskf"].rocket_axis_b if method == "eskf" else axis_true
+        axis = estimates[method].rocket_axis_b if method in estimates else axis_true
         tilt_err = np.abs(_tilt_deg(q[:m], axis) - tilt_true[:m])[s]
         att_err = np.degrees(quat.angle_between(tr.q_nb[:m], q[:m]))[s]
         point = float(
@@ -145,7 +147,7 @@ def evaluate(sim: SimulatedFlight) -> dict[str, dict[str, float]]:
                 )
             else:
                 r["landing_m_err"] = math.nan
-            if method == "eskf":
+            if method.startswith("eskf"):
                 dq = quat.multiply(tr.q_nb, quat.conjugate(est.q_nb))
                 e = quat.log(dq)[sel]
                 cov = est.attitude_cov_rad2[sel]
@@ -218,14 +220,14 @@ def _print_tables(rows) -> None:
         ("landing_m_err", "landing m"),
     ]
     print(f"{'method':10s}" + "".join(f"{label:>22s}" for _, label in tkeys) + f"{'NEES mean':>14s}")
-    for method in ("eskf", "seed", "gyro"):
+    for method in ("eskf", "eskf-causal", "seed", "gyro"):
         cells = []
         for key, _ in tkeys:
             vals = np.abs(np.array([r[method][key] for _, r in rows]))
             vals = vals[np.isfinite(vals)]
             cells.append(f"{np.median(vals):10.3f} / {np.max(vals):9.3f}" if len(vals) else "—")
         nees = [r[method].get("nees_mean", math.nan) for _, r in rows]
-        nees_txt = f"{np.median(nees):10.2f}" if method == "eskf" else "—"
+        nees_txt = f"{np.median(nees):10.2f}" if method.startswith("eskf") else "—"
         print(f"{method:10s}" + "".join(f"{c:>22s}" for c in cells) + f"{nees_txt:>14s}")
     print("\nPer flight, eskf")
     print(

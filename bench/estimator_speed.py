@@ -43,7 +43,7 @@ def _best(fn, repeat: int = 3) -> float:
 def main(argv: list[str] | None = None) -> None:
     cfg = load_preset("high-power")
     cfg = replace(
-        cfg, recovery=replace(cfg.recovery, drogue_cd_area_m2=0.02, main_cd_area_m2=0.0, landed_time_s=1.0)
+        cfg, recovery=replace(cfg.recovery, drogue_cd_area_m2=0.02, main_cd_area_m2=0.0, landed_time_s=3.0)
     )
     sim = simulate(cfg, seed=7, imu_rate_hz=400.0, pad_time_s=2.0, axis="+z")
     log = sim.log

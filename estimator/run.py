@@ -24,7 +24,15 @@ from numpy.typing import NDArray
 from estimator import nbmath
 from estimator.config import EstimatorConfig
 from estimator.euler import euler_from_quat
-from estimator.filter_memory import HISTORY_COLS, HISTORY_LEN, MAX_STAGES, PHASES, counters, new_memory
+from estimator.filter_memory import (
+    HISTORY_COLS,
+    HISTORY_LEN,
+    LANDED,
+    MAX_STAGES,
+    PHASES,
+    counters,
+    new_memory,
+)
 from estimator.fuse_gps import GPS_ROWS
 from estimator.fuse_static import STATIC_ROWS
 from estimator.params import FilterParams
@@ -226,6 +234,8 @@ def run_kernel(
     thrust_over_mass,
     gps_res,
     baro_res,
+    snap_x,
+    snap_P,
 ):
     """Run the filter over the merged streams from ``cursor = [i_imu, i_gps, i_baro, first_aligned_row]``
     up to IMU index ``imu_stop``; resumable (for progress reporting). Returns the cursor."""
@@ -268,7 +278,12 @@ def run_kernel(
             baro_step(x, P, mem, hist, prm, tb, baro_p[k], baro_res[k])
             k += 1
             continue
+        phase_before = mem[0].phase
         code = imu_step(x, P, mem, hist, prm, axis_b, azimuth_rad, ti, imu_f[i], imu_w[i], static_res)
+        if mem[0].phase == LANDED and phase_before != LANDED and cursor[6] == 0:
+            snap_x[:] = x  # the state at landing, before static updates on the ground
+            snap_P[:, :] = P
+            cursor[6] = 1
         kind = 0
         if code in (IMU_OK, IMU_ALIGNED):
             kind = ROW_STATE
@@ -388,26 +403,36 @@ def run(
             progress(1.0)
         return first
     second = None if progress is None else (lambda f: progress(0.5 + 0.5 * f))
-    return _run_once(log, replace(config, params=refined), second)
+    est = _run_once(log, replace(config, params=refined), second)
+    # a safety net: a second pass that disagrees with the sensors more than the first is not kept
+    rejected_first = first.counters["n_gps_rejected"] + first.counters["n_baro_rejected"]
+    rejected_second = est.counters["n_gps_rejected"] + est.counters["n_baro_rejected"]
+    if rejected_second > 1.5 * rejected_first + 20:
+        return first
+    return est
 
 
 def _hindsight_params(
     params: FilterParams, first: Estimate, x: np.ndarray, P: np.ndarray
 ) -> FilterParams | None:
-    """Initial accelerometer bias and roll-axis scale from the end of a first pass, when it learnt them."""
+    """Initial accelerometer bias and roll-axis scale from a first pass, when it learnt them.
+
+    ``x``, ``P`` are the first pass's state at landing (before any static update on the ground,
+    where the rocket lies at an unknown attitude) or at the end of the data.
+    """
     if first.events.liftoff_s is None or not np.all(np.isfinite(x)):
         return None
     changes: dict[str, float] = {}
     sg_sigma = math.sqrt(max(P[DSG_I, DSG_I], 0.0))
     if params.estimate_gyro_scale > 0.5 and sg_sigma < 0.5 * params.gyro_scale_sigma0:
         changes["gyro_scale0"] = float(x[SG_I])
-        changes["gyro_scale_sigma0"] = max(2.0 * sg_sigma, 5e-5)
+        changes["gyro_scale_sigma0"] = max(2.0 * sg_sigma, 1e-4)
     ba_sigma = np.sqrt(np.maximum(np.diag(P)[DBA_I : DBA_I + 3], 0.0))
     if np.all(ba_sigma < 0.5 * params.accel_bias_sigma0_mps2):
         changes["accel_bias_x0_mps2"] = float(x[BA_I])
         changes["accel_bias_y0_mps2"] = float(x[BA_I + 1])
         changes["accel_bias_z0_mps2"] = float(x[BA_I + 2])
-        changes["accel_bias_sigma0_mps2"] = max(2.0 * float(ba_sigma.max()), 0.005)
+        changes["accel_bias_sigma0_mps2"] = max(2.0 * float(ba_sigma.max()), 0.02)
     return replace(params, **changes) if changes else None
 
 
@@ -438,7 +463,9 @@ def _run_once(log, config, progress, want_state: bool = False):
     out_sig = np.full((n, 6), np.nan)
     gps_res = np.full((m, GPS_ROWS, 4), np.nan)
     baro_res = np.full((kb, 4), np.nan)
-    cursor = np.array([0, 0, 0, -1, 0, 0], dtype=np.int64)
+    cursor = np.array([0, 0, 0, -1, 0, 0, 0], dtype=np.int64)
+    snap_x = np.zeros(NX)
+    snap_P = np.zeros((NE, NE))
     args = (
         imu_t,
         imu_f,
@@ -482,12 +509,14 @@ def _run_once(log, config, progress, want_state: bool = False):
     stop = 0
     while True:
         stop = min(n, stop + chunk)
-        run_kernel(*args, cursor, stop, *outs, thrust_t, thrust_over_mass, gps_res, baro_res)
+        run_kernel(*args, cursor, stop, *outs, thrust_t, thrust_over_mass, gps_res, baro_res, snap_x, snap_P)
         if progress is not None:
             progress(stop / n if n else 1.0)
         if stop >= n:
             break
     est = _assemble(log, config, mem, axis_b, cursor, outs, gps_res, baro_res)
+    if want_state and cursor[6] == 1:
+        return est, snap_x, snap_P
     return (est, x, P) if want_state else est
 
 

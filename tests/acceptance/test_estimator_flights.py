@@ -32,7 +32,7 @@ def flight(
 ) -> SimulatedFlight:
     cfg = load_preset(preset)
     if short:
-        rec = replace(cfg.recovery, drogue_cd_area_m2=0.02, main_cd_area_m2=0.0, landed_time_s=1.0)
+        rec = replace(cfg.recovery, drogue_cd_area_m2=0.02, main_cd_area_m2=0.0, landed_time_s=3.0)
         cfg = replace(cfg, recovery=rec)
     return simulate(cfg, seed=seed, imu_rate_hz=rate, pad_time_s=2.0, axis=axis)
 

@@ -115,6 +115,11 @@ class FlightLibrary:
                 (*[v for _, v in sets], flight_id),
             )
 
+    def delete(self, flight_id: int) -> None:
+        """Forget a flight (its file is the caller's to remove)."""
+        with self._lock:
+            self._db.execute("DELETE FROM flights WHERE id = ?", (flight_id,))
+
     def list(self) -> list[dict]:
         with self._lock:
             rows = self._db.execute(f"SELECT {', '.join(_COLUMNS)} FROM flights ORDER BY id DESC").fetchall()

@@ -115,10 +115,11 @@ class LinkQuality:
     def snapshot(self, *, vehicle: tuple[int, int] | None, now_s: float | None = None) -> dict:
         """JSON-ready summary; ``loss_pct`` is the vehicle's (all senders' when none is chosen)."""
         now_s = time.time() if now_s is None else now_s
-        if vehicle is not None and vehicle in self.senders:
-            trackers = [self.senders[vehicle]]
+        senders = dict(self.senders)  # a copy made under the GIL: the dispatcher may add a sender meanwhile
+        if vehicle is not None and vehicle in senders:
+            trackers = [senders[vehicle]]
         else:
-            trackers = list(self.senders.values())
+            trackers = list(senders.values())
         received = sum(t.received for t in trackers)
         lost = sum(t.lost for t in trackers)
         return {
@@ -140,6 +141,6 @@ class LinkQuality:
                     "reordered": t.reordered,
                     "loss_pct": round(t.loss_pct, 3),
                 }
-                for (s, c), t in sorted(self.senders.items())
+                for (s, c), t in sorted(senders.items())
             ],
         }

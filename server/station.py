@@ -341,7 +341,11 @@ class Station:
         if self.recorder is not None:
             self.recorder.close()
             if self.library is not None and self.flight_id is not None:
-                self._update_library(status="complete")
+                if self.recorder.packets == 0:  # nothing was heard: no flight to keep
+                    self.library.delete(self.flight_id)
+                    self.recorder.path.unlink(missing_ok=True)
+                else:
+                    self._update_library(status="complete")
         if self.worker is not None:
             self.worker.stop()
         if self.forwarder is not None:
@@ -636,7 +640,7 @@ class Station:
     def status(self) -> dict:
         vehicle = self.decoder.vehicle
         state = self.latest_state
-        others = self.decoder.stats.others
+        others = dict(self.decoder.stats.others)  # copied at once: the dispatcher may add to it
         return {
             "mode": self.mode,
             "sources": self._source_statuses(),

@@ -135,9 +135,12 @@ def test_replay_command_serves_the_file(tmp_path) -> None:
         (["replay", "x.tlog", "--speed", "99"], "outside 0.1-20"),
         (["serve", "--source", "udpin:127.0.0.1:0", "--axis", "+w"], "--axis '+w' is not one of"),
         (["serve", "--source", "udpin:127.0.0.1:0", "--out", "tcp:1.2.3.4:5"], "expected udp:HOST:PORT"),
+        (["serve", "--source", "udpin:127.0.0.1:0", "--calibration", "missing.json"], "No such file"),
+        (["serve", "--source", "udpin:127.0.0.1:0", "--calibration", "bad.json"], "bad.json: model must be"),
     ],
 )
 def test_bad_input_is_one_clear_line(args, message, tmp_path) -> None:
+    (tmp_path / "bad.json").write_text('{"model": "a = b"}')
     exe = [str(APOGEE)] if APOGEE.exists() else [sys.executable, "-m", "server.cli.main"]
     result = subprocess.run(
         [*exe, *args, "--port", "0", "--no-viser"],

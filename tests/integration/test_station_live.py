@@ -210,6 +210,10 @@ def test_sources_api_connects_and_disconnects(tmp_path) -> None:
         assert c.delete(f"/api/sources/{new_id}").status_code == 404
         r = c.post("/api/replay/play")
         assert r.status_code == 409 and "live" in r.json()["detail"]
+    from server.library import FlightLibrary
+
+    assert not list((tmp_path / "flights").glob("*.tlog")), "a session that heard nothing leaves no file"
+    assert FlightLibrary(tmp_path / "flights").list() == []
 
 
 def test_websocket_origin_is_checked(tmp_path) -> None:

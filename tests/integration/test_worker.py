@@ -164,3 +164,30 @@ def test_worker_that_crashes_mid_flight_recovers(tmp_path) -> None:
         np.testing.assert_allclose(state.pos_ned_m, straight_run(samples, len(samples)).pos_ned_m, rtol=1e-12)
     finally:
         worker.stop()
+
+
+def test_calibration_corrects_the_imu_before_the_estimator() -> None:
+    """cal.json's model a_m = G a + b: the worker feeds a = G⁻¹ (a_m − b), ω = ω_m − b_g."""
+    samples = [s for s in flight_samples(800) if isinstance(s, ImuSample)]
+    bias = np.array([0.0, 0.0, 0.5])
+    cal = {
+        "model": "a_m = G a + b; w_m = w + b_g",
+        "accel": {"G": np.diag([1.0, 1.0, 1.02]).tolist(), "bias_mps2": bias.tolist()},
+        "gyro": {"bias_rps": [0.01, 0.0, 0.0]},
+    }
+    history = SampleHistory(samples)
+    got = States()
+    worker = EstimatorWorker(history, on_state=got.on_state, factory=TOY, calibration=cal).start()
+    try:
+        _, state, _ = got.wait_for_time(samples[-1].time_s)
+    finally:
+        worker.stop()
+    from toy_estimator import ToyEstimator
+
+    est = ToyEstimator()
+    g_inv = np.linalg.inv(np.diag([1.0, 1.0, 1.02]))
+    for s in samples:
+        corrected = ImuSample(s.time_s, g_inv @ (s.accel_mps2 - bias), s.gyro_rps - [0.01, 0.0, 0.0])
+        expected = est.step(corrected)
+    np.testing.assert_allclose(state.vel_ned_mps, expected.vel_ned_mps, rtol=1e-9)
+    assert abs(state.vel_ned_mps[2] - straight_run(samples, len(samples)).vel_ned_mps[2]) > 0.3, "it mattered"

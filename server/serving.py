@@ -104,8 +104,16 @@ class GroundStation:
         except ImportError:  # the 3D scene is issue 6's; the viser server runs without it
             RocketScene = None
         if RocketScene is not None:
-            self.scene = RocketScene(self.viser_server, rocket_axis_b=config.rocket_axis_b or (1.0, 0.0, 0.0))
-            self.station.attach_scene(self.scene)
+            try:
+                self.scene = RocketScene(
+                    self.viser_server, rocket_axis_b=config.rocket_axis_b or (1.0, 0.0, 0.0)
+                )
+            except Exception as exc:  # the dashboard and the API still work without the 3D scene
+                print(
+                    f"apogee: warning: 3D scene not available: {type(exc).__name__}: {exc}", file=sys.stderr
+                )
+            else:
+                self.station.attach_scene(self.scene)
         return int(self.viser_server.get_port())
 
     def _announce(self) -> None:
@@ -130,7 +138,6 @@ class GroundStation:
             access_log=False,
             lifespan="on",
             timeout_graceful_shutdown=2,
-            ws_ping_interval=None,
         )
         self._server = uvicorn.Server(config)
         return self._server

@@ -342,6 +342,8 @@ class EstimatorWorker:
         self._checkpoints: dict[int, bytes] = {}
         self._checkpoint_idx: list[int] = []
         self._gen = 0
+        self._gen_lock = threading.Lock()
+        """Held while a state is checked for being current and delivered, and while the generation moves."""
         self._next = 0
         self._catchup_until = -1
         self._seek_to: int | None = None
@@ -455,7 +457,7 @@ class EstimatorWorker:
             self._backoff_s = 0.0
         self.stats.restarts += 1
         self._spawn()
-        self._gen += 1
+        self._new_generation()
         self._reload(self._limit() - 1)
 
     def _reload(self, target: int) -> None:
@@ -473,6 +475,10 @@ class EstimatorWorker:
         self._next = idx + 1
         self._catchup_until = target
         self._on_reset()
+
+    def _new_generation(self) -> None:
+        with self._gen_lock:  # after this, no state of the old generation is delivered
+            self._gen += 1
 
     def _put(self, msg: tuple) -> bool:
         while not self._stopping.is_set():
@@ -498,7 +504,7 @@ class EstimatorWorker:
                 if target >= self._next - 1:  # forward: keep the state, run through to the target
                     self._catchup_until = target
                 else:
-                    self._gen += 1
+                    self._new_generation()
                     self._reload(target)
             limit = self._limit()
             if self._next < limit:
@@ -506,7 +512,7 @@ class EstimatorWorker:
                 try:
                     batch = self.history.slice(self._next, end)
                 except IndexError:
-                    self._gen += 1
+                    self._new_generation()
                     self._reload(limit - 1)
                     continue
                 emit = end - 1 >= self._catchup_until
@@ -530,13 +536,15 @@ class EstimatorWorker:
             kind = msg[0]
             if kind == "state":
                 _, gen, idx, state, recv_time_s, extras = msg
-                if gen == self._gen:
-                    self.stats.states += 1
-                    self.last_state_index = idx
-                    self._on_state(state, recv_time_s, extras)
+                with self._gen_lock:
+                    if gen == self._gen:
+                        self.stats.states += 1
+                        self.last_state_index = idx
+                        self._on_state(state, recv_time_s, extras)
             elif kind == "events":
-                if msg[1] == self._gen:
-                    self._on_events(msg[2])
+                with self._gen_lock:
+                    if msg[1] == self._gen:
+                        self._on_events(msg[2])
             elif kind == "checkpoint":
                 self._store_checkpoint(msg[1], msg[2])
             elif kind == "no_checkpoint":

@@ -23,7 +23,7 @@ def add_serving_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--calibration", metavar="cal.json", help="IMU calibration from 'apogee calibrate'")
     parser.add_argument(
         "--axis",
-        help="rocket axis in the IMU frame for the 3D view and frames: +x -x +y -y +z -z (default +x)",
+        help="rocket axis in the IMU frame: +x -x +y -y +z -z (default: the estimator detects it on the pad)",
     )
     parser.add_argument(
         "--flights",

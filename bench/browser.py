@@ -31,9 +31,9 @@ sys.path.insert(0, str(REPO / "tests" / "browser"))
 from browser_util import (  # noqa: E402
     BROWSER_ARGS,
     CHROMIUM,
-    HIDE_VISER_NOTICES,
     rocket_pixel_count,
     start_station,
+    viser_frame,
     wait_for,
 )
 
@@ -120,22 +120,7 @@ def main(argv: list[str] | None = None) -> int:
             page.goto(station.url)
             wait_for(lambda: page.evaluate("window.apogee && window.apogee.stateFrames > 0"), timeout_s=120)
             first_state_s = page.evaluate("(window.apogee.firstStateAtMs - window.apogee.openedAtMs) / 1000")
-            try:
-                frame = wait_for(
-                    lambda: next(
-                        (f for f in page.frames if f is not page.main_frame and f.url.startswith("http")),
-                        None,
-                    ),
-                    timeout_s=60,
-                    what="the viser iframe",
-                )
-            except AssertionError:
-                src = page.locator("#viser").get_attribute("src")
-                log(f"no viser frame: iframe src={src!r}, frames={[f.url for f in page.frames]}")
-                log(f"status: {page.evaluate('JSON.stringify(window.apogee.status)')[:300]}")
-                raise
-            frame.wait_for_selector("canvas", timeout=120_000)
-            frame.add_style_tag(content=HIDE_VISER_NOTICES)
+            frame = viser_frame(page, timeout_s=120)
             box = page.locator("#viser").bounding_box()
             before = time.monotonic()
             rocket_at = None

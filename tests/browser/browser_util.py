@@ -137,3 +137,21 @@ def simulated_tlog(folder: Path, *, preset: str = "model", pad_time_s: float = 1
         timeout=120,
     )
     return tlog
+
+
+def viser_frame(page, *, timeout_s: float = 60.0):
+    """The viser client's frame inside the dashboard's iframe, once it has loaded its page.
+
+    ``content_frame()`` is a round trip to the browser: polling ``page.frames`` alone would read a
+    stale URL, since the sync API handles navigation events only during calls.
+    """
+    iframe = page.locator("#viser").element_handle()
+
+    def loaded():
+        frame = iframe.content_frame()
+        return frame if frame is not None and frame.url.startswith("http") else None
+
+    frame = wait_for(loaded, timeout_s=timeout_s, what="the viser iframe to load its page")
+    frame.wait_for_selector("canvas", timeout=timeout_s * 1000)
+    frame.add_style_tag(content=HIDE_VISER_NOTICES)
+    return frame

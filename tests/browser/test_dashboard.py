@@ -8,7 +8,7 @@ import urllib.request
 from pathlib import Path
 
 import pytest
-from browser_util import HIDE_VISER_NOTICES, rocket_pixel_count, wait_for
+from browser_util import rocket_pixel_count, viser_frame, wait_for
 
 pytestmark = pytest.mark.browser
 
@@ -41,16 +41,6 @@ def open_dashboard(browser, station):
 
 def text(page, selector: str) -> str:
     return page.locator(selector).inner_text().strip()
-
-
-def viser_frame(page):
-    def find():
-        return next((f for f in page.frames if f is not page.main_frame and f.url.startswith("http")), None)
-
-    frame = wait_for(find, what="the viser iframe to load")
-    frame.wait_for_selector("canvas", timeout=20_000)
-    frame.add_style_tag(content=HIDE_VISER_NOTICES)
-    return frame
 
 
 @pytest.fixture(scope="session")
@@ -96,6 +86,36 @@ def test_canvas_shows_the_orange_rocket(page, station):
     )
     assert count > 150, f"rocket pixels: {count}"
     assert frame.locator("canvas").count() >= 1
+
+
+def choose_camera(frame, mode: str) -> None:
+    """Pick a camera mode in viser's GUI (the "Camera" select of this browser's panel)."""
+    frame.get_by_role("combobox").first.click()
+    frame.get_by_role("option", name=mode, exact=True).click()
+
+
+def test_camera_follow_and_pad_modes(page, station):
+    """Follow keeps the rocket big in the view; from the pad, the rocket at apogee is a speck."""
+    frame = viser_frame(page)
+    apogee_s = wait_for(
+        lambda: page.evaluate("window.apogee.replayEvents && window.apogee.replayEvents.apogee_s"),
+        what="the recording's apogee",
+    )
+    post(station, "/api/replay/pause")
+    post(station, "/api/replay/seek", {"time_s": apogee_s})
+    shot = lambda: rocket_pixel_count(page.locator("#viser").screenshot())  # noqa: E731
+    follow = wait_for(
+        lambda: (n := shot()) > 150 and n, timeout_s=30, interval_s=0.3, what="rocket in follow view"
+    )
+    choose_camera(frame, "pad")
+    far = wait_for(
+        lambda: (n := shot()) < follow / 4 and n + 1, timeout_s=30, interval_s=0.3, what="pad view"
+    )
+    choose_camera(frame, "follow")
+    back = wait_for(lambda: (n := shot()) > 150 and n, timeout_s=30, interval_s=0.3, what="follow view again")
+    assert far - 1 < follow / 4 and back > 150, (
+        f"orange pixels: follow {follow}, pad {far - 1}, follow {back}"
+    )
 
 
 def test_altitude_changes_during_replay_and_pause_stops_it(page, station):

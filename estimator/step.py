@@ -113,8 +113,12 @@ def _initialise(
     m = mem[0]
     if axis_b[0] == 0.0 and axis_b[1] == 0.0 and axis_b[2] == 0.0:
         detect_axis_kernel(f_mean, axis_b)
+    f_true = np.empty(3)  # the pad specific force less the accelerometer bias we start from
+    f_true[0] = f_mean[0] - p.accel_bias_x0_mps2
+    f_true[1] = f_mean[1] - p.accel_bias_y0_mps2
+    f_true[2] = f_mean[2] - p.accel_bias_z0_mps2
     q = np.empty(4)
-    known = initial_attitude_kernel(f_mean, axis_b, azimuth_rad, q)
+    known = initial_attitude_kernel(f_true, axis_b, azimuth_rad, q)
     m.yaw_known = 1 if known else 0
     m.yaw_aligned = 0
     for i in range(x.shape[0]):

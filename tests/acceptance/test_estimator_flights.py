@@ -7,9 +7,14 @@ Thresholds are DESIGN's goals (issue 4); every assert says expected vs actual.
 
 from __future__ import annotations
 
+import json
 import math
+import os
+import subprocess
+import sys
 from dataclasses import replace
 from functools import cache
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,7 +24,7 @@ from estimator.config import EstimatorConfig
 from estimator.filter import Estimator
 from estimator.run import Estimate, run
 from estimator.samples import SensorLog
-from replay.estimate import estimator_config_from_rocket
+from replay.estimate import CSV_COLUMNS, estimator_config_from_rocket
 from replay.rocket_config import load_preset
 from replay.simulate import SimulatedFlight, simulate
 
@@ -217,6 +222,67 @@ def test_gyro_only_reference_is_worse_than_the_filter() -> None:
     e_eskf = np.abs(eskf.tilt_deg - sim.truth.tilt_deg())[sel].max()
     e_gyro = np.abs(gyro.tilt_deg - sim.truth.tilt_deg())[sel].max()
     assert e_gyro > e_eskf, (e_gyro, e_eskf)
+
+
+def test_clipped_accelerometer_is_detected_and_survived() -> None:
+    sim = flight("high-power")
+    cfg = estimator_config_from_rocket(sim.config)
+    clip = 10.0 * 9.80665  # a ±10 g part on a 13 g boost
+    log = replace(sim.log, accel_mps2=np.clip(sim.log.accel_mps2, -clip, clip))
+    est = run(log, config=replace(cfg, params=replace(cfg.params, accel_range_mps2=clip)))
+    assert est.counters["n_accel_clipped"] > 50, est.counters
+    truth = sim.truth.events
+    # the clipped boost is carried by GPS/baro: apogee still within 3 %
+    assert est.events.apogee_m == pytest.approx(truth["apogee_m"], rel=0.03), (est.events.apogee_m, truth)
+
+
+@pytest.mark.parametrize("preset", ["high-power", "two-stage", "gentle", "model"])
+def test_cli_estimate_on_every_preset(preset: str, tmp_path) -> None:
+    from replay.encode import write_sensor_log
+
+    sim = flight(preset, short=preset != "model")
+    tlog = tmp_path / f"{preset}.tlog"
+    write_sensor_log(sim.log, tlog)
+    out = tmp_path / "est.csv"
+    exe = Path(sys.executable).with_name("apogee")
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "server.cli.main"]
+    preset_toml = Path(__file__).resolve().parents[2] / "replay" / "presets" / f"{preset}.toml"
+    result = subprocess.run(
+        [*cmd, "estimate", str(tlog), "--out", str(out), "--config", str(preset_toml)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env={**os.environ},
+    )
+    assert result.returncode == 0, result.stderr
+    assert "apogee" in result.stdout and "max speed" in result.stdout
+    header = out.read_text().splitlines()[0].split(",")
+    assert (
+        header[:16]
+        == list(CSV_COLUMNS)
+        == [
+            "time_s",
+            "qw",
+            "qx",
+            "qy",
+            "qz",
+            "tilt_deg",
+            "roll_deg",
+            "pitch_deg",
+            "yaw_deg",
+            "north_m",
+            "east_m",
+            "down_m",
+            "vn_mps",
+            "ve_mps",
+            "vd_mps",
+            "phase",
+        ]
+    )
+    rows = out.read_text().splitlines()[1:]
+    assert len(rows) == len(sim.log.imu_time_s)
+    events = json.loads((tmp_path / "est.events.json").read_text())
+    assert events["apogee_m"] == pytest.approx(sim.truth.events["apogee_m"], rel=0.01), events
 
 
 def test_estimator_rejects_a_bad_config() -> None:

@@ -1,0 +1,37 @@
+"""estimator.nbmath: the numba scalar twins agree with estimator.quaternion (independent code)."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from estimator import nbmath
+from estimator import quaternion as quat
+from estimator.alignment import quat_from_matrix_kernel
+
+finite = st.floats(-3.0, 3.0, allow_nan=False)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.tuples(finite, finite, finite), st.tuples(finite, finite, finite))
+def test_twins_agree_with_the_quaternion_module(r1, r2) -> None:
+    p = quat.exp(np.array(r1))
+    q = quat.exp(np.array(r2))
+    out = np.empty(4)
+    nbmath.q_mul(p, q, out)
+    assert np.allclose(out, quat.multiply(p, q), atol=1e-12)
+    nbmath.q_exp(*r1, out)
+    assert np.allclose(out, quat.exp(np.array(r1)), atol=1e-12)
+    R = np.empty((3, 3))
+    nbmath.q_to_R(q, R)
+    assert np.allclose(R, quat.to_matrix(q), atol=1e-12)
+    back = np.empty(4)
+    quat_from_matrix_kernel(R, back)
+    assert quat.angle_between(back, q) < 1e-6
+    v = np.array([0.3, -1.2, 2.0])
+    mv = np.empty(3)
+    nbmath.mat_vec(R, v, mv)
+    assert np.allclose(mv, quat.rotate(q, v), atol=1e-12)
+    nbmath.mat_t_vec(R, mv, out[:3])
+    assert np.allclose(out[:3], v, atol=1e-12)

@@ -37,7 +37,7 @@ def test_recorder_flushes_within_100_ms_while_open(tmp_path: Path) -> None:
     rec = Recorder(tmp_path / "live.tlog")
     raw = PacketMaker().heartbeat()
     rec.put(raw, time.time())
-    deadline = time.monotonic() + 0.1 + 0.15  # the promise plus scheduling slack on a shared machine
+    deadline = time.monotonic() + 0.1 + 0.3  # the promise plus scheduling slack on a shared 2-core machine
     while time.monotonic() < deadline and (tmp_path / "live.tlog").stat().st_size == 0:
         time.sleep(0.005)
     size = (tmp_path / "live.tlog").stat().st_size

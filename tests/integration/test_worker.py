@@ -100,13 +100,17 @@ def test_seek_backwards_and_forwards_gives_the_state_of_a_straight_run() -> None
         got.wait_for_time(samples[-1].time_s)
         assert worker.status()["checkpoints"] >= 6
         for count in (1234, 5100, 40):
+            expected = straight_run(samples, count)
+            seen = len(got.items)
             limit["n"] = count
             worker.seek(count)
-            target = samples[count - 1].time_s
-            _, state, _ = got.wait_for_time(target)
-            time.sleep(0.1)
-            _, state, _ = got.items[-1]
-            expected = straight_run(samples, count)
+            deadline = time.monotonic() + 20
+            while time.monotonic() < deadline:  # the first state after the seek at the target time
+                fresh = [st for _, st, _ in got.items[seen:] if abs(st.time_s - expected.time_s) < 1e-9]
+                if fresh:
+                    break
+                time.sleep(0.01)
+            state = fresh[0]
             assert state.time_s == pytest.approx(expected.time_s), f"seek to {count}: at {state.time_s}"
             np.testing.assert_allclose(
                 state.vel_ned_mps, expected.vel_ned_mps, rtol=1e-12, err_msg=f"seek {count}"

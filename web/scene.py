@@ -2,10 +2,11 @@
 
 :class:`RocketScene` owns every node under ``/apogee`` of one :class:`viser.ViserServer`.
 The server calls :meth:`RocketScene.update` with each :class:`FlightState` the estimator
-returns (from any thread: viser's setters are thread-safe, and each update is one
-``server.atomic()`` group). viser keeps the newest value of each property and sends them
-at about 60 frames/s, so calling ``update`` at the 400 Hz IMU rate costs bandwidth only
-for what changed in the last frame.
+returns, from any thread (viser's setters are thread-safe). States are drawn at most
+``max_draw_hz`` (60) times a second, each draw one ``server.atomic()`` group; a state that
+arrives sooner is kept as pending and a background thread draws it when the period is up, so
+the newest state is always drawn and a 400 Hz stream costs ~60 draws/s (~4 µs per call that
+only stores). viser sends what changed at about 60 frames/s.
 
 World frame: NED from the pad, up = ``-z`` (see :mod:`web.geometry`). Node tree::
 
@@ -86,7 +87,6 @@ class _Trail:
     last_point: np.ndarray | None = None
     last_phase: Phase | None = None
     counter: int = 0
-    dirty: bool = False
     points_total: int = 0
 
 
@@ -124,7 +124,6 @@ class RocketScene:
         self._lock = threading.RLock()
         self._trail = _Trail()
         self._camera_modes: dict[int, str] = {}
-        self._followed_at: dict[int, np.ndarray] = {}
         self._last_camera_s = 0.0
         self._last_label_s = 0.0
         self._rocket_pos = np.zeros(3)
@@ -298,7 +297,6 @@ class RocketScene:
         def _(_event: object) -> None:
             with self._lock:
                 self._camera_modes[client.client_id] = dropdown.value
-                self._followed_at.pop(client.client_id, None)
             self._move_cameras(force=True)
 
         self._move_cameras(force=True)
@@ -306,7 +304,6 @@ class RocketScene:
     def _on_client_disconnect(self, client: viser.ClientHandle) -> None:
         with self._lock:
             self._camera_modes.pop(client.client_id, None)
-            self._followed_at.pop(client.client_id, None)
 
     # ---------------------------------------------------------------- updates
 
@@ -342,7 +339,6 @@ class RocketScene:
             raise ValueError(f"camera mode {mode!r} is not one of {', '.join(CAMERA_MODES)}")
         with self._lock:
             self._camera_modes[client_id] = mode
-            self._followed_at.pop(client_id, None)
         self._move_cameras(force=True)
 
     def update(self, state: FlightState, *, vehicle_q_nb: Sequence[float] | np.ndarray | None = None) -> None:
@@ -533,7 +529,6 @@ class RocketScene:
             self._vehicle.visible = False
             self._tilt_cone.visible = False
             self._pending = None
-            self._followed_at.clear()
 
     # ---------------------------------------------------------------- cameras
 
@@ -568,7 +563,6 @@ class RocketScene:
         """
         client.camera.position = target + self._follow_offset()
         client.camera.look_at = target
-        self._followed_at[client.client_id] = target
 
     def _follow_offset(self) -> np.ndarray:
         """Implements: d·(cos el cos az, cos el sin az, -sin el) in NED, el = 20° above the rocket."""

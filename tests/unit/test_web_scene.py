@@ -120,3 +120,20 @@ def test_bad_state_is_refused_with_a_message(server):
     with pytest.raises(ValueError, match="camera mode"):
         scene.set_camera_mode(0, "orbit")
     scene.close()
+
+
+def test_follow_camera_offset_is_the_gui_distance_and_azimuth(server):
+    scene = RocketScene(server)
+    off = scene._follow_offset()
+    assert np.linalg.norm(off) == pytest.approx(30.0), off
+    assert off[0] < 0 and off[1] < 0 and off[2] < 0, f"225° from north and above (NED z < 0): {off}"
+    elevation = math.degrees(math.asin(-off[2] / np.linalg.norm(off)))
+    assert elevation == pytest.approx(20.0)
+    scene._follow_azimuth.value = 90.0
+    scene._follow_distance.value = 100.0
+    off = scene._follow_offset()
+    assert np.allclose(
+        off / np.linalg.norm(off), [0.0, math.cos(math.radians(20)), -math.sin(math.radians(20))]
+    )
+    assert np.linalg.norm(off) == pytest.approx(100.0)
+    scene.close()

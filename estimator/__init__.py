@@ -1,0 +1,36 @@
+"""Apogee's estimator: math, sensor and rocket models, the flight filter, phases, the headless run()."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import sys
+from pathlib import Path
+
+
+def _numba_cache_dir() -> None:
+    """Point numba's on-disk cache at a folder named by a hash of every estimator source file.
+
+    Numba keys a cached kernel on its own file's time stamp only, so a kernel that calls kernels
+    in other files (``run_kernel`` → ``imu_step`` → ``predict_kernel`` …) would keep stale machine
+    code after those files change. A folder per source hash makes any edit a fresh cache.
+    Respects an explicit ``NUMBA_CACHE_DIR``.
+    """
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return
+    here = Path(__file__).resolve().parent
+    digest = hashlib.sha1()
+    for path in sorted(here.glob("*.py")):
+        digest.update(path.name.encode())
+        digest.update(path.read_bytes())
+    folder = str(here / "__pycache__" / f"numba-{digest.hexdigest()[:12]}")
+    if "numba" in sys.modules:
+        from numba.core import config
+
+        if not config.CACHE_DIR:
+            config.CACHE_DIR = folder
+    else:
+        os.environ["NUMBA_CACHE_DIR"] = folder
+
+
+_numba_cache_dir()

@@ -16,6 +16,7 @@ from estimator.filter_memory import HISTORY_COLS, HISTORY_LEN, PHASES, counters,
 from estimator.fuse_common import FuseResult
 from estimator.fuse_gps import GPS_ROWS
 from estimator.fuse_static import STATIC_ROWS
+from estimator.predict import workspace
 from estimator.run import FlightEvents, _seed_row, _thrust_table
 from estimator.samples import BaroSample, GpsSample, ImuSample, Sample
 from estimator.state import FlightState, Phase
@@ -52,6 +53,7 @@ class Estimator:
         self._axis = self.config.axis_b()
         self._azimuth = self.config.azimuth_rad()
         self._static_res = np.zeros((STATIC_ROWS, 4))
+        self._ws_m, self._ws_v = workspace()
         self._gps_res = np.zeros((GPS_ROWS, 4))
         self._baro_res = np.zeros(4)
         self._summary = np.empty(5)
@@ -83,7 +85,7 @@ class Estimator:
         w = np.asarray(s.gyro_rps, dtype=np.float64).reshape(3)
         code = imu_step(
             self._x, self._P, self._mem, self._hist, self._prm, self._axis, self._azimuth,
-            float(s.time_s), f, w, self._static_res,
+            float(s.time_s), f, w, self._static_res, self._ws_m, self._ws_v,
         )  # fmt: skip
         if code not in (IMU_OK, IMU_ALIGNED):
             return None

@@ -56,6 +56,11 @@ EARTH_RADIUS_M = 6_371_000.0
 """Mean Earth radius (m), for the free-air gravity gradient g(h) = g0 (1 − 2h/R)."""
 
 
+def workspace() -> tuple[np.ndarray, np.ndarray]:
+    """Scratch: four 3×3 matrices, 17 4-vectors (rows 0-11 for predict_kernel, 12-16 for imu_step)."""
+    return np.empty((4, 3, 3)), np.empty((17, 4))
+
+
 @njit(cache=True)
 def corrected_gyro(x: np.ndarray, w_m: np.ndarray, axis_b: np.ndarray, out: np.ndarray) -> None:
     """out = ω_m − b_g − s·a (aᵀ(ω_m − b_g)): bias- and roll-scale-corrected rate (rad/s)."""
@@ -85,6 +90,8 @@ def predict_kernel(
     extra_att_var: float,
     extra_vel_var: float,
     f_ned_out: np.ndarray,
+    ws_m: np.ndarray,
+    ws_v: np.ndarray,
 ) -> None:
     """Propagate ``x`` (NX,) and ``P`` (NE, NE) in place over one IMU interval ``dt`` (s).
 
@@ -98,18 +105,21 @@ def predict_kernel(
         extra_att_var, extra_vel_var: additional variance (rad², (m/s)²) for this step —
             gaps and clipped samples.
         f_ned_out: receives the mean specific force in NED over the step (m/s²).
+        ws_m, ws_v: scratch space, :func:`workspace` (no allocation per sample).
     """
     p = prm[0]
-    w0 = np.empty(3)
-    w1 = np.empty(3)
+    w0 = ws_v[0, :3]
+    w1 = ws_v[1, :3]
     corrected_gyro(x, w_prev, axis_b, w0)
     corrected_gyro(x, w_now, axis_b, w1)
-    q0 = x[Q_I : Q_I + 4].copy()
-    R0 = np.empty((3, 3))
+    q0 = ws_v[2]
+    for i in range(4):
+        q0[i] = x[Q_I + i]
+    R0 = ws_m[0]
     nbmath.q_to_R(q0, R0)
 
     model = int(p.attitude_model)
-    q1 = np.empty(4)
+    q1 = ws_v[3]
     if model == ATTITUDE_SEED:
         # A = I + Δt/2 Ω(ω): q1 = q0 + Δt/2 · q0 ⊗ (0, ω)
         hw = 0.5 * dt
@@ -127,25 +137,25 @@ def predict_kernel(
             rx += c * (w0[1] * w1[2] - w0[2] * w1[1])
             ry += c * (w0[2] * w1[0] - w0[0] * w1[2])
             rz += c * (w0[0] * w1[1] - w0[1] * w1[0])
-        dq = np.empty(4)
+        dq = ws_v[4]
         nbmath.q_exp(rx, ry, rz, dq)
         nbmath.q_mul(q0, dq, q1)
     nbmath.q_normalize(q1)
-    R1 = np.empty((3, 3))
+    R1 = ws_m[1]
     nbmath.q_to_R(q1, R1)
 
     # specific force, bias-corrected, rotated to NED at both ends (trapezoid)
-    fb0 = np.empty(3)
-    fb1 = np.empty(3)
+    fb0 = ws_v[5, :3]
+    fb1 = ws_v[6, :3]
     for i in range(3):
         fb0[i] = f_prev[i] - x[BA_I + i]
         fb1[i] = f_now[i] - x[BA_I + i]
-    fn0 = np.empty(3)
-    fn1 = np.empty(3)
+    fn0 = ws_v[7, :3]
+    fn1 = ws_v[8, :3]
     nbmath.mat_vec(R0, fb0, fn0)
     nbmath.mat_vec(R1, fb1, fn1)
     g = g0 * (1.0 + 2.0 * x[P_I + 2] / EARTH_RADIUS_M)  # p_d = −h: g(h) = g0 (1 − 2h/R)
-    an = np.empty(3)
+    an = ws_v[9, :3]
     for i in range(3):
         f_ned_out[i] = 0.5 * (fn0[i] + fn1[i])
         an[i] = f_ned_out[i]
@@ -160,18 +170,18 @@ def predict_kernel(
     # the blocks of F Δt that are not zero (R at the end of the step):
     #   Φ[θ, bg] = −R Δt ;  Φ[θ, s] = −R a (aᵀ ω_m) Δt ;  Φ[v, θ] = −[f_n]× Δt ;
     #   Φ[v, ba] = −R Δt ;  Φ[p, v] = I Δt
-    A_tb = np.empty((3, 3))
+    A_tb = ws_m[2]
     A_tb[:, :] = -R1 * dt
     along = axis_b[0] * (w_now[0] - x[BG_I]) + axis_b[1] * (w_now[1] - x[BG_I + 1])
     along += axis_b[2] * (w_now[2] - x[BG_I + 2])
-    a_n = np.empty(3)
+    a_n = ws_v[10, :3]
     nbmath.mat_vec(R1, axis_b, a_n)
-    c_ts = np.empty(3)
+    c_ts = ws_v[11, :3]
     for i in range(3):
         c_ts[i] = -a_n[i] * along * dt
     fx, fy, fz = f_ned_out[0] * dt, f_ned_out[1] * dt, f_ned_out[2] * dt
     # −[f]× = [[0, fz, −fy], [−fz, 0, fx], [fy, −fx, 0]]
-    A_vt = np.empty((3, 3))
+    A_vt = ws_m[3]
     A_vt[0, 0] = 0.0
     A_vt[0, 1] = fz
     A_vt[0, 2] = -fy
@@ -275,5 +285,8 @@ def predict(
     f1, w1 = (np.asarray(a, dtype=np.float64) for a in imu)
     f_ned = np.empty(3)
     rec = params.to_record()
-    predict_kernel(x, P, w0, w1, f0, f1, float(dt), axis, float(g0), rec, in_flight, 0.0, 0.0, f_ned)
+    ws_m, ws_v = workspace()
+    predict_kernel(
+        x, P, w0, w1, f0, f1, float(dt), axis, float(g0), rec, in_flight, 0.0, 0.0, f_ned, ws_m, ws_v
+    )
     return x, P

@@ -170,9 +170,9 @@ def _seed_row(x, f_m, w_m, axis_b, mem, t, thrust_t, thrust_over_mass, out) -> N
     a_meas = [f − b_a − ω×v_b + g_b]·a, with v_b = Rᵀ v, g_b = Rᵀ (0, 0, g), ω = ω_m − b_g.
     """
     R = np.empty((3, 3))
-    nbmath.q_to_R(x[Q_I : Q_I + 4].copy(), R)
+    nbmath.q_to_R(x[Q_I : Q_I + 4], R)
     v_b = np.empty(3)
-    nbmath.mat_t_vec(R, x[V_I : V_I + 3].copy(), v_b)
+    nbmath.mat_t_vec(R, x[V_I : V_I + 3], v_b)
     g0 = mem[0].g0
     w = np.empty(3)
     for c in range(3):
@@ -244,6 +244,8 @@ def run_kernel(
     n_baro = baro_t.shape[0]
     i, j, k = cursor[0], cursor[1], cursor[2]
     static_res = np.zeros((STATIC_ROWS, 4))
+    ws_m = np.empty((4, 3, 3))
+    ws_v = np.empty((17, 4))
     summ = np.empty(5)
     vel = np.empty(3)
     last_row_t = -math.inf if cursor[4] == 0 else imu_t[cursor[5]]
@@ -279,7 +281,9 @@ def run_kernel(
             k += 1
             continue
         phase_before = mem[0].phase
-        code = imu_step(x, P, mem, hist, prm, axis_b, azimuth_rad, ti, imu_f[i], imu_w[i], static_res)
+        code = imu_step(
+            x, P, mem, hist, prm, axis_b, azimuth_rad, ti, imu_f[i], imu_w[i], static_res, ws_m, ws_v
+        )
         if mem[0].phase == LANDED and phase_before != LANDED and cursor[6] == 0:
             snap_x[:] = x  # the state at landing, before static updates on the ground
             snap_P[:, :] = P

@@ -165,6 +165,8 @@ def imu_step(
     f_m: np.ndarray,
     w_raw: np.ndarray,
     static_res: np.ndarray,
+    ws_m: np.ndarray,
+    ws_v: np.ndarray,
 ) -> int:
     """Process one IMU sample (in place); returns an IMU_* code. ``static_res`` (12, 4) receives
     the static update's results when one ran (its row 0 column 3 tells: accepted)."""
@@ -212,11 +214,11 @@ def imu_step(
         m.n_gyro_clipped += 1
 
     # Earth-rate compensation: ω_m − Rᵀ ω_ie (R of the last state; the pad attitude before alignment)
-    w_m = np.empty(3)
+    w_m = ws_v[12, :3]
     if m.aligned == 1:
-        R = np.empty((3, 3))
-        nbmath.q_to_R(x[Q_I : Q_I + 4].copy(), R)
-        e_b = np.empty(3)
+        R = ws_m[0]
+        nbmath.q_to_R(x[Q_I : Q_I + 4], R)
+        e_b = ws_v[13, :3]
         nbmath.mat_t_vec(R, m.earth_rate_n, e_b)
         for i in range(3):
             w_m[i] = w_raw[i] - e_b[i]
@@ -289,14 +291,29 @@ def imu_step(
         extra_vel += (p.clip_accel_sigma_mps2 * dt) ** 2
     if gyro_clipped:
         extra_att += (p.clip_gyro_sigma_rps * dt) ** 2
-    f_ned = np.empty(3)
+    f_ned = ws_v[14, :3]
     predict_kernel(
-        x, P, m.w_prev, w_m, m.f_prev, f_m, dt, axis_b, m.g0, prm, in_flight, extra_att, extra_vel, f_ned
+        x,
+        P,
+        m.w_prev,
+        w_m,
+        m.f_prev,
+        f_m,
+        dt,
+        axis_b,
+        m.g0,
+        prm,
+        in_flight,
+        extra_att,
+        extra_vel,
+        f_ned,
+        ws_m,
+        ws_v,
     )
     history_push(hist, mem, t, x)
 
-    fb = np.empty(3)
-    wb = np.empty(3)
+    fb = ws_v[15, :3]
+    wb = ws_v[16, :3]
     for i in range(3):
         fb[i] = f_m[i] - x[BA_I + i]
     along = (
@@ -514,7 +531,7 @@ def state_summary(x: np.ndarray, P: np.ndarray, axis_b: np.ndarray, out: np.ndar
     so σ_tilt² = hᵀ P_θθ,NE h with h = (u_E, −u_N)/|u_h| (at tilt → 0 the mean horizontal variance).
     """
     R = np.empty((3, 3))
-    nbmath.q_to_R(x[Q_I : Q_I + 4].copy(), R)
+    nbmath.q_to_R(x[Q_I : Q_I + 4], R)
     u = np.empty(3)
     nbmath.mat_vec(R, axis_b, u)
     out[0] = nbmath.tilt_rad(R, axis_b)

@@ -25,7 +25,15 @@ import threading
 import time
 from pathlib import Path
 
-from bench.latency import REPO, free_udp_port, get_status, read_frames, start_station, stop
+from bench.latency import (
+    REPO,
+    free_udp_port,
+    get_status,
+    read_frames,
+    start_station,
+    stop,
+    wait_for_estimator,
+)
 
 
 def build_packets(rate_hz: float, seconds: float, *, t0_s: float, mav) -> list[tuple[float, bytes]]:
@@ -154,8 +162,9 @@ def main(argv: list[str] | None = None) -> int:
     from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
     mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    warmup = build_packets(400.0, 2.0, t0_s=0.0, mav=mav)  # 2 s at 400 Hz while the estimator compiles
     bursts = []
-    t0 = 0.0
+    t0 = 10.0
     for rate in args.rates:
         bursts.append((rate, build_packets(rate, args.seconds, t0_s=t0, mav=mav)))
         t0 += args.seconds + 10.0
@@ -175,7 +184,9 @@ def main(argv: list[str] | None = None) -> int:
             daemon=True,
         )
         reader.start()
-        time.sleep(1.5)
+        send(warmup, port)
+        waited = wait_for_estimator(url)
+        print(f"  (estimator ready {waited:.1f} s after 2 s of warm-up at 400 Hz)")
         peer_port = free_udp_port()
         peer = subprocess.Popen(
             [sys.executable, "-m", "bench.ingest", "--peer-counter", str(peer_port)],

@@ -32,6 +32,8 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
+PREROLL_S = 3.0
+"""Pad seconds sent before measuring (the estimator aligns and compiles meanwhile)."""
 
 
 # ------------------------------------------------------------------------------------------------
@@ -107,10 +109,21 @@ def flight_records(seconds: float) -> list[tuple[float, bytes, int | None]]:
     return out
 
 
+def wait_for_estimator(url: str, timeout_s: float = 180.0) -> float:
+    """Wait until the station's estimator has sent a state (its first samples compile the numba
+    kernels: seconds, more on a loaded machine); returns the seconds waited."""
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout_s:
+        if get_status(url)["worker"]["states"] > 0:
+            return time.monotonic() - t0
+        time.sleep(0.2)
+    raise RuntimeError(f"the estimator sent no state within {timeout_s} s")
+
+
 def send_paced(records, port: int, sent_at: dict[int, float]) -> None:
     """Send at real time; remember when each IMU packet left (monotonic)."""
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    t_start = time.monotonic() + 0.2
+    t_start = time.monotonic() + 0.2 - (records[0][0] if records else 0.0)
     for t, raw, imu_us in records:
         delay = t_start + t - time.monotonic()
         if delay > 0:
@@ -215,20 +228,30 @@ def run_once(records, *, seconds: float, peer: bool) -> dict:
             url = http.replace("http://", "ws://") + "ws/telemetry"
         reader = threading.Thread(target=read_frames, args=(url, frames, stop_event), daemon=True)
         reader.start()
-        time.sleep(1.0 if not peer else 0.3)  # the estimator process starts
-        send_paced(records, port, sent_at)
+        # Pre-roll: the first PREROLL_S of the pad, then wait for the estimator's first state.
+        split = next(i for i, r in enumerate(records) if r[0] >= PREROLL_S)
+        send_paced(records[:split], port, sent_at)
+        if not peer:
+            wait_for_estimator(http)
+        send_paced(records[split:], port, sent_at)
         time.sleep(0.5)
         stop_event.set()
         reader.join(3)
         status = None if peer else get_status(http)
         stop(proc)
-    lat = latencies(frames, sent_at, skip_s=2.0)
+    lat = latencies(frames, sent_at, skip_s=PREROLL_S + 0.5)
     result = percentiles_ms(lat)
     span = frames[-1][0] - frames[0][0] if len(frames) > 1 else float("nan")
     result["frames_per_s"] = sum(1 for _, f in frames if f.get("type") == "state") / span
     if status is not None:
         result["link_lost"] = status["link"]["lost"]
         result["worker_restarts"] = status["worker"]["restarts"]
+        if not lat:
+            print(
+                f"  no state frame measured: {len(frames)} frames; station link "
+                f"{status['link']['packets']} packets, worker {status['worker']}, hub {status['hub']}",
+                file=sys.stderr,
+            )
     return result
 
 

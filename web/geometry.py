@@ -5,8 +5,9 @@ up direction set to ``-z`` (:data:`WORLD_UP`). :func:`world_from_ned` is the one
 where NED meets the scene; because the axes coincide it only checks and casts, and a
 change of world frame would be made there and nowhere else.
 
-Meshes are built along their own ``+x`` axis (tail at ``x < 0``, nose tip at ``x > 0``,
-centred on the body's mid-length) and turned onto the rocket axis with
+Meshes are built along their own ``+x`` axis (tail at ``x = 0``, nose tip at ``x = L``: the
+drawn rocket stands on its tail at the estimated position, so an enlarged rocket stands on the
+pad instead of through it, and the trail leaves from its tail) and turned onto the rocket axis with
 :func:`rotation_between`. Triangles wind counter-clockwise seen from outside, so a
 closed mesh has a positive signed volume (:func:`signed_volume_m3`).
 """
@@ -133,7 +134,7 @@ def rocket_mesh(
 ) -> RocketMesh:
     """Body tube, tangent-ogive nose cone and trapezoidal fins along ``+x``.
 
-    The body's mid-length is at the origin; fin 0 lies in the ``+y`` half plane.
+    The tail is at the origin, the nose tip at ``x = length_m``; fin 0 lies in the ``+y`` half plane.
 
     Implements: tangent ogive r(s) = sqrt(ρ² - s²) + R - ρ with ρ = (R² + L²) / (2R),
     s from the shoulder (r = R) to the tip (s = L, r = 0).
@@ -144,8 +145,8 @@ def rocket_mesh(
             f"diameter_m > 0 ({diameter_m}), fin_count >= 0 ({fin_count})"
         )
     radius = 0.5 * diameter_m
-    tail_x = -0.5 * length_m
-    shoulder_x = 0.5 * length_m - nose_length_m
+    tail_x = 0.0
+    shoulder_x = length_m - nose_length_m
     body = lathe(
         [(tail_x, 0.0), (tail_x, radius), (shoulder_x, radius), (shoulder_x, 0.0)], segments=segments
     )

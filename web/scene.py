@@ -8,11 +8,13 @@ arrives sooner is kept as pending and a background thread draws it when the peri
 the newest state is always drawn and a 400 Hz stream costs ~60 draws/s (~4 µs per call that
 only stores). viser sends what changed at about 60 frames/s.
 
-World frame: NED from the pad, up = ``-z`` (see :mod:`web.geometry`). Node tree::
+World frame: NED from the pad, up = ``-z`` (see :mod:`web.geometry`). The drawn rocket stands
+on its tail at the estimated position and is enlarged (GUI "Rocket size ×", default 8) so that
+it can be seen from tens of metres; the cameras look at its drawn middle. Node tree::
 
     /apogee/rocket            frame  position = pos_ned_m, wxyz = q_nb
     /apogee/rocket/body|nose|fins  meshes in the body frame (mesh +x turned onto rocket_axis_b)
-    /apogee/rocket/tilt_cone  translucent cone of half-angle 2·tilt_sigma about the rocket axis
+    /apogee/rocket/tilt_cone  translucent cone of half-angle 2·tilt_sigma about the axis, from the nose tip
     /apogee/vehicle           frame  wxyz = the vehicle's own ATTITUDE (faint wireframe ghost), if sent
     /apogee/trail/NNNN        line segments, one chunk of ≤ TRAIL_CHUNK segments each
     /apogee/ground, pad, north, predicted_apogee, predicted_landing
@@ -48,7 +50,8 @@ from web.geometry import (
 
 ROCKET_COLOR = (235, 80, 20)
 """Body tube colour (orange); the browser tests look for it in the canvas."""
-NOSE_COLOR = (245, 245, 245)
+NOSE_COLOR = (125, 60, 210)
+"""Nose cone colour (violet, unique in the view): the browser tests find "up" with it."""
 FIN_COLOR = (40, 40, 48)
 GHOST_COLOR = (80, 150, 255)
 CONE_COLOR = (255, 210, 60)
@@ -127,6 +130,7 @@ class RocketScene:
         self._last_camera_s = 0.0
         self._last_label_s = 0.0
         self._rocket_pos = np.zeros(3)
+        self._rocket_q = np.array([1.0, 0.0, 0.0, 0.0])
         self._updates = 0
         self._received = 0
         self._draw_period_s = 1.0 / max_draw_hz
@@ -144,6 +148,8 @@ class RocketScene:
         self._rocket_axis_b = quat.rotate(self._q_bm, np.array([1.0, 0.0, 0.0]))
 
         self._disable_share_tunnel()
+        # The 3D view is small inside the dashboard (and on a phone): start with viser's panel folded.
+        server.gui.main_panel.minimize()
         server.scene.set_up_direction(WORLD_UP)
         server.initial_camera.up = (0.0, 0.0, -1.0)
         server.initial_camera.far = CAMERA_FAR_M
@@ -276,6 +282,9 @@ class RocketScene:
             self._size = size
             for part in (*self._rocket_parts, self._ghost):
                 part.scale = size
+            tip_b = self._rocket_axis_b * self._mesh.length_m * size
+            self._tilt_cone.position = tip_b  # the cone opens from the nose tip
+            self._cone_scale = None
 
     def _apply_visibility(self) -> None:
         with self._lock:
@@ -405,6 +414,7 @@ class RocketScene:
         p_world = world_from_ned(pos)
         with self.server.atomic():
             self._rocket_pos = pos
+            self._rocket_q = q_nb
             self._rocket.position = p_world
             self._rocket.wxyz = q_nb
             self._update_tilt_cone(state.tilt_sigma_deg)
@@ -424,7 +434,7 @@ class RocketScene:
             _show(self._tilt_cone, False)
             return
         k = cone_scale(TILT_CONE_SIGMAS * tilt_sigma_deg)
-        length = 0.6 * self._mesh.length_m * self._size
+        length = 0.8 * self._mesh.length_m * self._size
         scale = (length * k[0], length * k[1], length * k[2])
         if (
             self._cone_scale is None
@@ -539,7 +549,7 @@ class RocketScene:
             if not force and now - self._last_camera_s < self._camera_period_s:
                 return
             self._last_camera_s = now
-            target = world_from_ned(self._rocket_pos).astype(np.float64)
+            target = self._camera_target()
             for client_id, client in self.server.get_clients().items():
                 mode = self._camera_modes.get(client_id)
                 if mode is None or mode == "free":
@@ -553,6 +563,14 @@ class RocketScene:
                             client.camera.look_at = target
                 except (AssertionError, ValueError):
                     continue  # camera not reported yet, or a degenerate look (target at the eye)
+
+    def _camera_target(self) -> np.ndarray:
+        """The middle of the drawn rocket (world), which the cameras look at.
+
+        Implements: p + R(q_nb) · axis_b · (L · size / 2).
+        """
+        half_b = self._rocket_axis_b * (0.5 * self._mesh.length_m * self._size)
+        return world_from_ned(self._rocket_pos + quat.rotate(self._rocket_q, half_b)).astype(np.float64)
 
     def _follow(self, client: viser.ClientHandle, target: np.ndarray) -> None:
         """Put the camera at the follow offset from the rocket, looking at it.

@@ -35,13 +35,28 @@ HIDE_VISER_NOTICES = ".mantine-Notifications-root { display: none !important; }"
 """CSS hiding viser's toasts (its orange "software WebGL" notice) from screenshots."""
 
 
-def rocket_pixel_count(png: bytes) -> int:
-    """Pixels of the rocket body's orange (hue 10–24°, saturated, bright) in a screenshot."""
+def _hsv(png: bytes) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     from PIL import Image
 
     hsv = np.asarray(Image.open(io.BytesIO(png)).convert("RGB").convert("HSV")).astype(int)
-    hue_deg = hsv[..., 0] * 360 / 255
-    return int(np.count_nonzero((hue_deg >= 10) & (hue_deg <= 24) & (hsv[..., 1] > 150) & (hsv[..., 2] > 80)))
+    return hsv[..., 0] * 360 / 255, hsv[..., 1], hsv[..., 2]
+
+
+def rocket_mask(png: bytes) -> np.ndarray:
+    """Pixels of the rocket body's orange (hue 10–24°, saturated, bright) in a screenshot."""
+    hue, sat, val = _hsv(png)
+    return (hue >= 10) & (hue <= 24) & (sat > 150) & (val > 80)
+
+
+def nose_mask(png: bytes) -> np.ndarray:
+    """Pixels of the nose cone's violet (hue 255–290°, saturated)."""
+    hue, sat, val = _hsv(png)
+    return (hue >= 255) & (hue <= 290) & (sat > 90) & (val > 60)
+
+
+def rocket_pixel_count(png: bytes) -> int:
+    """How many rocket-orange pixels a screenshot has."""
+    return int(np.count_nonzero(rocket_mask(png)))
 
 
 def wait_for(predicate, *, timeout_s: float = 15.0, interval_s: float = 0.1, what: str = "condition"):

@@ -7,8 +7,9 @@ import time
 import urllib.request
 from pathlib import Path
 
+import numpy as np
 import pytest
-from browser_util import rocket_pixel_count, viser_frame, wait_for
+from browser_util import nose_mask, rocket_mask, rocket_pixel_count, viser_frame, wait_for
 
 pytestmark = pytest.mark.browser
 
@@ -88,10 +89,46 @@ def test_canvas_shows_the_orange_rocket(page, station):
     assert frame.locator("canvas").count() >= 1
 
 
+def test_rocket_stands_nose_up_on_the_pad(page, station):
+    """NED reaches the screen the right way up: on the pad the violet nose is above the orange body."""
+    viser_frame(page)
+    liftoff_s = wait_for(
+        lambda: page.evaluate("window.apogee.replayEvents && window.apogee.replayEvents.liftoff_s"),
+        what="the recording's liftoff",
+    )
+    post(station, "/api/replay/pause")
+    post(station, "/api/replay/seek", {"time_s": liftoff_s - 3.0})
+
+    seen = []
+
+    def centroids():
+        png = page.locator("#viser").screenshot()
+        body, nose = rocket_mask(png), nose_mask(png)
+        seen.append((int(body.sum()), int(nose.sum()), page.evaluate("window.apogee.lastState.time_s")))
+        if body.sum() < 150 or nose.sum() < 20:
+            return None
+        rows = np.arange(body.shape[0])[:, None]
+        return float((rows * body).sum() / body.sum()), float((rows * nose).sum() / nose.sum())
+
+    try:
+        body_y, nose_y = wait_for(
+            centroids, timeout_s=45, interval_s=0.3, what="rocket body and nose in view"
+        )
+    except AssertionError:
+        raise AssertionError(f"(body px, nose px, state time) seen: {seen[-5:]}") from None
+    assert nose_y < body_y - 5, (
+        f"nose centroid at row {nose_y:.0f}, body at {body_y:.0f}: the rocket is not upright"
+    )
+
+
 def choose_camera(frame, mode: str) -> None:
     """Pick a camera mode in viser's GUI (the "Camera" select of this browser's panel)."""
+    expand = frame.get_by_label("Expand panel")
+    if expand.count() and expand.first.is_visible():
+        expand.first.click()
     frame.get_by_role("combobox").first.click()
     frame.get_by_role("option", name=mode, exact=True).click()
+    frame.get_by_label("Minimize panel").first.click()  # fold it again: it covers the view
 
 
 def test_camera_follow_and_pad_modes(page, station):

@@ -45,8 +45,8 @@ def test_lathe_of_a_cylinder_is_closed_and_wound_outwards():
 def test_rocket_mesh_parts_have_the_right_size_and_nose_forward():
     m = rocket_mesh(length_m=2.0, diameter_m=0.1, nose_length_m=0.4)
     body_v, nose_v = m.body[0], m.nose[0]
-    assert body_v[:, 0].min() == pytest.approx(-1.0) and body_v[:, 0].max() == pytest.approx(0.6)
-    assert nose_v[:, 0].max() == pytest.approx(1.0), "nose tip at +x = L/2"
+    assert body_v[:, 0].min() == pytest.approx(0.0) and body_v[:, 0].max() == pytest.approx(1.6)
+    assert nose_v[:, 0].max() == pytest.approx(2.0), "tail at 0, nose tip at +x = L"
     tip = nose_v[np.argmax(nose_v[:, 0])]
     assert np.hypot(tip[1], tip[2]) < 1e-12, f"nose tip on the axis, got {tip}"
     # An ogive holds more than a cone of the same length and less than a cylinder.

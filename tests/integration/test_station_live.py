@@ -87,10 +87,15 @@ def test_garbage_and_loss_are_counted_and_the_estimate_goes_on(tmp_path) -> None
     with running_station(live_config(tmp_path)) as gs:
         port = gs.station.sources[1].address[1]
         reader = FrameReader(ws_url(gs))
+        slow = FrameReader(ws_url(gs, "rate_hz=10"))  # a client asking for 10 frames/s
         sender = send_tlog(tlog, port, speed=10.0, loss=0.2, garbage=0.05)
         out, _ = sender.communicate(timeout=30)
         stats = dict(kv.split("=") for kv in out.split())
         reader.wait_for(lambda f: f["type"] == "state" and f["time_s"] > 9.9)
+        slow.close()
+        times = slow.state_times()
+        slow_rate = (len(times) - 1) / (times[-1] - times[0])
+        assert 4 <= slow_rate <= 11, f"rate_hz=10 client got {slow_rate:.1f} state frames/s"
         wait_until(lambda: gs.station.status()["link"]["packets"] >= int(stats["sent"]), what="all packets")
         status = httpx.get(gs.url + "api/status").json()
         reader.close()

@@ -35,6 +35,8 @@ class FilterParams:
     """Accelerometer white noise density (m/s²/√Hz); BMI088: 175 µg/√Hz ≈ 1.7e-3."""
     accel_noise_flight_mps2_rthz: float = 0.05
     """Accelerometer noise density after liftoff (m/s²/√Hz): vibration, sculling, lever arm."""
+    accel_noise_boost_mps2_rthz: float = 0.3
+    """Accelerometer noise density while a motor burns (m/s²/√Hz): its buzz, ≈ 1.5 m/s² RMS at 400 Hz."""
     gyro_noise_flight_rps_rthz: float = 1.0e-3
     """Gyro noise density after liftoff (rad/s/√Hz): vibration and the mid-point rule's truncation."""
     gyro_bias_walk_rps_rts: float = 2.0e-5

@@ -52,6 +52,10 @@ from estimator.state_layout import (
     V_I,
 )
 
+NOISE_PAD = 0
+NOISE_FLIGHT = 1
+NOISE_BOOST = 2
+
 EARTH_RADIUS_M = 6_371_000.0
 """Mean Earth radius (m), for the free-air gravity gradient g(h) = g0 (1 − 2h/R)."""
 
@@ -86,7 +90,7 @@ def predict_kernel(
     axis_b: np.ndarray,
     g0: float,
     prm: np.ndarray,
-    in_flight: bool,
+    noise_mode: int,
     extra_att_var: float,
     extra_vel_var: float,
     f_ned_out: np.ndarray,
@@ -101,7 +105,8 @@ def predict_kernel(
         axis_b: the rocket axis (unit, body), for the roll-axis scale factor.
         g0: gravity at the pad (m/s², positive down).
         prm: ``FilterParams.to_record()``.
-        in_flight: use the flight noise densities (vibration) instead of the pad ones.
+        noise_mode: NOISE_PAD (the sensor's own densities), NOISE_FLIGHT (vibration, sculling) or
+            NOISE_BOOST (a burning motor's buzz on the accelerometer).
         extra_att_var, extra_vel_var: additional variance (rad², (m/s)²) for this step —
             gaps and clipped samples.
         f_ned_out: receives the mean specific force in NED over the step (m/s²).
@@ -224,12 +229,12 @@ def predict_kernel(
             P[r, DTHETA_I + i] += acc
 
     # process noise
-    if in_flight:
-        sg = p.gyro_noise_flight_rps_rthz
-        sa = p.accel_noise_flight_mps2_rthz
-    else:
+    if noise_mode == NOISE_PAD:
         sg = p.gyro_noise_rps_rthz
         sa = p.accel_noise_mps2_rthz
+    else:
+        sg = p.gyro_noise_flight_rps_rthz
+        sa = p.accel_noise_boost_mps2_rthz if noise_mode == NOISE_BOOST else p.accel_noise_flight_mps2_rthz
     q_att = sg * sg * dt + extra_att_var
     q_vel = sa * sa * dt + extra_vel_var
     q_bg = p.gyro_bias_walk_rps_rts**2 * dt
@@ -287,6 +292,21 @@ def predict(
     rec = params.to_record()
     ws_m, ws_v = workspace()
     predict_kernel(
-        x, P, w0, w1, f0, f1, float(dt), axis, float(g0), rec, in_flight, 0.0, 0.0, f_ned, ws_m, ws_v
+        x,
+        P,
+        w0,
+        w1,
+        f0,
+        f1,
+        float(dt),
+        axis,
+        float(g0),
+        rec,
+        NOISE_FLIGHT if in_flight else NOISE_PAD,
+        0.0,
+        0.0,
+        f_ned,
+        ws_m,
+        ws_v,
     )
     return x, P

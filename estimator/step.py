@@ -25,7 +25,7 @@ from numba import njit
 
 from estimator import nbmath
 from estimator.alignment import detect_axis_kernel, initial_attitude_kernel
-from estimator.filter_memory import LANDED, PAD
+from estimator.filter_memory import BOOST, LANDED, PAD
 from estimator.fuse_baro import (
     BARO_FUSED,
     BARO_REJECTED,
@@ -46,7 +46,7 @@ from estimator.fuse_gps import (
 from estimator.fuse_static import fuse_static_kernel
 from estimator.geodesy import ecef_to_ned_matrix, geodetic_to_ecef, normal_gravity_mps2
 from estimator.phases import update_phase
-from estimator.predict import predict_kernel
+from estimator.predict import NOISE_BOOST, NOISE_FLIGHT, NOISE_PAD, predict_kernel
 from estimator.state_layout import (
     BA_I,
     BB_I,
@@ -279,7 +279,12 @@ def imu_step(
         return IMU_NOT_ALIGNED
 
     # --- predict ---------------------------------------------------------------------------------
-    in_flight = m.phase != PAD and m.phase != LANDED
+    if m.phase in (PAD, LANDED):
+        noise_mode = NOISE_PAD
+    elif m.phase == BOOST:
+        noise_mode = NOISE_BOOST
+    else:
+        noise_mode = NOISE_FLIGHT
     extra_att = 0.0
     extra_vel = 0.0
     if dt > p.imu_gap_s:
@@ -303,7 +308,7 @@ def imu_step(
         axis_b,
         m.g0,
         prm,
-        in_flight,
+        noise_mode,
         extra_att,
         extra_vel,
         f_ned,

@@ -64,6 +64,16 @@ class Estimator:
         """The last fix's fuse results (p_N, p_E, p_D, v_N, v_E, v_D)."""
         self.last_baro: FuseResult | None = None
 
+    # --- checkpoints (the server's worker pickles the estimator) ---------------------------------
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        del state["_thrust_t"], state["_thrust_over_mass"]  # rebuilt from the config
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._thrust_t, self._thrust_over_mass = _thrust_table(self.config)
+
     # --- the one entry point -------------------------------------------------------------------
     def step(self, sample: Sample) -> FlightState | None:
         """Feed one sample (vehicle-time order); returns the state after an IMU sample once aligned."""

@@ -141,6 +141,31 @@ def test_live_estimator_equals_the_headless_run() -> None:
     assert all(s.phase == p for s, p in zip(states, est.phase[first:], strict=True))
 
 
+def test_a_pickled_estimator_resumes_exactly() -> None:
+    import pickle
+
+    sim = flight("model", short=False)
+    cfg = estimator_config_from_rocket(sim.config)
+    samples = sim.log.samples()
+    live = Estimator(cfg)
+    for s in samples[:4000]:
+        live.step(s)
+    blob = pickle.dumps(live)
+    resumed = pickle.loads(blob)
+    assert len(blob) < 200_000, f"checkpoint of {len(blob)} bytes"
+    for s in samples[4000:8000]:
+        a, b = live.step(s), resumed.step(s)
+        assert (a is None) == (b is None)
+        if a is not None:
+            assert (
+                np.array_equal(a.q_nb, b.q_nb)
+                and a.phase == b.phase
+                and a.seed_accel_mps2 == b.seed_accel_mps2
+                or (math.isnan(a.seed_accel_mps2) and math.isnan(b.seed_accel_mps2))
+            )
+    assert live.events == resumed.events
+
+
 def _corrupt(log: SensorLog, rng: np.random.Generator, liftoff_s: float) -> tuple[SensorLog, dict[str, int]]:
     """NaN samples, a repeated and a backwards stamp, a 0.5 s IMU gap, 100 m GPS jumps, a 10 s GPS dropout."""
     t, f, w = log.imu_time_s.copy(), log.accel_mps2.copy(), log.gyro_rps.copy()

@@ -157,11 +157,10 @@ def test_a_pickled_estimator_resumes_exactly() -> None:
         a, b = live.step(s), resumed.step(s)
         assert (a is None) == (b is None)
         if a is not None:
-            assert (
-                np.array_equal(a.q_nb, b.q_nb)
-                and a.phase == b.phase
-                and a.seed_accel_mps2 == b.seed_accel_mps2
-                or (math.isnan(a.seed_accel_mps2) and math.isnan(b.seed_accel_mps2))
+            assert np.array_equal(a.q_nb, b.q_nb) and np.array_equal(a.pos_ned_m, b.pos_ned_m)
+            assert a.phase == b.phase
+            assert np.array_equal(
+                np.float64(a.seed_accel_mps2), np.float64(b.seed_accel_mps2), equal_nan=True
             )
     assert live.events == resumed.events
 

@@ -308,7 +308,14 @@
     const jump = $("jump");
     jump.textContent = "";
     const list = eventList();
-    list.forEach((ev, i) => { ev.row = i % 2; });
+    // Two label rows; a label that would overlap both rows' last labels is left off (the list names it).
+    const width = bar.clientWidth || 300;
+    const rowEnds = [-Infinity, -Infinity];
+    for (const ev of list) {
+      const px = range ? ((ev.t - range[0]) / (range[1] - range[0])) * width : 0;
+      ev.row = rowEnds[0] <= px ? 0 : rowEnds[1] <= px ? 1 : -1;
+      if (ev.row >= 0) rowEnds[ev.row] = px + 7 * ev.label.length + 10;
+    }
     for (const ev of list) {
       const li = document.createElement("li");
       li.dataset.event = ev.name;
@@ -324,6 +331,7 @@
         const label = document.createElement("span");
         label.textContent = ev.label;
         label.style.top = ev.row ? "17px" : "2px";
+        if (ev.row < 0) label.hidden = true;
         if (x > 75) { label.style.left = "auto"; label.style.right = "5px"; }
         mark.appendChild(label);
         mark.onclick = (e) => { e.stopPropagation(); seekTo(ev.t); };

@@ -309,6 +309,34 @@ def test_cli_estimate_on_every_preset(preset: str, tmp_path) -> None:
     assert events["apogee_m"] == pytest.approx(sim.truth.events["apogee_m"], rel=0.01), events
 
 
+def test_gps_fix_quality_is_respected() -> None:
+    sim = flight("high-power")
+    cfg = estimator_config_from_rocket(sim.config)
+    log = sim.log
+    fix = log.gps_fix_type.copy()
+    sats = log.gps_satellites.copy()
+    half = len(fix) // 2
+    fix[:half] = 2  # 2D fixes: never fused
+    sats[half:] = 4  # too few satellites: never fused
+    est = run(replace(log, gps_fix_type=fix, gps_satellites=sats), config=cfg, hindsight=False)
+    assert est.counters["n_gps_fused"] == 0, est.counters
+    assert est.counters["n_gps_bad_fix"] == len(fix), est.counters
+    # baro and the accelerometer still carry the altitude
+    assert est.events.apogee_m == pytest.approx(sim.truth.events["apogee_m"], rel=0.02)
+
+
+def test_seed_filter_as_written_points_the_wrong_way_in_coast() -> None:
+    sim = flight("high-power")
+    cfg = replace(estimator_config_from_rocket(sim.config), filter="seed")
+    seed = run(sim.log, config=cfg)
+    assert seed.filter == "seed" and np.array_equal(seed.time_s, sim.truth.time_s)
+    sel = boost_coast(sim)
+    err = np.abs(seed.tilt_deg - sim.truth.tilt_deg())[sel]
+    # the accelerometer is not a gravity sensor in coast (drag): DESIGN measured 20-150° for such filters
+    assert float(np.sqrt(np.mean(err**2))) > 10.0, float(np.sqrt(np.mean(err**2)))
+    assert seed.events.liftoff_s == pytest.approx(sim.truth.events["liftoff_s"], abs=0.05)
+
+
 def test_estimator_rejects_a_bad_config() -> None:
     with pytest.raises(ValueError, match="filter"):
         EstimatorConfig(filter="kalman")

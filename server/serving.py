@@ -6,6 +6,7 @@ SIGTERM shut down cleanly) and by tests and benchmarks (``start_background()`` o
 from __future__ import annotations
 
 import contextlib
+import gc
 import signal
 import socket
 import sys
@@ -84,6 +85,11 @@ class GroundStation:
             raise
         self.app = create_app(pipeline=self.station, settings=self.settings, on_startup=self._announce)
         self._ready = threading.Event()
+        # Everything made so far (modules, dialect classes, numpy, FastAPI, viser) lives as long as the
+        # process: keep it out of the cyclic collector's full passes, which otherwise pause every thread
+        # for tens of milliseconds in the middle of a flight.
+        gc.collect()
+        gc.freeze()
 
     @property
     def url(self) -> str:

@@ -22,6 +22,7 @@ from __future__ import annotations
 import bisect
 import contextlib
 import dataclasses
+import gc
 import importlib
 import math
 import multiprocessing as mp
@@ -129,6 +130,8 @@ def worker_main(
     except Exception:
         out_q.put(("fatal", traceback.format_exc()))
         return
+    gc.collect()
+    gc.freeze()  # imports and the estimator live as long as the process: out of the collector's passes
     out_q.put(("ready", os.getpid()))
     gen = 0
     processed = -1

@@ -80,6 +80,20 @@ class FilterParams:
     """The filter starts after this long of still pad data (s)."""
     align_timeout_s: float = 10.0
     """… or, never still, after this long from the first sample, from the mean of what there is."""
+    align_min_samples: float = 3.0
+    """A pad cut short by liftoff (real logs start 0.05–0.7 s before it): when the specific force
+    leaves the still band upwards (> g + align_accel_tol) before align_time_s, the filter aligns at
+    once on the still samples there are, if at least this many (with a larger initial covariance)."""
+    align_accel_tol_mps2: float = 3.0
+    """Before alignment a sample is "still" when | |f| − g | is below this (m/s²): wide enough for
+    quantised real accelerometers (AltOS axial ±1.5 m/s² in 0.49 m/s² steps); also the cap of the
+    adapted static tolerance."""
+    align_gyro_max_rps: float = math.radians(20.0)
+    """… and |ω| below this (rad/s): a TARS LSM9DS1 reads |ω| ≈ 8 °/s at rest; the cap of the adapted
+    static gyro threshold."""
+    static_noise_sigmas: float = 4.0
+    """The static thresholds adapt to the pad noise measured while aligning: max(static_*, this × σ),
+    capped at the align_* values above."""
     pad_latitude_deg: float = math.nan
     """Pad latitude (°) for gravity and the Earth rate before a GPS fix; NaN = from GPS (else 45°)."""
 
@@ -115,6 +129,12 @@ class FilterParams:
     """… and for this long after the speed came back below it."""
     baro_delay_s: float = 0.05
     """The barometer's lag (s): a reading is compared with the altitude this long before its stamp."""
+    baro_reset_timeout_s: float = 2.0
+    """After this long with every baro reading rejected by its gate (PX4's height reset), the height
+    is reset to the barometer and the vertical velocity to the barometric rate; counted n_baro_reset."""
+    baro_speed_gate_max_s: float = 30.0
+    """The speed gate (baro_max_speed_mps) holds at most this long in one go (s): a filter whose speed
+    ran away must not lock the barometer out for the rest of the flight."""
 
     # --- static (pad/landed) updates ---
     static_window_s: float = 0.1
@@ -136,6 +156,10 @@ class FilterParams:
     gyro_range_rps: float = math.nan
     clip_fraction: float = 0.98
     """A reading at or above this fraction of full scale counts as clipped."""
+    clip_flat_samples: float = 4.0
+    """Without a configured range, a "flat top" is this many equal readings in a row above 2 g
+    (accelerometer) or 5 rad/s (gyro), at or above clip_fraction of the largest seen so far: one
+    repeat is what a quantised sensor does (a TeleMetrum repeats hundreds of times in boost)."""
     clip_accel_sigma_mps2: float = 30.0
     """Extra velocity noise (m/s² for the step) injected when the accelerometer clipped."""
     clip_gyro_sigma_rps: float = 1.0

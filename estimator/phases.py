@@ -12,7 +12,8 @@ force ``f_a = (f_m − b_a)·a`` (the accelerometer along the rocket axis):
                        to when it first rose 0.3 m/s² above the floor
     drogue  → main     |f| > g + deploy_accel for 0.05 s, at least main_min_delay_s after the drogue,
                        dated to when |f| first rose 0.9 m/s² above g
-    any descent → landed  still (| |f| − g | small, |ω| < landing_gyro_max: a canopy swings, the
+    any descent → landed  still (| |f| − g | small, |ω| < landing_gyro_max (both adapted to the
+                       pad noise, see step._adapt_static_thresholds): a canopy swings, the
                        ground does not) for landing_confirm_s, not contradicted by a moving GPS fix,
                        dated to the start of that stillness
 
@@ -180,7 +181,9 @@ def update_phase(
     # landing, from any descent phase: still (a parachute swings, the ground does not) and not
     # contradicted by GPS (a recent fix moving faster than landing_speed)
     if m.phase in (APOGEE, DROGUE, MAIN) and not changed:
-        still = abs(f_norm_mps2 - g0) < 0.5 * p.static_accel_tol_mps2 and w_norm_rps < p.landing_gyro_max_rps
+        tol = m.static_accel_tol if math.isfinite(m.static_accel_tol) else p.static_accel_tol_mps2
+        w_max = m.landing_gyro_max if math.isfinite(m.landing_gyro_max) else p.landing_gyro_max_rps
+        still = abs(f_norm_mps2 - g0) < 0.5 * tol and w_norm_rps < w_max
         if still:
             if not math.isfinite(m.land_start_t):
                 m.land_start_t = t

@@ -25,7 +25,7 @@ from numba import njit
 
 from estimator import nbmath
 from estimator.alignment import detect_axis_kernel, initial_attitude_kernel
-from estimator.filter_memory import BOOST, LANDED, PAD
+from estimator.filter_memory import BOOST, COAST, LANDED, PAD
 from estimator.fuse_baro import (
     BARO_FUSED,
     BARO_REJECTED,
@@ -107,8 +107,12 @@ def _initialise(
     f_mean: np.ndarray,
     w_mean: np.ndarray,
     still_s: float,
+    tilt_sigma_rad: float,
+    bias_sigma_rps: float,
 ) -> None:
-    """First state from the pad means: tilt from gravity, heading from the azimuth, bias = mean rate."""
+    """First state from the pad means: tilt from gravity, heading from the azimuth, bias = mean rate.
+
+    ``bias_sigma_rps`` < 0: the gyro bias 1σ of a full pad (the noise averaged over ``still_s``)."""
     p = prm[0]
     m = mem[0]
     if axis_b[0] == 0.0 and axis_b[1] == 0.0 and axis_b[2] == 0.0:
@@ -135,11 +139,13 @@ def _initialise(
         for j in range(NE):
             P[i, j] = 0.0
     for i in range(2):
-        P[DTHETA_I + i, DTHETA_I + i] = p.tilt_sigma0_rad**2
+        P[DTHETA_I + i, DTHETA_I + i] = tilt_sigma_rad**2
     yaw_sigma = p.yaw_sigma_known_rad if known else p.yaw_sigma_unknown_rad
     P[DTHETA_I + 2, DTHETA_I + 2] = yaw_sigma**2
     bias_sigma = p.gyro_bias_sigma0_rps
-    if still_s > 0:
+    if bias_sigma_rps >= 0.0:
+        bias_sigma = bias_sigma_rps
+    elif still_s > 0:
         bias_sigma = min(bias_sigma, max(p.gyro_noise_rps_rthz / math.sqrt(still_s), 1e-5))
     for i in range(3):
         P[DV_I + i, DV_I + i] = 0.01**2
@@ -150,6 +156,151 @@ def _initialise(
     P[DBB_I, DBB_I] = p.baro_bias_sigma0_m**2
     m.aligned = 1
     m.st_n = 0
+
+
+MIN_NOISE_SAMPLES = 10
+"""Fewer still samples than this do not measure the pad noise: the static thresholds take their caps."""
+
+
+@njit(cache=True)
+def _adapt_static_thresholds(
+    mem: np.ndarray, prm: np.ndarray, n: int, sigma_f: float, sigma_w: float
+) -> None:
+    """Static thresholds from the pad noise measured while aligning.
+
+    Implements: tol = min(max(static_accel_tol, k σ_|f|), align_accel_tol), and the same for the
+    gyro (σ_ω = RMS of ω − mean ω over the pad) against static_gyro_max and landing_gyro_max,
+    with k = static_noise_sigmas; with fewer than MIN_NOISE_SAMPLES samples the caps.
+    """
+    p = prm[0]
+    m = mem[0]
+    k = p.static_noise_sigmas
+    if n < MIN_NOISE_SAMPLES:
+        sigma_f = p.align_accel_tol_mps2 / k
+        sigma_w = p.align_gyro_max_rps / k
+    m.static_accel_tol = min(
+        max(p.static_accel_tol_mps2, k * sigma_f), max(p.align_accel_tol_mps2, p.static_accel_tol_mps2)
+    )
+    m.static_gyro_max = min(
+        max(p.static_gyro_max_rps, k * sigma_w), max(p.align_gyro_max_rps, p.static_gyro_max_rps)
+    )
+    m.landing_gyro_max = min(
+        max(p.landing_gyro_max_rps, k * sigma_w), max(p.align_gyro_max_rps, p.landing_gyro_max_rps)
+    )
+
+
+@njit(cache=True)
+def _align_step(
+    x: np.ndarray,
+    P: np.ndarray,
+    mem: np.ndarray,
+    hist: np.ndarray,
+    prm: np.ndarray,
+    axis_b: np.ndarray,
+    azimuth_rad: float,
+    t: float,
+    f_m: np.ndarray,
+    w_m: np.ndarray,
+    dt: float,
+    f_norm_raw: float,
+    accel_clipped: bool,
+) -> int:
+    """One IMU sample before the alignment: collect the still pad, align when it is long enough.
+
+    Still = | |f| − g | < align_accel_tol and |ω| < align_gyro_max. Aligns (IMU_ALIGNED):
+
+    - after ``align_time_s`` of still samples (the full pad);
+    - when |f| leaves the still band upwards (thrust, > g + align_accel_tol) before that, on the
+      ``align_min_samples`` or more still samples there are (a real log starting just before
+      liftoff; the gyro bias 1σ is then the measured noise / √n, never below the full-pad value);
+    - with fewer, once |f| exceeds liftoff_accel (clear boost): the specific force is along the
+      rail, the tilt from it (or from the few still samples) with 5 × tilt_sigma0, the bias unknown;
+    - never still: after ``align_timeout_s``, from the mean of what there is.
+
+    The pad noise (σ of |f|, σ of ω) measured on the still samples sets the static thresholds
+    (:func:`_adapt_static_thresholds`).
+    """
+    p = prm[0]
+    m = mem[0]
+    # exponential means for the fallback alignment (time constant 0.5 s)
+    a_ema = 1.0 if m.have_prev == 0 else min(1.0, dt / 0.5)
+    for i in range(3):
+        m.f_ema[i] += a_ema * (f_m[i] - m.f_ema[i])
+        m.w_ema[i] += a_ema * (w_m[i] - m.w_ema[i])
+    w_norm = math.sqrt(w_m[0] ** 2 + w_m[1] ** 2 + w_m[2] ** 2)
+    dev = f_norm_raw - m.g0
+    still = abs(dev) < p.align_accel_tol_mps2 and w_norm < p.align_gyro_max_rps and not accel_clipped
+    rising = dev >= p.align_accel_tol_mps2
+    if still:
+        if m.align_n == 0:
+            m.align_t0 = t
+            m.align_fn_sum = 0.0
+            m.align_fn_sq = 0.0
+            for i in range(3):
+                m.align_f_sum[i] = 0.0
+                m.align_w_sum[i] = 0.0
+                m.align_w_sq[i] = 0.0
+        m.align_n += 1
+        m.align_fn_sum += f_norm_raw
+        m.align_fn_sq += f_norm_raw * f_norm_raw
+        for i in range(3):
+            m.align_f_sum[i] += f_m[i]
+            m.align_w_sum[i] += w_m[i]
+            m.align_w_sq[i] += w_m[i] * w_m[i]
+    elif not rising:
+        m.align_n = 0  # moved (handled, tipped, a knock downwards): start again
+    n = m.align_n
+    ready = n > 1 and t - m.align_t0 >= p.align_time_s
+    cut_short = rising and n >= p.align_min_samples
+    in_boost = rising and not cut_short and f_norm_raw > p.liftoff_accel_mps2
+    timeout = t - m.first_t >= p.align_timeout_s
+    if not (ready or cut_short or in_boost or timeout):
+        return IMU_NOT_ALIGNED
+    f_mean = np.empty(3)
+    w_mean = np.empty(3)
+    sigma_f = 0.0
+    sigma_w = 0.0
+    if n > 0:
+        mean_fn = m.align_fn_sum / n
+        sigma_f = math.sqrt(max(m.align_fn_sq / n - mean_fn * mean_fn, 0.0))
+        for i in range(3):
+            f_mean[i] = m.align_f_sum[i] / n
+            w_mean[i] = m.align_w_sum[i] / n
+            sigma_w += max(m.align_w_sq[i] / n - w_mean[i] * w_mean[i], 0.0)
+        sigma_w = math.sqrt(sigma_w)
+    tilt_sigma = p.tilt_sigma0_rad
+    bias_sigma = -1.0
+    if ready:
+        still_s = t - m.align_t0
+    elif cut_short:
+        still_s = max(t - m.align_t0, 1e-3)
+        m.n_align_short_pad += 1
+        full = min(p.gyro_bias_sigma0_rps, max(p.gyro_noise_rps_rthz / math.sqrt(still_s), 1e-5))
+        bias_sigma = max(full, sigma_w / math.sqrt(3.0 * n))  # per axis: σ_ω/√3, mean of n
+    elif in_boost:
+        m.n_align_in_boost += 1
+        if n == 0:
+            for i in range(3):
+                f_mean[i] = f_m[i]
+        for i in range(3):
+            w_mean[i] = 0.0
+        still_s = 0.0
+        tilt_sigma = 5.0 * p.tilt_sigma0_rad
+        n = 0
+    else:
+        for i in range(3):
+            f_mean[i] = m.f_ema[i]
+            w_mean[i] = 0.0
+        still_s = 0.0
+        n = 0
+    if math.sqrt(f_mean[0] ** 2 + f_mean[1] ** 2 + f_mean[2] ** 2) < 1.0:
+        f_mean[0] = 0.0
+        f_mean[1] = 0.0
+        f_mean[2] = m.g0  # free fall or garbage: assume level, heading unknown
+    _initialise(x, P, mem, prm, axis_b, azimuth_rad, f_mean, w_mean, still_s, tilt_sigma, bias_sigma)
+    _adapt_static_thresholds(mem, prm, n, sigma_f, sigma_w)
+    history_push(hist, mem, t, x)
+    return IMU_ALIGNED
 
 
 @njit(cache=True)
@@ -194,20 +345,35 @@ def imu_step(
         elif not math.isfinite(p.pad_latitude_deg):
             m.g0 = STANDARD_GRAVITY_MPS2
 
-    # saturation: configured full scale, or a flat top (the same large reading twice)
+    # saturation: configured full scale, or a flat top — clip_flat_samples equal large readings in a
+    # row at (nearly) the largest value seen so far (a quantised sensor repeats values; a clipped one
+    # sits at its extreme)
     accel_clipped = False
     gyro_clipped = False
+    flat_runs = p.clip_flat_samples - 1.0
     for i in range(3):
         a = abs(f_m[i])
+        if a > m.f_abs_max:
+            m.f_abs_max = a
         if math.isfinite(p.accel_range_mps2) and a >= p.clip_fraction * p.accel_range_mps2:
             accel_clipped = True
         if m.have_prev == 1 and a > 2.0 * STANDARD_GRAVITY_MPS2 and f_m[i] == m.f_prev[i]:
-            accel_clipped = True
+            m.f_flat_n[i] += 1
+            if m.f_flat_n[i] >= flat_runs and a >= p.clip_fraction * m.f_abs_max:
+                accel_clipped = True
+        else:
+            m.f_flat_n[i] = 0
         wa = abs(w_raw[i])
+        if wa > m.w_abs_max:
+            m.w_abs_max = wa
         if math.isfinite(p.gyro_range_rps) and wa >= p.clip_fraction * p.gyro_range_rps:
             gyro_clipped = True
         if m.have_prev == 1 and wa > 5.0 and w_raw[i] == m.w_prev[i]:
-            gyro_clipped = True
+            m.w_flat_n[i] += 1
+            if m.w_flat_n[i] >= flat_runs and wa >= p.clip_fraction * m.w_abs_max:
+                gyro_clipped = True
+        else:
+            m.w_flat_n[i] = 0
     if accel_clipped:
         m.n_accel_clipped += 1
     if gyro_clipped:
@@ -230,53 +396,15 @@ def imu_step(
     f_norm_raw = math.sqrt(f_m[0] ** 2 + f_m[1] ** 2 + f_m[2] ** 2)
 
     if m.aligned == 0:
-        # exponential means for the fallback alignment (time constant 0.5 s)
-        a_ema = 1.0 if m.have_prev == 0 else min(1.0, dt / 0.5)
-        for i in range(3):
-            m.f_ema[i] += a_ema * (f_m[i] - m.f_ema[i])
-            m.w_ema[i] += a_ema * (w_m[i] - m.w_ema[i])
-        w_norm = math.sqrt(w_m[0] ** 2 + w_m[1] ** 2 + w_m[2] ** 2)
-        still = abs(f_norm_raw - m.g0) < p.static_accel_tol_mps2 and w_norm < p.static_gyro_max_rps
-        if still and not accel_clipped:
-            if m.align_n == 0:
-                m.align_t0 = t
-                for i in range(3):
-                    m.align_f_sum[i] = 0.0
-                    m.align_w_sum[i] = 0.0
-            m.align_n += 1
-            for i in range(3):
-                m.align_f_sum[i] += f_m[i]
-                m.align_w_sum[i] += w_m[i]
-        else:
-            m.align_n = 0
+        code = _align_step(
+            x, P, mem, hist, prm, axis_b, azimuth_rad, t, f_m, w_m, dt, f_norm_raw, accel_clipped
+        )
         m.have_prev = 1
         m.t_last = t
         for i in range(3):
             m.w_prev[i] = w_m[i]
             m.f_prev[i] = f_m[i]
-        ready = m.align_n > 1 and t - m.align_t0 >= p.align_time_s
-        timeout = t - m.first_t >= p.align_timeout_s
-        if ready or timeout:
-            f_mean = np.empty(3)
-            w_mean = np.empty(3)
-            if ready:
-                for i in range(3):
-                    f_mean[i] = m.align_f_sum[i] / m.align_n
-                    w_mean[i] = m.align_w_sum[i] / m.align_n
-                still_s = t - m.align_t0
-            else:
-                for i in range(3):
-                    f_mean[i] = m.f_ema[i]
-                    w_mean[i] = 0.0
-                still_s = 0.0
-            if math.sqrt(f_mean[0] ** 2 + f_mean[1] ** 2 + f_mean[2] ** 2) < 1.0:
-                f_mean[0] = 0.0
-                f_mean[1] = 0.0
-                f_mean[2] = m.g0  # free fall or garbage: assume level, heading unknown
-            _initialise(x, P, mem, prm, axis_b, azimuth_rad, f_mean, w_mean, still_s)
-            history_push(hist, mem, t, x)
-            return IMU_ALIGNED
-        return IMU_NOT_ALIGNED
+        return code
 
     # --- predict ---------------------------------------------------------------------------------
     if m.phase in (PAD, LANDED):
@@ -335,7 +463,7 @@ def imu_step(
     # --- static updates (pad, landed) ------------------------------------------------------------
     static_res[0, 3] = -1.0
     if m.phase == PAD or m.phase == LANDED:
-        still = abs(f_norm - m.g0) < p.static_accel_tol_mps2 and w_norm < p.static_gyro_max_rps
+        still = abs(f_norm - m.g0) < m.static_accel_tol and w_norm < m.static_gyro_max
         if still and not accel_clipped and dt <= p.imu_gap_s:
             if m.st_n == 0:
                 m.st_t0 = m.t_last
@@ -515,17 +643,65 @@ def baro_step(
     speed = math.sqrt(x[V_I] ** 2 + x[V_I + 1] ** 2 + x[V_I + 2] ** 2)
     if speed > p.baro_max_speed_mps:
         m.baro_hold_until = t + p.baro_hold_after_speed_s
+        if not math.isfinite(m.baro_gate_t0):
+            m.baro_gate_t0 = t
     gated = math.isfinite(m.baro_hold_until) and t < m.baro_hold_until
+    if not gated:
+        m.baro_gate_t0 = math.nan
+    elif t - m.baro_gate_t0 > p.baro_speed_gate_max_s:
+        gated = False  # the filter's speed ran away, or a very long fast flight: trust the barometer again
     then = np.empty(6)
     history_state(hist, mem, t - p.baro_delay_s, x, then)
     code = fuse_baro_kernel(x, P, prm, h, -then[2], gated, res)
     if code == BARO_FUSED:
         m.n_baro_fused += 1
+        m.baro_bad_t0 = math.nan
     elif code == BARO_REJECTED:
         m.n_baro_rejected += 1
+        if not math.isfinite(m.baro_bad_t0):
+            m.baro_bad_t0 = t
+        elif t - m.baro_bad_t0 > p.baro_reset_timeout_s:
+            _baro_reset(x, P, mem, hist, prm, t, h - x[BB_I] - (-then[2]))
+            m.baro_bad_t0 = math.nan
     elif code == BARO_SPEED_GATED:
         m.n_baro_speed_gated += 1
+        m.baro_bad_t0 = math.nan
     return code
+
+
+BARO_RESET_VEL_SIGMA_MPS = 10.0
+"""Vertical velocity 1σ after a height reset: the barometer then corrects it through P."""
+
+
+@njit(cache=True)
+def _baro_reset(
+    x: np.ndarray, P: np.ndarray, mem: np.ndarray, hist: np.ndarray, prm: np.ndarray, t: float, dh_m: float
+) -> None:
+    """Height reset to the barometer after persistent rejection (PX4 ``resetHeightToBaro``).
+
+    Implements: p_d ← p_d − Δh (Δh = h_baro − b_baro − h_state(then)), the history ring shifted by the
+    same, P_pd,pd ← σ_baro², σ_vd ≥ BARO_RESET_VEL_SIGMA, their cross-covariances zeroed. Before
+    apogee the running maximum restarts from the reset height (the pre-reset one was the drift's).
+    """
+    p = prm[0]
+    m = mem[0]
+    x[P_I + 2] -= dh_m
+    size = hist.shape[0]
+    for back in range(m.hist_n):
+        j = (m.hist_i - 1 - back) % size
+        hist[j, 3] -= dh_m
+    for i in (DP_I + 2, DV_I + 2):
+        keep = P[i, i]
+        for j in range(NE):
+            P[i, j] = 0.0
+            P[j, i] = 0.0
+        P[i, i] = keep
+    P[DP_I + 2, DP_I + 2] = p.baro_sigma_m**2
+    P[DV_I + 2, DV_I + 2] = max(P[DV_I + 2, DV_I + 2], BARO_RESET_VEL_SIGMA_MPS**2)
+    if m.phase == BOOST or m.phase == COAST:
+        m.max_alt_m = -x[P_I + 2]
+        m.max_alt_s = t
+    m.n_baro_reset += 1
 
 
 @njit(cache=True)

@@ -6,22 +6,19 @@ estimates (CATS and AltOS fuse a barometer and an accelerometer), so the toleran
 barometric estimators should agree to on the same air: apogee height within 2 %, apogee time
 within 1.5 s (the flight computers mark apogee on a falling barometer), one boost.
 
-The real logs start 0.05–0.3 s before liftoff, shorter than the estimator's default still-pad
-requirement (1 s within 1 m/s² of g and below 5 °/s), and the AltOS axial accelerometer scatters
-±1.5 m/s² on the pad; the runs here use :data:`SHORT_PAD`, the pad requirement the data allows.
-With the default requirement the alignment times out in flight (bench/real_flights.py shows it),
-and the TeleMetrum export (axial only) still fails with either — both reported, not tested here.
+The real logs start 0.05–0.3 s before liftoff, the AltOS axial accelerometer scatters ±1.5 m/s²
+on the pad in 0.49 m/s² steps and the TeleMetrum export is axial only (no gyro): all run with the
+estimator's DEFAULT configuration — the alignment on a pad cut short by liftoff, the static
+thresholds adapted to the pad noise and the height reset after persistent baro rejection are what
+make that work (estimator/step.py), and these tests hold them to it.
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import replace
 from pathlib import Path
 
 import pytest
 
-from estimator.config import EstimatorConfig
 from estimator.run import run
 from replay.decode import read_sensor_log
 from replay.importers import import_flight, read_onboard_reference, reference_events, write_imported_tlog
@@ -33,8 +30,11 @@ FLIGHTS = {
         "altos",
         DATA / "altos_prometheus_cut" / "2022-06-24-serial-6583-flight-0003-TeleMega.csv.gz",
     ),
+    "altos-telemetrum": (
+        "altos",
+        DATA / "altos_prometheus_cut" / "2022-06-24-serial-5115-flight-0001-TeleMetrum.csv.gz",
+    ),
 }
-SHORT_PAD = {"align_time_s": 0.03, "static_accel_tol_mps2": 2.0, "static_gyro_max_rps": math.radians(15.0)}
 APOGEE_REL_TOL = 0.02
 APOGEE_TIME_TOL_S = 1.5
 
@@ -46,8 +46,7 @@ def test_apogee_matches_the_onboard_estimate(tmp_path: Path, flight_name: str) -
     flight = import_flight(fmt, [path])
     tlog = tmp_path / "flight.tlog"
     write_imported_tlog(flight, tlog)
-    config = EstimatorConfig(params=replace(EstimatorConfig().params, **SHORT_PAD))
-    est = run(read_sensor_log(tlog), config=config)
+    est = run(read_sensor_log(tlog))  # the defaults: no per-flight tuning
     ours = est.events.to_dict()
     onboard = reference_events(read_onboard_reference(tlog))
     assert ours["apogee_m"] is not None, (
@@ -62,3 +61,11 @@ def test_apogee_matches_the_onboard_estimate(tmp_path: Path, flight_name: str) -
         f"{flight_name}: apogee time ours {ours['apogee_s']:.2f} s vs onboard {onboard['apogee_s']:.2f} s"
     )
     assert len(ours["burnout_s"]) == 1, f"{flight_name}: boosts {ours['burnout_s']} (a single-stage flight)"
+    assert ours["liftoff_s"] is not None, f"{flight_name}: no liftoff in our estimate"
+    if onboard["liftoff_s"] is not None:  # CATS's flightInfo has no liftoff state
+        assert abs(ours["liftoff_s"] - onboard["liftoff_s"]) <= 0.2, (
+            f"{flight_name}: liftoff ours {ours['liftoff_s']:.2f} s vs onboard {onboard['liftoff_s']:.2f} s"
+        )
+    # the alignment happened on the pad, from the still samples before liftoff (never in flight)
+    assert est.counters["n_align_in_boost"] == 0, est.counters
+    assert est.events.liftoff_s > est.time_s[0], (est.events.liftoff_s, est.time_s[0])

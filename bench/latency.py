@@ -18,6 +18,7 @@ Run: ``python -m bench latency`` (or ``python -m bench.latency --seconds 20``).
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import os
 import re
@@ -265,6 +266,9 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     os.environ.setdefault("XDG_DATA_HOME", tempfile.gettempdir())
     records = flight_records(args.seconds)
+    # The measuring side must not pause: no cyclic collections in this process while it sends and reads.
+    gc.collect()
+    gc.disable()
     n_imu = sum(1 for r in records if r[2] is not None)
     print(
         f"latency: {args.seconds:.0f} s of a simulated flight at 400 Hz IMU "

@@ -85,6 +85,18 @@ def _corrector(calibration: dict | None) -> Callable[[Any], Any] | None:
     return correct
 
 
+def _freeze_after_full_collection(phase: str, info: dict) -> None:
+    """After each full collection, move the survivors out of the collector's sight.
+
+    The estimator compiles its numba kernels lazily, on the first samples and at the first use of
+    each code path; the tens of thousands of objects that makes would otherwise be rescanned by
+    every later full collection — a 15–35 ms pause of the estimator every few seconds, measured.
+    Survivors of a full pass are long-lived by then; refcounting still frees them if dropped.
+    """
+    if phase == "stop" and info.get("generation") == 2:
+        gc.freeze()
+
+
 def _die_with_parent() -> None:
     """Linux: have the kernel kill this process when the station dies (even by kill -9)."""
     if sys.platform.startswith("linux"):
@@ -132,6 +144,7 @@ def worker_main(
         return
     gc.collect()
     gc.freeze()  # imports and the estimator live as long as the process: out of the collector's passes
+    gc.callbacks.append(_freeze_after_full_collection)
     out_q.put(("ready", os.getpid()))
     gen = 0
     processed = -1

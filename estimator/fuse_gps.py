@@ -10,6 +10,10 @@ How (PX4 ``vel_pos_fusion``), per fix, with the fix valid ``gps_delay_s`` before
     test_ratio = y² / (gate² S) per component;  N/E gated as a pair, D alone (PX4 EKF2)
     δx = K y applied to the state of now (the error is assumed constant over the delay)
 
+A 2-D fix (``gps_min_fix_type_2d <= fix_type < gps_min_fix_type``: no altitude, e.g. CATS) is
+fused horizontally only (N/E position and velocity) and counted ``n_gps_2d``; it never sets the
+pad origin's altitude.
+
 Heading (rotation about NED down) when no launch azimuth is known: no fix is fused until the
 inertial and the GPS horizontal velocity both exceed
 ``gps_yaw_align_speed_mps``; then the whole horizontal solution is turned by the angle
@@ -136,8 +140,11 @@ def fuse_gps_kernel(
     sigma_v_m: float,
     sigma_vel_mps: float,
     res: np.ndarray,
+    horizontal_only: bool,
 ) -> int:
     """Fuse one GNSS fix already converted to NED from the pad (in place). ``res`` (6, 4).
+
+    ``horizontal_only``: a 2-D fix (no altitude): only the N/E position and velocity are fused.
 
     Returns a GPS_* code. Updates ``mem`` (yaw alignment, last accepted time, reset counter).
     """
@@ -212,6 +219,8 @@ def fuse_gps_kernel(
             lo, hi = 5, 6
         if g >= 2 and not have_vel:
             continue
+        if horizontal_only and (g == 1 or g == 3):
+            continue
         if hi - lo == 2 and not horizontal_ok:
             continue
         n_tried += hi - lo
@@ -241,11 +250,15 @@ def fuse_gps_kernel(
     if t - m.gps_last_accept_t > p.gps_reset_timeout_s and horizontal_ok:
         # reset position (and velocity) to the fix, shifted by what the state did since "then"
         for k in range(3):
+            if horizontal_only and k == 2:
+                continue
             x[P_I + k] += y[k]
             if have_vel:
                 x[V_I + k] += y[3 + k]
         for k in range(6):
             if k >= 3 and not have_vel:
+                continue
+            if horizontal_only and (k == 2 or k == 5):
                 continue
             i = idx[k]
             for j in range(NE):
@@ -270,6 +283,7 @@ def fuse_gps(
     sigma_v_m: float | None = None,
     sigma_vel_mps: float | None = None,
     heading_known: bool = True,
+    horizontal_only: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, list[FuseResult]]:
     """Pure form without history (the fix is valid now): returns new ``(x, P, results)`` (6 rows)."""
     from estimator.filter_memory import new_memory
@@ -296,5 +310,6 @@ def fuse_gps(
         params.gps_pos_sigma_v_m if sigma_v_m is None else float(sigma_v_m),
         params.gps_vel_sigma_mps if sigma_vel_mps is None else float(sigma_vel_mps),
         res,
+        bool(horizontal_only),
     )
     return x, P, [FuseResult.from_row(r) for r in res]

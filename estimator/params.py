@@ -110,6 +110,9 @@ class FilterParams:
     """How long before its time stamp a fix was valid (s): fused against the state of then."""
     gps_gate_sigma: float = 5.0
     gps_min_fix_type: float = 3.0
+    gps_min_fix_type_2d: float = 2.0
+    """Fixes of at least this type but below gps_min_fix_type (2-D, no altitude) are fused horizontally
+    only; set it to gps_min_fix_type to drop them."""
     gps_min_satellites: float = 6.0
     """Fewer used satellites than this → the fix is not fused (255 = unknown passes)."""
     gps_reset_timeout_s: float = 4.0

@@ -528,7 +528,13 @@ def gps_step(
         res[i, 1] = np.nan
         res[i, 2] = np.nan
         res[i, 3] = 0.0
-    if not (math.isfinite(t) and math.isfinite(lat_deg) and math.isfinite(lon_deg) and math.isfinite(alt_m)):
+    two_d = fix_type >= p.gps_min_fix_type_2d and fix_type < p.gps_min_fix_type
+    if not (
+        math.isfinite(t)
+        and math.isfinite(lat_deg)
+        and math.isfinite(lon_deg)
+        and (two_d or math.isfinite(alt_m))
+    ):
         m.n_gps_nan += 1
         return GPS_SKIPPED
     if abs(lat_deg) > 90.0 or abs(lon_deg) > 360.0:
@@ -541,9 +547,15 @@ def gps_step(
     speed = math.nan
     if _finite3(vel_ned_mps):
         speed = math.sqrt(vel_ned_mps[0] ** 2 + vel_ned_mps[1] ** 2 + vel_ned_mps[2] ** 2)
-    if not gps_fix_is_good(fix_type, satellites, speed, prm):
+    if not gps_fix_is_good(p.gps_min_fix_type if two_d else fix_type, satellites, speed, prm):
         m.n_gps_bad_fix += 1
         return GPS_SKIPPED
+    if two_d:
+        m.n_gps_2d += 1
+        if m.phase == PAD or m.aligned == 0:
+            return GPS_SKIPPED  # no altitude: not a pad origin
+        # the altitude the filter has (so the unused vertical innovation is 0)
+        alt_m = (m.origin_alt_m if m.origin_set == 1 else 0.0) - x[P_I + 2]
     if math.isfinite(speed):
         m.gps_speed_mps = speed
         m.gps_speed_t = t - p.gps_delay_s  # the fix's valid time
@@ -593,7 +605,7 @@ def gps_step(
     sig_vel = max(sig_vel, 0.05)
     if p.use_gps < 0.5:
         return GPS_SKIPPED
-    code = fuse_gps_kernel(x, P, mem, hist, prm, t, ned, vel_ned_mps, sig_h, sig_v, sig_vel, res)
+    code = fuse_gps_kernel(x, P, mem, hist, prm, t, ned, vel_ned_mps, sig_h, sig_v, sig_vel, res, two_d)
     if code in (GPS_FUSED, GPS_PARTIAL):
         m.n_gps_fused += 1
     if code in (GPS_REJECTED, GPS_PARTIAL):

@@ -316,11 +316,17 @@ def test_gps_fix_quality_is_respected() -> None:
     fix = log.gps_fix_type.copy()
     sats = log.gps_satellites.copy()
     half = len(fix) // 2
-    fix[:half] = 2  # 2D fixes: never fused
+    fix[:half] = 2  # 2-D fixes: fused horizontally only (no altitude), never on the pad
     sats[half:] = 4  # too few satellites: never fused
-    est = run(replace(log, gps_fix_type=fix, gps_satellites=sats), config=cfg, hindsight=False)
-    assert est.counters["n_gps_fused"] == 0, est.counters
-    assert est.counters["n_gps_bad_fix"] == len(fix), est.counters
+    alt = log.gps_alt_m.copy()
+    alt[:half] = 0.0  # a 2-D fix's altitude is meaningless (MAVLink writes 0): it must not be used
+    est = run(replace(log, gps_fix_type=fix, gps_satellites=sats, gps_alt_m=alt), config=cfg, hindsight=False)
+    c = est.counters
+    # every fix is either a 2-D one (the first half, less the simulated dropouts), or refused
+    assert c["n_gps_2d"] + c["n_gps_bad_fix"] + c["n_gps_nan"] == len(fix), c
+    assert 0.9 * half <= c["n_gps_2d"] <= half, (c["n_gps_2d"], half)
+    assert c["n_gps_bad_fix"] >= len(fix) - half, c
+    assert 0 < c["n_gps_fused"] <= c["n_gps_2d"], c
     # baro and the accelerometer still carry the altitude
     assert est.events.apogee_m == pytest.approx(sim.truth.events["apogee_m"], rel=0.02)
 

@@ -337,3 +337,20 @@ def test_a_client_whose_socket_is_full_is_dropped_and_the_others_go_on(tmp_path)
         stuck.close()
     assert dropped == 1, f"after {i} 2 MB frames the stuck client should have been dropped"
     assert hub.clients == 0
+
+
+def test_a_tcp_source_added_through_the_api_is_recorded(tmp_path) -> None:
+    packets = [raw for _, raw in pad_stream(1.0)]
+    with running_station(live_config(tmp_path)) as gs:
+        r = httpx.post(gs.url + "api/sources", json={"conn": "tcpin:127.0.0.1:0"})
+        assert r.status_code == 201
+        tcp = gs.station.sources[r.json()["id"]]
+        with socket.create_connection(tcp.address) as conn:
+            stream = b"".join(packets)
+            for i in range(0, len(stream), 1000):  # split across packet boundaries, as a serial radio does
+                conn.sendall(stream[i : i + 1000])
+            wait_until(lambda: gs.station.recorder.packets == len(packets), what="TCP packets recorded")
+        sources = httpx.get(gs.url + "api/sources").json()["sources"]
+        recording = gs.station.recorder.path
+    assert [raw for _, raw in read_tlog_raw(recording)] == packets
+    assert {s["kind"] for s in sources} == {"udpin", "tcpin"}

@@ -157,6 +157,10 @@ class Estimate:
     """(K, 4) per reading: innovation, variance, test ratio, accepted."""
     max_speed_mps: float
     max_accel_mps2: float
+    attitude_available: bool = True
+    """False when the gyro never moved (all readings equal: an axial-only TeleMetrum export, a dead or
+    stuck gyro): the altitude, speed and phases stand, the attitude columns are the pad's and say
+    nothing about the flight."""
 
     def __len__(self) -> int:
         return len(self.time_s)
@@ -598,7 +602,15 @@ def _assemble(log, config, mem, axis_b, cursor, outs, gps_res, baro_res) -> Esti
         baro_fuse=baro_res,
         max_speed_mps=float(mem[0]["max_speed_mps"]),
         max_accel_mps2=float(mem[0]["max_accel_mps2"]),
+        attitude_available=gyro_moves(log.gyro_rps),
     )
+
+
+def gyro_moves(gyro_rps: np.ndarray) -> bool:
+    """Whether a gyro stream carries attitude: some axis takes more than one value over its finite rows."""
+    w = np.asarray(gyro_rps, dtype=np.float64)
+    w = w[np.all(np.isfinite(w), axis=1)] if w.ndim == 2 else w[:0]
+    return bool(len(w) > 1 and np.any(np.ptp(w, axis=0) > 0.0))
 
 
 def _thrust_table(config: EstimatorConfig) -> tuple[np.ndarray, np.ndarray]:

@@ -66,6 +66,11 @@ def test_apogee_matches_the_onboard_estimate(tmp_path: Path, flight_name: str) -
         assert abs(ours["liftoff_s"] - onboard["liftoff_s"]) <= 0.2, (
             f"{flight_name}: liftoff ours {ours['liftoff_s']:.2f} s vs onboard {onboard['liftoff_s']:.2f} s"
         )
+    # an export without a usable gyro still gives altitude and phases, and says attitude is unavailable
+    assert est.attitude_available == flight.report.attitude_available, (
+        f"{flight_name}: estimate says attitude available = {est.attitude_available}, "
+        f"the import report {flight.report.attitude_available}"
+    )
     # the alignment happened on the pad, from the still samples before liftoff (never in flight)
     assert est.counters["n_align_in_boost"] == 0, est.counters
     assert est.events.liftoff_s > est.time_s[0], (est.events.liftoff_s, est.time_s[0])

@@ -184,6 +184,14 @@ class FilterParams:
     """Under the drogue, |f| above g + this (m/s²) → the main opened."""
     main_min_delay_s: float = 2.0
     """A main deployment is looked for at least this long after the drogue."""
+    main_slowdown_fraction: float = 0.6
+    """A main candidate (the |f| spike) is confirmed when the descent rate falls below this fraction of
+    the rate at the spike within main_confirm_window_s (a late ejection shock under the drogue does
+    not slow the descent; a main does)."""
+    main_confirm_window_s: float = 5.0
+    no_gyro_descent_accel_sigma_mps2: float = 10.0
+    """Without a working gyro (axial-only IMU) the attitude after apogee is unknown, so the descent is
+    predicted at constant velocity with this acceleration noise (m/s²) and carried by the barometer."""
     landing_speed_mps: float = 2.0
     landing_gyro_max_rps: float = math.radians(2.0)
     landing_confirm_s: float = 1.0

@@ -11,7 +11,10 @@ force ``f_a = (f_m − b_a)·a`` (the accelerometer along the rocket axis):
     apogee  → drogue   |f| > its free-fall floor + 1.5 m/s² for 0.1 s (a parachute's drag), dated
                        to when it first rose 0.3 m/s² above the floor
     drogue  → main     |f| > g + deploy_accel for 0.05 s, at least main_min_delay_s after the drogue,
-                       dated to when |f| first rose 0.9 m/s² above g
+                       dated to when |f| first rose 0.9 m/s² above g, confirmed when within
+                       main_confirm_window_s the descent rate falls below main_slowdown_fraction of
+                       its value at the spike (both smoothed over VD_EMA_TIME_S; a late ejection
+                       shock under the drogue does not slow it)
     any descent → landed  still (| |f| − g | small, |ω| < landing_gyro_max (both adapted to the
                        pad noise, see step._adapt_static_thresholds): a canopy swings, the
                        ground does not) for landing_confirm_s, not contradicted by a moving GPS fix,
@@ -42,6 +45,8 @@ DEPLOY_START_MPS2 = 0.3
 """… and is dated to when |f| first rose this far above it."""
 DEPLOY_DROGUE_CONFIRM_S = 0.1
 PREDICTION_PERIOD_S = 0.05
+VD_EMA_TIME_S = 1.0
+"""Time constant of the smoothed descent rate used to confirm a main (s)."""
 
 
 @njit(cache=True)
@@ -85,6 +90,10 @@ def update_phase(
     speed = math.sqrt(vn * vn + ve * ve + vd * vd)
     alt = -x[P_I + 2]
     changed = False
+    # the descent rate smoothed over ~1 s (the main's slowdown is judged on it, not on one noisy sample)
+    dt_ema = t - m.t_last
+    a_ema = min(1.0, dt_ema / VD_EMA_TIME_S) if dt_ema > 0.0 else 1.0
+    m.vd_ema = vd if not math.isfinite(m.vd_ema) else m.vd_ema + a_ema * (vd - m.vd_ema)
     if phase != PAD:
         if speed > m.max_speed_mps:
             m.max_speed_mps = speed
@@ -169,14 +178,23 @@ def update_phase(
         if f_norm_mps2 > g0 + p.deploy_accel_mps2:
             if not math.isfinite(m.phase_cand_t):
                 m.phase_cand_t = t
-            if t - m.phase_cand_t >= 0.05:
-                m.main_s = m.phase_start_t if math.isfinite(m.phase_start_t) else m.phase_cand_t
+            if t - m.phase_cand_t >= 0.05 and not math.isfinite(m.main_cand_s):
+                m.main_cand_s = m.phase_start_t if math.isfinite(m.phase_start_t) else m.phase_cand_t
+                m.main_cand_vd = m.vd_ema
+        else:
+            m.phase_cand_t = math.nan
+        if math.isfinite(m.main_cand_s):
+            # confirmed by the slower descent a main gives (or at once when already slow)
+            slow = m.main_cand_vd < 2.0 * p.landing_speed_mps
+            if slow or (t - m.main_cand_s >= 0.3 and m.vd_ema < p.main_slowdown_fraction * m.main_cand_vd):
+                m.main_s = m.main_cand_s
                 m.phase = MAIN
                 m.phase_cand_t = math.nan
                 m.phase_start_t = math.nan
+                m.main_cand_s = math.nan
                 changed = True
-        else:
-            m.phase_cand_t = math.nan
+            elif t - m.main_cand_s > p.main_confirm_window_s:
+                m.main_cand_s = math.nan  # a shock, not a main: keep looking
 
     # landing, from any descent phase: still (a parachute swings, the ground does not) and not
     # contradicted by GPS (a recent fix moving faster than landing_speed)

@@ -61,8 +61,8 @@ EARTH_RADIUS_M = 6_371_000.0
 
 
 def workspace() -> tuple[np.ndarray, np.ndarray]:
-    """Scratch: four 3×3 matrices, 17 4-vectors (rows 0-11 for predict_kernel, 12-16 for imu_step)."""
-    return np.empty((4, 3, 3)), np.empty((17, 4))
+    """Scratch: four 3×3 matrices, 18 4-vectors (rows 0-11 for predict_kernel, 12-17 for imu_step)."""
+    return np.empty((4, 3, 3)), np.empty((18, 4))
 
 
 @njit(cache=True)

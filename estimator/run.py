@@ -249,7 +249,7 @@ def run_kernel(
     i, j, k = cursor[0], cursor[1], cursor[2]
     static_res = np.zeros((STATIC_ROWS, 4))
     ws_m = np.empty((4, 3, 3))
-    ws_v = np.empty((17, 4))
+    ws_v = np.empty((18, 4))
     summ = np.empty(5)
     vel = np.empty(3)
     last_row_t = -math.inf if cursor[4] == 0 else imu_t[cursor[5]]

@@ -25,7 +25,7 @@ from numba import njit
 
 from estimator import nbmath
 from estimator.alignment import detect_axis_kernel, initial_attitude_kernel
-from estimator.filter_memory import BOOST, COAST, LANDED, PAD
+from estimator.filter_memory import APOGEE, BOOST, COAST, LANDED, PAD
 from estimator.fuse_baro import (
     BARO_FUSED,
     BARO_REJECTED,
@@ -336,6 +336,8 @@ def imu_step(
             return IMU_SKIP_BACKWARDS
     if not math.isfinite(m.first_t):
         m.first_t = t
+        for i in range(3):
+            m.w_first[i] = w_raw[i]
         if math.isfinite(p.pad_latitude_deg):
             _set_latitude(mem, prm, math.radians(p.pad_latitude_deg), 0.0)
         else:
@@ -374,6 +376,10 @@ def imu_step(
                 gyro_clipped = True
         else:
             m.w_flat_n[i] = 0
+    if m.gyro_moved == 0 and (
+        w_raw[0] != m.w_first[0] or w_raw[1] != m.w_first[1] or w_raw[2] != m.w_first[2]
+    ):
+        m.gyro_moved = 1
     if accel_clipped:
         m.n_accel_clipped += 1
     if gyro_clipped:
@@ -425,24 +431,25 @@ def imu_step(
     if gyro_clipped:
         extra_att += (p.clip_gyro_sigma_rps * dt) ** 2
     f_ned = ws_v[14, :3]
-    predict_kernel(
-        x,
-        P,
-        m.w_prev,
-        w_m,
-        m.f_prev,
-        f_m,
-        dt,
-        axis_b,
-        m.g0,
-        prm,
-        noise_mode,
-        extra_att,
-        extra_vel,
-        f_ned,
-        ws_m,
-        ws_v,
-    )
+    if m.gyro_moved == 0 and m.phase >= APOGEE and m.phase != LANDED:
+        # no gyro (axial-only IMU): after apogee the rocket turns over unseen, so the accelerometer
+        # cannot be resolved in NED — predict at constant velocity (f = Rᵀ(0, 0, −g) + b_a) and let
+        # the barometer carry the descent
+        R = ws_m[0]
+        nbmath.q_to_R(x[Q_I : Q_I + 4], R)
+        f_const = ws_v[17, :3]
+        for i in range(3):
+            f_const[i] = -m.g0 * R[2, i] + x[BA_I + i]
+        extra_vel += (p.no_gyro_descent_accel_sigma_mps2 * dt) ** 2
+        predict_kernel(
+            x, P, m.w_prev, w_m, f_const, f_const, dt, axis_b, m.g0, prm, noise_mode, extra_att, extra_vel,
+            f_ned, ws_m, ws_v,
+        )  # fmt: skip
+    else:
+        predict_kernel(
+            x, P, m.w_prev, w_m, m.f_prev, f_m, dt, axis_b, m.g0, prm, noise_mode, extra_att, extra_vel,
+            f_ned, ws_m, ws_v,
+        )  # fmt: skip
     history_push(hist, mem, t, x)
 
     fb = ws_v[15, :3]

@@ -66,6 +66,13 @@ def test_apogee_matches_the_onboard_estimate(tmp_path: Path, flight_name: str) -
         assert abs(ours["liftoff_s"] - onboard["liftoff_s"]) <= 0.2, (
             f"{flight_name}: liftoff ours {ours['liftoff_s']:.2f} s vs onboard {onboard['liftoff_s']:.2f} s"
         )
+    # the cuts end under the drogue: the late ejection shock (TeleMega 34.6 s, 30 m/s²) is not a main
+    if onboard["main_s"] is None:
+        assert ours["main_s"] is None, f"{flight_name}: a main at {ours['main_s']} s; onboard none in the cut"
+    if onboard["drogue_s"] is not None:
+        assert ours["drogue_s"] is not None and abs(ours["drogue_s"] - onboard["drogue_s"]) <= 1.5, (
+            f"{flight_name}: drogue ours {ours['drogue_s']} s vs onboard {onboard['drogue_s']:.2f} s"
+        )
     # an export without a usable gyro still gives altitude and phases, and says attitude is unavailable
     assert est.attitude_available == flight.report.attitude_available, (
         f"{flight_name}: estimate says attitude available = {est.attitude_available}, "

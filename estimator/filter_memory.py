@@ -109,6 +109,7 @@ _FIELDS: list[tuple] = [(name, np.int64) for name in COUNTERS] + [
     ("t_pad_k", np.float64),
     ("baro_hold_until", np.float64),
     ("baro_bad_t0", np.float64),
+    ("baro_bad_h0", np.float64),
     ("baro_gate_t0", np.float64),
     ("baro_rate_h", np.float64),
     ("baro_rate_t", np.float64),

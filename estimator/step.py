@@ -660,7 +660,9 @@ def baro_step(
         x[BB_I] = x[P_I + 2]
     h = altitude_above_pad_m(pressure_pa, m.p0_pa, m.t_pad_k)
     speed = math.sqrt(x[V_I] ** 2 + x[V_I + 1] ** 2 + x[V_I + 2] ** 2)
-    if speed > p.baro_max_speed_mps:
+    if speed > p.baro_max_speed_mps and (m.phase == BOOST or m.phase == COAST):
+        # (only going up: a fast descent is no transonic ascent, and a descent the filter thinks fast
+        # while the barometer disagrees must reach the height reset below)
         m.baro_hold_until = t + p.baro_hold_after_speed_s
         if not math.isfinite(m.baro_gate_t0):
             m.baro_gate_t0 = t
@@ -679,8 +681,10 @@ def baro_step(
         m.n_baro_rejected += 1
         if not math.isfinite(m.baro_bad_t0):
             m.baro_bad_t0 = t
+            m.baro_bad_h0 = h
         elif t - m.baro_bad_t0 > p.baro_reset_timeout_s:
-            _baro_reset(x, P, mem, hist, prm, t, h - x[BB_I] - (-then[2]))
+            rate = (h - m.baro_bad_h0) / (t - m.baro_bad_t0)  # the barometer's climb rate over the streak
+            _baro_reset(x, P, mem, hist, prm, t, h - x[BB_I] - (-then[2]), rate)
             m.baro_bad_t0 = math.nan
     elif code == BARO_SPEED_GATED:
         m.n_baro_speed_gated += 1
@@ -694,21 +698,35 @@ BARO_RESET_VEL_SIGMA_MPS = 10.0
 
 @njit(cache=True)
 def _baro_reset(
-    x: np.ndarray, P: np.ndarray, mem: np.ndarray, hist: np.ndarray, prm: np.ndarray, t: float, dh_m: float
+    x: np.ndarray,
+    P: np.ndarray,
+    mem: np.ndarray,
+    hist: np.ndarray,
+    prm: np.ndarray,
+    t: float,
+    dh_m: float,
+    climb_mps: float,
 ) -> None:
     """Height reset to the barometer after persistent rejection (PX4 ``resetHeightToBaro``).
 
-    Implements: p_d ← p_d − Δh (Δh = h_baro − b_baro − h_state(then)), the history ring shifted by the
-    same, P_pd,pd ← σ_baro², σ_vd ≥ BARO_RESET_VEL_SIGMA, their cross-covariances zeroed. Before
-    apogee the running maximum restarts from the reset height (the pre-reset one was the drift's).
+    Implements: p_d ← p_d − Δh (Δh = h_baro − b_baro − h_state(then)); v_d ← −ḣ_baro, the barometer's
+    mean climb rate over the rejected stretch, when that disagrees with v_d by more than
+    BARO_RESET_VEL_SIGMA; the history ring shifted by the same; P_pd,pd ← σ_baro²,
+    σ_vd ≥ BARO_RESET_VEL_SIGMA, their cross-covariances zeroed. Before apogee the running maximum
+    restarts from the reset height (the pre-reset one was the drift's).
     """
     p = prm[0]
     m = mem[0]
     x[P_I + 2] -= dh_m
+    dv = 0.0
+    if math.isfinite(climb_mps) and abs(x[V_I + 2] + climb_mps) > BARO_RESET_VEL_SIGMA_MPS:
+        dv = x[V_I + 2] + climb_mps
+        x[V_I + 2] -= dv
     size = hist.shape[0]
     for back in range(m.hist_n):
         j = (m.hist_i - 1 - back) % size
         hist[j, 3] -= dh_m
+        hist[j, 6] -= dv
     for i in (DP_I + 2, DV_I + 2):
         keep = P[i, i]
         for j in range(NE):

@@ -172,6 +172,12 @@ class Estimator:
         return bool(self._mem[0]["aligned"])
 
     @property
+    def attitude_available(self) -> bool:
+        """False while the gyro has never changed its reading (axial-only IMU, dead or stuck gyro):
+        altitude and phases stand, the attitude is the pad's (see :attr:`Estimate.attitude_available`)."""
+        return bool(self._mem[0]["gyro_moved"])
+
+    @property
     def rocket_axis_b(self) -> np.ndarray:
         """The rocket axis in the body frame (configured, or detected at alignment; zeros before)."""
         return self._axis.copy()

@@ -14,6 +14,7 @@ from functools import cache
 import numpy as np
 import pytest
 
+from estimator.filter import Estimator
 from estimator.run import Estimate, run
 from estimator.samples import SensorLog
 from replay.rocket_config import load_preset
@@ -92,6 +93,12 @@ def test_a_quantised_axial_only_imu_gives_altitude_and_phases(preset: str) -> No
     assert est.counters["n_accel_clipped"] <= 1, est.counters
     assert not est.attitude_available, "no gyro: the estimate must say that attitude is unavailable"
     check_flight(sim, est)
+    # the live estimator says the same, and gives the same events
+    live = Estimator()
+    for sample in log.samples():
+        live.step(sample)
+    assert not live.attitude_available
+    assert live.events.apogee_m == pytest.approx(run(log, hindsight=False).events.apogee_m, abs=1e-6)
 
 
 def test_a_mis_scaled_accelerometer_is_reset_to_the_barometer() -> None:

@@ -33,6 +33,7 @@ from estimator.samples import GpsSample, ImuSample
 from replay.clock import ReplayClock
 from replay.decode import Decoder
 from replay.tlog import TlogStats, read_tlog
+from server.calibration_live import LiveCalibration
 from server.frames import events_frame, replay_frame, state_frame
 from server.framing import Packet, PacketParser
 from server.library import FlightLibrary, utc_now
@@ -217,6 +218,8 @@ class Station:
         self._live_conns = sources
         self.flights_dir = Path(config.flights_dir) if config.flights_dir else default_flights_dir()
         self.calibration = None if config.calibration is None else load_calibration(config.calibration)
+        self.calibration_path: Path | None = None if config.calibration is None else Path(config.calibration)
+        self.calibration_live = LiveCalibration()
         self.forwarder = None if config.forward is None else Forwarder(config.forward)
         self.link = LinkQuality()
         self.dedup = DuplicateFilter()
@@ -315,6 +318,13 @@ class Station:
             if self.config.hindsight_events:
                 self._spawn_thread(self._hindsight, "hindsight-events")
         return self
+
+    def set_calibration(self, path: Path) -> None:
+        """Make cal.json at ``path`` the active calibration (the estimator restarts with it)."""
+        data = load_calibration(path)
+        self.calibration, self.calibration_path = data, Path(path)
+        if self.worker is not None:
+            self.worker.set_calibration(data)
 
     def _spawn_thread(self, target: Callable[[], None], name: str) -> None:
         t = threading.Thread(target=target, name=name, daemon=True)
@@ -433,6 +443,8 @@ class Station:
             }
         if self.mode == "live":
             self.history.append(sample)
+            if isinstance(sample, ImuSample):
+                self.calibration_live.add(sample)  # raw, before any calibration correction
 
     # -- worker callbacks --------------------------------------------------------------------------
     def _on_state(self, state, recv_time_s: float, extras: dict) -> None:
@@ -655,7 +667,7 @@ class Station:
             "phase": None if state is None else str(state.phase),
             "time_s": None if state is None else state.time_s,
             "viser_port": self.viser_port,
-            "calibration": None if self.config.calibration is None else str(self.config.calibration),
+            "calibration": None if self.calibration_path is None else str(self.calibration_path),
             "replay": self.replay_snapshot(),
             "events": self.events,
             "recording": None

@@ -14,7 +14,7 @@ from fastapi import FastAPI, WebSocket
 from fastapi.responses import FileResponse, HTMLResponse, Response
 from fastapi.staticfiles import StaticFiles
 
-from server.api import flights, replay, sources, status
+from server.api import calibration, flights, replay, sources, status
 from server.api.deps import TOKEN_COOKIE
 from server.hub import TelemetryHub
 from server.settings import Settings, origin_allowed, token_ok
@@ -59,7 +59,7 @@ def create_app(
     app.state.pipeline = pipeline
     app.state.settings = settings
     app.state.hub = hub
-    for module in (status, sources, replay, flights):
+    for module in (status, sources, replay, flights, calibration):
         app.include_router(module.router, prefix="/api")
 
     @app.websocket("/ws/telemetry")

@@ -401,6 +401,13 @@ class EstimatorWorker:
             self._seek_to = count
         self.history.kick()
 
+    def set_calibration(self, calibration: dict | None) -> None:
+        """A new cal.json object: the worker restarts with it from its newest checkpoint."""
+        self._calibration = calibration
+        proc = self._proc
+        if proc is not None and proc.is_alive():
+            proc.kill()  # the feeder sees it gone and restarts it (_restart) with the new calibration
+
     @property
     def pid(self) -> int | None:
         return None if self._proc is None else self._proc.pid

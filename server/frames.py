@@ -54,11 +54,13 @@ def state_frame(
     link: Mapping[str, Any] | None = None,
     sample_age_s: float | None = None,
     vehicle_q_nb: Sequence[float] | None = None,
+    onboard: Mapping[str, Any] | None = None,
 ) -> dict:
     """The ``{"type": "state"}`` frame for one flight state.
 
     Implements: altitude_m = −down; vertical_speed_mps = −v_down; accel_mps2 = f_b · axis_b
-    (axial specific force); roll_rate_dps = ω_b · axis_b in °/s.
+    (axial specific force); roll_rate_dps = ω_b · axis_b in °/s. ``onboard`` is the flight
+    computer's own estimate at the state's time (:meth:`server.onboard.OnboardTrack.at`), passed on.
     """
     axis = np.asarray(rocket_axis_b, dtype=float)
     pos = np.asarray(state.pos_ned_m, dtype=float)
@@ -92,6 +94,7 @@ def state_frame(
         "link": None if link is None else json_safe(dict(link)),
         "sample_age_s": _num(sample_age_s, 4),
         "vehicle_q_nb": _vec(vehicle_q_nb, 7),
+        "onboard": None if onboard is None else json_safe(dict(onboard)),
     }
 
 

@@ -32,12 +32,14 @@ from typing import Any
 from estimator.samples import GpsSample, ImuSample
 from replay.clock import ReplayClock
 from replay.decode import Decoder
+from replay.importers import decode_reference_message
 from replay.tlog import TlogStats, read_tlog
 from server.calibration_live import LiveCalibration
 from server.frames import events_frame, replay_frame, state_frame
 from server.framing import Packet, PacketParser
 from server.library import FlightLibrary, utc_now
 from server.link import DuplicateFilter, LinkQuality
+from server.onboard import OnboardTrack
 from server.recorder import Recorder, default_flights_dir, session_path
 from server.sources import Forwarder, Source, open_source, parse_conn
 from server.worker import DEFAULT_FACTORY, EstimatorWorker, SampleHistory
@@ -224,6 +226,7 @@ class Station:
         self.link = LinkQuality()
         self.dedup = DuplicateFilter()
         self.decoder = Decoder()
+        self.onboard = OnboardTrack()
         self.history = SampleHistory()
         self.sources: dict[int, Source] = {}
         self.library: FlightLibrary | None = None
@@ -430,6 +433,8 @@ class Station:
         if mtype == "RADIO_STATUS":
             self.link.radio.update(msg, now)
             return
+        if mtype == "NAMED_VALUE_FLOAT":
+            self._onboard_value(msg)
         sample = self.decoder.decode(msg, recv_time_s=now)
         if sample is None:
             return
@@ -445,6 +450,15 @@ class Station:
             self.history.append(sample)
             if isinstance(sample, ImuSample):
                 self.calibration_live.add(sample)  # raw, before any calibration correction
+
+    def _onboard_value(self, msg) -> None:
+        """The flight computer's own estimate (replay.importers' reference stream) into :attr:`onboard`."""
+        vehicle = self.decoder.vehicle
+        if vehicle is not None and msg.get_srcSystem() != vehicle[0]:
+            return
+        ref = decode_reference_message(msg)
+        if ref is not None:
+            self.onboard.add(*ref)
 
     # -- worker callbacks --------------------------------------------------------------------------
     def _on_state(self, state, recv_time_s: float, extras: dict) -> None:
@@ -472,6 +486,7 @@ class Station:
                 link=self._link_brief,
                 sample_age_s=age,
                 vehicle_q_nb=vehicle_q,
+                onboard=self.onboard.at(state.time_s),
             )
             self.hub.publish(frame)
         if self.scene is not None:
@@ -582,6 +597,7 @@ class Station:
                 return
             self._clock_gen = gen
             self.decoder = Decoder()  # its per-stream time order starts over at the new cursor
+            self.onboard.reset()
             if self.worker is not None:
                 self.worker.seek(self.history.count_until(clock.cursor_s))
 

@@ -1,0 +1,256 @@
+// Apogee guided calibration: polls GET /api/calibration/live (raw accelerometer, stillness, pose
+// progress — computed on the server by estimator/static_detect), then solve / save / reset.
+"use strict";
+
+(function () {
+  const $ = (id) => document.getElementById(id);
+  const POLL_MS = 250;
+  const POSES = ["+x", "-x", "+y", "-y", "+z", "-z"];
+  const SVG = "http://www.w3.org/2000/svg";
+  const TOKEN = new URLSearchParams(location.search).get("token");
+  const stats = { polls: 0, live: null, result: null, saved: null, errors: 0 };
+  window.apogeeCal = stats; // read by the browser tests
+  let lastResultKey = null;
+
+  const fmt = (x, digits = 2) => (x === null || x === undefined || !Number.isFinite(x) ? "–" : x.toFixed(digits));
+  const signed = (x, digits = 4) => (Number.isFinite(x) ? (x >= 0 ? "+" : "") + x.toFixed(digits) : "–");
+  const label = (pose) => pose.replace("-", "−");
+
+  async function api(path, method) {
+    const opts = { method: method || "GET", headers: {} };
+    if (TOKEN && opts.method !== "GET") opts.headers["X-Apogee-Token"] = TOKEN;
+    const r = await fetch(path, opts);
+    const text = await r.text();
+    let data = null;
+    try { data = text ? JSON.parse(text) : null; } catch (_) { data = text; }
+    if (!r.ok) {
+      const detail = data && data.detail ? data.detail : text || r.statusText;
+      throw new Error(typeof detail === "string" ? detail : JSON.stringify(detail));
+    }
+    return data;
+  }
+
+  function el(name, attrs, parent) {
+    const e = document.createElementNS(SVG, name);
+    for (const [k, v] of Object.entries(attrs)) e.setAttribute(k, v);
+    if (parent) parent.appendChild(e);
+    return e;
+  }
+
+  function arrow(svg, x1, y1, x2, y2, cls, color) {
+    el("line", { x1, y1, x2, y2, class: cls, stroke: color || "currentColor", "stroke-width": 3 }, svg);
+    const a = Math.atan2(y2 - y1, x2 - x1);
+    const h = 9;
+    const p = [
+      [x2, y2],
+      [x2 - h * Math.cos(a - 0.45), y2 - h * Math.sin(a - 0.45)],
+      [x2 - h * Math.cos(a + 0.45), y2 - h * Math.sin(a + 0.45)],
+    ];
+    el("polygon", { points: p.map((q) => q.join(",")).join(" "), fill: color || "currentColor", class: cls }, svg);
+  }
+
+  // ------------------------------------------------------------------ the six pose figures
+  // Each: a table, the device (a box) resting on it, its named axis pointing up (the other end of
+  // that axis, dashed, points into the table), and a second axis drawn sideways for orientation.
+  const SIDE = { x: "y", y: "z", z: "x" };
+  function poseFigure(pose) {
+    const svg = el("svg", { viewBox: "0 0 120 110", role: "img", "aria-label": `${pose} axis up` });
+    el("line", { x1: 5, y1: 95, x2: 115, y2: 95, stroke: "#888", "stroke-width": 3 }, svg);
+    el("rect", { x: 35, y: 60, width: 50, height: 35, rx: 4, fill: "#d9dde3", stroke: "#555" }, svg);
+    const axis = pose[1];
+    arrow(svg, 60, 77, 60, 14, "up-axis", "#eb5014");
+    const t = el("text", { x: 66, y: 22, "font-size": 15, "font-weight": 700, fill: "#eb5014" }, svg);
+    t.textContent = label(pose);
+    const side = SIDE[axis];
+    arrow(svg, 60, 77, 80, 77, "side-axis", "#555");
+    const s = el("text", { x: 88, y: 82, "font-size": 11, fill: "#555" }, svg);
+    s.textContent = side;
+    return svg;
+  }
+
+  const poseEls = {};
+  for (const pose of POSES) {
+    const box = document.createElement("div");
+    box.className = "pose";
+    box.dataset.pose = pose;
+    box.appendChild(poseFigure(pose));
+    const name = document.createElement("div");
+    name.className = "name";
+    name.textContent = `${label(pose)} up`;
+    const out = document.createElement("div");
+    out.className = "bar-out";
+    const bar = document.createElement("div");
+    bar.className = "bar-in";
+    out.appendChild(bar);
+    const held = document.createElement("small");
+    held.className = "held muted";
+    held.textContent = "not held yet";
+    box.append(name, out, held);
+    $("poses").appendChild(box);
+    poseEls[pose] = { box, bar, held };
+  }
+
+  // ------------------------------------------------------------------ the live gravity vector
+  // Oblique projection of the body axes: x to the lower right, y to the lower left, z up.
+  const AX = { x: [0.87, 0.5], y: [-0.87, 0.5], z: [0, -1] };
+  const R = 90;
+  const gsvg = $("gvec");
+  for (const [name, [ux, uy]] of Object.entries(AX)) {
+    el("line", { x1: -ux * R, y1: -uy * R, x2: ux * R, y2: uy * R, class: "axis" }, gsvg);
+    const t = el("text", { x: ux * (R + 8) - 4, y: uy * (R + 8) + 4, class: "axis-label" }, gsvg);
+    t.textContent = `+${name}`;
+  }
+  const gLine = el("line", { x1: 0, y1: 0, x2: 0, y2: 0, class: "g" }, gsvg);
+  const gTip = el("circle", { cx: 0, cy: 0, r: 6, fill: "#eb5014" }, gsvg);
+
+  function drawVector(a) {
+    if (!a) return;
+    const n = Math.hypot(a[0], a[1], a[2]) || 1;
+    const s = R / n;
+    const x = s * (a[0] * AX.x[0] + a[1] * AX.y[0] + a[2] * AX.z[0]);
+    const y = s * (a[0] * AX.x[1] + a[1] * AX.y[1] + a[2] * AX.z[1]);
+    gLine.setAttribute("x2", x.toFixed(1));
+    gLine.setAttribute("y2", y.toFixed(1));
+    gTip.setAttribute("cx", x.toFixed(1));
+    gTip.setAttribute("cy", y.toFixed(1));
+  }
+
+  // ------------------------------------------------------------------ polling
+  function showLive(live) {
+    stats.live = live;
+    $("min-still").textContent = fmt(live.min_still_s, 0);
+    $("cal-progress").textContent = `${live.done} / 6`;
+    $("cal-progress").className = "badge" + (live.done === 6 ? " ok" : "");
+    $("cal-samples").textContent = live.samples
+      ? `${live.samples} IMU samples` + (live.rate_hz ? ` · ${fmt(live.rate_hz, 0)} Hz` : "")
+      : "waiting for IMU data…";
+    const active = $("cal-active");
+    active.textContent = live.active ? `calibration: ${live.active.split("/").pop()}` : "no calibration active";
+    active.title = live.active || "the estimator uses the raw IMU";
+    active.className = "badge" + (live.active ? " ok" : "");
+    const a = live.accel_mps2;
+    $("g-x").textContent = a ? signed(a[0], 3) : "–";
+    $("g-y").textContent = a ? signed(a[1], 3) : "–";
+    $("g-z").textContent = a ? signed(a[2], 3) : "–";
+    $("g-norm").textContent = fmt(live.accel_norm_mps2, 3);
+    const w = live.gyro_dps;
+    $("w-dps").textContent = w ? fmt(Math.hypot(w[0], w[1], w[2]), 2) : "–";
+    $("cur-pose").textContent = live.current_pose ? label(live.current_pose) : "–";
+    $("cur-off").textContent = live.current_off_axis_deg === null ? "" : `${fmt(live.current_off_axis_deg, 1)}° off`;
+    const still = $("still");
+    still.textContent = live.samples ? (live.still ? `still ${fmt(live.still_for_s, 1)} s` : "moving") : "–";
+    still.className = "badge" + (live.samples ? (live.still ? " ok" : " bad") : "");
+    drawVector(a);
+    for (const p of live.poses) {
+      const e = poseEls[p.pose];
+      const frac = Math.min(1, p.held_s / live.min_still_s);
+      e.bar.style.width = `${(100 * frac).toFixed(0)}%`;
+      e.box.classList.toggle("done", p.done);
+      e.box.classList.toggle("current", live.still && live.current_pose === p.pose);
+      e.held.textContent = p.held_s > 0 ? `held ${fmt(p.held_s, 1)} s` : "not held yet";
+    }
+    $("solve").classList.toggle("active", live.done === 6);
+    const key = live.result ? JSON.stringify(live.result.poses) + live.result.verdict : null;
+    if (key !== lastResultKey) {
+      lastResultKey = key;
+      if (live.result) showResult(live.result);
+    }
+  }
+
+  async function poll() {
+    try {
+      showLive(await api("api/calibration/live"));
+      stats.polls += 1;
+    } catch (err) {
+      stats.errors += 1;
+      $("cal-samples").textContent = `no answer from the station: ${err.message}`;
+    }
+    setTimeout(poll, POLL_MS);
+  }
+
+  // ------------------------------------------------------------------ result
+  function showResult(r) {
+    stats.result = r;
+    $("result").hidden = false;
+    const v = $("verdict");
+    v.textContent = r.verdict;
+    v.className = "badge " + (r.ok ? "ok" : "bad");
+    $("method").textContent = r.method === "none" ? "" : `method: ${r.method}`;
+    const list = (id, items) => {
+      const ul = $(id);
+      ul.replaceChildren(...items.map((text) => Object.assign(document.createElement("li"), { textContent: text })));
+    };
+    list("problems", r.problems);
+    list("warnings", r.warnings);
+    const body = $("residuals").querySelector("tbody");
+    body.replaceChildren();
+    for (const p of r.poses) {
+      const tr = document.createElement("tr");
+      tr.dataset.pose = p.pose;
+      const cells = [label(p.pose), p.samples, fmt(p.accel_std_mg, 1), fmt(p.off_axis_deg, 1),
+        p.residual_mg === null ? "–" : signed(p.residual_mg, 2), p.verdict];
+      cells.forEach((c, i) => {
+        const td = document.createElement("td");
+        td.textContent = c;
+        if (i === 5 && c !== "ok" && c !== "unused") td.className = "bad";
+        tr.appendChild(td);
+      });
+      body.appendChild(tr);
+    }
+    const sol = $("solution");
+    sol.replaceChildren();
+    if (r.calibration) {
+      const c = r.calibration;
+      const rows = c.G.map((row, i) => (i === 0 ? "G = " : "    ") + row.map((x) => signed(x, 5)).join("  "));
+      const pre = document.createElement("pre");
+      pre.textContent = [
+        ...rows,
+        `b = ${c.bias_mps2.map((x) => signed(x, 4)).join("  ")} m/s²`,
+        `gyro bias = ${c.gyro_bias_dps.map((x) => signed(x, 4)).join("  ")} °/s`,
+        `residuals: rms ${fmt(c.rms_residual_mg, 2)} mg`,
+      ].join("\n");
+      sol.appendChild(pre);
+    }
+    $("save").disabled = !r.ok;
+  }
+
+  function error(msg) {
+    const e = $("cal-error");
+    e.hidden = !msg;
+    e.textContent = msg || "";
+  }
+
+  $("solve").addEventListener("click", async () => {
+    error(null);
+    try {
+      const r = await api("api/calibration/solve", "POST");
+      lastResultKey = JSON.stringify(r.poses) + r.verdict;
+      showResult(r);
+    } catch (err) { error(`solve failed: ${err.message}`); }
+  });
+
+  $("save").addEventListener("click", async () => {
+    error(null);
+    try {
+      const r = await api("api/calibration/save", "POST");
+      stats.saved = r;
+      const p = $("saved");
+      p.hidden = false;
+      p.textContent = `saved to ${r.path} — now the active calibration (the estimator restarted with it)`;
+      $("save").disabled = true;
+    } catch (err) { error(`save failed: ${err.message}`); }
+  });
+
+  $("reset").addEventListener("click", async () => {
+    error(null);
+    try {
+      await api("api/calibration/reset", "POST");
+      $("result").hidden = true;
+      $("saved").hidden = true;
+      $("save").disabled = true;
+      lastResultKey = null;
+    } catch (err) { error(`reset failed: ${err.message}`); }
+  });
+
+  poll();
+})();

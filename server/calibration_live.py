@@ -74,6 +74,7 @@ class LiveCalibration:
         window_s: moving-window length of the still test (s), as ``apogee calibrate``.
         min_still_s: how long a pose must be held still to count (s), as ``apogee calibrate``.
         gravity_mps2: local gravity.
+        min_refresh_s: :meth:`live` recomputes at most this often (s), however many pages poll.
     """
 
     def __init__(
@@ -83,6 +84,7 @@ class LiveCalibration:
         window_s: float = 0.5,
         min_still_s: float = 2.0,
         gravity_mps2: float = STANDARD_GRAVITY_MPS2,
+        min_refresh_s: float = 0.1,
     ) -> None:
         if capacity < 10:
             raise ValueError(f"LiveCalibration: capacity must be >= 10 samples, got {capacity}")
@@ -90,6 +92,7 @@ class LiveCalibration:
         self.window_s = window_s
         self.min_still_s = min_still_s
         self.gravity_mps2 = gravity_mps2
+        self.min_refresh_s = min_refresh_s
         self.limits = SessionLimits()
         self._rows = np.empty((capacity, 7))  # time_s, accel xyz, gyro xyz
         self._lock = threading.Lock()
@@ -126,7 +129,7 @@ class LiveCalibration:
             self.result: SessionResult | None = None
             self.started_wall_s = time.time()
         with self._cache_lock:
-            self._cache: tuple[int, dict] | None = None
+            self._cache: tuple[int, float, dict] | None = None
 
     def _snapshot(self) -> tuple[np.ndarray, int]:
         with self._lock:
@@ -146,13 +149,15 @@ class LiveCalibration:
         by :func:`classify_pose`; a pose is done when one of its still intervals, within
         ``SessionLimits.clean_off_axis_deg`` of its axis, lasts ``min_still_s``.
         """
-        rows, n = self._snapshot()
+        now = time.monotonic()
         with self._cache_lock:
-            if self._cache is not None and self._cache[0] == n:
-                return self._cache[1]
+            cache = self._cache
+        if cache is not None and (cache[0] == self._count or now - cache[1] < self.min_refresh_s):
+            return cache[2]
+        rows, n = self._snapshot()
         out = self._progress(rows, n)
         with self._cache_lock:
-            self._cache = (n, out)
+            self._cache = (n, now, out)
         return out
 
     def _progress(self, rows: np.ndarray, n: int) -> dict[str, Any]:
@@ -176,6 +181,7 @@ class LiveCalibration:
             "current_off_axis_deg": None,
             "still_for_s": 0.0,
             "min_still_s": self.min_still_s,
+            "max_off_axis_deg": self.limits.clean_off_axis_deg,
             "thresholds": None,
             "poses": list(poses.values()),
             "done": 0,

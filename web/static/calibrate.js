@@ -136,7 +136,11 @@
     const w = live.gyro_dps;
     $("w-dps").textContent = w ? fmt(Math.hypot(w[0], w[1], w[2]), 2) : "–";
     $("cur-pose").textContent = live.current_pose ? label(live.current_pose) : "–";
-    $("cur-off").textContent = live.current_off_axis_deg === null ? "" : `${fmt(live.current_off_axis_deg, 1)}° off`;
+    const off = live.current_off_axis_deg;
+    const tilted = off !== null && off > live.max_off_axis_deg;
+    $("cur-off").textContent = off === null ? "" : `${fmt(off, 1)}° off` + (tilted ? " — not counted" : "");
+    $("cur-off").className = tilted ? "bad" : "";
+    $("cur-off").title = tilted ? `a pose counts within ${live.max_off_axis_deg}° of its axis` : "";
     const still = $("still");
     still.textContent = live.samples ? (live.still ? `still ${fmt(live.still_for_s, 1)} s` : "moving") : "–";
     still.className = "badge" + (live.samples ? (live.still ? " ok" : " bad") : "");

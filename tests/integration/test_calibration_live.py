@@ -117,3 +117,17 @@ def test_a_session_with_a_pose_missing_is_refused(tmp_path) -> None:
         assert not (tmp_path / "flights" / "calibrations").exists()
         reset = httpx.post(api + "reset").json()
         assert reset["reset"] and httpx.get(api + "live").json()["samples"] == 0
+
+
+def test_calibration_control_obeys_the_token_policy(tmp_path) -> None:
+    with running_station(config(tmp_path), host="0.0.0.0") as gs:
+        url = f"http://127.0.0.1:{gs.port}/api/calibration/"
+        assert httpx.get(url + "live").status_code == 200  # reading needs no token
+        for action in ("reset", "solve", "save"):
+            r = httpx.post(url + action)
+            assert r.status_code == 401 and "token" in r.json()["detail"], (action, r.text)
+        r = httpx.post(url + "solve", headers={"X-Apogee-Token": gs.token})
+        assert r.status_code == 200 and not r.json()["ok"] and "0 IMU samples" in r.json()["problems"][0]
+        with httpx.Client(base_url=f"http://127.0.0.1:{gs.port}") as browser:  # the page's cookie
+            assert browser.get(f"/?token={gs.token}").status_code == 200
+            assert browser.post("/api/calibration/reset").json()["reset"] is True

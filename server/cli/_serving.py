@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import Any
 
 from server.station import StationConfig
 
@@ -24,6 +25,11 @@ def add_serving_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--axis",
         help="rocket axis in the IMU frame: +x -x +y -y +z -z (default: the estimator detects it on the pad)",
+    )
+    parser.add_argument(
+        "--config",
+        metavar="rocket.toml",
+        help="rocket configuration (sensor noise, axis, the motor: gives the seed model's acceleration)",
     )
     parser.add_argument(
         "--flights",
@@ -52,10 +58,23 @@ def serve(config: StationConfig, args: argparse.Namespace) -> int:
     return station.run()
 
 
-def common_config(args: argparse.Namespace) -> dict:
+def common_config(args: argparse.Namespace, *, rocket: Any = None) -> dict:
+    """StationConfig fields from the shared options; ``rocket`` (a RocketConfig) is used when no
+    ``--config`` is given (the demo passes its own rocket). Without either, the estimator has no
+    motor and the frames' ``seed_accel_mps2`` stays null."""
     axis = parse_axis(args.axis)
     estimator_config = None
-    if axis is not None:
+    if getattr(args, "config", None):
+        from replay.rocket_config import load_rocket_config
+
+        rocket = load_rocket_config(args.config)
+    if rocket is not None:
+        from replay.estimate import estimator_config_from_rocket
+
+        estimator_config = estimator_config_from_rocket(
+            rocket, axis=None if axis is None else args.axis.strip().lower()
+        )
+    elif axis is not None:
         from estimator.config import EstimatorConfig
 
         estimator_config = EstimatorConfig(axis=args.axis.strip().lower())

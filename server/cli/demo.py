@@ -22,10 +22,14 @@ def run(args: argparse.Namespace) -> int:
     from replay.clock import check_speed
 
     try:
-        from replay.demo import demo_flight_path
+        from replay.demo import DEMO_PRESET, demo_flight_path
     except ImportError as exc:
         raise CliError(f"the bundled demo flight is not available in this build ({exc})") from None
+    from replay.rocket_config import load_preset
+
     config = StationConfig(
-        replay_file=demo_flight_path(), speed=check_speed(args.speed), **common_config(args)
+        replay_file=demo_flight_path(),
+        speed=check_speed(args.speed),
+        **common_config(args, rocket=load_preset(DEMO_PRESET)),  # its motor drives the seed model
     )
     return serve(config, args)

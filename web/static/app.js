@@ -54,8 +54,8 @@
     return { t: [], cols: names.map(() => []), lastT: -Infinity, dt: PLOT_MIN_DT_S };
   }
   const series = {
-    alt: makeSeries(["altitude"]),
-    vs: makeSeries(["vertical speed"]),
+    alt: makeSeries(["altitude", "onboard"]),
+    vs: makeSeries(["vertical speed", "onboard"]),
     acc: makeSeries(["measured", "seed model"]),
     tilt: makeSeries(["tilt", "tilt 2σ"]),
   };
@@ -95,18 +95,18 @@
       ),
     };
     const names = {
-      alt: ["altitude (m)"], vs: ["vertical speed (m/s)"],
+      alt: ["altitude (m)", "onboard (m)"], vs: ["vertical speed (m/s)", "onboard (m/s)"],
       acc: ["measured", "seed model"], tilt: ["tilt (°)", "tilt + 2σ"],
     }[key];
     opts.series.slice(1).forEach((s, i) => { s.label = names[i]; });
-    if (key === "tilt") opts.series[2].dash = [4, 4];
+    if (key === "tilt" || key === "alt" || key === "vs") opts.series[2].dash = [4, 4];
     plots[key] = new uPlot(opts, [[], ...series[key].cols.map(() => [])], el);
   }
 
   function initPlots() {
     if (typeof uPlot === "undefined") return;
-    makePlot("alt", $("plot-alt"), "altitude above pad", "m", ["#eb5014"]);
-    makePlot("vs", $("plot-vs"), "vertical speed", "m/s", ["#3c6eff"]);
+    makePlot("alt", $("plot-alt"), "altitude above pad", "m", ["#eb5014", "#7c3aed"]);
+    makePlot("vs", $("plot-vs"), "vertical speed", "m/s", ["#3c6eff", "#7c3aed"]);
     makePlot("acc", $("plot-acc"), "axial acceleration", "m/s²", ["#1c1f24", "#d68f1f"]);
     makePlot("tilt", $("plot-tilt"), "tilt", "°", ["#1f9d55", "#9ca3af"]);
     const ro = new ResizeObserver(() => {
@@ -159,12 +159,30 @@
       setText("v-link", "–");
       setText("v-loss", "");
     }
+    drawOnboard(m.onboard);
     const phase = m.phase || "";
     const badge = $("phase");
     if (badge.dataset.phase !== phase) {
       badge.dataset.phase = phase;
       badge.textContent = phase || "–";
     }
+  }
+
+  // The flight computer's own estimate (an imported flight's reference stream), beside ours.
+  function drawOnboard(ob) {
+    const show = (id, value, digits, unit) => {
+      const el = $(id);
+      const has = ob && Number.isFinite(value);
+      if (el.hidden === has) el.hidden = !has;
+      if (has) setText(id, `onboard ${value.toFixed(digits)}${unit}`);
+    };
+    show("o-altitude", ob && ob.altitude_m, 1, " m");
+    show("o-vspeed", ob && ob.vertical_speed_mps, 1, " m/s");
+    show("o-tilt", ob && ob.tilt_deg, 1, "°");
+    const el = $("o-phase");
+    const state = ob && ob.state ? ob.state : "";
+    if (el.hidden === !!state) el.hidden = !state;
+    if (state) setText("o-phase", `onboard: ${state}`);
   }
 
   function frame(now) {
@@ -187,8 +205,9 @@
     dirty = true;
     const t = m.time_s;
     if (!Number.isFinite(t)) return;
-    pushPoint(series.alt, t, [m.altitude_m]);
-    pushPoint(series.vs, t, [m.vertical_speed_mps]);
+    const ob = m.onboard || {};
+    pushPoint(series.alt, t, [m.altitude_m, ob.altitude_m]);
+    pushPoint(series.vs, t, [m.vertical_speed_mps, ob.vertical_speed_mps]);
     pushPoint(series.acc, t, [m.accel_mps2, m.seed_accel_mps2]);
     const sigma = num(m.tilt_sigma_deg);
     pushPoint(series.tilt, t, [m.tilt_deg, sigma === null ? null : m.tilt_deg + 2 * sigma]);

@@ -74,7 +74,8 @@ class LiveCalibration:
         window_s: moving-window length of the still test (s), as ``apogee calibrate``.
         min_still_s: how long a pose must be held still to count (s), as ``apogee calibrate``.
         gravity_mps2: local gravity.
-        min_refresh_s: :meth:`live` recomputes at most this often (s), however many pages poll.
+        min_refresh_s: :meth:`live` recomputes at most this often (s), however many pages poll,
+            and waits at least 4× its last compute time between two computations.
     """
 
     def __init__(
@@ -130,6 +131,7 @@ class LiveCalibration:
             self.started_wall_s = time.time()
         with self._cache_lock:
             self._cache: tuple[int, float, dict] | None = None
+            self._compute_s = 0.0
 
     def _snapshot(self) -> tuple[np.ndarray, int]:
         with self._lock:
@@ -141,21 +143,25 @@ class LiveCalibration:
                 rows = np.concatenate([self._rows[i:], self._rows[:i]])
         return rows, n
 
-    def live(self) -> dict[str, Any]:
+    def live(self, *, fresh: bool = False) -> dict[str, Any]:
         """What the page draws: the newest raw means, stillness, and each pose's progress.
 
         Implements the recording flow's pose rule on the samples so far: still intervals from
         :func:`find_still_intervals` (thresholds from the session's own noise floor), each named
         by :func:`classify_pose`; a pose is done when one of its still intervals, within
-        ``SessionLimits.clean_off_axis_deg`` of its axis, lasts ``min_still_s``.
+        ``SessionLimits.clean_off_axis_deg`` of its axis, lasts ``min_still_s``. The answer is
+        cached (see ``min_refresh_s``) unless ``fresh``.
         """
         now = time.monotonic()
         with self._cache_lock:
             cache = self._cache
-        if cache is not None and (cache[0] == self._count or now - cache[1] < self.min_refresh_s):
+        # At most every min_refresh_s, and never more than a fifth of the time (long sessions at 1 kHz).
+        refresh_s = max(self.min_refresh_s, 4.0 * self._compute_s)
+        if not fresh and cache is not None and (cache[0] == self._count or now - cache[1] < refresh_s):
             return cache[2]
         rows, n = self._snapshot()
         out = self._progress(rows, n)
+        self._compute_s = time.monotonic() - now
         with self._cache_lock:
             self._cache = (n, now, out)
         return out

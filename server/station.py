@@ -247,6 +247,8 @@ class Station:
         self._threads: list[threading.Thread] = []
         self._latest: tuple[Any, float, dict] | None = None
         self._axis_b: tuple[float, ...] | None = config.rocket_axis_b
+        self._scene_axis_b: tuple[float, ...] | None = config.rocket_axis_b
+        """The axis the scene draws along (it was created with the configured one, or +x)."""
         self.events: dict = {}
         self.known_events: dict = {}
         self.hindsight: dict | None = None
@@ -466,8 +468,9 @@ class Station:
         clock = self.clock
         if clock is not None and clock.as_fast_as_possible:
             clock.advance_to(state.time_s)
-        if self._axis_b is None and extras.get("rocket_axis_b") is not None:
-            self._axis_b = tuple(extras["rocket_axis_b"])
+        detected = extras.get("rocket_axis_b")
+        if self.config.rocket_axis_b is None and detected is not None and math.hypot(*detected) > 0.5:
+            self._axis_b = tuple(detected)  # the estimator's, once it has found it on the pad
         max_alt = extras.get("max_altitude_m")
         if max_alt is not None and math.isfinite(max_alt):
             self.max_altitude_m = (
@@ -475,7 +478,7 @@ class Station:
             )
         vehicle_q = self.decoder.vehicle_q_nb
         if self.hub is not None:
-            age = time.time() - recv_time_s if math.isfinite(recv_time_s) else None
+            age = self._sample_age_s(recv_time_s)
             liftoff = self.events.get("liftoff_s")
             frame = state_frame(
                 state,
@@ -492,6 +495,17 @@ class Station:
         if self.scene is not None:
             self._scene_slot = (state, vehicle_q)
             self._scene_wake.set()
+
+    def _sample_age_s(self, recv_time_s: float) -> float | None:
+        """Age of the newest sample: live, since it was received (wall clock); in replay, how far the
+        newest sample released lies behind the replay cursor (vehicle time; a gap in the recording
+        shows as a growing age, as it would have live)."""
+        clock = self.clock
+        if clock is None:
+            return time.time() - recv_time_s if math.isfinite(recv_time_s) else None
+        cursor = clock.cursor_s
+        n = self.history.count_until(cursor)
+        return None if n <= self.history.base else max(0.0, cursor - self.history.time_of(n - 1))
 
     def _on_events(self, events: dict) -> None:
         self.events = events
@@ -524,6 +538,10 @@ class Station:
                 continue
             t0 = time.monotonic()
             try:
+                axis = self._axis_b
+                if axis is not None and axis != self._scene_axis_b:
+                    self._scene_axis_b = axis
+                    self.scene.set_rocket_axis(axis)
                 self.scene.update(item[0], vehicle_q_nb=item[1])
             except Exception:
                 self.scene_errors += 1

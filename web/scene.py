@@ -321,6 +321,32 @@ class RocketScene:
         """The rocket axis in the body frame the mesh is drawn along (unit vector)."""
         return self._rocket_axis_b.copy()
 
+    def set_rocket_axis(self, axis_b: Sequence[float] | np.ndarray) -> bool:
+        """Draw the rocket (mesh, tilt cone, vehicle ghost) along a new body-frame axis.
+
+        The station calls this when the estimator detects the axis on the pad. Returns whether
+        the axis changed.
+
+        Raises:
+            ValueError: a non-finite axis, or one shorter than 0.5 (not a direction).
+        """
+        axis = np.asarray(axis_b, dtype=float).ravel()
+        if axis.shape != (3,) or not np.all(np.isfinite(axis)) or np.linalg.norm(axis) < 0.5:
+            raise ValueError(
+                f"RocketScene.set_rocket_axis: axis_b {axis_b!r} is not a finite 3-vector of length ~1"
+            )
+        axis = axis / np.linalg.norm(axis)
+        with self._lock:
+            if np.allclose(axis, self._rocket_axis_b, atol=1e-9):
+                return False
+            self._q_bm = rotation_between((1.0, 0.0, 0.0), axis)
+            self._rocket_axis_b = quat.rotate(self._q_bm, np.array([1.0, 0.0, 0.0]))
+            q_bm = tuple(float(v) for v in self._q_bm)
+            for part in (*self._rocket_parts, self._tilt_cone, self._ghost):
+                part.wxyz = q_bm
+            self._apply_size(self._size)
+        return True
+
     @property
     def updates(self) -> int:
         """How many states have been drawn (at most ``max_draw_hz`` per second)."""

@@ -164,20 +164,22 @@ MIN_NOISE_SAMPLES = 10
 
 @njit(cache=True)
 def _adapt_static_thresholds(
-    mem: np.ndarray, prm: np.ndarray, n: int, sigma_f: float, sigma_w: float
+    mem: np.ndarray, prm: np.ndarray, n: int, sigma_f: float, sigma_w: float, pad_cut_short: bool
 ) -> None:
     """Static thresholds from the pad noise measured while aligning.
 
     Implements: tol = min(max(static_accel_tol, k σ_|f|), align_accel_tol), and the same for the
     gyro (σ_ω = RMS of ω − mean ω over the pad) against static_gyro_max and landing_gyro_max,
-    with k = static_noise_sigmas; with fewer than MIN_NOISE_SAMPLES samples the caps.
+    with k = static_noise_sigmas. With fewer than MIN_NOISE_SAMPLES samples the noise is not
+    measured: a pad cut short by liftoff takes the caps (only the landing uses them then), a full
+    pad of a slow IMU (a few Hz: an autopilot's telemetry) the strict static_* values.
     """
     p = prm[0]
     m = mem[0]
     k = p.static_noise_sigmas
     if n < MIN_NOISE_SAMPLES:
-        sigma_f = p.align_accel_tol_mps2 / k
-        sigma_w = p.align_gyro_max_rps / k
+        sigma_f = p.align_accel_tol_mps2 / k if pad_cut_short else 0.0
+        sigma_w = p.align_gyro_max_rps / k if pad_cut_short else 0.0
     m.static_accel_tol = min(
         max(p.static_accel_tol_mps2, k * sigma_f), max(p.align_accel_tol_mps2, p.static_accel_tol_mps2)
     )
@@ -298,7 +300,7 @@ def _align_step(
         f_mean[1] = 0.0
         f_mean[2] = m.g0  # free fall or garbage: assume level, heading unknown
     _initialise(x, P, mem, prm, axis_b, azimuth_rad, f_mean, w_mean, still_s, tilt_sigma, bias_sigma)
-    _adapt_static_thresholds(mem, prm, n, sigma_f, sigma_w)
+    _adapt_static_thresholds(mem, prm, n, sigma_f, sigma_w, cut_short or in_boost)
     history_push(hist, mem, t, x)
     return IMU_ALIGNED
 

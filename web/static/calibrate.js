@@ -50,21 +50,53 @@
   }
 
   // ------------------------------------------------------------------ the six pose figures
-  // Each: a table, the device (a box) resting on it, its named axis pointing up (the other end of
-  // that axis, dashed, points into the table), and a second axis drawn sideways for orientation.
-  const SIDE = { x: "y", y: "z", z: "x" };
+  // Each: the device as a cube resting on a table, seen obliquely, with its three body axes drawn
+  // as they point in that pose (the named axis up; for a "−" pose the + end points into the table).
+  const NEXT = { x: ["y", "z"], y: ["z", "x"], z: ["x", "y"] };
+  const ISO = { e: [-0.87, 0.5], n: [0.87, 0.5], u: [0, -1] }; // world axes on screen (right-handed)
   function poseFigure(pose) {
-    const svg = el("svg", { viewBox: "0 0 120 110", role: "img", "aria-label": `${pose} axis up` });
-    el("line", { x1: 5, y1: 95, x2: 115, y2: 95, stroke: "#888", "stroke-width": 3 }, svg);
-    el("rect", { x: 35, y: 60, width: 50, height: 35, rx: 4, fill: "#d9dde3", stroke: "#555" }, svg);
-    const axis = pose[1];
-    arrow(svg, 60, 77, 60, 14, "up-axis", "#eb5014");
-    const t = el("text", { x: 66, y: 22, "font-size": 15, "font-weight": 700, fill: "#eb5014" }, svg);
-    t.textContent = label(pose);
-    const side = SIDE[axis];
-    arrow(svg, 60, 77, 80, 77, "side-axis", "#555");
-    const s = el("text", { x: 88, y: 82, "font-size": 11, fill: "#555" }, svg);
-    s.textContent = side;
+    const svg = el("svg", { viewBox: "0 0 120 110", role: "img", "aria-label": `${label(pose)} axis up` });
+    el("line", { x1: 5, y1: 93, x2: 115, y2: 93, stroke: "#888", "stroke-width": 3 }, svg);
+    const c = [60, 55];
+    const h = 18; // half the cube's edge on screen
+    const corner = (e, n, u) => [
+      c[0] + h * (e * ISO.e[0] + n * ISO.n[0] + u * ISO.u[0]),
+      c[1] + h * (e * ISO.e[1] + n * ISO.n[1] + u * ISO.u[1]),
+    ];
+    const faces = [
+      [[1, -1, -1], [1, 1, -1], [1, 1, 1], [1, -1, 1]],
+      [[-1, 1, -1], [1, 1, -1], [1, 1, 1], [-1, 1, 1]],
+      [[-1, -1, 1], [1, -1, 1], [1, 1, 1], [-1, 1, 1]],
+    ];
+    const shades = ["#c9ced6", "#d9dde3", "#eceef2"];
+    faces.forEach((f, i) => {
+      const pts = f.map((q) => corner(...q).map((v) => v.toFixed(1)).join(",")).join(" ");
+      el("polygon", { points: pts, fill: shades[i], stroke: "#555", "stroke-width": 1 }, svg);
+    });
+    // Body axes in world axes: "+a" puts a up, "−a" puts a down (turned about the next axis).
+    const a = pose[1];
+    const [b, d] = NEXT[a];
+    const sign = pose[0] === "-" ? -1 : 1;
+    const world = { [a]: [0, 0, sign], [b]: [1, 0, 0], [d]: [0, sign, 0] };
+    const len = 34;
+    for (const axis of ["x", "y", "z"]) {
+      const [e, n, u] = world[axis];
+      const tip = [
+        c[0] + len * (e * ISO.e[0] + n * ISO.n[0] + u * ISO.u[0]),
+        c[1] + len * (e * ISO.e[1] + n * ISO.n[1] + u * ISO.u[1]),
+      ];
+      const mine = axis === a;
+      const color = mine ? "#eb5014" : "#444";
+      arrow(svg, c[0], c[1], tip[0], tip[1], mine ? "pose-axis" : "body-axis", color);
+      const t = el("text", {
+        x: (tip[0] + (tip[0] >= c[0] ? 3 : -15)).toFixed(1),
+        y: (tip[1] + (tip[1] < c[1] ? 4 : 10)).toFixed(1),
+        "font-size": mine ? 13 : 11,
+        "font-weight": mine ? 700 : 400,
+        fill: color,
+      }, svg);
+      t.textContent = `+${axis}`;
+    }
     return svg;
   }
 
@@ -91,8 +123,8 @@
   }
 
   // ------------------------------------------------------------------ the live gravity vector
-  // Oblique projection of the body axes: x to the lower right, y to the lower left, z up.
-  const AX = { x: [0.87, 0.5], y: [-0.87, 0.5], z: [0, -1] };
+  // Oblique projection of the body axes (right-handed): x to the lower left, y to the lower right, z up.
+  const AX = { x: [-0.87, 0.5], y: [0.87, 0.5], z: [0, -1] };
   const R = 90;
   const gsvg = $("gvec");
   for (const [name, [ux, uy]] of Object.entries(AX)) {

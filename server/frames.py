@@ -1,4 +1,4 @@
-"""The websocket's JSON frames (contract E of the project notes), built from flight states.
+"""The websocket's JSON frames (server/README.md, "HTTP API"), built from flight states.
 
 Pure functions: a :class:`~estimator.state.FlightState` plus what the station knows about the link
 in, a JSON-ready dict out. NaN and infinities become ``null`` (browsers' ``JSON.parse`` rejects

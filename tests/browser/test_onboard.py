@@ -63,3 +63,24 @@ def test_onboard_altitude_and_speed_appear_beside_ours(browser, hedy_station):
         assert page.locator("#o-phase").is_hidden(), "CATS sends no onboard state: no onboard phase"
     finally:
         page.close()
+
+
+def test_link_detail_lists_each_sender_heard(browser, hedy_station):
+    """The imported tlog has two senders: the vehicle (1/1) and its reference stream (1/191)."""
+    page = browser.new_page()
+    try:
+        page.goto(hedy_station.url)
+        detail = page.locator("#link-detail")
+        wait_for(
+            lambda: "senders=" in detail.inner_text(), timeout_s=30, what="the senders in the link detail"
+        )
+        wait_for(lambda: "1/191 " in detail.inner_text(), timeout_s=30, what="the reference stream's sender")
+        shown = detail.inner_text()
+        assert "[object Object]" not in shown, shown
+        m = re.search(r"senders=(.*)$", shown)
+        parts = m.group(1).split(" · ")
+        assert [p.split()[0] for p in parts] == ["1/1", "1/191"], parts
+        for p in parts:
+            assert re.fullmatch(r"\d+/\d+ \d+ rx \d+ lost", p.strip()), p
+    finally:
+        page.close()

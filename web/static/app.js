@@ -424,6 +424,13 @@
   }
   const showSourceError = (e) => showError("source-error", e);
 
+  // "senders=1/1 3120 rx 0 lost · 1/191 80 rx 0 lost": each (system/component) heard, from /api/status.
+  function sendersText(senders) {
+    if (!Array.isArray(senders) || senders.length === 0) return [];
+    const one = (x) => `${x.system_id}/${x.component_id} ${x.received ?? "?"} rx ${x.lost ?? 0} lost`;
+    return [`senders=${senders.map(one).join(" · ")}`];
+  }
+
   async function pollStatus() {
     try {
       const s = await api("/api/status");
@@ -436,8 +443,9 @@
       setText("vehicle", v && v.system_id !== undefined && v.system_id !== null ? `vehicle ${v.system_id}/${v.component_id}` : "");
       const link = s.link;
       const scalar = (v) => v === null || ["number", "string", "boolean"].includes(typeof v);
-      setText("link-detail", link ? Object.entries(link).filter(([, v]) => scalar(v) && v !== null)
-        .map(([k, v]) => `${k}=${typeof v === "number" ? +v.toFixed(2) : v}`).join("  ") : "");
+      const scalars = link ? Object.entries(link).filter(([, v]) => scalar(v) && v !== null)
+        .map(([k, v]) => `${k}=${typeof v === "number" ? +v.toFixed(2) : v}`) : [];
+      setText("link-detail", scalars.concat(link ? sendersText(link.senders) : []).join("  "));
       if (s.replay && !replay) onReplay({ type: "replay", ...s.replay });
       // The recording's events come from the station's pre-pass: ask until it has them.
       const complete = replayEvents && Number.isFinite(replayEvents.liftoff_s) && Number.isFinite(replayEvents.landing_s);

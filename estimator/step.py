@@ -684,7 +684,7 @@ def baro_step(
         if not math.isfinite(m.baro_bad_t0):
             m.baro_bad_t0 = t
             m.baro_bad_h0 = h
-        elif t - m.baro_bad_t0 > p.baro_reset_timeout_s:
+        elif t - m.baro_bad_t0 > p.baro_reset_timeout_s and m.phase != PAD and m.phase != LANDED:
             rate = (h - m.baro_bad_h0) / (t - m.baro_bad_t0)  # the barometer's climb rate over the streak
             _baro_reset(x, P, mem, hist, prm, t, h - x[BB_I] - (-then[2]), rate)
             m.baro_bad_t0 = math.nan

@@ -155,7 +155,9 @@
     $("cal-progress").className = "badge" + (live.done === 6 ? " ok" : "");
     $("cal-samples").textContent = live.samples
       ? `${live.samples} IMU samples` + (live.rate_hz ? ` · ${fmt(live.rate_hz, 0)} Hz` : "")
-      : "waiting for IMU data…";
+      : live.mode === "replay"
+        ? "this station is replaying a recording: calibration needs a live source (apogee serve)"
+        : "waiting for IMU data…";
     const active = $("cal-active");
     active.textContent = live.active ? `calibration: ${live.active.split("/").pop()}` : "no calibration active";
     active.title = live.active || "the estimator uses the raw IMU";

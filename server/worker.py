@@ -35,10 +35,48 @@ import threading
 import time
 import traceback
 from collections.abc import Callable, Sequence
+from multiprocessing.connection import Connection
 from typing import Any
 
 DEFAULT_FACTORY = "estimator.filter:Estimator"
 _PARENT_CHECK_S = 0.5
+
+
+class PipeQueue:
+    """One direction of a ``multiprocessing.Pipe`` with the Queue calls the worker uses.
+
+    Why not ``multiprocessing.Queue``: its ``put`` hands the message to a background thread that
+    pickles and writes it later, one more thread (and GIL hand-over) between a sample and its
+    state; here ``put`` writes at once from the calling thread. The pipe's own buffer is the
+    bound (a full pipe blocks the writer: backpressure, as ``maxsize`` did). ``put`` may be called
+    from several threads (the writes are serialised); ``timeout`` bounds the wait for another
+    writer, then :class:`queue.Full`.
+    """
+
+    def __init__(self, conn: Any) -> None:
+        self.conn = conn
+        self._lock = threading.Lock()
+
+    def put(self, msg: Any, timeout: float | None = None) -> None:
+        if not self._lock.acquire(timeout=-1 if timeout is None else timeout):
+            raise queue.Full
+        try:
+            self.conn.send(msg)
+        finally:
+            self._lock.release()
+
+    def get(self, timeout: float | None = None) -> Any:
+        """The next message; :class:`queue.Empty` after ``timeout``; EOFError when the writer is gone."""
+        if not self.conn.poll(timeout):
+            raise queue.Empty
+        return self.conn.recv()
+
+    def close(self) -> None:
+        with contextlib.suppress(OSError):
+            self.conn.close()
+
+    def cancel_join_thread(self) -> None:
+        """(No background thread to join: kept for the Queue interface.)"""
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -134,6 +172,10 @@ def worker_main(
     a = G⁻¹ (a_m − b), ω = ω_m − b_g (estimator.calibration.Calibration).
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the main process's to handle
+    if isinstance(in_q, Connection):
+        in_q = PipeQueue(in_q)  # the pipe ends the station passes (see PipeQueue)
+    if isinstance(out_q, Connection):
+        out_q = PipeQueue(out_q)
     _die_with_parent()
     try:
         factory = _load_factory(factory_spec)
@@ -163,6 +205,8 @@ def worker_main(
             timeout = max(0.0, min(timeout, last_emit + emit_period_s - time.monotonic()))
         try:
             msg = in_q.get(timeout=timeout)
+        except (EOFError, OSError):
+            return  # the station closed its end: it stopped or was killed
         except queue.Empty:
             if os.getppid() != parent:
                 return  # the station was killed (kill -9): do not linger as an orphan
@@ -439,13 +483,14 @@ class EstimatorWorker:
     # -- process management ----------------------------------------------------------------------
     def _spawn(self) -> None:
         self._close_queues()
-        self._in_q = self._ctx.Queue(maxsize=64)
-        self._out_q = self._ctx.Queue()
+        in_read, in_write = self._ctx.Pipe(duplex=False)
+        out_read, out_write = self._ctx.Pipe(duplex=False)
+        self._in_q, self._out_q = PipeQueue(in_write), PipeQueue(out_read)
         self._proc = self._ctx.Process(
             target=worker_main,
             args=(
-                self._in_q,
-                self._out_q,
+                in_read,
+                out_write,
                 self._factory,
                 self._config,
                 self._emit_period_s,
@@ -456,6 +501,8 @@ class EstimatorWorker:
             daemon=True,
         )
         self._proc.start()
+        in_read.close()  # the worker's ends: closed here, so each side sees EOF when the other goes
+        out_write.close()
         self._spawned_at = time.monotonic()
         self.stats.started += 1
         self._receiver = threading.Thread(
@@ -512,6 +559,8 @@ class EstimatorWorker:
                 return True
             except queue.Full:
                 continue
+            except (OSError, ValueError):
+                return False  # the worker died mid-write; the feeder restarts it
         return False
 
     # -- feeder thread -----------------------------------------------------------------------------

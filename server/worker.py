@@ -1,4 +1,4 @@
-"""The estimator in its own process, fed samples by a queue, returning flight states.
+"""The estimator in its own process, fed samples through a pipe, returning flight states.
 
 Why a process: the estimator is a tight per-sample loop; in the main process it would take the GIL
 from the receive threads, the websocket and viser. The main process keeps every sample of the

@@ -37,7 +37,7 @@ from estimator.fuse_gps import GPS_ROWS
 from estimator.fuse_static import STATIC_ROWS
 from estimator.params import FilterParams
 from estimator.samples import SensorLog
-from estimator.state import Phase
+from estimator.state import EVENT_KEYS, Phase
 from estimator.state_layout import BA_I, BG_I, DBA_I, DP_I, DSG_I, DTHETA_I, DV_I, NE, NX, P_I, Q_I, SG_I, V_I
 from estimator.step import (
     IMU_ALIGNED,
@@ -60,17 +60,6 @@ ROW_HELD = 2
 ROW_PRE_ALIGN = 3
 """Before the pad alignment: back-filled with the first aligned state."""
 
-EVENT_KEYS = (
-    "liftoff_s",
-    "burnout_s",
-    "apogee_s",
-    "apogee_m",
-    "drogue_s",
-    "main_s",
-    "landing_s",
-    "landing_north_m",
-    "landing_east_m",
-)
 
 
 def _opt(value: float) -> float | None:

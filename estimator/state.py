@@ -53,3 +53,37 @@ class FlightState:
     """Predicted landing point north, east of the pad (m), during descent."""
     seed_accel_mps2: float = math.nan
     """The seed dynamics model's predicted axial acceleration (m/s²), a diagnostic."""
+
+
+EST_CSV_COLUMNS: tuple[str, ...] = (
+    "time_s",
+    "qw",
+    "qx",
+    "qy",
+    "qz",
+    "tilt_deg",
+    "roll_deg",
+    "pitch_deg",
+    "yaw_deg",
+    "north_m",
+    "east_m",
+    "down_m",
+    "vn_mps",
+    "ve_mps",
+    "vd_mps",
+    "phase",
+)
+"""The public columns of est.csv and TRUTH.csv, in order (DESIGN.md); extra columns may follow."""
+
+EVENT_KEYS: tuple[str, ...] = (
+    "liftoff_s",
+    "burnout_s",
+    "apogee_s",
+    "apogee_m",
+    "drogue_s",
+    "main_s",
+    "landing_s",
+    "landing_north_m",
+    "landing_east_m",
+)
+"""The keys of est.events.json (DESIGN.md): absent events are null, ``burnout_s`` is a list."""

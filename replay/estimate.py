@@ -22,26 +22,10 @@ from estimator.config import EstimatorConfig
 from estimator.motor import LinearMass, SeedThrustCurve
 from estimator.params import FilterParams
 from estimator.run import Estimate, run
+from estimator.state import EST_CSV_COLUMNS
 from replay.rocket_config import RocketConfig
 
-CSV_COLUMNS = (
-    "time_s",
-    "qw",
-    "qx",
-    "qy",
-    "qz",
-    "tilt_deg",
-    "roll_deg",
-    "pitch_deg",
-    "yaw_deg",
-    "north_m",
-    "east_m",
-    "down_m",
-    "vn_mps",
-    "ve_mps",
-    "vd_mps",
-    "phase",
-)
+CSV_COLUMNS = EST_CSV_COLUMNS
 """DESIGN.md's est.csv columns, in order."""
 EXTRA_COLUMNS = (
     "tilt_sigma_deg",

@@ -49,7 +49,7 @@ from estimator import quaternion as quat
 from estimator.euler import euler_from_quat, tilt_deg
 from estimator.motor import LinearMass, SeedThrustCurve
 from estimator.samples import SensorLog
-from estimator.state import Phase
+from estimator.state import EST_CSV_COLUMNS, EVENT_KEYS, Phase
 from replay import atmosphere
 from replay.rocket_config import RocketConfig, StageConfig, check_axis, load_preset
 
@@ -60,35 +60,7 @@ EARTH_RATE_RPS = 7.2921159e-5
 WGS84_A_M = 6378137.0
 WGS84_E2 = 6.69437999014e-3
 
-TRUTH_COLUMNS = (
-    "time_s",
-    "qw",
-    "qx",
-    "qy",
-    "qz",
-    "tilt_deg",
-    "roll_deg",
-    "pitch_deg",
-    "yaw_deg",
-    "north_m",
-    "east_m",
-    "down_m",
-    "vn_mps",
-    "ve_mps",
-    "vd_mps",
-    "phase",
-)
-EVENT_KEYS = (
-    "liftoff_s",
-    "burnout_s",
-    "apogee_s",
-    "apogee_m",
-    "drogue_s",
-    "main_s",
-    "landing_s",
-    "landing_north_m",
-    "landing_east_m",
-)
+TRUTH_COLUMNS = EST_CSV_COLUMNS
 MAX_FLIGHT_S = 3600.0
 GUST_DT_S = 0.05
 

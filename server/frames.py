@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from estimator.state import FlightState
+from estimator.state import EVENT_KEYS, FlightState
 
 
 def _num(value: Any, digits: int = 6) -> float | None:
@@ -100,18 +100,7 @@ def state_frame(
 
 def events_frame(events: Mapping[str, Any]) -> dict:
     """The ``{"type": "events"}`` frame: est.events.json's keys (absent events null)."""
-    keys = (
-        "liftoff_s",
-        "burnout_s",
-        "apogee_s",
-        "apogee_m",
-        "drogue_s",
-        "main_s",
-        "landing_s",
-        "landing_north_m",
-        "landing_east_m",
-    )
-    out = {k: events.get(k) for k in keys}
+    out = {k: events.get(k) for k in EVENT_KEYS}
     if out["burnout_s"] is None:
         out["burnout_s"] = []
     elif not isinstance(out["burnout_s"], list | tuple):

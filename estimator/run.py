@@ -61,7 +61,6 @@ ROW_PRE_ALIGN = 3
 """Before the pad alignment: back-filled with the first aligned state."""
 
 
-
 def _opt(value: float) -> float | None:
     return None if value is None or not math.isfinite(value) else float(value)
 

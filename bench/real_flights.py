@@ -169,17 +169,8 @@ def _fmt(value: float | None, spec: str = "+.2f") -> str:
 # ----------------------------------------------------------------------------- rocket flights
 
 
-SHORT_PAD = {"align_time_s": 0.03, "static_accel_tol_mps2": 2.0, "static_gyro_max_rps": math.radians(15.0)}
-"""The ``short pad`` variant: the estimator's still-pad requirement relaxed, because the real logs
-start 0.05–0.7 s before liftoff (AltOS's axial accelerometer scatters ±1.5 m/s² on the pad, TARS's
-LSM9DS1 gyro reads up to 8 °/s at rest) while the default asks for 1 s within 1 m/s² of g and
-below 5 °/s."""
-
-
 def rocket_flights(name: str, fmt: str, inputs: list[Path], label: str, workdir: Path) -> list[RocketResult]:
-    """Import once, estimate with the default configuration and with :data:`SHORT_PAD`."""
-    from dataclasses import replace
-
+    """Import once and estimate with the default configuration (no per-flight tuning)."""
     from estimator.config import EstimatorConfig
     from replay.decode import read_sensor_log
     from replay.importers import import_flight, read_onboard_reference, write_imported_tlog
@@ -192,16 +183,9 @@ def rocket_flights(name: str, fmt: str, inputs: list[Path], label: str, workdir:
     log = read_sensor_log(tlog)
     ref = read_onboard_reference(tlog)
     seconds = time.perf_counter() - t0
-    default = EstimatorConfig()
-    short = EstimatorConfig(params=replace(default.params, **SHORT_PAD))
-    out = []
-    for variant, config in (("default", default), ("short pad", short)):
-        tag = slug + ("" if variant == "default" else "_short_pad")
-        r = rocket_flight(name, label, flight, log, ref, config, tag)
-        r.variant = variant
-        r.seconds += seconds
-        out.append(r)
-    return out
+    r = rocket_flight(name, label, flight, log, ref, EstimatorConfig(), slug)
+    r.seconds += seconds
+    return [r]
 
 
 def rocket_flight(name, label, flight, log, ref, config, slug: str) -> RocketResult:

@@ -102,6 +102,8 @@ _FIELDS: list[tuple] = [(name, np.int64) for name in COUNTERS] + [
     ("R_en", np.float64, (3, 3)),
     ("gps_last_accept_t", np.float64),
     ("gps_last_t", np.float64),
+    ("gps_ref_t", np.float64),
+    ("gps_ref_ne", np.float64, (2,)),
     # --- barometer ---
     ("pad_baro_n", np.float64),
     ("pad_baro_sum", np.float64),

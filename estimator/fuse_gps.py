@@ -18,7 +18,11 @@ Heading (rotation about NED down) when no launch azimuth is known: no fix is fus
 inertial and the GPS horizontal velocity both exceed
 ``gps_yaw_align_speed_mps``; then the whole horizontal solution is turned by the angle
 between them (Δψ = atan2(v_ins × v_gps, v_ins · v_gps)) — exact for an inertial solution
-integrated from rest — and the yaw variance set from the GPS velocity noise.
+integrated from rest — and the yaw variance set from the GPS velocity noise. A receiver that
+sends no velocity (CATS: 2-D position only) gets one from consecutive fixes at least
+``gps_derived_vel_min_dt_s`` apart (:func:`derived_velocity`: the mean velocity over the
+interval, valid at its midpoint, σ² = 2 σ_h² / Δt²), compared with the inertial velocity of then,
+for the heading reset and then fused as the N/E velocity (and used by the reset).
 
 Reset: when every fix has been rejected for ``gps_reset_timeout_s`` (a long dropout or a
 diverged solution) position and velocity are reset to the GPS fix (PX4 ``resetHorizontal…``).
@@ -60,6 +64,21 @@ def gps_fix_is_good(fix_type: float, satellites: float, speed_mps: float, prm: n
     if satellites < p.gps_min_satellites:
         return False
     return not (math.isfinite(speed_mps) and speed_mps > p.gps_max_speed_mps)
+
+
+@njit(cache=True)
+def derived_velocity(
+    t0: float, n0: float, e0: float, t1: float, n1: float, e1: float, sigma_h_m: float
+) -> tuple[float, float, float, float]:
+    """(v_N, v_E, σ_v, age) from two fixes: the mean velocity over [t0, t1], valid at its midpoint.
+
+    Implements: v = (p₁ − p₀) / Δt,  σ_v² = 2 σ_h² / Δt² (independent fix errors),  age = Δt / 2
+    before t1 (exact for a constant acceleration over the interval).
+    """
+    dt = t1 - t0
+    if not dt > 0.0:
+        return math.nan, math.nan, math.nan, math.nan
+    return (n1 - n0) / dt, (e1 - e0) / dt, math.sqrt(2.0) * sigma_h_m / dt, 0.5 * dt
 
 
 @njit(cache=True)
@@ -141,10 +160,17 @@ def fuse_gps_kernel(
     sigma_vel_mps: float,
     res: np.ndarray,
     horizontal_only: bool,
+    vel_derived_ne_mps: np.ndarray,
+    sigma_vel_derived_mps: float,
+    vel_derived_age_s: float,
 ) -> int:
     """Fuse one GNSS fix already converted to NED from the pad (in place). ``res`` (6, 4).
 
     ``horizontal_only``: a 2-D fix (no altitude): only the N/E position and velocity are fused.
+    ``vel_derived_ne_mps``: when the receiver sends no velocity, the N/E velocity from consecutive
+    fixes (NaN when none), valid ``vel_derived_age_s`` before this fix, 1σ ``sigma_vel_derived_mps``:
+    used for the heading reset and fused as the N/E velocity (with no velocity the inertial
+    solution under a parachute runs away faster than 2-D positions alone can hold it).
 
     Returns a GPS_* code. Updates ``mem`` (yaw alignment, last accepted time, reset counter).
     """
@@ -161,18 +187,27 @@ def fuse_gps_kernel(
         math.isfinite(vel_ned_mps[0]) and math.isfinite(vel_ned_mps[1]) and math.isfinite(vel_ned_mps[2])
     )
 
-    # heading from GPS velocity when no azimuth was configured
+    # heading from GPS velocity (the receiver's, else from consecutive fixes) when no azimuth was configured
     horizontal_ok = m.yaw_known == 1 or m.yaw_aligned == 1
-    if not horizontal_ok and have_vel:
-        vi_n, vi_e = then[3], then[4]
-        vg_n, vg_e = vel_ned_mps[0], vel_ned_mps[1]
+    have_derived = math.isfinite(vel_derived_ne_mps[0]) and math.isfinite(vel_derived_ne_mps[1])
+    if not horizontal_ok and (have_vel or have_derived):
+        then_v = then
+        sigma_align = sigma_vel_mps
+        if have_vel:
+            vg_n, vg_e = vel_ned_mps[0], vel_ned_mps[1]
+        else:
+            vg_n, vg_e = vel_derived_ne_mps[0], vel_derived_ne_mps[1]
+            sigma_align = sigma_vel_derived_mps
+            then_v = np.empty(6)
+            history_state(hist, mem, t - p.gps_delay_s - vel_derived_age_s, x, then_v)
+        vi_n, vi_e = then_v[3], then_v[4]
         si = math.hypot(vi_n, vi_e)
         sg = math.hypot(vg_n, vg_e)
         if si > p.gps_yaw_align_speed_mps and sg > p.gps_yaw_align_speed_mps:
             dpsi = math.atan2(vi_n * vg_e - vi_e * vg_n, vi_n * vg_n + vi_e * vg_e)
             _rotate_about_down(x, hist, mem, dpsi)
             history_state(hist, mem, t - p.gps_delay_s, x, then)
-            yaw_var = (sigma_vel_mps / sg) ** 2 + math.radians(1.0) ** 2
+            yaw_var = (sigma_align / sg) ** 2 + math.radians(1.0) ** 2
             iz = DTHETA_I + 2
             for j in range(NE):
                 P[iz, j] = 0.0
@@ -196,6 +231,14 @@ def fuse_gps_kernel(
     r[2] = sigma_v_m**2
     for k in range(3):
         r[3 + k] = sigma_vel_mps**2
+    use_derived = have_derived and not have_vel
+    if use_derived:
+        # the N/E velocity from consecutive fixes, against the inertial velocity at its midpoint
+        then_v = np.empty(6)
+        history_state(hist, mem, t - p.gps_delay_s - vel_derived_age_s, x, then_v)
+        for k in range(2):
+            y[3 + k] = vel_derived_ne_mps[k] - then_v[3 + k]
+            r[3 + k] = sigma_vel_derived_mps**2
     idx = np.empty(6, dtype=np.int64)
     for k in range(3):
         idx[k] = DP_I + k
@@ -217,7 +260,7 @@ def fuse_gps_kernel(
             lo, hi = 3, 5
         else:
             lo, hi = 5, 6
-        if g >= 2 and not have_vel:
+        if g >= 2 and not (have_vel or (use_derived and g == 2)):
             continue
         if horizontal_only and (g == 1 or g == 3):
             continue
@@ -253,10 +296,10 @@ def fuse_gps_kernel(
             if horizontal_only and k == 2:
                 continue
             x[P_I + k] += y[k]
-            if have_vel:
+            if have_vel or (use_derived and k < 2):
                 x[V_I + k] += y[3 + k]
         for k in range(6):
-            if k >= 3 and not have_vel:
+            if k >= 3 and not (have_vel or (use_derived and k < 5)):
                 continue
             if horizontal_only and (k == 2 or k == 5):
                 continue
@@ -284,8 +327,14 @@ def fuse_gps(
     sigma_vel_mps: float | None = None,
     heading_known: bool = True,
     horizontal_only: bool = False,
+    vel_derived_ne_mps: np.ndarray | None = None,
+    sigma_vel_derived_mps: float = math.nan,
 ) -> tuple[np.ndarray, np.ndarray, list[FuseResult]]:
-    """Pure form without history (the fix is valid now): returns new ``(x, P, results)`` (6 rows)."""
+    """Pure form without history (the fix is valid now): returns new ``(x, P, results)`` (6 rows).
+
+    ``vel_derived_ne_mps``: N/E velocity from consecutive fixes for a receiver that sends none
+    (see :func:`derived_velocity`): the heading reset when ``heading_known`` is False, then fused as
+    N/E velocity."""
     from estimator.filter_memory import new_memory
 
     x = np.array(x, dtype=np.float64)
@@ -311,5 +360,10 @@ def fuse_gps(
         params.gps_vel_sigma_mps if sigma_vel_mps is None else float(sigma_vel_mps),
         res,
         bool(horizontal_only),
+        np.full(2, np.nan)
+        if vel_derived_ne_mps is None
+        else np.asarray(vel_derived_ne_mps, dtype=np.float64),
+        float(sigma_vel_derived_mps),
+        0.0,
     )
     return x, P, [FuseResult.from_row(r) for r in res]

@@ -119,6 +119,10 @@ class FilterParams:
     """After this long with every fix rejected, position and velocity are reset to GPS."""
     gps_yaw_align_speed_mps: float = 4.0
     """With the heading unknown: horizontal speed (GPS and inertial) at which heading is reset from GPS."""
+    gps_derived_vel_min_dt_s: float = 1.0
+    """A receiver without velocity: a velocity is derived from fixes at least this far apart (s) …"""
+    gps_derived_vel_max_dt_s: float = 3.0
+    """… and at most this far (a longer gap's mean velocity says little about the velocity of then)."""
     gps_max_speed_mps: float = 600.0
     """Fixes reporting more than this speed are not fused (receiver limits, fake fixes)."""
 

@@ -38,6 +38,7 @@ from estimator.fuse_gps import (
     GPS_FUSED,
     GPS_PARTIAL,
     GPS_REJECTED,
+    derived_velocity,
     fuse_gps_kernel,
     gps_fix_is_good,
     history_push,
@@ -614,7 +615,43 @@ def gps_step(
     sig_vel = max(sig_vel, 0.05)
     if p.use_gps < 0.5:
         return GPS_SKIPPED
-    code = fuse_gps_kernel(x, P, mem, hist, prm, t, ned, vel_ned_mps, sig_h, sig_v, sig_vel, res, two_d)
+    # no velocity from the receiver: one from this fix and an earlier one (for the heading reset)
+    vel_derived = np.full(2, np.nan)
+    sig_derived = math.nan
+    age_derived = 0.0
+    if not _finite3(vel_ned_mps):
+        dt_ref = t - m.gps_ref_t
+        if not (math.isfinite(dt_ref) and dt_ref <= p.gps_derived_vel_max_dt_s):
+            m.gps_ref_t = t
+            m.gps_ref_ne[0] = ned[0]
+            m.gps_ref_ne[1] = ned[1]
+        elif dt_ref >= p.gps_derived_vel_min_dt_s:
+            vn, ve, sig_derived, age_derived = derived_velocity(
+                m.gps_ref_t, m.gps_ref_ne[0], m.gps_ref_ne[1], t, ned[0], ned[1], sig_h
+            )
+            vel_derived[0] = vn
+            vel_derived[1] = ve
+            m.gps_ref_t = t
+            m.gps_ref_ne[0] = ned[0]
+            m.gps_ref_ne[1] = ned[1]
+    code = fuse_gps_kernel(
+        x,
+        P,
+        mem,
+        hist,
+        prm,
+        t,
+        ned,
+        vel_ned_mps,
+        sig_h,
+        sig_v,
+        sig_vel,
+        res,
+        two_d,
+        vel_derived,
+        sig_derived,
+        age_derived,
+    )
     if code in (GPS_FUSED, GPS_PARTIAL):
         m.n_gps_fused += 1
     if code in (GPS_REJECTED, GPS_PARTIAL):

@@ -348,3 +348,30 @@ def test_estimator_rejects_a_bad_config() -> None:
         EstimatorConfig(filter="kalman")
     with pytest.raises(ValueError, match="axis"):
         EstimatorConfig(axis="+q")
+
+
+def test_position_without_gps_velocity_or_altitude_or_heading() -> None:
+    """A CATS-like receiver: 2-D fixes (no altitude), no velocity, no launch azimuth. The heading comes
+    from the velocity of consecutive fixes and the fixes hold the horizontal position."""
+    sim = flight("high-power")
+    cfg = replace(estimator_config_from_rocket(sim.config), launch_azimuth_deg=None)
+    log = sim.log
+    n = len(log.gps_time_s)
+    log_2d = replace(
+        log,
+        gps_fix_type=np.full(n, 2, dtype=log.gps_fix_type.dtype),
+        gps_alt_m=np.zeros(n),
+        gps_vel_ned_mps=np.full((n, 3), np.nan),
+        gps_vel_acc_mps=None,
+        gps_v_acc_m=None,
+    )
+    est = run(log_2d, config=cfg)
+    free = run(log_2d, config=replace(cfg, params=replace(cfg.params, gps_derived_vel_max_dt_s=0.0)))
+    flying = sim.truth.time_s >= sim.truth.events["liftoff_s"]
+    err = np.hypot(*(est.pos_ned_m[:, :2] - sim.truth.pos_ned_m[:, :2]).T)[flying]
+    err_free = np.hypot(*(free.pos_ned_m[:, :2] - sim.truth.pos_ned_m[:, :2]).T)[flying]
+    assert est.counters["n_gps_2d"] > 0.9 * n and est.counters["n_gps_fused"] > 0.5 * n, est.counters
+    assert float(np.max(err)) <= 25.0 and float(err[-1]) <= 10.0, (
+        f"horizontal error vs truth: max {np.max(err):.1f} m (allowed 25), at the end {err[-1]:.1f} m "
+        f"(allowed 10); with no velocity derived from the fixes: max {np.max(err_free):.0f} m"
+    )

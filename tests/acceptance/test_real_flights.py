@@ -81,3 +81,39 @@ def test_apogee_matches_the_onboard_estimate(tmp_path: Path, flight_name: str) -
     # the alignment happened on the pad, from the still samples before liftoff (never in flight)
     assert est.counters["n_align_in_boost"] == 0, est.counters
     assert est.events.liftoff_s > est.time_s[0], (est.events.liftoff_s, est.time_s[0])
+
+
+CATS_LAST_FIX_TOL_M = 800.0
+"""The Hedy cut ends at apogee after ~12 s of fixes with 3–4 satellites (not fused): 571 m at the last
+fix, 2.3 km before positions and velocity from 2-D fixes were fused (the full flight: 2 m vs 69 km)."""
+CATS_MEDIAN_TOL_M = 300.0
+
+
+@pytest.mark.slow
+def test_cats_2d_fixes_hold_the_horizontal_position(tmp_path: Path) -> None:
+    """CATS sends 2-D fixes (no altitude) without velocity and the config has no launch azimuth: the
+    heading comes from the velocity of consecutive fixes, then the fixes correct the position."""
+    import numpy as np
+
+    fmt, path = FLIGHTS["cats-hedy"]
+    tlog = tmp_path / "flight.tlog"
+    write_imported_tlog(import_flight(fmt, [path]), tlog)
+    log = read_sensor_log(tlog)
+    est = run(log)
+    good = log.gps_fix_type >= 2
+    lat, lon, t = log.gps_lat_deg[good], log.gps_lon_deg[good], log.gps_time_s[good]
+    pad = t < est.events.liftoff_s
+    lat0, lon0 = lat[pad].mean(), lon[pad].mean()
+    r_earth = 6_371_000.0
+    ne_fix = np.column_stack(
+        [np.radians(lat - lat0) * r_earth, np.radians(lon - lon0) * r_earth * np.cos(np.radians(lat0))]
+    )
+    idx = np.clip(np.searchsorted(est.time_s, t), 0, len(est.time_s) - 1)
+    err = np.hypot(*(est.pos_ned_m[idx, :2] - ne_fix).T)[~pad]
+    assert est.counters["n_gps_2d"] > 0 and est.counters["n_gps_fused"] + est.counters["n_gps_reset"] > 0, (
+        est.counters
+    )
+    assert err[-1] <= CATS_LAST_FIX_TOL_M and float(np.median(err)) <= CATS_MEDIAN_TOL_M, (
+        f"horizontal distance ours vs the fixes: last {err[-1]:.0f} m (allowed {CATS_LAST_FIX_TOL_M:.0f}), "
+        f"median in flight {np.median(err):.0f} m (allowed {CATS_MEDIAN_TOL_M:.0f})"
+    )

@@ -10,7 +10,7 @@ import pytest
 
 from estimator import quaternion as quat
 from estimator.fuse_baro import altitude_above_pad_m, fuse_baro, isa_pad_temperature_k
-from estimator.fuse_gps import fuse_gps
+from estimator.fuse_gps import derived_velocity, fuse_gps
 from estimator.fuse_static import fuse_static
 from estimator.params import FilterParams
 from estimator.state_layout import BA, BB, DBA, DP, DTHETA, DV, NE, NX, POS, Q, V
@@ -129,3 +129,41 @@ def test_gravity_update_levels_a_tilted_pad_estimate() -> None:
     assert np.abs(x[V]).max() < 1e-6
     assert all(r.accepted for r in res[:9])
     assert np.abs(x[BA]).max() < 0.05
+
+
+def test_derived_velocity_is_the_mean_over_the_interval_with_its_honest_sigma() -> None:
+    # two fixes 2 s apart, 1.5 m σ each: v = Δp/Δt, σ_v = √2·1.5/2, valid 1 s before the second
+    vn, ve, sigma, age = derived_velocity(10.0, 0.0, 0.0, 12.0, 30.0, -40.0, 1.5)
+    assert (vn, ve) == pytest.approx((15.0, -20.0)), (vn, ve)
+    assert sigma == pytest.approx(math.sqrt(2.0) * 1.5 / 2.0) and age == pytest.approx(1.0)
+    assert all(math.isnan(v) for v in derived_velocity(12.0, 0.0, 0.0, 12.0, 1.0, 1.0, 1.5))
+
+
+def test_2d_fix_without_velocity_turns_an_unknown_heading_then_fuses_position() -> None:
+    # GIVEN an inertial solution flying north-east at 50 m/s whose heading is 90° wrong (truth: south-east)
+    x, P = state(pos=(100.0, 100.0, -500.0), vel=(50.0, 50.0, -50.0))
+    truth_pos = np.array([-100.0, 100.0, -500.0])  # the position turned by −90° about down
+    truth_v_ne = np.array([-50.0, 50.0])
+    # WHEN a 2-D fix arrives with only a velocity derived from the previous fix (no receiver velocity)
+    no_vel = np.full(3, np.nan)
+    x1, P1, res = fuse_gps(
+        x,
+        P,
+        truth_pos,
+        no_vel,
+        FilterParams(gps_delay_s=0.0),
+        heading_known=False,
+        horizontal_only=True,
+        vel_derived_ne_mps=truth_v_ne,
+        sigma_vel_derived_mps=2.0,
+    )
+    # THEN the heading reset turns the solution onto the fix and position and velocity are fused
+    assert res[0].accepted and res[1].accepted and res[3].accepted and res[4].accepted, res
+    assert np.hypot(*(x1[POS][:2] - truth_pos[:2])) < 1.0, (x1[POS], truth_pos)
+    assert np.allclose(x1[V][:2], truth_v_ne, atol=0.5), x1[V]
+    assert not res[2].accepted and not res[5].accepted  # no altitude, no vertical velocity
+    # AND without any velocity the fix waits for the heading (nothing fused)
+    x2, _, res2 = fuse_gps(
+        x, P, truth_pos, no_vel, FilterParams(gps_delay_s=0.0), heading_known=False, horizontal_only=True
+    )
+    assert not any(r.accepted for r in res2) and np.array_equal(x2, x)

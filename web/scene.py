@@ -128,6 +128,8 @@ class RocketScene:
         self._trail = _Trail()
         self._camera_modes: dict[int, str] = {}
         self._last_camera_s = 0.0
+        self._camera_owed = False
+        """A camera move was skipped by the ``camera_hz`` limit: the draw thread makes it later."""
         self._last_label_s = 0.0
         self._rocket_pos = np.zeros(3)
         self._rocket_q = np.array([1.0, 0.0, 0.0, 0.0])
@@ -427,6 +429,21 @@ class RocketScene:
                 drew = self._draw_pending()
             if drew:
                 self._move_cameras()
+            self._pay_camera_move()
+
+    def _pay_camera_move(self) -> None:
+        """Make the camera move the ``camera_hz`` limit skipped, once its period is up.
+
+        Without it the last state of a burst (a paused replay after a seek) could be drawn with
+        the cameras still where the previous state left them, looking at empty sky.
+        """
+        with self._lock:
+            if not self._camera_owed:
+                return
+            delay = self._last_camera_s + self._camera_period_s - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+        self._move_cameras(force=True)
 
     def _draw_pending(self) -> bool:
         """Draw ``self._pending`` (caller holds the lock). Returns whether there was one."""
@@ -573,8 +590,11 @@ class RocketScene:
         now = time.monotonic()
         with self._lock:
             if not force and now - self._last_camera_s < self._camera_period_s:
+                self._camera_owed = True
+                self._start_flusher()
                 return
             self._last_camera_s = now
+            self._camera_owed = False
             target = self._camera_target()
             for client_id, client in self.server.get_clients().items():
                 mode = self._camera_modes.get(client_id)

@@ -137,3 +137,24 @@ def test_follow_camera_offset_is_the_gui_distance_and_azimuth(server):
     )
     assert np.linalg.norm(off) == pytest.approx(100.0)
     scene.close()
+
+
+def test_cameras_move_after_the_last_state_of_a_burst(server):
+    """A camera move skipped by the camera_hz limit is made later: the last drawn state is looked at.
+
+    (A paused replay after a seek sends one state; without this the cameras stayed where the
+    previous state left them.)
+    """
+    scene = RocketScene(server, max_draw_hz=200.0, camera_hz=5.0)
+    for i in range(20):
+        scene.update(_state(i / 100, (0.0, 0.0, -10.0 * i)))
+        time.sleep(0.01)
+    deadline = time.monotonic() + 2.0
+    while time.monotonic() < deadline and (scene._camera_owed or scene._last_camera_s < scene._last_draw_s):
+        time.sleep(0.02)
+    assert np.allclose(scene._rocket.position, (0, 0, -190)), scene._rocket.position
+    assert not scene._camera_owed, "a skipped camera move was never made"
+    assert scene._last_camera_s >= scene._last_draw_s, (
+        f"last camera move at {scene._last_camera_s:.3f}, last draw at {scene._last_draw_s:.3f}"
+    )
+    scene.close()

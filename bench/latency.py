@@ -12,7 +12,10 @@ Peer, in the same run: a minimal relay — pymavlink's own ``mavutil.mavlink_con
 ``recv_match`` loop forwarding each HIGHRES_IMU's time over a ``websockets`` server — the floor of
 "pymavlink + websocket" without decoding, estimator process, recording or decimation.
 
-Run: ``python -m bench latency`` (or ``python -m bench.latency --seconds 20``).
+``--load N`` adds N processes spinning on the CPU during both runs (this machine has few cores: a
+browser rendering the 3D view beside the station is such a load).
+
+Run: ``python -m bench latency`` (or ``python -m bench.latency --seconds 20 --load 1``).
 """
 
 from __future__ import annotations
@@ -256,9 +259,16 @@ def run_once(records, *, seconds: float, peer: bool) -> dict:
     return result
 
 
+def start_load(n: int) -> list[subprocess.Popen]:
+    """N processes that each keep one CPU busy (killed by :func:`stop`)."""
+    code = "while True: pass"
+    return [subprocess.Popen([sys.executable, "-c", code]) for _ in range(n)]
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="bench.latency", description=__doc__.split("\n\n")[0])
     p.add_argument("--seconds", type=float, default=20.0, help="flight seconds to send (pad 5 s)")
+    p.add_argument("--load", type=int, default=0, help="CPU-spinning processes during both runs")
     p.add_argument("--peer-relay", nargs=2, type=int, metavar=("UDP_PORT", "WS_PORT"), help=argparse.SUPPRESS)
     args = p.parse_args(sys.argv[1:] if argv is None else argv)
     if args.peer_relay:
@@ -272,10 +282,16 @@ def main(argv: list[str] | None = None) -> int:
     n_imu = sum(1 for r in records if r[2] is not None)
     print(
         f"latency: {args.seconds:.0f} s of a simulated flight at 400 Hz IMU "
-        f"({n_imu} IMU, {len(records)} packets)"
+        f"({n_imu} IMU, {len(records)} packets), {args.load} CPU-spinning processes beside it "
+        f"on {os.cpu_count()} CPUs"
     )
-    station = run_once(records, seconds=args.seconds, peer=False)
-    peer = run_once(records, seconds=args.seconds, peer=True)
+    load = start_load(args.load)
+    try:
+        station = run_once(records, seconds=args.seconds, peer=False)
+        peer = run_once(records, seconds=args.seconds, peer=True)
+    finally:
+        for proc in load:
+            stop(proc)
     for name, r in (
         ("apogee serve (estimator, recording, ≤60 Hz frames)", station),
         ("peer: mavutil + ws", peer),

@@ -6,8 +6,11 @@ ready. So a client is decimated to what it can take (and to at most ``max_rate_h
 per second); one whose socket stops draining has its send time out after ``send_timeout_s`` and
 is dropped. Nothing a client does can stall the publisher, the other clients or ingest.
 
-Publishing is thread-safe (the estimator's receiver thread publishes); the JSON text of a frame
-is made once and shared by every client.
+Publishing is thread-safe (the estimator's receiver thread publishes) and wakes the clients at
+once: a client's state is sent the moment its period allows, never on a fixed tick. A frame's
+JSON text is made once, shared by every client, and — for state frames, published for every
+estimator state (hundreds a second) — only when a client first sends it (:meth:`publish_lazy`):
+the states decimated away cost no JSON at all.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ import contextlib
 import json
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from starlette.websockets import WebSocket, WebSocketDisconnect
@@ -24,12 +28,37 @@ from starlette.websockets import WebSocket, WebSocketDisconnect
 KINDS = ("events", "replay", "state")  # events and replay first: they are rare and small
 
 
+class _Frame:
+    """One published frame; its JSON text is built on first use and then shared."""
+
+    __slots__ = ("_build", "_text")
+
+    def __init__(self, *, text: str | None = None, build: Callable[[], dict] | None = None) -> None:
+        self._text = text
+        self._build = build
+
+    @property
+    def text(self) -> str:
+        """The frame's JSON (ValueError/TypeError if the builder made something JSON cannot hold).
+
+        Two threads asking at once may both build it: the same text, so harmless.
+        """
+        if self._text is None:
+            self._text = _dumps(self._build())
+            self._build = None
+        return self._text
+
+
+def _dumps(frame: dict) -> str:
+    return json.dumps(frame, separators=(",", ":"), allow_nan=False)
+
+
 @dataclass(slots=True)
 class _Client:
     id: int
     websocket: WebSocket
     min_period_s: float
-    slots: dict[str, str] = field(default_factory=dict)
+    slots: dict[str, _Frame] = field(default_factory=dict)
     wake: asyncio.Event = field(default_factory=asyncio.Event)
     sent: int = 0
     connected_s: float = field(default_factory=time.monotonic)
@@ -45,11 +74,13 @@ class TelemetryHub:
         self.send_timeout_s = send_timeout_s
         self._loop: asyncio.AbstractEventLoop | None = None
         self._clients: dict[int, _Client] = {}
-        self._latest: dict[str, str] = {}
+        self._latest: dict[str, _Frame] = {}
         self._lock = threading.Lock()
         self._next_id = 1
         self.published = 0
         self.dropped_clients = 0
+        self.bad_frames = 0
+        """Lazy frames whose builder failed (skipped, the client goes on)."""
 
     @property
     def clients(self) -> int:
@@ -60,30 +91,44 @@ class TelemetryHub:
         self._loop = loop
 
     def publish(self, frame: dict) -> None:
-        """Offer a frame to every client (any thread; never blocks)."""
-        kind = frame["type"]
-        text = json.dumps(frame, separators=(",", ":"), allow_nan=False)
+        """Offer a frame to every client (any thread; never blocks). Its JSON is made here, once."""
+        self._offer_all(frame["type"], _Frame(text=_dumps(frame)))
+
+    def publish_lazy(self, kind: str, build: Callable[[], dict]) -> None:
+        """Offer a frame that ``build()`` makes only if a client sends it (any thread; never blocks).
+
+        ``build`` runs on the server's event loop (or in :meth:`latest`'s caller) at most once; it
+        must use only what it captured, not state that changes after this call.
+        """
+        self._offer_all(kind, _Frame(build=build))
+
+    def _offer_all(self, kind: str, frame: _Frame) -> None:
         with self._lock:
-            self._latest[kind] = text
+            self._latest[kind] = frame
         self.published += 1
         loop = self._loop
         if loop is not None and self._clients:
             with contextlib.suppress(RuntimeError):  # loop closed at shutdown
-                loop.call_soon_threadsafe(self._offer, kind, text)
+                loop.call_soon_threadsafe(self._offer, kind, frame)
 
     def latest(self, kind: str) -> dict | None:
         with self._lock:
-            text = self._latest.get(kind)
-        return None if text is None else json.loads(text)
+            frame = self._latest.get(kind)
+        if frame is None:
+            return None
+        try:
+            return json.loads(frame.text)
+        except (ValueError, TypeError):
+            return None
 
     def clear(self, kind: str) -> None:
         """Forget the newest frame of a kind (after a seek its state is stale)."""
         with self._lock:
             self._latest.pop(kind, None)
 
-    def _offer(self, kind: str, text: str) -> None:
+    def _offer(self, kind: str, frame: _Frame) -> None:
         for client in self._clients.values():
-            client.slots[kind] = text
+            client.slots[kind] = frame
             client.wake.set()
 
     def status(self) -> dict:
@@ -91,6 +136,7 @@ class TelemetryHub:
             "clients": len(self._clients),
             "published": self.published,
             "dropped_clients": self.dropped_clients,
+            "bad_frames": self.bad_frames,
             "max_rate_hz": self.max_rate_hz,
         }
 
@@ -138,8 +184,13 @@ class TelemetryHub:
                     if delay > 0:
                         await asyncio.sleep(delay)  # the slot may be overwritten meanwhile: newest wins
                     last_state = time.monotonic()
-                text = client.slots.pop(kind, None)
-                if text is None:
+                frame = client.slots.pop(kind, None)
+                if frame is None:
+                    continue
+                try:
+                    text = frame.text
+                except (ValueError, TypeError):
+                    self.bad_frames += 1
                     continue
                 try:
                     await asyncio.wait_for(client.websocket.send_text(text), self.send_timeout_s)

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import bisect
 import contextlib
+import functools
 import json
 import math
 import queue
@@ -66,7 +67,10 @@ class StationConfig:
     ingest_queue_reads: int = 100_000
     worker_start_method: str = "spawn"
     worker_emit_period_s: float = 0.01
-    """The estimator sends its newest state at most this often (the websocket decimates to ≤ 60 Hz)."""
+    """While the estimator is behind (catch-up, replay as fast as possible): one state per period."""
+    worker_min_emit_period_s: float = 0.002
+    """Caught up, it sends each state the moment it is made, at most one per this (the websocket
+    decimates per client to ≤ 60 Hz and builds frames only for what it sends)."""
     hindsight_events: bool = True
     """Replay: compute the flight's events headless in the background (jump targets for the whole file)."""
 
@@ -317,6 +321,7 @@ class Station:
             keep_history=replay,
             start_method=self.config.worker_start_method,
             emit_period_s=self.config.worker_emit_period_s,
+            min_emit_period_s=self.config.worker_min_emit_period_s,
         ).start()
         if replay:
             self.feeder = ReplayFeeder(self.replay, self.clock, self._replay_sink).start()
@@ -480,7 +485,8 @@ class Station:
         if self.hub is not None:
             age = self._sample_age_s(recv_time_s)
             liftoff = self.events.get("liftoff_s")
-            frame = state_frame(
+            frame = functools.partial(  # built only if a client sends it (most are decimated away)
+                state_frame,
                 state,
                 rocket_axis_b=self._axis_b or (1.0, 0.0, 0.0),
                 max_altitude_m=max_alt if max_alt is not None and math.isfinite(max_alt) else None,
@@ -491,7 +497,7 @@ class Station:
                 vehicle_q_nb=vehicle_q,
                 onboard=self.onboard.at(state.time_s),
             )
-            self.hub.publish(frame)
+            self.hub.publish_lazy("state", frame)
         if self.scene is not None:
             self._scene_slot = (state, vehicle_q)
             self._scene_wake.set()

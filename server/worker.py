@@ -5,9 +5,12 @@ from the receive threads, the websocket and viser. The main process keeps every 
 session in a :class:`SampleHistory`; a feeder thread sends them to the worker in order (batches,
 each tagged with its first index and a *generation*), the worker returns
 
-* ``state``: a :class:`~estimator.state.FlightState` at most every ``emit_period_s`` (the newest
-  one; the states in between are decimated away — always sent when the phase changes, and the
-  newest one is sent at the latest ``emit_period_s`` after it was made),
+* ``state``: the newest :class:`~estimator.state.FlightState` as soon as the worker has caught up
+  with its input (no more samples waiting in the pipe), at most one per ``min_emit_period_s``;
+  while it is behind (a catch-up, a replay as fast as possible) one per ``emit_period_s`` and the
+  states in between are decimated away; always sent when the phase changes. Live at 400 Hz that
+  is every state, each sent the moment it is made: nothing is held back for a timer (the hub
+  decimates per client, and builds a frame only for the states it sends),
 * ``events``: the estimator's flight events whenever they change,
 * ``checkpoint``: the pickled estimator every ``checkpoint_every`` samples.
 
@@ -64,6 +67,10 @@ class PipeQueue:
             self.conn.send(msg)
         finally:
             self._lock.release()
+
+    def waiting(self) -> bool:
+        """True when a message can be read at once."""
+        return self.conn.poll(0)
 
     def get(self, timeout: float | None = None) -> Any:
         """The next message; :class:`queue.Empty` after ``timeout``; EOFError when the writer is gone."""
@@ -158,13 +165,14 @@ def _axis(est: Any) -> list[float] | None:
 
 
 def worker_main(
-    in_q: mp.Queue,
-    out_q: mp.Queue,
+    in_q: Connection | PipeQueue,
+    out_q: Connection | PipeQueue,
     factory_spec: str,
     config: Any,
     emit_period_s: float,
     checkpoint_every: int,
     calibration: dict | None = None,
+    min_emit_period_s: float = 0.0,
 ) -> None:
     """The worker process: ``load``/``samples``/``stop`` in, ``state``/``events``/``checkpoint`` out.
 
@@ -201,8 +209,8 @@ def worker_main(
     parent = os.getppid()
     while True:
         timeout = _PARENT_CHECK_S
-        if pending is not None and may_emit:
-            timeout = max(0.0, min(timeout, last_emit + emit_period_s - time.monotonic()))
+        if pending is not None and may_emit:  # held only by the rate cap: sent when it has passed
+            timeout = max(0.0, min(timeout, last_emit + min_emit_period_s - time.monotonic()))
         try:
             msg = in_q.get(timeout=timeout)
         except (EOFError, OSError):
@@ -269,11 +277,14 @@ def worker_main(
         if events is not None and events != last_events:
             last_events = events
             out_q.put(("events", gen, events))
-        now = time.monotonic()
-        if may_emit and pending is not None and (phase_changed or now - last_emit >= emit_period_s):
+        if not may_emit or pending is None:
+            continue
+        since = time.monotonic() - last_emit
+        caught_up = not in_q.waiting()
+        if phase_changed or since >= emit_period_s or (caught_up and since >= min_emit_period_s):
             out_q.put(("state", gen, *pending))
             pending = None
-            last_emit = now
+            last_emit = time.monotonic()
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -362,6 +373,8 @@ class EstimatorWorker:
         on_reset: called after a backwards seek or a restart (derived state must be rebuilt).
         limit: how many samples may be fed now (default: all of the history; a replay passes the
             clock's position); ``wait(next_index)`` sleeps until more may be fed.
+        emit_period_s: while the worker is behind its input, one state per this period.
+        min_emit_period_s: once caught up, each new state is sent at once, at most one per this.
         keep_history: False (live) lets the history be trimmed below the older kept checkpoint.
     """
 
@@ -379,6 +392,7 @@ class EstimatorWorker:
         wait: Callable[[int], None] | None = None,
         keep_history: bool = True,
         emit_period_s: float = 0.01,
+        min_emit_period_s: float = 0.002,
         checkpoint_every: int = 2000,
         batch: int = 256,
         start_method: str = "spawn",
@@ -394,6 +408,7 @@ class EstimatorWorker:
         self._wait = wait or (lambda n: history.wait_for(n, 0.05))
         self._keep_history = keep_history
         self._emit_period_s = emit_period_s
+        self._min_emit_period_s = min_emit_period_s
         self._checkpoint_every = checkpoint_every
         self._batch = batch
         self._ctx = mp.get_context(start_method)
@@ -496,6 +511,7 @@ class EstimatorWorker:
                 self._emit_period_s,
                 self._checkpoint_every,
                 self._calibration,
+                self._min_emit_period_s,
             ),
             name="apogee-estimator",
             daemon=True,

@@ -339,6 +339,44 @@ def test_a_client_whose_socket_is_full_is_dropped_and_the_others_go_on(tmp_path)
     assert hub.clients == 0
 
 
+def test_state_frames_are_built_only_for_what_a_client_is_sent(tmp_path) -> None:
+    """publish_lazy: 300 states at 300 Hz to one 20 Hz client build about 20 frames a second, not
+    300; the newest always gets through; a builder that fails is counted and skipped."""
+    with running_station(live_config(tmp_path)) as gs:
+        hub = gs.app.state.hub
+        reader = FrameReader(ws_url(gs, "rate_hz=20"))
+        wait_until(lambda: hub.clients == 1, what="1 client")
+        built: list[int] = []
+
+        def frame(i: int) -> dict:
+            built.append(i)
+            return {"type": "state", "time_s": 1000.0 + i, "i": i}
+
+        def broken() -> dict:
+            return {"type": "state", "time_s": float("nan")}  # NaN: no JSON for it
+
+        t0 = time.monotonic()
+        for i in range(300):
+            hub.publish_lazy("state", lambda i=i: frame(i))
+            time.sleep(max(0.0, t0 + (i + 1) / 300 - time.monotonic()))
+        span = time.monotonic() - t0
+        newest = reader.wait_for(lambda f: f.get("i") == 299, timeout_s=5)
+        n_built = len(built)
+        hub.publish_lazy("state", broken)  # alone for 0.3 s: the client's sender takes it
+        time.sleep(0.3)
+        hub.publish_lazy("state", lambda: frame(300))
+        reader.wait_for(lambda f: f.get("i") == 300, timeout_s=5)
+        reader.close()
+        status = hub.status()
+    received = [f["i"] for f in reader.states() if "i" in f]
+    assert newest["time_s"] == 1299.0
+    assert received == sorted(received) and len(set(received)) == len(received), "newest wins, in order"
+    assert sorted(built) == received, "a frame is built once, and only when it is sent"
+    assert n_built <= 20 * span + 3, f"{n_built} frames built in {span:.2f} s for a 20 Hz client"
+    assert n_built >= 10 * span, f"only {n_built} frames in {span:.2f} s at 20 Hz"
+    assert status["bad_frames"] == 1, "the NaN frame was counted and skipped; the next one was sent"
+
+
 def test_a_tcp_source_added_through_the_api_is_recorded(tmp_path) -> None:
     packets = [raw for _, raw in pad_stream(1.0)]
     with running_station(live_config(tmp_path)) as gs:

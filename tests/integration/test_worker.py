@@ -59,11 +59,15 @@ class States:
         raise AssertionError(f"no state at {time_s} s within {timeout_s} s; last {self.items[-1:]}")
 
 
-def test_worker_emits_decimated_states_and_the_last_one() -> None:
+def test_a_caught_up_worker_sends_each_state_at_once_up_to_its_rate_cap() -> None:
+    """Live at 1600 Hz of IMU: every state goes out the moment it is made (nothing waits for a
+    timer), capped at one per min_emit_period_s (2 ms: 500 Hz)."""
     samples = flight_samples(2000)
     history = SampleHistory()
     got = States()
-    worker = EstimatorWorker(history, on_state=got.on_state, factory=TOY, emit_period_s=0.01).start()
+    worker = EstimatorWorker(
+        history, on_state=got.on_state, factory=TOY, emit_period_s=0.01, min_emit_period_s=0.002
+    ).start()
     try:
         t0 = time.monotonic()
         for s in samples:  # live: 400 Hz IMU at 4× real time
@@ -77,7 +81,29 @@ def test_worker_emits_decimated_states_and_the_last_one() -> None:
         assert extras["rocket_axis_b"] == [0.0, 0.0, -1.0]
         span = got.items[-1][0] - got.items[0][0]
         rate = (len(got.items) - 1) / span
-        assert 50 <= rate <= 110, f"states at {rate:.0f} Hz from 1600 Hz of IMU; want 50-100 Hz decimated"
+        assert 150 <= rate <= 520, f"states at {rate:.0f} Hz from 1600 Hz of IMU; want the 500 Hz cap"
+    finally:
+        worker.stop()
+
+
+def test_a_worker_behind_its_input_decimates_and_still_sends_the_last_state() -> None:
+    """A catch-up over a full history (a replay as fast as possible): one state per emit_period_s
+    while behind, then the state of the very last sample."""
+    samples = flight_samples(40_000)
+    history = SampleHistory(samples)
+    got = States()
+    t0 = time.monotonic()
+    worker = EstimatorWorker(
+        history, on_state=got.on_state, factory=TOY, emit_period_s=0.02, min_emit_period_s=0.002
+    ).start()
+    try:
+        _, last, _ = got.wait_for_time(samples[-1].time_s, timeout_s=60)
+        assert last.pos_ned_m == pytest.approx(straight_run(samples, len(samples)).pos_ned_m, rel=1e-12)
+        span = got.items[-1][0] - t0
+        assert len(got.items) <= span / 0.02 + 5, (
+            f"{len(got.items)} states in {span:.2f} s of catch-up; want ≤ one per 20 ms"
+        )
+        assert len(got.items) < len(samples) / 20, "the catch-up was not decimated"
     finally:
         worker.stop()
 

@@ -15,6 +15,7 @@ system-deps:
 	bash .ci/system-deps
 
 demo: $(STAMP)
+	$(PY) -m estimator.warmup
 	$(VENV)/bin/apogee demo
 
 test: $(STAMP) system-deps

@@ -165,6 +165,7 @@
     if (badge.dataset.phase !== phase) {
       badge.dataset.phase = phase;
       badge.textContent = phase || "–";
+      badge.title = "flight phase (our estimate)";
     }
   }
 
@@ -447,6 +448,7 @@
         .map(([k, v]) => `${k}=${typeof v === "number" ? +v.toFixed(2) : v}`) : [];
       setText("link-detail", scalars.concat(link ? sendersText(link.senders) : []).join("  "));
       if (s.replay && !replay) onReplay({ type: "replay", ...s.replay });
+      drawStarting(s.worker);
       // The recording's events come from the station's pre-pass: ask until it has them.
       const complete = replayEvents && Number.isFinite(replayEvents.liftoff_s) && Number.isFinite(replayEvents.landing_s);
       if (s.mode === "replay" && !complete) {
@@ -459,6 +461,19 @@
       }
     } catch (e) {
       console.warn(e);
+    }
+  }
+
+  // Before the estimator's first state the phase badge says why nothing moves yet.
+  function drawStarting(w) {
+    const badge = $("phase");
+    if (stats.lastState || badge.dataset.phase || !w) return;
+    const [text, title] = w.fed > 0
+      ? ["estimator starting…", "aligning on the pad; the first run after an install or an update also compiles the filter (up to a minute)"]
+      : ["waiting for IMU", "no IMU sample received yet"];
+    if (badge.textContent !== text) {
+      badge.textContent = text;
+      badge.title = title;
     }
   }
 

@@ -16,23 +16,40 @@ class SequenceTracker:
     """Packets received and lost for one (system_id, component_id), from the 8-bit MAVLink seq.
 
     Implements: lost += (seq − last − 1) mod 256 when that is < 128 (a forward gap); a larger
-    value is a packet arriving late or repeated (counted as ``reordered``, not as loss).
+    value is a packet arriving late or repeated (counted as ``reordered``, not as loss) — unless
+    the next packet follows on from it: then the sender's sequence jumped (it rebooted) and the
+    count goes on from there (``restarts``). :meth:`resync` forgets the last seq (a replay seek).
     """
 
     received: int = 0
     lost: int = 0
     reordered: int = 0
+    restarts: int = 0
     last_seq: int = -1
+    _jumped_to: int = -1
 
     def observe(self, seq: int) -> None:
         self.received += 1
         if self.last_seq >= 0:
             gap = (seq - self.last_seq - 1) & 0xFF
             if gap >= 128:
+                if self._jumped_to >= 0 and seq == (self._jumped_to + 1) & 0xFF:
+                    self.reordered -= 1  # that one was not late: the sequence starts anew there
+                    self.restarts += 1
+                    self._jumped_to = -1
+                    self.last_seq = seq
+                    return
                 self.reordered += 1
+                self._jumped_to = seq
                 return
             self.lost += gap
+        self._jumped_to = -1
         self.last_seq = seq
+
+    def resync(self) -> None:
+        """The next packet starts the count afresh (a discontinuity that is not loss)."""
+        self.last_seq = -1
+        self._jumped_to = -1
 
     @property
     def loss_pct(self) -> float:
@@ -112,6 +129,11 @@ class LinkQuality:
         self.bytes += nbytes
         self.last_packet_s = now_s
 
+    def resync(self) -> None:
+        """Every sender's next packet starts its count afresh (after a replay seek)."""
+        for tracker in list(self.senders.values()):
+            tracker.resync()
+
     def snapshot(self, *, vehicle: tuple[int, int] | None, now_s: float | None = None) -> dict:
         """JSON-ready summary; ``loss_pct`` is the vehicle's (all senders' when none is chosen)."""
         now_s = time.time() if now_s is None else now_s
@@ -139,6 +161,7 @@ class LinkQuality:
                     "received": t.received,
                     "lost": t.lost,
                     "reordered": t.reordered,
+                    "restarts": t.restarts,
                     "loss_pct": round(t.loss_pct, 3),
                 }
                 for (s, c), t in sorted(senders.items())

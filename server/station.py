@@ -263,6 +263,7 @@ class Station:
         self._scene_wake = threading.Event()
         self.scene_errors = 0
         self.dispatched = 0
+        self._replay_next_record = 0
         self.max_altitude_m: float | None = None
         self._clock_gen = 0
         self._clock_lock = threading.Lock()
@@ -430,6 +431,12 @@ class Station:
             if not self.dedup.is_new(key, now):
                 return
         self.dispatched += 1
+        if self.mode == "replay":
+            # A seek (or a record the file lost, already counted as bad bytes): the sequence
+            # jumps there, which is not radio loss.
+            if p.record_index != self._replay_next_record:
+                self.link.resync()
+            self._replay_next_record = p.record_index + 1
         self.link.observe(p.system_id, p.component_id, p.seq, len(p.raw), now)
         if self.recorder is not None:
             self.recorder.put(p.raw, now)

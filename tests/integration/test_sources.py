@@ -107,6 +107,19 @@ def test_sequence_tracker_counts_gaps_and_wraparound() -> None:
     assert t.loss_pct == pytest.approx(100 * 3 / 11)
 
 
+def test_sequence_tracker_a_sender_that_restarts_is_not_128_late_packets() -> None:
+    t = SequenceTracker()
+    for seq in [10, 11, 12, 200, 13, 14]:  # 200: one late/stray packet, then the stream goes on
+        t.observe(seq)
+    assert (t.received, t.lost, t.reordered, t.restarts) == (6, 0, 1, 0)
+    for seq in [15, 16, 150, 151, 152, 154]:  # the sender restarted: its sequence goes on from 150
+        t.observe(seq)
+    assert (t.lost, t.reordered, t.restarts) == (1, 1, 1), "only 153 is lost; 150 was no late packet"
+    t.resync()
+    t.observe(7)
+    assert t.lost == 1, "after resync the next packet starts the count afresh"
+
+
 def test_duplicate_filter_window() -> None:
     f = DuplicateFilter(window_s=1.0)
     key = (1, 1, 5, 105, 123)

@@ -113,6 +113,19 @@ def test_play_pause_speed_and_as_fast_as_possible(tmp_path, flight) -> None:
         reader.close()
 
 
+def test_seeks_while_playing_are_not_counted_as_radio_loss(tmp_path, flight) -> None:
+    """The recording has no sequence gap; a seek makes the sequence jump, which is not a lost packet."""
+    with running_station(replay_config(tmp_path, flight, speed=4.0)) as gs:
+        c = httpx.Client(base_url=gs.url)
+        for target in (8.0, 2.0, 6.5, 1.0):
+            before = c.get("/api/status").json()["link"]["packets"]
+            assert c.post("/api/replay/seek", json={"time_s": target}).status_code == 200
+            wait_until(lambda b=before: c.get("/api/status").json()["link"]["packets"] > b + 200)
+        link = c.get("/api/status").json()["link"]
+    assert link["lost"] == 0 and link["loss_pct"] == 0.0, link
+    assert all(s["lost"] == 0 and s["reordered"] == 0 for s in link["senders"]), link["senders"]
+
+
 def test_jump_to_a_known_event(tmp_path, flight) -> None:
     with running_station(replay_config(tmp_path, flight, start_paused=True)) as gs:
         gs.station.hindsight = {"liftoff_s": 1.0, "apogee_s": 7.5, "burnout_s": [3.0]}

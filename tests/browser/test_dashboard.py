@@ -256,6 +256,15 @@ def test_phone_layout_fits_and_puts_numbers_first(phone_page):
     assert p.locator("#v-altitude").is_visible() and p.locator("#btn-pause").is_visible()
 
 
+def test_plots_list_no_onboard_series_for_a_flight_without_one(page):
+    """The simulated flight carries no flight-computer estimate: no empty 'onboard' legend entries."""
+    for plot in ("#plot-alt", "#plot-vs"):
+        entries = page.locator(f"{plot} .u-legend .u-series")
+        assert entries.count() == 3, f"{plot}: t, ours, onboard"
+        assert entries.nth(1).is_visible() and entries.nth(2).is_hidden(), plot
+    assert page.evaluate("window.apogee.lastState.onboard") is None
+
+
 def test_source_form_shows_the_servers_answer(page):
     page.locator("#source-conn").fill("udpin:127.0.0.1:0")
     page.locator("#source-form button[type=submit]").click()

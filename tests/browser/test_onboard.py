@@ -61,6 +61,10 @@ def test_onboard_altitude_and_speed_appear_beside_ours(browser, hedy_station):
         assert re.fullmatch(r"onboard -?\d+\.\d m/s", page.locator("#o-vspeed").inner_text().strip())
         assert page.locator("#v-altitude").inner_text().strip() not in ("", "–"), "our altitude beside it"
         assert page.locator("#o-phase").is_hidden(), "CATS sends no onboard state: no onboard phase"
+        for plot in ("#plot-alt", "#plot-vs"):
+            entry = page.locator(f"{plot} .u-legend .u-series").nth(2)
+            wait_for(entry.is_visible, what=f"the onboard legend entry of {plot}")
+            assert "onboard" in entry.inner_text()
     finally:
         page.close()
 

@@ -101,6 +101,14 @@
     opts.series.slice(1).forEach((s, i) => { s.label = names[i]; });
     if (key === "tilt" || key === "alt" || key === "vs") opts.series[2].dash = [4, 4];
     plots[key] = new uPlot(opts, [[], ...series[key].cols.map(() => [])], el);
+    if (key === "alt" || key === "vs") showOnboardLegend(plots[key], false);
+  }
+
+  // The "onboard" legend entry only once the flight computer's own estimate is there.
+  let onboardShown = false;
+  function showOnboardLegend(plot, show) {
+    const row = plot.root.querySelectorAll(".u-legend .u-series")[2];
+    if (row) row.style.display = show ? "" : "none";
   }
 
   function initPlots() {
@@ -207,6 +215,11 @@
     const t = m.time_s;
     if (!Number.isFinite(t)) return;
     const ob = m.onboard || {};
+    if (!onboardShown && m.onboard && plots.alt) {
+      onboardShown = true;
+      showOnboardLegend(plots.alt, true);
+      showOnboardLegend(plots.vs, true);
+    }
     pushPoint(series.alt, t, [m.altitude_m, ob.altitude_m]);
     pushPoint(series.vs, t, [m.vertical_speed_mps, ob.vertical_speed_mps]);
     pushPoint(series.acc, t, [m.accel_mps2, m.seed_accel_mps2]);

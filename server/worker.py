@@ -172,7 +172,7 @@ def worker_main(
     emit_period_s: float,
     checkpoint_every: int,
     calibration: dict | None = None,
-    min_emit_period_s: float = 0.0,
+    min_emit_period_s: float = 0.002,
 ) -> None:
     """The worker process: ``load``/``samples``/``stop`` in, ``state``/``events``/``checkpoint`` out.
 

@@ -135,6 +135,7 @@ _FIELDS: list[tuple] = [(name, np.int64) for name in COUNTERS] + [
     ("landing_s", np.float64),
     ("main_cand_s", np.float64),
     ("main_cand_vd", np.float64),
+    ("main_slow_t", np.float64),
     ("vd_ema", np.float64),
     ("land_start_t", np.float64),
     ("deploy_floor_mps2", np.float64),

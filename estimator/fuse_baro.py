@@ -6,9 +6,11 @@ Implements the ISA troposphere (ICAO Doc 7488) relative to the pad:
     T_pad  = 288.15 K − L · h_ISA(p_pad),   L = 0.0065 K/m
 
 and fuses it as ``z = h_baro``, ``h(x) = −p_d + b_baro``, ``H = [0 … −1 (p_d) … 1 (b_baro)]``,
-gated at ``baro_gate_sigma``. Not fused while the speed exceeds ``baro_max_speed_mps`` (and
-for ``baro_hold_after_speed_s`` after): dynamic pressure and transonic shocks at the static
-port make the reading wrong by hundreds of metres of "altitude".
+gated at ``baro_gate_sigma``, with the measurement 1σ of the flight phase (:func:`baro_sigma_m`:
+``baro_sigma_m`` on the pad and going up, ``baro_sigma_descent_m`` from apogee on). Not fused
+while the speed exceeds ``baro_max_speed_mps`` (and for ``baro_hold_after_speed_s`` after):
+dynamic pressure and transonic shocks at the static port make the reading wrong by hundreds of
+metres of "altitude".
 """
 
 from __future__ import annotations
@@ -49,6 +51,22 @@ def altitude_above_pad_m(pressure_pa: float, p_pad_pa: float, t_pad_k: float) ->
 
 
 @njit(cache=True)
+def baro_sigma_m(prm: np.ndarray, descending: bool) -> float:
+    """The barometric altitude's 1σ (m): ``baro_sigma_descent_m`` from apogee on, else ``baro_sigma_m``.
+
+    Under a parachute the static port sees the tumble, the spin and the swing: the CATS Hedy descent
+    (spinning at ~200 °/s, ±600 °/s twists) scatters 4–12 m about the onboard estimate in swings of
+    0.1–2 s, against 1.5–2 m in coast. Fused as independent 1 m readings at 100 Hz that correlated
+    scatter fails the gate until the height reset fires every few seconds (steps in height, tens of
+    m/s in the vertical velocity); at its real size it averages out.
+    """
+    p = prm[0]
+    if descending:
+        return max(p.baro_sigma_m, p.baro_sigma_descent_m)
+    return p.baro_sigma_m
+
+
+@njit(cache=True)
 def fuse_baro_kernel(
     x: np.ndarray,
     P: np.ndarray,
@@ -57,8 +75,11 @@ def fuse_baro_kernel(
     state_alt_m: float,
     speed_gated: bool,
     res: np.ndarray,
+    sigma_m: float,
 ) -> int:
     """Fuse one barometric altitude above the pad (in place). ``res`` (4,). Returns a BARO_* code.
+
+    ``sigma_m`` is the reading's 1σ (:func:`baro_sigma_m`).
 
     ``state_alt_m`` is the filter's altitude (−p_d) at the reading's valid time (the sensor's lag
     before its stamp, from the history ring); the correction is applied to the state of now.
@@ -80,21 +101,24 @@ def fuse_baro_kernel(
     h_idx[1] = DBB_I
     h_val[1] = 1.0
     y = altitude_m - (state_alt_m + x[BB_I])
-    if fuse_scalar(P, dx, h_idx, h_val, y, p.baro_sigma_m**2, p.baro_gate_sigma, res):
+    if fuse_scalar(P, dx, h_idx, h_val, y, sigma_m**2, p.baro_gate_sigma, res):
         inject(x, dx)
         return BARO_FUSED
     return BARO_REJECTED
 
 
 def fuse_baro(
-    x: np.ndarray, P: np.ndarray, altitude_m: float, params: FilterParams
+    x: np.ndarray, P: np.ndarray, altitude_m: float, params: FilterParams, *, descending: bool = False
 ) -> tuple[np.ndarray, np.ndarray, FuseResult]:
-    """Pure form: returns new ``(x, P, result)``; the speed gate is applied from ``x``'s velocity."""
+    """Pure form: returns new ``(x, P, result)``; the speed gate is applied from ``x``'s velocity,
+    ``descending`` (from apogee on) selects ``baro_sigma_descent_m``."""
     x = np.array(x, dtype=np.float64)
     P = np.array(P, dtype=np.float64)
     if x.shape != (NX,) or P.shape != (NE, NE):
         raise ValueError(f"fuse_baro: x must be ({NX},), P ({NE}, {NE}); got {x.shape}, {P.shape}")
     res = np.zeros(4)
     gated = float(np.linalg.norm(x[V_I : V_I + 3])) > params.baro_max_speed_mps
-    fuse_baro_kernel(x, P, params.to_record(), float(altitude_m), float(-x[P_I + 2]), gated, res)
+    prm = params.to_record()
+    sigma = baro_sigma_m(prm, bool(descending))
+    fuse_baro_kernel(x, P, prm, float(altitude_m), float(-x[P_I + 2]), gated, res, sigma)
     return x, P, FuseResult.from_row(res)

@@ -129,6 +129,10 @@ class FilterParams:
     # --- barometer ---
     use_baro: float = 1.0
     baro_sigma_m: float = 1.0
+    baro_sigma_descent_m: float = 5.0
+    """Barometric altitude 1σ from apogee on (m): the static port of a rocket tumbling and swinging under
+    its parachute reads several metres off in swings of up to seconds (CATS Hedy: 4–12 m RMS about the
+    onboard estimate, 1.5–2 m in coast); see fuse_baro.baro_sigma_m."""
     baro_gate_sigma: float = 5.0
     baro_max_speed_mps: float = 120.0
     """Above this speed the static port reads wrong (dynamic pressure, transonic shocks): no baro fuse."""
@@ -193,6 +197,9 @@ class FilterParams:
     the rate at the spike within main_confirm_window_s (a late ejection shock under the drogue does
     not slow the descent; a main does)."""
     main_confirm_window_s: float = 5.0
+    main_confirm_hold_s: float = 1.0
+    """… and the slower descent has held this long (s): the rebound after a drogue's snatch (CATS Hedy:
+    35 → 9 → 25 m/s within 3 s) or a velocity glitch is a moment of slow descent, a main is not."""
     no_gyro_descent_accel_sigma_mps2: float = 10.0
     """Without a working gyro (axial-only IMU) the attitude after apogee is unknown, so the descent is
     predicted at constant velocity with this acceleration noise (m/s²) and carried by the barometer."""

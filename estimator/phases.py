@@ -13,8 +13,10 @@ force ``f_a = (f_m − b_a)·a`` (the accelerometer along the rocket axis):
     drogue  → main     |f| > g + deploy_accel for 0.05 s, at least main_min_delay_s after the drogue,
                        dated to when |f| first rose 0.9 m/s² above g, confirmed when within
                        main_confirm_window_s the descent rate falls below main_slowdown_fraction of
-                       its value at the spike (both smoothed over VD_EMA_TIME_S; a late ejection
-                       shock under the drogue does not slow it)
+                       its value at the spike and stays there for main_confirm_hold_s (both smoothed
+                       over VD_EMA_TIME_S; a late ejection shock under the drogue does not slow it,
+                       the drogue's own snatch slows it for a moment — the rebound — and a glitch
+                       of the velocity estimate fakes a moment of slowdown; a main holds it)
     any descent → landed  still (| |f| − g | small, |ω| < landing_gyro_max (both adapted to the
                        pad noise, see step._adapt_static_thresholds): a canopy swings, the
                        ground does not) for landing_confirm_s, not contradicted by a moving GPS fix,
@@ -181,20 +183,28 @@ def update_phase(
             if t - m.phase_cand_t >= 0.05 and not math.isfinite(m.main_cand_s):
                 m.main_cand_s = m.phase_start_t if math.isfinite(m.phase_start_t) else m.phase_cand_t
                 m.main_cand_vd = m.vd_ema
+                m.main_slow_t = math.nan
         else:
             m.phase_cand_t = math.nan
         if math.isfinite(m.main_cand_s):
-            # confirmed by the slower descent a main gives (or at once when already slow)
-            slow = m.main_cand_vd < 2.0 * p.landing_speed_mps
-            if slow or (t - m.main_cand_s >= 0.3 and m.vd_ema < p.main_slowdown_fraction * m.main_cand_vd):
+            # confirmed by the slower descent a main gives, held (or at once when already slow)
+            already_slow = m.main_cand_vd < 2.0 * p.landing_speed_mps
+            slower = t - m.main_cand_s >= 0.3 and m.vd_ema < p.main_slowdown_fraction * m.main_cand_vd
+            if not slower:
+                m.main_slow_t = math.nan
+            elif not math.isfinite(m.main_slow_t):
+                m.main_slow_t = t
+            if already_slow or (slower and t - m.main_slow_t >= p.main_confirm_hold_s):
                 m.main_s = m.main_cand_s
                 m.phase = MAIN
                 m.phase_cand_t = math.nan
                 m.phase_start_t = math.nan
                 m.main_cand_s = math.nan
+                m.main_slow_t = math.nan
                 changed = True
-            elif t - m.main_cand_s > p.main_confirm_window_s:
+            elif t - m.main_cand_s > p.main_confirm_window_s and not slower:
                 m.main_cand_s = math.nan  # a shock, not a main: keep looking
+                m.main_slow_t = math.nan
 
     # landing, from any descent phase: still (a parachute swings, the ground does not) and not
     # contradicted by GPS (a recent fix moving faster than landing_speed)

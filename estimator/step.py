@@ -31,6 +31,7 @@ from estimator.fuse_baro import (
     BARO_REJECTED,
     BARO_SPEED_GATED,
     altitude_above_pad_m,
+    baro_sigma_m,
     fuse_baro_kernel,
     isa_pad_temperature_k,
 )
@@ -712,7 +713,9 @@ def baro_step(
         gated = False  # the filter's speed ran away, or a very long fast flight: trust the barometer again
     then = np.empty(6)
     history_state(hist, mem, t - p.baro_delay_s, x, then)
-    code = fuse_baro_kernel(x, P, prm, h, -then[2], gated, res)
+    descending = m.phase >= APOGEE and m.phase != LANDED
+    sigma = baro_sigma_m(prm, descending)
+    code = fuse_baro_kernel(x, P, prm, h, -then[2], gated, res, sigma)
     if code == BARO_FUSED:
         m.n_baro_fused += 1
         m.baro_bad_t0 = math.nan
@@ -723,7 +726,7 @@ def baro_step(
             m.baro_bad_h0 = h
         elif t - m.baro_bad_t0 > p.baro_reset_timeout_s and m.phase != PAD and m.phase != LANDED:
             rate = (h - m.baro_bad_h0) / (t - m.baro_bad_t0)  # the barometer's climb rate over the streak
-            _baro_reset(x, P, mem, hist, prm, t, h - x[BB_I] - (-then[2]), rate)
+            _baro_reset(x, P, mem, hist, prm, t, h - x[BB_I] - (-then[2]), rate, sigma)
             m.baro_bad_t0 = math.nan
     elif code == BARO_SPEED_GATED:
         m.n_baro_speed_gated += 1
@@ -745,16 +748,16 @@ def _baro_reset(
     t: float,
     dh_m: float,
     climb_mps: float,
+    sigma_m: float,
 ) -> None:
     """Height reset to the barometer after persistent rejection (PX4 ``resetHeightToBaro``).
 
     Implements: p_d ← p_d − Δh (Δh = h_baro − b_baro − h_state(then)); v_d ← −ḣ_baro, the barometer's
     mean climb rate over the rejected stretch, when that disagrees with v_d by more than
-    BARO_RESET_VEL_SIGMA; the history ring shifted by the same; P_pd,pd ← σ_baro²,
+    BARO_RESET_VEL_SIGMA; the history ring shifted by the same; P_pd,pd ← σ_baro² (``sigma_m``, the phase's),
     σ_vd ≥ BARO_RESET_VEL_SIGMA, their cross-covariances zeroed. Before apogee the running maximum
     restarts from the reset height (the pre-reset one was the drift's).
     """
-    p = prm[0]
     m = mem[0]
     x[P_I + 2] -= dh_m
     dv = 0.0
@@ -772,7 +775,7 @@ def _baro_reset(
             P[i, j] = 0.0
             P[j, i] = 0.0
         P[i, i] = keep
-    P[DP_I + 2, DP_I + 2] = p.baro_sigma_m**2
+    P[DP_I + 2, DP_I + 2] = sigma_m**2
     P[DV_I + 2, DV_I + 2] = max(P[DV_I + 2, DV_I + 2], BARO_RESET_VEL_SIGMA_MPS**2)
     if m.phase == BOOST or m.phase == COAST:
         m.max_alt_m = -x[P_I + 2]

@@ -117,3 +117,50 @@ def test_cats_2d_fixes_hold_the_horizontal_position(tmp_path: Path) -> None:
         f"horizontal distance ours vs the fixes: last {err[-1]:.0f} m (allowed {CATS_LAST_FIX_TOL_M:.0f}), "
         f"median in flight {np.median(err):.0f} m (allowed {CATS_MEDIAN_TOL_M:.0f})"
     )
+
+
+CATS_DESCENT = DATA / "cats_hedy_descent_cut"
+"""Hedy to ts = 60 s: apogee, the ejection, the parachute's snatch and 20 s of a tumbling descent."""
+DESCENT_WINDOW_S = (42.0, 61.0)
+"""Vehicle time (ts + 1 s) after the snatch and its rebound, under the one parachute."""
+DESCENT_VD_MAX_ERR_MPS = 15.0
+DESCENT_VD_RMS_ERR_MPS = 6.0
+DESCENT_H_MAX_ERR_M = 25.0
+DESCENT_VD_STEP_MPS = 2.0
+"""Largest change of the vertical velocity between two 100 Hz rows (a 200 m/s² step; the snatch is over)."""
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("hindsight", [True, False], ids=["headless", "live"])
+def test_cats_tumbling_descent_is_smooth_and_no_main(tmp_path: Path, hindsight: bool) -> None:
+    """Under its one parachute the Hedy rocket spins at ~200 °/s and its barometer scatters 4–12 m
+    about the onboard estimate. Fused as 1 m readings that scatter failed the gate into a height
+    reset every few seconds: steps of tens of metres, vertical velocity jumping by 35–80 m/s, and one
+    such jump confirmed a false main 2.4 s after the drogue. Ours must follow the flight computer's
+    own smooth descent and mark no main."""
+    import numpy as np
+
+    tlog = tmp_path / "flight.tlog"
+    write_imported_tlog(import_flight("cats", [CATS_DESCENT]), tlog)
+    ref = read_onboard_reference(tlog)
+    est = run(read_sensor_log(tlog), hindsight=hindsight)
+    t, vd, h = est.time_s, est.vel_ned_mps[:, 2], -est.pos_ned_m[:, 2]
+    s = (t > DESCENT_WINDOW_S[0]) & (t < DESCENT_WINDOW_S[1])
+    onboard_vd = np.interp(t, ref.time_s, -ref.vertical_speed_mps)
+    onboard_h = np.interp(t, ref.time_s, ref.height_m)
+    # the premise: one deployment — the onboard descent rate never slows to a main's
+    assert float(onboard_vd[s].min()) > 15.0, f"onboard descent rate down to {onboard_vd[s].min():.1f} m/s"
+    assert est.events.drogue_s is not None and est.events.main_s is None, est.events.to_dict()
+    assert est.counters["n_baro_reset"] == 0, est.counters
+    err = vd[s] - onboard_vd[s]
+    assert float(np.abs(err).max()) <= DESCENT_VD_MAX_ERR_MPS, (
+        f"vertical velocity ours − onboard up to {np.abs(err).max():.1f} m/s "
+        f"(allowed {DESCENT_VD_MAX_ERR_MPS})"
+    )
+    assert float(np.sqrt(np.mean(err**2))) <= DESCENT_VD_RMS_ERR_MPS, (
+        f"rms {np.sqrt(np.mean(err**2)):.1f} m/s"
+    )
+    h_err = float(np.abs(h[s] - onboard_h[s]).max())
+    assert h_err <= DESCENT_H_MAX_ERR_M, f"height ours − onboard up to {h_err:.1f} m"
+    step = float(np.abs(np.diff(vd[s])).max())
+    assert step <= DESCENT_VD_STEP_MPS, f"vertical velocity steps by {step:.1f} m/s between two rows"

@@ -13,7 +13,7 @@ from estimator.fuse_baro import altitude_above_pad_m, fuse_baro, isa_pad_tempera
 from estimator.fuse_gps import derived_velocity, fuse_gps
 from estimator.fuse_static import fuse_static
 from estimator.params import FilterParams
-from estimator.state_layout import BA, BB, DBA, DP, DTHETA, DV, NE, NX, POS, Q, V
+from estimator.state_layout import BA, BB, DBA, DBB, DP, DTHETA, DV, NE, NX, POS, Q, V
 
 G = 9.80665
 
@@ -111,6 +111,20 @@ def test_baro_fuses_toward_the_reading_and_is_gated_at_speed() -> None:
     x2, _, res2 = fuse_baro(x_fast, P_fast, 103.0, FilterParams())
     assert not res2.accepted and math.isnan(res2.test_ratio)
     assert np.array_equal(x2, x_fast)
+
+
+def test_baro_under_a_parachute_takes_its_descent_sigma() -> None:
+    # GIVEN a descent at 100 m whose barometer reads 8 m high (a tumbling rocket's static port)
+    x, P = state(vel=(0.0, 0.0, 25.0))
+    P[DP, DP] = np.eye(3) * 0.5**2
+    # WHEN fused with the ascent's 1 m, THEN 8 m is outside the 5σ gate: rejected
+    _, _, res_up = fuse_baro(x, P, 108.0, FilterParams())
+    assert not res_up.accepted and res_up.test_ratio > 1.0
+    # WHEN fused as a descent reading (baro_sigma_descent_m = 5 m), THEN accepted, with a small gain
+    x_d, _, res_d = fuse_baro(x, P, 108.0, FilterParams(), descending=True)
+    assert res_d.accepted
+    assert res_d.innovation_var == pytest.approx(0.5**2 + 5.0**2 + P[DBB, DBB], rel=1e-6)
+    assert 100.0 < -x_d[POS][2] < 100.5
 
 
 def test_gravity_update_levels_a_tilted_pad_estimate() -> None:

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from estimator.filter_memory import APOGEE, BOOST, COAST, PAD, new_memory
+from estimator.filter_memory import APOGEE, BOOST, COAST, DROGUE, MAIN, PAD, new_memory
 from estimator.params import FilterParams
 from estimator.phases import predict_apogee, predict_landing, update_phase
 from estimator.state_layout import NX, P_I, Q_I, V_I
@@ -68,3 +68,46 @@ def test_detector_walks_pad_boost_coast_apogee() -> None:
     v_burnout = (8 * G - G) * 2.0
     t_apogee = 3.0 + v_burnout / (G + 1.0)
     assert m["apogee_s"] == pytest.approx(t_apogee, abs=0.02)
+
+
+def _descent(profile, params: FilterParams | None = None) -> np.ndarray:
+    """Run the detector from DROGUE over ``profile(t) -> (v_d, |f|)``, 100 Hz from t = 0 (the drogue)."""
+    mem = new_memory()
+    mem[0]["phase"] = DROGUE
+    mem[0]["drogue_s"] = 0.0
+    prm = (params or FilterParams()).to_record()
+    x = np.zeros(NX)
+    x[Q_I] = 1.0
+    x[P_I + 2] = -2000.0
+    for i in range(int(20.0 / 0.01)):
+        t = i * 0.01
+        vd, f = profile(t)
+        x[V_I + 2] = vd
+        update_phase(mem, prm, t, x, f, f, 1.0, G)
+    return mem
+
+
+def test_a_shock_and_a_velocity_glitch_under_the_drogue_is_not_a_main() -> None:
+    # GIVEN a drogue descent at 30 m/s, a 5 g shock at t = 2.4 s (a snatch, a late ejection) and the
+    # velocity estimate glitching to 20 m/s upwards for 0.4 s after it (a height reset's kick)
+    def profile(t: float) -> tuple[float, float]:
+        f = 5 * G if 2.4 <= t < 2.9 else G
+        return (-20.0 if 3.0 <= t < 3.4 else 30.0), f
+
+    # THEN no main: the smoothed rate dips below the slowdown for ~0.5 s, shorter than the hold;
+    # without the hold the glitch confirms one, dated to the shock
+    assert math.isnan(_descent(profile)[0]["main_s"])
+    glitched = _descent(profile, FilterParams(main_confirm_hold_s=0.0))[0]
+    assert glitched["main_s"] == pytest.approx(2.4, abs=0.02)
+
+
+def test_a_main_slows_the_descent_for_good() -> None:
+    # GIVEN the drogue's 25 m/s, a main opening at t = 6 s (a 4 g spike), then 6 m/s to the ground
+    def profile(t: float) -> tuple[float, float]:
+        f = 4 * G if 6.0 <= t < 6.5 else G
+        return (25.0 if t < 6.0 else max(6.0, 25.0 - 30.0 * (t - 6.0))), f
+
+    mem = _descent(profile)
+    # THEN the main is dated to the spike and the phase is MAIN
+    assert mem[0]["main_s"] == pytest.approx(6.0, abs=0.02)
+    assert mem[0]["phase"] == MAIN

@@ -113,6 +113,8 @@ _FIELDS: list[tuple] = [(name, np.int64) for name in COUNTERS] + [
     ("baro_bad_t0", np.float64),
     ("baro_bad_h0", np.float64),
     ("baro_gate_t0", np.float64),
+    ("baro_fused_t", np.float64),
+    ("baro_scatter", np.float64, (4,)),
     ("baro_rate_h", np.float64),
     ("baro_rate_t", np.float64),
     ("baro_rate_mps", np.float64),

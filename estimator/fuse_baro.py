@@ -50,9 +50,49 @@ def altitude_above_pad_m(pressure_pa: float, p_pad_pa: float, t_pad_k: float) ->
     return (t_pad_k / ISA_LAPSE_K_PER_M) * (1.0 - (pressure_pa / p_pad_pa) ** ISA_EXPONENT)
 
 
+SCATTER_VAR_TIMES = 4.0
+"""The scatter's variance is averaged over this many baro_scatter_time_s."""
+
+
 @njit(cache=True)
-def baro_sigma_m(prm: np.ndarray, descending: bool) -> float:
-    """The barometric altitude's 1σ (m): ``baro_sigma_descent_m`` from apogee on, else ``baro_sigma_m``.
+def track_baro_scatter(track: np.ndarray, t: float, altitude_m: float, tau_s: float) -> float:
+    """Update the barometer's own scatter from one reading; returns it (m, RMS). ``track`` (4,) =
+    (time, level, rate, variance), time NaN before the first reading.
+
+    Implements the critically damped α-β tracker (a constant-rate model) and the mean square of its
+    one-step residual:
+
+        r = h − (L + Ḣ Δt),   L ← L + Ḣ Δt + α r,   Ḣ ← Ḣ + β r / Δt,   α = min(1, Δt/τ),  β = α²/(2 − α)
+        σ² ← σ² + min(1, Δt / (k τ)) (r² − σ²),   k = SCATTER_VAR_TIMES
+
+    independent of the filter's state: what the barometer does by itself over ~τ (white noise gives
+    about its σ; a static port swinging under a parachute its swings; a real acceleration a adds
+    ~a τ², which deserves less trust too).
+    """
+    if not math.isfinite(track[0]):
+        track[0] = t
+        track[1] = altitude_m
+        track[2] = 0.0
+        track[3] = 0.0
+        return 0.0
+    dt = t - track[0]
+    if not dt > 0.0:
+        return math.sqrt(track[3])
+    a = min(1.0, dt / tau_s)
+    b = a * a / (2.0 - a)
+    predicted = track[1] + track[2] * dt
+    r = altitude_m - predicted
+    track[0] = t
+    track[1] = predicted + a * r
+    track[2] += b * r / dt
+    track[3] += min(1.0, dt / (SCATTER_VAR_TIMES * tau_s)) * (r * r - track[3])
+    return math.sqrt(track[3])
+
+
+@njit(cache=True)
+def baro_sigma_m(prm: np.ndarray, descending: bool, scatter_m: float = 0.0) -> float:
+    """The barometric altitude's 1σ (m): ``baro_sigma_m``; from apogee on at least ``baro_sigma_descent_m``
+    and the barometer's own scatter (:func:`track_baro_scatter`).
 
     Under a parachute the static port sees the tumble, the spin and the swing: the CATS Hedy descent
     (spinning at ~200 °/s, ±600 °/s twists) scatters 4–12 m about the onboard estimate in swings of
@@ -62,7 +102,8 @@ def baro_sigma_m(prm: np.ndarray, descending: bool) -> float:
     """
     p = prm[0]
     if descending:
-        return max(p.baro_sigma_m, p.baro_sigma_descent_m)
+        s = scatter_m if math.isfinite(scatter_m) else 0.0
+        return max(p.baro_sigma_m, p.baro_sigma_descent_m, s)
     return p.baro_sigma_m
 
 

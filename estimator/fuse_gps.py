@@ -25,7 +25,12 @@ interval, valid at its midpoint, σ² = 2 σ_h² / Δt²), compared with the ine
 for the heading reset and then fused as the N/E velocity (and used by the reset).
 
 Reset: when every fix has been rejected for ``gps_reset_timeout_s`` (a long dropout or a
-diverged solution) position and velocity are reset to the GPS fix (PX4 ``resetHorizontal…``).
+diverged solution) position and velocity are reset to the GPS fix (PX4 ``resetHorizontal…``) —
+the height only when the barometer is not holding it (no baro reading fused within
+``gps_reset_timeout_s``): the barometer is the height reference, as in PX4 (TARS Intrepid III
+re-acquires after the boost with 3-D fixes whose altitude climbs from 220 m while the rocket is
+at 4400 m; resetting the height to them, and the barometer's reset back 2 s later, made the height
+jump by 3.7 km three times).
 """
 
 from __future__ import annotations
@@ -291,9 +296,12 @@ def fuse_gps_kernel(
     if not math.isfinite(m.gps_last_accept_t):
         m.gps_last_accept_t = t
     if t - m.gps_last_accept_t > p.gps_reset_timeout_s and horizontal_ok:
-        # reset position (and velocity) to the fix, shifted by what the state did since "then"
+        # reset position (and velocity) to the fix, shifted by what the state did since "then";
+        # not the height (nor the vertical velocity) while the barometer holds it
+        baro_holds = math.isfinite(m.baro_fused_t) and t - m.baro_fused_t <= p.gps_reset_timeout_s
+        keep_height = horizontal_only or baro_holds
         for k in range(3):
-            if horizontal_only and k == 2:
+            if keep_height and k == 2:
                 continue
             x[P_I + k] += y[k]
             if have_vel or (use_derived and k < 2):
@@ -301,7 +309,7 @@ def fuse_gps_kernel(
         for k in range(6):
             if k >= 3 and not (have_vel or (use_derived and k < 5)):
                 continue
-            if horizontal_only and (k == 2 or k == 5):
+            if keep_height and (k == 2 or k == 5):
                 continue
             i = idx[k]
             for j in range(NE):

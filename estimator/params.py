@@ -133,6 +133,10 @@ class FilterParams:
     """Barometric altitude 1σ from apogee on (m): the static port of a rocket tumbling and swinging under
     its parachute reads several metres off in swings of up to seconds (CATS Hedy: 4–12 m RMS about the
     onboard estimate, 1.5–2 m in coast); see fuse_baro.baro_sigma_m."""
+    baro_scatter_time_s: float = 0.5
+    """From apogee on the 1σ is also at least the barometer's own scatter: the RMS (over ~4× this) of
+    the readings about an α-β track of them with this time constant (s); see fuse_baro.track_baro_scatter.
+    TARS Intrepid III's descent: 20–23 m for 30 s, then 7–10 m."""
     baro_gate_sigma: float = 5.0
     baro_max_speed_mps: float = 120.0
     """Above this speed the static port reads wrong (dynamic pressure, transonic shocks): no baro fuse."""

@@ -34,6 +34,7 @@ from estimator.fuse_baro import (
     baro_sigma_m,
     fuse_baro_kernel,
     isa_pad_temperature_k,
+    track_baro_scatter,
 )
 from estimator.fuse_gps import (
     GPS_FUSED,
@@ -699,6 +700,7 @@ def baro_step(
         m.t_pad_k = isa_pad_temperature_k(pressure_pa)
         x[BB_I] = x[P_I + 2]
     h = altitude_above_pad_m(pressure_pa, m.p0_pa, m.t_pad_k)
+    scatter = track_baro_scatter(m.baro_scatter, t, h, p.baro_scatter_time_s)
     speed = math.sqrt(x[V_I] ** 2 + x[V_I + 1] ** 2 + x[V_I + 2] ** 2)
     if speed > p.baro_max_speed_mps and (m.phase == BOOST or m.phase == COAST):
         # (only going up: a fast descent is no transonic ascent, and a descent the filter thinks fast
@@ -714,11 +716,12 @@ def baro_step(
     then = np.empty(6)
     history_state(hist, mem, t - p.baro_delay_s, x, then)
     descending = m.phase >= APOGEE and m.phase != LANDED
-    sigma = baro_sigma_m(prm, descending)
+    sigma = baro_sigma_m(prm, descending, scatter)
     code = fuse_baro_kernel(x, P, prm, h, -then[2], gated, res, sigma)
     if code == BARO_FUSED:
         m.n_baro_fused += 1
         m.baro_bad_t0 = math.nan
+        m.baro_fused_t = t
     elif code == BARO_REJECTED:
         m.n_baro_rejected += 1
         if not math.isfinite(m.baro_bad_t0):

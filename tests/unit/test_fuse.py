@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from estimator import quaternion as quat
-from estimator.fuse_baro import altitude_above_pad_m, fuse_baro, isa_pad_temperature_k
-from estimator.fuse_gps import derived_velocity, fuse_gps
+from estimator.filter_memory import HISTORY_COLS, HISTORY_LEN, new_memory
+from estimator.fuse_baro import altitude_above_pad_m, fuse_baro, isa_pad_temperature_k, track_baro_scatter
+from estimator.fuse_gps import GPS_RESET, GPS_ROWS, derived_velocity, fuse_gps, fuse_gps_kernel
 from estimator.fuse_static import fuse_static
 from estimator.params import FilterParams
 from estimator.state_layout import BA, BB, DBA, DBB, DP, DTHETA, DV, NE, NX, POS, Q, V
@@ -125,6 +126,50 @@ def test_baro_under_a_parachute_takes_its_descent_sigma() -> None:
     assert res_d.accepted
     assert res_d.innovation_var == pytest.approx(0.5**2 + 5.0**2 + P[DBB, DBB], rel=1e-6)
     assert 100.0 < -x_d[POS][2] < 100.5
+
+
+def test_baro_scatter_is_the_readings_own_noise_about_their_trend() -> None:
+    # GIVEN a descent at 25 m/s read at 100 Hz with white noise of 3 m (independent of any filter)
+    rng = np.random.default_rng(7)
+    t = np.arange(0.0, 30.0, 0.01)
+    h = 3000.0 - 25.0 * t + rng.normal(0.0, 3.0, len(t))
+    track = np.full(4, np.nan)
+    got = [track_baro_scatter(track, ti, hi, 0.5) for ti, hi in zip(t, h, strict=True)]
+    # THEN after a few seconds the scatter is the noise (the α-β residual adds ~10 %), not the descent
+    assert np.median(got[1000:]) == pytest.approx(3.0, rel=0.2), np.median(got[1000:])
+    # GIVEN the same descent without noise but swinging ±10 m at 1 Hz (a static port under a canopy)
+    track = np.full(4, np.nan)
+    swing = [
+        track_baro_scatter(track, ti, 3000.0 - 25.0 * ti + 10.0 * math.sin(2 * math.pi * ti), 0.5) for ti in t
+    ]
+    # THEN the swing shows as scatter of metres
+    assert np.median(swing[1000:]) > 3.0, np.median(swing[1000:])
+
+
+def _gps_reset(baro_fused_ago_s: float) -> np.ndarray:
+    """One fix after 5 s of rejected ones, 300 m north and 3 km below the state (a converging receiver)."""
+    x, P = state(pos=(0.0, 0.0, -4000.0), vel=(0.0, 0.0, 40.0))
+    mem = new_memory()
+    mem[0]["yaw_known"] = 1
+    mem[0]["gps_last_accept_t"] = 5.0
+    mem[0]["baro_fused_t"] = 10.0 - baro_fused_ago_s
+    res = np.zeros((GPS_ROWS, 4))
+    code = fuse_gps_kernel(
+        x, P, mem, np.zeros((HISTORY_LEN, HISTORY_COLS)), FilterParams(gps_delay_s=0.0).to_record(), 10.0,
+        np.array([300.0, 0.0, -1000.0]), np.full(3, np.nan), 1.5, 3.0, 0.3, res, False, np.full(2, np.nan),
+        math.nan, 0.0,
+    )  # fmt: skip
+    assert code == GPS_RESET
+    return x
+
+
+def test_gps_reset_leaves_the_height_to_a_working_barometer() -> None:
+    # WHEN the barometer was fused 0.1 s ago, THEN the reset moves north/east only
+    x = _gps_reset(0.1)
+    assert x[POS][0] == pytest.approx(300.0) and x[POS][2] == pytest.approx(-4000.0)
+    # WHEN no baro reading was fused for longer than the GPS timeout, THEN the height is reset too
+    x = _gps_reset(math.inf)
+    assert x[POS][2] == pytest.approx(-1000.0)
 
 
 def test_gravity_update_levels_a_tilted_pad_estimate() -> None:

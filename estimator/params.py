@@ -207,6 +207,15 @@ class FilterParams:
     no_gyro_descent_accel_sigma_mps2: float = 10.0
     """Without a working gyro (axial-only IMU) the attitude after apogee is unknown, so the descent is
     predicted at constant velocity with this acceleration noise (m/s²) and carried by the barometer."""
+    canopy_baro_bias_z: float = 3.0
+    """Under a parachute, the barometer's innovation normalised by its nominal descent σ (y/√S) and
+    averaged over step.CANOPY_Z_TIME_S beyond ± this: the accelerometer-propagated descent disagrees
+    with the barometer persistently (a consistent filter's mean is 0: the 20 simulated flights of
+    bench.estimator_accuracy reach 1.8, at touchdown; CATS Hedy stays below; TARS Intrepid III, its
+    IMU at 38 Hz in a tumbling descent, crosses it soon after the drogue) — from then on, for the
+    rest of the descent, the descent is predicted at constant velocity (step.imu_step)."""
+    canopy_accel_sigma_mps2: float = 10.0
+    """… with this acceleration noise (m/s²), carried by the barometer and GPS."""
     landing_speed_mps: float = 2.0
     landing_gyro_max_rps: float = math.radians(2.0)
     landing_confirm_s: float = 1.0

@@ -25,7 +25,7 @@ from numba import njit
 
 from estimator import nbmath
 from estimator.alignment import detect_axis_kernel, initial_attitude_kernel
-from estimator.filter_memory import APOGEE, BOOST, COAST, LANDED, PAD
+from estimator.filter_memory import APOGEE, BOOST, COAST, DROGUE, LANDED, MAIN, PAD
 from estimator.fuse_baro import (
     BARO_FUSED,
     BARO_REJECTED,
@@ -436,16 +436,20 @@ def imu_step(
     if gyro_clipped:
         extra_att += (p.clip_gyro_sigma_rps * dt) ** 2
     f_ned = ws_v[14, :3]
-    if m.gyro_moved == 0 and m.phase >= APOGEE and m.phase != LANDED:
+    no_gyro_descent = m.gyro_moved == 0 and m.phase >= APOGEE and m.phase != LANDED
+    inertial_off = m.canopy_cv == 1 and (m.phase == DROGUE or m.phase == MAIN)
+    if no_gyro_descent or inertial_off:
         # no gyro (axial-only IMU): after apogee the rocket turns over unseen, so the accelerometer
         # cannot be resolved in NED — predict at constant velocity (f = Rᵀ(0, 0, −g) + b_a) and let
-        # the barometer carry the descent
+        # the barometer carry the descent; the same under a parachute once the barometer has shown
+        # the accelerometer's descent persistently wrong (baro_step: a tumbling IMU, a lost attitude)
         R = ws_m[0]
         nbmath.q_to_R(x[Q_I : Q_I + 4], R)
         f_const = ws_v[17, :3]
         for i in range(3):
             f_const[i] = -m.g0 * R[2, i] + x[BA_I + i]
-        extra_vel += (p.no_gyro_descent_accel_sigma_mps2 * dt) ** 2
+        sigma_a = p.no_gyro_descent_accel_sigma_mps2 if no_gyro_descent else p.canopy_accel_sigma_mps2
+        extra_vel += (sigma_a * dt) ** 2
         predict_kernel(
             x, P, m.w_prev, w_m, f_const, f_const, dt, axis_b, m.g0, prm, noise_mode, extra_att, extra_vel,
             f_ned, ws_m, ws_v,
@@ -718,6 +722,8 @@ def baro_step(
     descending = m.phase >= APOGEE and m.phase != LANDED
     sigma = baro_sigma_m(prm, descending, scatter)
     code = fuse_baro_kernel(x, P, prm, h, -then[2], gated, res, sigma)
+    if (m.phase == DROGUE or m.phase == MAIN) and code in (BARO_FUSED, BARO_REJECTED):
+        _watch_canopy_descent(mem, prm, t, res[0], res[1] - sigma**2 + prm[0].baro_sigma_descent_m ** 2)
     if code == BARO_FUSED:
         m.n_baro_fused += 1
         m.baro_bad_t0 = math.nan
@@ -735,6 +741,34 @@ def baro_step(
         m.n_baro_speed_gated += 1
         m.baro_bad_t0 = math.nan
     return code
+
+
+CANOPY_Z_TIME_S = 5.0
+"""Time constant of the mean normalised baro innovation under a parachute (s)."""
+
+
+@njit(cache=True)
+def _watch_canopy_descent(mem: np.ndarray, prm: np.ndarray, t: float, y: float, s: float) -> None:
+    """Latch ``canopy_cv`` when the barometer persistently disagrees with the inertial descent.
+
+    Implements: z̄ ← z̄ + min(1, Δt/τ) (y/√S − z̄) over the readings under a parachute (τ =
+    CANOPY_Z_TIME_S, z̄ = 0 at the first); ``canopy_cv`` = 1 once |z̄| > canopy_baro_bias_z. S is the
+    innovation variance with the nominal descent 1σ (baro_sigma_descent_m), not the scatter-widened
+    one: a port scattering 20 m must not hide a 40 m bias (the scatter averages out of z̄, a bias not).
+    """
+    p = prm[0]
+    m = mem[0]
+    if not (s > 0.0 and math.isfinite(y)):
+        return
+    z = y / math.sqrt(s)
+    if not math.isfinite(m.canopy_baro_z):
+        m.canopy_baro_z = 0.0
+        m.canopy_z_t = t
+    dt = t - m.canopy_z_t
+    m.canopy_z_t = t
+    m.canopy_baro_z += min(1.0, max(dt, 0.0) / CANOPY_Z_TIME_S) * (z - m.canopy_baro_z)
+    if abs(m.canopy_baro_z) > p.canopy_baro_bias_z:
+        m.canopy_cv = 1
 
 
 BARO_RESET_VEL_SIGMA_MPS = 10.0

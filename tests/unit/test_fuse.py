@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from estimator import quaternion as quat
-from estimator.filter_memory import HISTORY_COLS, HISTORY_LEN, new_memory
+from estimator.filter_memory import DROGUE, HISTORY_COLS, HISTORY_LEN, new_memory
 from estimator.fuse_baro import altitude_above_pad_m, fuse_baro, isa_pad_temperature_k, track_baro_scatter
 from estimator.fuse_gps import GPS_RESET, GPS_ROWS, derived_velocity, fuse_gps, fuse_gps_kernel
 from estimator.fuse_static import fuse_static
@@ -170,6 +170,28 @@ def test_gps_reset_leaves_the_height_to_a_working_barometer() -> None:
     # WHEN no baro reading was fused for longer than the GPS timeout, THEN the height is reset too
     x = _gps_reset(math.inf)
     assert x[POS][2] == pytest.approx(-1000.0)
+
+
+def test_canopy_watch_turns_the_accelerometer_off_only_on_a_persistent_baro_bias() -> None:
+    from estimator.step import _watch_canopy_descent
+
+    rng = np.random.default_rng(3)
+    prm = FilterParams().to_record()
+    s = 5.0**2 + 1.0  # the nominal descent σ² plus the state's height variance
+    # GIVEN 30 s of baro innovations at 40 Hz under the drogue: pure noise of 2.5 σ (a swinging port)
+    mem = new_memory()
+    mem[0]["phase"] = DROGUE
+    for k in range(1200):
+        _watch_canopy_descent(mem, prm, 30.0 + k / 40.0, rng.normal(0.0, 2.5 * math.sqrt(s)), s)
+    # THEN the accelerometer stays in use
+    assert mem[0]["canopy_cv"] == 0, mem[0]["canopy_baro_z"]
+    # GIVEN the same noise on a 25 m (4.9 σ) bias: the inertial descent runs away from the barometer
+    mem = new_memory()
+    mem[0]["phase"] = DROGUE
+    for k in range(1200):
+        _watch_canopy_descent(mem, prm, 30.0 + k / 40.0, 25.0 + rng.normal(0.0, 2.5 * math.sqrt(s)), s)
+    # THEN it is latched: the descent goes on at constant velocity, carried by the barometer
+    assert mem[0]["canopy_cv"] == 1
 
 
 def test_gravity_update_levels_a_tilted_pad_estimate() -> None:

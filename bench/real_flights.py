@@ -79,6 +79,12 @@ class RocketResult:
     onboard_stages: int = 0
     tilt_rms_deg: float | None = None
     last_fix_distance_m: float = math.nan
+    descent_vd_rms_mps: float = math.nan
+    """Under the parachute (drogue + 5 s to landing or the end): our vertical speed vs the onboard one
+    (its d(height)/dt over 2 s where the flight computer gives none), RMS."""
+    descent_vd_step_mps: float = math.nan
+    """… and the largest change of our vertical speed between two rows (a height reset's kick)."""
+    baro_resets: int = 0
     attitude: bool = True
     seconds: float = 0.0
     warnings: int = 0
@@ -232,10 +238,49 @@ def rocket_flight(name, label, flight, log, ref, config, slug: str) -> RocketRes
         ne_fix = _ne_from(origin[0], origin[1], lat[-1:], lon[-1:])[0]
         i = min(int(np.searchsorted(est.time_s, t_fix[-1])), len(est.time_s) - 1)
         result.last_fix_distance_m = float(np.hypot(*(est.pos_ned_m[i, :2] - ne_fix)))
+    _descent_quality(result, est, ref, ours)
     result.ok = True
     result.seconds = time.perf_counter() - t0
     result.png = _plot_rocket(name, est, ref, ours, onboard, flight.report.attitude_available, slug)
     return result
+
+
+def _onboard_vertical_speed(ref) -> np.ndarray:
+    """The flight computer's vertical speed (m/s up); where it gives none, the slope of its height
+    over 2 s (a least-squares line through the samples within ±1 s)."""
+    v = np.asarray(ref.vertical_speed_mps, dtype=np.float64)
+    if len(v) and np.isfinite(v).mean() >= 0.8:
+        return v
+    t, h = np.asarray(ref.time_s), np.asarray(ref.height_m)
+    out = np.full(len(t), np.nan)
+    lo = np.searchsorted(t, t - 1.0)
+    hi = np.searchsorted(t, t + 1.0)
+    for i in range(len(t)):
+        tt, hh = t[lo[i] : hi[i]], h[lo[i] : hi[i]]
+        ok = np.isfinite(hh)
+        if ok.sum() >= 3:
+            out[i] = np.polyfit(tt[ok], hh[ok], 1)[0]
+    return out
+
+
+def _descent_quality(result: RocketResult, est, ref, ours: dict) -> None:
+    result.baro_resets = int(est.counters.get("n_baro_reset", 0))
+    if ours["drogue_s"] is None or not len(ref.time_s):
+        return
+    end = min(
+        ours["landing_s"] if ours["landing_s"] is not None else math.inf,
+        float(est.time_s[-1]),
+        float(ref.time_s[-1]),
+    )
+    s = (est.time_s > ours["drogue_s"] + 5.0) & (est.time_s < end)
+    if s.sum() < 10:
+        return
+    ref_v = _onboard_vertical_speed(ref)
+    finite = np.isfinite(ref_v)
+    ours_v = -est.vel_ned_mps[s, 2]
+    onboard_v = np.interp(est.time_s[s], ref.time_s[finite], ref_v[finite])
+    result.descent_vd_rms_mps = _rms(ours_v - onboard_v)
+    result.descent_vd_step_mps = float(np.abs(np.diff(ours_v)).max())
 
 
 def _plot_rocket(name, est, ref, ours, onboard, attitude: bool, slug: str) -> str:
@@ -450,12 +495,12 @@ def rocket_table(results: list[RocketResult]) -> str:
     head = (
         "| flight | data | estimator | apogee ours / onboard (m) | Δ apogee | Δt liftoff | Δt burnout "
         "| Δt apogee | Δt drogue | Δt main | Δt landing | boosts ours/onboard | tilt rms vs onboard "
-        "| at last fix | attitude |"
+        "| at last fix | descent v_d rms vs onboard / max step / baro resets | attitude |"
     )
-    lines = [head, "|" + "---|" * 15]
+    lines = [head, "|" + "---|" * 16]
     for r in results:
         if not r.ok:
-            lines.append(f"| {r.name} | {r.source} | {r.variant} | {r.error} |" + " |" * 11)
+            lines.append(f"| {r.name} | {r.source} | {r.variant} | {r.error} |" + " |" * 12)
             continue
         d_apo = r.apogee_m - r.onboard_apogee_m
         pct = 100 * d_apo / r.onboard_apogee_m if math.isfinite(r.onboard_apogee_m) else math.nan
@@ -467,6 +512,8 @@ def rocket_table(results: list[RocketResult]) -> str:
             f"| {_fmt(r.apogee_m, '.0f')} / {_fmt(r.onboard_apogee_m, '.0f')} "
             f"| {_fmt(d_apo, '+.0f')} m ({_fmt(pct, '+.1f')} %) | {dts} | {r.stages}/{r.onboard_stages} "
             f"| {_fmt(r.tilt_rms_deg, '.1f')} | {_fmt(r.last_fix_distance_m, '.0f')} m "
+            f"| {_fmt(r.descent_vd_rms_mps, '.1f')} m/s / {_fmt(r.descent_vd_step_mps, '.1f')} m/s / "
+            f"{r.baro_resets} "
             f"| {'yes' if r.attitude else 'no gyro'} |"
         )
     return "\n".join(lines)

@@ -5,7 +5,10 @@ Flights: presets × seeds × IMU 100/400 Hz × wind (×0, ×1, ×2 of the preset
 2 s on the pad, recovery cut short (a small drogue, no main) to keep the run short. Metrics,
 liftoff → apogee against the simulator's truth: tilt error RMS / max, full attitude error
 RMS / max, rocket-axis pointing error at apogee, apogee altitude and time error, landing error,
-and the attitude NEES (δθᵀ P⁻¹ δθ, mean; 3 = consistent).
+and the attitude NEES (δθᵀ P⁻¹ δθ, mean; 3 = consistent). The landing error is also measured with
+the launch azimuth withheld (``land m, no az``: the headless estimate as for a flight computer whose
+log says nothing of the rail's direction — the heading then comes from GPS, or never, and the
+horizontal channel is GPS-driven; see estimator/fuse_gps.py).
 
 Peers get what they can use: the IMU (the accelerometer negated, as ahrs expects gravity, not
 specific force), 1/Δt, and the same pad attitude as a start (q0), so the comparison is the
@@ -140,13 +143,7 @@ def evaluate(sim: SimulatedFlight) -> dict[str, dict[str, float]]:
             r["apogee_pct_err"] = 100.0 * r["apogee_m_err"] / ev["apogee_m"]
             r["apogee_s_err"] = _err(est.events.apogee_s, ev["apogee_s"])
             r["liftoff_s_err"] = _err(est.events.liftoff_s, ev["liftoff_s"])
-            if est.events.landing_s is not None and ev["landing_s"] is not None:
-                r["landing_m_err"] = math.hypot(
-                    est.events.landing_north_m - ev["landing_north_m"],
-                    est.events.landing_east_m - ev["landing_east_m"],
-                )
-            else:
-                r["landing_m_err"] = math.nan
+            r["landing_m_err"] = _landing_error(est, ev)
             if method.startswith("eskf"):
                 dq = quat.multiply(tr.q_nb, quat.conjugate(est.q_nb))
                 e = quat.log(dq)[sel]
@@ -154,6 +151,9 @@ def evaluate(sim: SimulatedFlight) -> dict[str, dict[str, float]]:
                 nees = np.einsum("ni,nij,nj->n", e, np.linalg.inv(cov), e)
                 r["nees_mean"] = float(np.mean(nees))
         results[method] = r
+    results["eskf"]["landing_m_err_noaz"] = _landing_error(
+        run(sim.log, config=replace(cfg, launch_azimuth_deg=None)), ev
+    )
     results["_series"] = {
         "time": tr.time_s,
         "tilt_true": tilt_true,
@@ -162,6 +162,15 @@ def evaluate(sim: SimulatedFlight) -> dict[str, dict[str, float]]:
         "axis": axis_true,
     }
     return results
+
+
+def _landing_error(est: Estimate, ev: dict) -> float:
+    """Horizontal distance between the estimated and the true landing point (m); NaN if either is missing."""
+    if est.events.landing_s is None or ev["landing_s"] is None:
+        return math.nan
+    return math.hypot(
+        est.events.landing_north_m - ev["landing_north_m"], est.events.landing_east_m - ev["landing_east_m"]
+    )
 
 
 def _err(got: float | None, want: float | None) -> float:
@@ -229,10 +238,17 @@ def _print_tables(rows) -> None:
         nees = [r[method].get("nees_mean", math.nan) for _, r in rows]
         nees_txt = f"{np.median(nees):10.2f}" if method.startswith("eskf") else "—"
         print(f"{method:10s}" + "".join(f"{c:>22s}" for c in cells) + f"{nees_txt:>14s}")
+    noaz = np.array([r["eskf"]["landing_m_err_noaz"] for _, r in rows])
+    noaz = noaz[np.isfinite(noaz)]
+    if len(noaz):
+        print(
+            f"eskf, launch azimuth withheld: landing m {np.median(noaz):.3f} / {np.max(noaz):.3f} "
+            f"(median / worst of {len(noaz)} flights)"
+        )
     print("\nPer flight, eskf")
     print(
         f"{'preset':10s} {'seed':>4s} {'Hz':>4s} {'axis':>4s} {'wind':>4s} {'tiltRMS':>8s} {'tiltMax':>8s} "
-        f"{'point':>8s} {'att':>8s} {'apo%':>8s} {'apo s':>8s} {'land m':>8s} {'NEES':>8s}"
+        f"{'point':>8s} {'att':>8s} {'apo%':>8s} {'apo s':>8s} {'land m':>8s} {'no az':>8s} {'NEES':>8s}"
     )
     for (preset, seed, rate, axis, wind), r in rows:
         e = r["eskf"]
@@ -240,7 +256,7 @@ def _print_tables(rows) -> None:
             f"{preset:10s} {seed:4d} {rate:4.0f} {axis:>4s} {wind:4.0f} {_fmt(e['tilt_rms_deg'], 8, 3)} "
             f"{_fmt(e['tilt_max_deg'], 8, 3)} {_fmt(e['point_apogee_deg'])} {_fmt(e['att_max_deg'])} "
             f"{_fmt(e['apogee_pct_err'], 8, 3)} {_fmt(e['apogee_s_err'], 8, 3)} "
-            f"{_fmt(e['landing_m_err'], 8, 1)} {_fmt(e['nees_mean'])}"
+            f"{_fmt(e['landing_m_err'], 8, 1)} {_fmt(e['landing_m_err_noaz'], 8, 1)} {_fmt(e['nees_mean'])}"
         )
     goals = {
         "tilt RMS <= 0.5°": all(r["eskf"]["tilt_rms_deg"] <= 0.5 for _, r in rows),

@@ -24,8 +24,28 @@ sends no velocity (CATS: 2-D position only) gets one from consecutive fixes at l
 interval, valid at its midpoint, σ² = 2 σ_h² / Δt²), compared with the inertial velocity of then,
 for the heading reset and then fused as the N/E velocity (and used by the reset).
 
-Reset: when every fix has been rejected for ``gps_reset_timeout_s`` (a long dropout or a
-diverged solution) position and velocity are reset to the GPS fix (PX4 ``resetHorizontal…``) —
+No heading (PX4 EKF2 starts GPS aiding with a position reset, and resets again when fusion keeps
+failing): when the heading reset has not come and cannot be expected — the gyro never moved (an
+axial-only IMU: no attitude at all), the rocket is past apogee (descending: the inertial solution is
+no longer one integrated from rest), or :data:`GPS_DECOUPLE_AFTER_LIFTOFF_S` have passed — the
+horizontal channel becomes GPS-driven with the yaw *decoupled* (``yaw_aligned`` =
+:data:`YAW_DECOUPLED`, for the rest of the flight): the first such fix resets the N/E position (and
+velocity, when the receiver or consecutive fixes give one) to GPS; every later fix is fused N/E
+only, after
+
+    P_hx ← 0                                 for h ∈ {p_N, p_E, v_N, v_E}, x any other state
+    P_hh ← P_hh + Q(Δt),  Q = q [[Δt³/3, Δt²/2], [Δt²/2, Δt]] per axis,  q = σ_a²
+
+(Δt since the last accepted fix, σ_a = :data:`GPS_DECOUPLED_ACCEL_NOISE_MPS2_RTHZ`, the inflation
+taken back when nothing is accepted): with no cross-covariance the gain K = P Hᵀ/S is zero outside
+the horizontal block, so GPS moves the track and the landing point and never the attitude, the
+biases or the height (the barometer's); the white-acceleration Q stands for the inertial horizontal
+acceleration that an unknown heading (or no attitude) makes wrong.
+
+Reset: when no fix has had its N/E position or velocity accepted for ``gps_reset_timeout_s`` (a
+long dropout or a diverged solution; an accepted height alone does not hold it off — it kept TARS
+Intrepid III's horizontal, 2.4 km away and rejected, from any reset for 60 s)
+position and velocity are reset to the GPS fix (PX4 ``resetHorizontal…``) —
 the height only when the barometer is not holding it (no baro reading fused within
 ``gps_reset_timeout_s``): the barometer is the height reference, as in PX4 (TARS Intrepid III
 re-acquires after the boost with 3-D fixes whose altitude climbs from 220 m while the rocket is
@@ -41,7 +61,7 @@ import numpy as np
 from numba import njit
 
 from estimator import nbmath
-from estimator.filter_memory import HISTORY_COLS, HISTORY_LEN
+from estimator.filter_memory import APOGEE, HISTORY_COLS, HISTORY_LEN, PAD
 from estimator.fuse_common import FuseResult, fuse_scalar, inject, scalar_test_ratio
 from estimator.params import FilterParams
 from estimator.state_layout import DP_I, DTHETA_I, DV_I, NE, NX, P_I, Q_I, V_I
@@ -55,6 +75,20 @@ GPS_PARTIAL = 5
 """Some components fused, some rejected."""
 GPS_NO_HEADING = 6
 """Not fused: waiting for the heading reset (no launch azimuth configured)."""
+
+YAW_DECOUPLED = 2
+"""``yaw_aligned`` value: no heading, the horizontal channel is GPS-driven (module docstring)."""
+GPS_DECOUPLE_AFTER_LIFTOFF_S = 60.0
+"""With a gyro but no heading reset this long after liftoff, the horizontal goes GPS-driven (s) —
+a backstop: apogee (or no gyro at all) normally decides it first."""
+GPS_DECOUPLED_ACCEL_NOISE_MPS2_RTHZ = 2.0
+"""σ_a of the white horizontal acceleration added between fixes while decoupled (m/s²/√Hz): the
+drift of a rocket under its parachute changes by a few m/s over seconds (gusts, swinging), and a
+wrongly oriented inertial acceleration is of that order in coast and descent."""
+GPS_DECOUPLED_VEL_SIGMA_MPS = 10.0
+"""Horizontal velocity 1σ after the decoupling reset when the fix gives no velocity (m/s)."""
+GPS_DECOUPLED_MAX_DT_S = 30.0
+"""Q(Δt) is taken over at most this long a gap (s): after a long outage the reset takes over."""
 
 GPS_ROWS = 6
 """Rows of the result array: position N, E, D, velocity N, E, D."""
@@ -151,6 +185,85 @@ def _rotate_about_down(x: np.ndarray, hist: np.ndarray, mem: np.ndarray, dpsi: f
 
 
 @njit(cache=True)
+def heading_unavailable(mem: np.ndarray, t: float) -> bool:
+    """True when no heading reset can be expected any more (in flight): the gyro never moved (no
+    attitude at all), the rocket is past apogee, or GPS_DECOUPLE_AFTER_LIFTOFF_S have passed."""
+    m = mem[0]
+    if m.phase == PAD:
+        return False
+    if m.gyro_moved == 0 or m.phase >= APOGEE:
+        return True
+    return math.isfinite(m.liftoff_s) and t - m.liftoff_s > GPS_DECOUPLE_AFTER_LIFTOFF_S
+
+
+HORIZONTAL_ERRORS = (DP_I, DP_I + 1, DV_I, DV_I + 1)
+"""The error states of the horizontal channel: δp_N, δp_E, δv_N, δv_E."""
+
+
+@njit(cache=True)
+def decouple_horizontal(P: np.ndarray) -> None:
+    """P_hx ← 0 between the horizontal block h = (δp_N, δp_E, δv_N, δv_E) and every other state.
+
+    What is left is block-diagonal (still positive semi-definite), so a fused N/E measurement
+    has zero gain outside h: it cannot turn the attitude, the biases or the height."""
+    for i in HORIZONTAL_ERRORS:
+        for j in range(NE):
+            if j in (DP_I, DP_I + 1, DV_I, DV_I + 1):
+                continue
+            P[i, j] = 0.0
+            P[j, i] = 0.0
+
+
+@njit(cache=True)
+def add_white_acceleration(P: np.ndarray, dt: float, q: float) -> None:
+    """P_hh ← P_hh + Q(Δt), per horizontal axis Q = q [[Δt³/3, Δt²/2], [Δt²/2, Δt]].
+
+    The discrete covariance of a white acceleration of spectral density q (m²/s³) integrated into
+    velocity and position over Δt (Bar-Shalom, the continuous white-noise acceleration model);
+    ``q`` < 0 takes a previous addition back."""
+    for a in range(2):
+        ip = DP_I + a
+        iv = DV_I + a
+        P[ip, ip] += q * dt**3 / 3.0
+        P[ip, iv] += q * dt**2 / 2.0
+        P[iv, ip] += q * dt**2 / 2.0
+        P[iv, iv] += q * dt
+
+
+@njit(cache=True)
+def _reset_to_fix(
+    x: np.ndarray,
+    P: np.ndarray,
+    hist: np.ndarray,
+    mem: np.ndarray,
+    y: np.ndarray,
+    r: np.ndarray,
+    idx: np.ndarray,
+    use: np.ndarray,
+    already: np.ndarray,
+) -> None:
+    """Reset the components ``use`` (rows p_N p_E p_D v_N v_E v_D) to the fix (PX4 ``resetHorizontal…``).
+
+    Implements: x_k ← x_k + y_k − δx_k (y_k against the state of then, δx_k what this fix already
+    injected), the history ring moved by the same (a later fix's "then" is post-reset),
+    P row/column k ← 0, P_kk ← r_k."""
+    for k in range(6):
+        if not use[k]:
+            continue
+        d = y[k] - already[k]
+        base = P_I + k if k < 3 else V_I + k - 3
+        x[base] += d
+        col = 1 + k
+        for j in range(mem[0].hist_n):
+            hist[j, col] += d
+        i = idx[k]
+        for j in range(NE):
+            P[i, j] = 0.0
+            P[j, i] = 0.0
+        P[i, i] = r[k]
+
+
+@njit(cache=True)
 def fuse_gps_kernel(
     x: np.ndarray,
     P: np.ndarray,
@@ -194,8 +307,9 @@ def fuse_gps_kernel(
 
     # heading from GPS velocity (the receiver's, else from consecutive fixes) when no azimuth was configured
     horizontal_ok = m.yaw_known == 1 or m.yaw_aligned == 1
+    decoupled = m.yaw_aligned == YAW_DECOUPLED
     have_derived = math.isfinite(vel_derived_ne_mps[0]) and math.isfinite(vel_derived_ne_mps[1])
-    if not horizontal_ok and (have_vel or have_derived):
+    if not horizontal_ok and not decoupled and (have_vel or have_derived):
         then_v = then
         sigma_align = sigma_vel_mps
         if have_vel:
@@ -221,10 +335,16 @@ def fuse_gps_kernel(
             m.yaw_aligned = 1
             horizontal_ok = True
 
-    if not horizontal_ok:
-        # before the heading reset the inertial solution is a rotated copy of the truth; fusing even
-        # the vertical would bend it (the gains assume the heading is known), so wait for the reset
-        return GPS_NO_HEADING
+    entering = False
+    if not horizontal_ok and not decoupled:
+        if not heading_unavailable(mem, t):
+            # before the heading reset the inertial solution is a rotated copy of the truth; fusing
+            # even the vertical would bend it (the gains assume the heading is known): wait for it
+            return GPS_NO_HEADING
+        # no heading will come: from now on the horizontal is GPS-driven, the yaw decoupled
+        m.yaw_aligned = YAW_DECOUPLED
+        decoupled = True
+        entering = True
 
     y = np.empty(6)
     for k in range(3):
@@ -248,6 +368,31 @@ def fuse_gps_kernel(
     for k in range(3):
         idx[k] = DP_I + k
         idx[3 + k] = DV_I + k
+    vel_ne = have_vel or use_derived
+    use = np.zeros(6, dtype=np.bool_)
+    none = np.zeros(6)
+
+    if entering:
+        # the first decoupled fix: N/E position (and velocity) reset to it, the block decoupled
+        use[0] = True
+        use[1] = True
+        use[3] = vel_ne
+        use[4] = vel_ne
+        decouple_horizontal(P)
+        _reset_to_fix(x, P, hist, mem, y, r, idx, use, none)
+        if not vel_ne:
+            for k in range(3, 5):
+                P[idx[k], idx[k]] = max(P[idx[k], idx[k]], GPS_DECOUPLED_VEL_SIGMA_MPS**2)
+        m.gps_last_accept_t = t
+        m.n_gps_reset += 1
+        return GPS_RESET
+    q_dt = 0.0
+    q = GPS_DECOUPLED_ACCEL_NOISE_MPS2_RTHZ**2
+    if decoupled:
+        decouple_horizontal(P)
+        if math.isfinite(m.gps_last_accept_t):
+            q_dt = min(max(t - m.gps_last_accept_t, 0.0), GPS_DECOUPLED_MAX_DT_S)
+        add_white_acceleration(P, q_dt, q)
 
     dx = np.zeros(NE)
     h_idx = np.empty(1, dtype=np.int64)
@@ -267,9 +412,9 @@ def fuse_gps_kernel(
             lo, hi = 5, 6
         if g >= 2 and not (have_vel or (use_derived and g == 2)):
             continue
-        if horizontal_only and (g == 1 or g == 3):
+        if (horizontal_only or decoupled) and (g == 1 or g == 3):
             continue
-        if hi - lo == 2 and not horizontal_ok:
+        if hi - lo == 2 and not (horizontal_ok or decoupled):
             continue
         n_tried += hi - lo
         passed = True
@@ -289,36 +434,37 @@ def fuse_gps_kernel(
             # keep the gate's test ratio (fuse_scalar with an open gate overwrote it)
             for k in range(lo, hi):
                 res[k, 2] = res[k, 0] ** 2 / (gate * gate * res[k, 1])
+    h_ok = 0  # horizontal components accepted: what keeps the reset away (a vertical-only
+    for k in (0, 1, 3, 4):  # acceptance kept TARS Intrepid III's N/E rejected for 60 s, unreset)
+        if res[k, 3] > 0.5:
+            h_ok += 1
+    already = np.zeros(6)
     if n_ok > 0:
+        for k in range(6):
+            already[k] = dx[idx[k]]
         inject(x, dx)
+    if h_ok > 0:
         m.gps_last_accept_t = t
         return GPS_FUSED if n_ok == n_tried else GPS_PARTIAL
+    if q_dt > 0.0:
+        add_white_acceleration(P, q_dt, -q)  # nothing accepted: the inflation is taken back
     if not math.isfinite(m.gps_last_accept_t):
         m.gps_last_accept_t = t
-    if t - m.gps_last_accept_t > p.gps_reset_timeout_s and horizontal_ok:
+    if t - m.gps_last_accept_t > p.gps_reset_timeout_s and (horizontal_ok or decoupled):
         # reset position (and velocity) to the fix, shifted by what the state did since "then";
         # not the height (nor the vertical velocity) while the barometer holds it
         baro_holds = math.isfinite(m.baro_fused_t) and t - m.baro_fused_t <= p.gps_reset_timeout_s
-        keep_height = horizontal_only or baro_holds
-        for k in range(3):
-            if keep_height and k == 2:
-                continue
-            x[P_I + k] += y[k]
-            if have_vel or (use_derived and k < 2):
-                x[V_I + k] += y[3 + k]
+        keep_height = horizontal_only or decoupled or baro_holds or res[2, 3] > 0.5
         for k in range(6):
-            if k >= 3 and not (have_vel or (use_derived and k < 5)):
-                continue
+            use[k] = k < 3 or have_vel or (use_derived and k < 5)
             if keep_height and (k == 2 or k == 5):
-                continue
-            i = idx[k]
-            for j in range(NE):
-                P[i, j] = 0.0
-                P[j, i] = 0.0
-            P[i, i] = r[k]
+                use[k] = False
+        _reset_to_fix(x, P, hist, mem, y, r, idx, use, already)
         m.gps_last_accept_t = t
         m.n_gps_reset += 1
         return GPS_RESET
+    if n_ok > 0:
+        return GPS_PARTIAL
     return GPS_REJECTED
 
 
@@ -337,12 +483,14 @@ def fuse_gps(
     horizontal_only: bool = False,
     vel_derived_ne_mps: np.ndarray | None = None,
     sigma_vel_derived_mps: float = math.nan,
+    decoupled: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, list[FuseResult]]:
     """Pure form without history (the fix is valid now): returns new ``(x, P, results)`` (6 rows).
 
     ``vel_derived_ne_mps``: N/E velocity from consecutive fixes for a receiver that sends none
     (see :func:`derived_velocity`): the heading reset when ``heading_known`` is False, then fused as
-    N/E velocity."""
+    N/E velocity. ``decoupled``: the heading is unknown and the horizontal channel already GPS-driven
+    (``yaw_aligned`` = YAW_DECOUPLED; the fix is fused N/E only with the yaw decoupled)."""
     from estimator.filter_memory import new_memory
 
     x = np.array(x, dtype=np.float64)
@@ -351,6 +499,7 @@ def fuse_gps(
         raise ValueError(f"fuse_gps: x must be ({NX},), P ({NE}, {NE}); got {x.shape}, {P.shape}")
     mem = new_memory()
     mem[0]["yaw_known"] = 1 if heading_known else 0
+    mem[0]["yaw_aligned"] = YAW_DECOUPLED if decoupled else 0
     mem[0]["gps_last_accept_t"] = time_s
     hist = np.zeros((HISTORY_LEN, HISTORY_COLS))
     res = np.zeros((GPS_ROWS, 4))

@@ -40,6 +40,8 @@ from estimator.fuse_gps import (
     GPS_FUSED,
     GPS_PARTIAL,
     GPS_REJECTED,
+    YAW_DECOUPLED,
+    decouple_horizontal,
     derived_velocity,
     fuse_gps_kernel,
     gps_fix_is_good,
@@ -497,6 +499,10 @@ def imu_step(
                     f_mean[i] = m.st_f_sum[i] / m.st_n
                     w_mean[i] = m.st_w_sum[i] / m.st_n
                 az = azimuth_rad if m.yaw_known == 1 else math.nan
+                if m.yaw_aligned == YAW_DECOUPLED:
+                    # the horizontal track is GPS's, not the attitude's: a zero velocity on the
+                    # ground must not turn the attitude through it
+                    decouple_horizontal(P)
                 fuse_static_kernel(
                     x, P, m.g0, prm, f_mean, w_mean, t - m.st_t0, m.phase == PAD, axis_b, az, static_res
                 )

@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
 import numpy as np
@@ -46,6 +46,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import least_squares
 
 from estimator.dynamics import STANDARD_GRAVITY_MPS2
+from estimator.samples import SensorLog
 from estimator.sensors import check_scale_matrix, correct_accel, correct_gyro
 
 FloatArray = NDArray[np.float64]
@@ -290,6 +291,14 @@ class Calibration:
     def correct_gyro(self, gyro_measured_rps: ArrayLike) -> FloatArray:
         """ω = ω_m − b_g."""
         return correct_gyro(gyro_measured_rps, self.gyro_bias_rps)
+
+    def apply_to(self, log: SensorLog) -> SensorLog:
+        """The flight's IMU samples corrected, a = G⁻¹ (a_m − b) and ω = ω_m − b_g (the rest as is)."""
+        if len(log.imu_time_s) == 0:
+            return log
+        return replace(
+            log, accel_mps2=self.correct_accel(log.accel_mps2), gyro_rps=self.correct_gyro(log.gyro_rps)
+        )
 
     def to_dict(self) -> dict[str, Any]:
         """The cal.json object (DESIGN.md): SI units, G and b as in the model."""

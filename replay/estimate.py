@@ -15,6 +15,7 @@ import math
 import os
 from dataclasses import replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -24,6 +25,9 @@ from estimator.params import FilterParams
 from estimator.run import Estimate, run
 from estimator.state import EST_CSV_COLUMNS
 from replay.rocket_config import RocketConfig
+
+if TYPE_CHECKING:
+    from estimator.calibration import Calibration
 
 CSV_COLUMNS = EST_CSV_COLUMNS
 """DESIGN.md's est.csv columns, in order."""
@@ -122,9 +126,14 @@ def _stage_mass(stage) -> float:
 
 
 def estimate_file(
-    path: str | os.PathLike[str], *, config: EstimatorConfig | None = None, progress: bool = False
+    path: str | os.PathLike[str],
+    *,
+    config: EstimatorConfig | None = None,
+    progress: bool = False,
+    calibration: Calibration | None = None,
 ) -> Estimate:
-    """Read a tlog (:func:`replay.decode.read_sensor_log`) and run the estimator over it.
+    """Read a tlog (:func:`replay.decode.read_sensor_log`) and run the estimator over it, its IMU
+    samples corrected by ``calibration`` first when one is given (as the ground station does).
 
     Raises:
         ValueError: the file holds no IMU data.
@@ -135,6 +144,8 @@ def estimate_file(
     log = read_sensor_log(path, progress=progress)
     if len(log.imu_time_s) == 0:
         raise ValueError(f"{path}: no IMU samples (HIGHRES_IMU, SCALED_IMU*, RAW_IMU) in the file")
+    if calibration is not None:
+        log = calibration.apply_to(log)
     bar = None
     callback = None
     if progress:

@@ -24,6 +24,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--config", metavar="rocket.toml", help="rocket configuration")
     p.add_argument(
+        "--calibration",
+        metavar="cal.json",
+        help="IMU calibration from 'apogee calibrate': corrects the IMU samples first",
+    )
+    p.add_argument(
         "--filter",
         choices=("eskf", "seed", "gyro"),
         default="eskf",
@@ -50,10 +55,25 @@ def run(args: argparse.Namespace) -> int:
         )
     else:
         config = EstimatorConfig(axis=args.axis, filter=args.filter)
+    calibration = None
+    if args.calibration:
+        from estimator.calibration import Calibration
+        from server.station import load_calibration
+
+        try:
+            calibration = Calibration.from_dict(
+                load_calibration(Path(args.calibration)), source=args.calibration
+            )
+        except OSError as exc:
+            raise CliError(f"{args.calibration}: {exc.strerror or exc}") from None
+        except ValueError as exc:
+            raise CliError(str(exc)) from None
     progress = path.stat().st_size > LONG_FILE_BYTES
-    est = estimate_file(path, config=config, progress=progress)
+    est = estimate_file(path, config=config, progress=progress, calibration=calibration)
     out_csv, out_events = write_estimate_csv(est, args.out)
     for line in summary_lines(est):
         print(line)
+    if calibration is not None:
+        print(f"calibration   {args.calibration} (IMU corrected: a = G⁻¹ (a_m − b), ω = ω_m − b_g)")
     print(f"wrote         {out_csv} and {out_events}")
     return 0

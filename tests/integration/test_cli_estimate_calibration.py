@@ -24,13 +24,17 @@ B_ACCEL = np.array([0.35, -0.25, 0.30])
 B_GYRO = np.radians([0.8, -0.6, 0.7])
 
 
-def estimate(tlog: Path, out: Path, *extra: str) -> tuple[dict, np.ndarray]:
-    result = subprocess.run(
+def run_estimate(tlog: Path, out: Path, *extra: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
         [str(APOGEE), "estimate", str(tlog), "--out", str(out), *extra],
         capture_output=True,
         text=True,
         timeout=300,
     )
+
+
+def estimate(tlog: Path, out: Path, *extra: str) -> tuple[dict, np.ndarray]:
+    result = run_estimate(tlog, out, *extra)
     assert result.returncode == 0, result.stderr
     with out.open() as f:
         tilt = np.array([float(row["tilt_deg"]) for row in csv.DictReader(f)])
@@ -73,20 +77,7 @@ def test_a_bad_calibration_file_is_one_clear_line(tmp_path: Path) -> None:
     bad = tmp_path / "cal.json"
     bad.write_text('{"model": "something else"}')
     for path in (bad, tmp_path / "missing.json"):
-        result = subprocess.run(
-            [
-                str(APOGEE),
-                "estimate",
-                str(tlog),
-                "--out",
-                str(tmp_path / "e.csv"),
-                "--calibration",
-                str(path),
-            ],
-            capture_output=True,
-            text=True,
-            timeout=300,
-        )
+        result = run_estimate(tlog, tmp_path / "e.csv", "--calibration", str(path))
         assert result.returncode == 1
         lines = result.stderr.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith("apogee: error:") and str(path.name) in lines[0], lines

@@ -13,9 +13,9 @@ import time
 
 import numpy as np
 
-from estimator import quaternion as quat
-from estimator.attitude import integrate_gyro
-from estimator.euler import tilt_deg
+from estimator.math import quaternion as quat
+from estimator.math.attitude import integrate_gyro
+from estimator.math.euler import tilt_deg
 
 ROLL_RPS = np.radians(1000.0)
 PITCH_RPS = np.radians(10.0)

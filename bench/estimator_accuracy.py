@@ -8,7 +8,7 @@ RMS / max, rocket-axis pointing error at apogee, apogee altitude and time error,
 and the attitude NEES (δθᵀ P⁻¹ δθ, mean; 3 = consistent). The landing error is also measured with
 the launch azimuth withheld (``land m, no az``: the headless estimate as for a flight computer whose
 log says nothing of the rail's direction — the heading then comes from GPS, or never, and the
-horizontal channel is GPS-driven; see estimator/fuse_gps.py).
+horizontal channel is GPS-driven; see estimator/eskf/fuse_gps.py).
 
 Peers get what they can use: the IMU (the accelerometer negated, as ahrs expects gravity, not
 specific force), 1/Δt, and the same pad attitude as a start (q0), so the comparison is the
@@ -28,12 +28,12 @@ from pathlib import Path
 
 import numpy as np
 
-from estimator import quaternion as quat
-from estimator.alignment import initial_attitude
+from estimator.eskf.alignment import initial_attitude
+from estimator.math import quaternion as quat
 from estimator.run import Estimate, run
 from replay.estimate import estimator_config_from_rocket
-from replay.rocket_config import load_preset
-from replay.simulate import SimulatedFlight, simulate
+from replay.sim.rocket_config import load_preset
+from replay.sim.simulate import SimulatedFlight, simulate
 
 OUT = Path(__file__).resolve().parent / "out"
 PRESETS = ("high-power", "two-stage", "gentle", "model")

@@ -24,8 +24,8 @@ import estimator.run as run_module
 from estimator.filter import Estimator
 from estimator.run import run
 from replay.estimate import estimator_config_from_rocket
-from replay.rocket_config import load_preset
-from replay.simulate import simulate
+from replay.sim.rocket_config import load_preset
+from replay.sim.simulate import simulate
 
 GOAL_US = 5.0
 GOAL_RATIO = 50.0

@@ -93,9 +93,9 @@ def percentiles_ms(latencies_s: list[float]) -> dict:
 # ------------------------------------------------------------------------------------------------
 def flight_records(seconds: float) -> list[tuple[float, bytes, int | None]]:
     """(vehicle time s, packet, HIGHRES_IMU time_usec or None) of a simulated flight's first seconds."""
-    from replay.encode import write_sensor_log
-    from replay.simulate import simulate
-    from replay.tlog import read_tlog
+    from replay.mavio.encode import write_sensor_log
+    from replay.mavio.tlog import read_tlog
+    from replay.sim.simulate import simulate
 
     flight = simulate("model", seed=0, pad_time_s=5.0, imu_rate_hz=400.0)
     with tempfile.TemporaryDirectory() as tmp:

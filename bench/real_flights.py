@@ -4,7 +4,7 @@ For every real flight of ``../shared/data/real`` (the committed MIT cuts in ``te
 shared folder is absent):
 
 - rocket flight computers (CATS, AltOS TeleMega and TeleMetrum, TARS): import → tlog →
-  ``replay.decode.read_sensor_log`` → ``estimator.run.run`` — the same path the ground station
+  ``replay.mavio.decode.read_sensor_log`` → ``estimator.run.run`` — the same path the ground station
   replays — then apogee height vs the onboard maximum, phase event times vs the onboard states,
   the number of boosts (stages), tilt vs the onboard tilt where there is one, and our position at
   the last GPS fix vs that fix;
@@ -178,8 +178,8 @@ def _fmt(value: float | None, spec: str = "+.2f") -> str:
 def rocket_flights(name: str, fmt: str, inputs: list[Path], label: str, workdir: Path) -> list[RocketResult]:
     """Import once and estimate with the default configuration (no per-flight tuning)."""
     from estimator.config import EstimatorConfig
-    from replay.decode import read_sensor_log
     from replay.importers import import_flight, read_onboard_reference, write_imported_tlog
+    from replay.mavio.decode import read_sensor_log
 
     t0 = time.perf_counter()
     flight = import_flight(fmt, inputs)
@@ -344,7 +344,7 @@ def _plot_rocket(name, est, ref, ours, onboard, attitude: bool, slug: str) -> st
 
 def attitude_flight(name: str, path: Path, label: str) -> AttitudeResult:
     from estimator.run import run
-    from replay.decode import DecodeStats, read_sensor_log, read_vehicle_attitude
+    from replay.mavio.decode import DecodeStats, read_sensor_log, read_vehicle_attitude
 
     result = AttitudeResult(name=name, source=label)
     t0 = time.perf_counter()
@@ -387,8 +387,8 @@ def attitude_flight(name: str, path: Path, label: str) -> AttitudeResult:
 def _ahrs2_vs_attitude(path: Path) -> tuple[float, float]:
     """RMS rotation angle and tilt difference (°) of AHRS2 against ATTITUDE, matched by record time
     (AHRS2 carries no vehicle time stamp)."""
-    from estimator.euler import quat_from_euler
-    from replay.tlog import read_tlog
+    from estimator.math.euler import quat_from_euler
+    from replay.mavio.tlog import read_tlog
 
     att_t, att, ahrs_t, ahrs = [], [], [], []
     for record in read_tlog(path, types={"ATTITUDE", "AHRS2"}):
@@ -446,10 +446,10 @@ def pad_length_check() -> list[str]:
     """The simulator's two-stage flight with a real log's short pad and with a long one, through
     the CATS files and importer: is the pad length what separates the real flights from the sims?"""
     from estimator.run import run
-    from replay.decode import read_sensor_log
     from replay.importers import import_flight, write_imported_tlog
     from replay.importers.cats import write_cats
-    from replay.simulate import simulate
+    from replay.mavio.decode import read_sensor_log
+    from replay.sim.simulate import simulate
 
     lines = [
         "| pad before liftoff | apogee ours / truth (m) | Δ apogee | boosts ours / truth | burnouts ours "

@@ -2,11 +2,11 @@
 
 Times, in the same run:
 
-- ``replay.simulate.simulate`` on the high-power preset with a larger drogue, so that the log
+- ``replay.sim.simulate.simulate`` on the high-power preset with a larger drogue, so that the log
   (60 s on the pad + the flight + 20 s landed) lasts about 5 minutes; goal <= 10 s, reported
   with the ratio to real time;
 - the peer: the same free flight (rail exit → touchdown, same gusts, same equations of motion
-  from :func:`replay.simulate.flight_model`) integrated by ``scipy.integrate.solve_ivp`` (RK45,
+  from :func:`replay.sim.simulate.flight_model`) integrated by ``scipy.integrate.solve_ivp`` (RK45,
   adaptive, rtol 1e-8) with events for apogee, main deployment and touchdown — the usual way
   to write a rocket simulator in Python (RocketPy does the same with LSODA). Its apogee and
   landing point are printed beside ours as a check of both.
@@ -24,8 +24,8 @@ import time
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from replay.rocket_config import load_preset
-from replay.simulate import _schedule, _thrust_and_mass, flight_model, simulate
+from replay.sim.rocket_config import load_preset
+from replay.sim.simulate import _schedule, _thrust_and_mass, flight_model, simulate
 
 
 def _bench_config():

@@ -4,9 +4,9 @@ Writes a tlog of 240k HIGHRES_IMU messages (400 Hz × 10 min) into a temporary f
 in the same run and on the same file:
 
 - pymavlink: ``mavutil.mavlink_connection(path)`` + ``recv_msg()`` until None (the peer);
-- ``replay.tlog.read_tlog`` (a pymavlink message object per record; goal >= 150k msg/s);
-- ``replay.tlog.read_tlog`` + ``replay.decode.Decoder`` (the streaming path of replay);
-- ``replay.decode.read_sensor_log`` (bulk, to a SensorLog).
+- ``replay.mavio.tlog.read_tlog`` (a pymavlink message object per record; goal >= 150k msg/s);
+- ``replay.mavio.tlog.read_tlog`` + ``replay.mavio.decode.Decoder`` (the streaming path of replay);
+- ``replay.mavio.decode.read_sensor_log`` (bulk, to a SensorLog).
 
 Each Apogee figure is the best of ``--repeat`` runs (pymavlink's of ``--peer-repeat``, default 1:
 it takes ~10 s a run). Then the real radio log of ``../shared/data`` (when
@@ -27,9 +27,9 @@ import numpy as np
 from pymavlink import mavutil
 
 from estimator.samples import SensorLog
-from replay.decode import Decoder, DecodeStats, read_sensor_log
-from replay.encode import write_sensor_log
-from replay.tlog import TlogStats, read_tlog
+from replay.mavio.decode import Decoder, DecodeStats, read_sensor_log
+from replay.mavio.encode import write_sensor_log
+from replay.mavio.tlog import TlogStats, read_tlog
 
 REAL_TLOGS = [
     Path(__file__).resolve().parents[2] / "shared" / "data" / "real" / "tlog" / "dronekit_flight.tlog"
@@ -100,9 +100,9 @@ def main(argv: list[str] | None = None) -> None:
         n_peer = sum(counts.values())
         rows = [("pymavlink mavlink_connection().recv_msg()", t_peer, n_peer)]
         for label, func in (
-            ("replay.tlog.read_tlog", _read_tlog_count),
-            ("read_tlog + replay.decode.Decoder", _decoder_count),
-            ("replay.decode.read_sensor_log", _read_sensor_log_count),
+            ("replay.mavio.tlog.read_tlog", _read_tlog_count),
+            ("read_tlog + replay.mavio.decode.Decoder", _decoder_count),
+            ("replay.mavio.decode.read_sensor_log", _read_sensor_log_count),
         ):
             t, count = _best(func, path, args.repeat)
             rows.append((label, t, int(count)))

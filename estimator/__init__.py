@@ -9,7 +9,8 @@ from pathlib import Path
 
 
 def _numba_cache_dir() -> None:
-    """Point numba's on-disk cache at a folder named by a hash of every estimator source file.
+    """Point numba's on-disk cache at a folder named by a hash of every estimator source file
+    (subpackages included).
 
     Numba keys a cached kernel on its own file's time stamp only, so a kernel that calls kernels
     in other files (``run_kernel`` → ``imu_step`` → ``predict_kernel`` …) would keep stale machine
@@ -20,8 +21,8 @@ def _numba_cache_dir() -> None:
         return
     here = Path(__file__).resolve().parent
     digest = hashlib.sha1()
-    for path in sorted(here.glob("*.py")):
-        digest.update(path.name.encode())
+    for path in sorted(here.rglob("*.py")):
+        digest.update(path.relative_to(here).as_posix().encode())
         digest.update(path.read_bytes())
     folder = str(here / "__pycache__" / f"numba-{digest.hexdigest()[:12]}")
     if "numba" in sys.modules:

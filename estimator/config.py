@@ -12,8 +12,8 @@ from typing import Protocol
 
 import numpy as np
 
-from estimator.alignment import parse_axis
-from estimator.params import ATTITUDE_SEED, FilterParams
+from estimator.eskf.params import ATTITUDE_FIRST_ORDER, FilterParams
+from estimator.rocket_axis import parse_axis
 
 FILTERS = ("eskf", "seed", "gyro")
 """``eskf``: the flight estimator. ``seed``: the design as written (A = I + Δt/2·Ω, the
@@ -73,5 +73,5 @@ class EstimatorConfig:
         if self.filter == "gyro":
             return replace(self.params, use_gps=0.0, use_baro=0.0)
         if self.filter == "seed":
-            return replace(self.params, attitude_model=float(ATTITUDE_SEED))
+            return replace(self.params, attitude_model=float(ATTITUDE_FIRST_ORDER))
         return self.params

@@ -1,7 +1,7 @@
 """The live, causal estimator: one sample in, at most one :class:`FlightState` out.
 
 :class:`Estimator` holds the state (``x``, ``P``, the bookkeeping record and the history
-ring) and hands each sample to the numba step kernels of :mod:`estimator.step` — the same
+ring) and hands each sample to the numba step kernels of :mod:`estimator.eskf.step` — the same
 kernels :func:`estimator.run.run` loops over, so live and headless agree to the last bit.
 """
 
@@ -12,16 +12,16 @@ import math
 import numpy as np
 
 from estimator.config import EstimatorConfig
-from estimator.filter_memory import HISTORY_COLS, HISTORY_LEN, PHASES, counters, new_memory
-from estimator.fuse_common import FuseResult
-from estimator.fuse_gps import GPS_ROWS
-from estimator.fuse_static import STATIC_ROWS
-from estimator.predict import workspace
-from estimator.run import FlightEvents, _seed_row, _thrust_table
+from estimator.eskf.fuse_common import FuseResult
+from estimator.eskf.fuse_gps import GPS_ROWS
+from estimator.eskf.fuse_static import STATIC_ROWS
+from estimator.eskf.memory import HISTORY_COLS, HISTORY_LEN, PHASES, counters, new_memory
+from estimator.eskf.predict import workspace
+from estimator.eskf.state_layout import BA_I, BG_I, NE, NX, P_I, Q_I, SG_I, V_I
+from estimator.eskf.step import IMU_ALIGNED, IMU_OK, baro_step, gps_step, imu_step, state_summary
+from estimator.run import FlightEvents, axial_accel_row, thrust_table
 from estimator.samples import BaroSample, GpsSample, ImuSample, Sample
 from estimator.state import FlightState, Phase
-from estimator.state_layout import BA_I, BG_I, NE, NX, P_I, Q_I, SG_I, V_I
-from estimator.step import IMU_ALIGNED, IMU_OK, baro_step, gps_step, imu_step, state_summary
 
 
 class Estimator:
@@ -58,7 +58,7 @@ class Estimator:
         self._baro_res = np.zeros(4)
         self._summary = np.empty(5)
         self._vel = np.empty(3)
-        self._thrust_t, self._thrust_over_mass = _thrust_table(self.config)
+        self._thrust_t, self._thrust_over_mass = thrust_table(self.config)
         self._seed_out = np.empty(2)
         self.last_gps: list[FuseResult] = []
         """The last fix's fuse results (p_N, p_E, p_D, v_N, v_E, v_D)."""
@@ -72,7 +72,7 @@ class Estimator:
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
-        self._thrust_t, self._thrust_over_mass = _thrust_table(self.config)
+        self._thrust_t, self._thrust_over_mass = thrust_table(self.config)
 
     # --- the one entry point -------------------------------------------------------------------
     def step(self, sample: Sample) -> FlightState | None:
@@ -125,7 +125,7 @@ class Estimator:
 
     def _seed(self, t: float, f: np.ndarray, w: np.ndarray) -> float:
         """The seed's (thrust + ω×v + gravity)/m along the axis (the same kernel as the headless run)."""
-        _seed_row(
+        axial_accel_row(
             self._x, f, w, self._axis, self._mem, t, self._thrust_t, self._thrust_over_mass, self._seed_out
         )
         return float(self._seed_out[0])
@@ -194,10 +194,10 @@ class Estimator:
 
     @property
     def covariance(self) -> np.ndarray:
-        """A copy of the error covariance P (NE × NE, :mod:`estimator.state_layout`)."""
+        """A copy of the error covariance P (NE × NE, :mod:`estimator.eskf.state_layout`)."""
         return self._P.copy()
 
     @property
     def nominal_state(self) -> np.ndarray:
-        """A copy of the nominal state x (NX, :mod:`estimator.state_layout`)."""
+        """A copy of the nominal state x (NX, :mod:`estimator.eskf.state_layout`)."""
         return self._x.copy()

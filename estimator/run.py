@@ -3,7 +3,7 @@
 The per-sample loop is one numba kernel (:func:`run_kernel`) that merges the IMU, GPS and
 baro streams in vehicle-time order (IMU first on ties, as :meth:`SensorLog.samples` does)
 and calls the same step kernels as the live :class:`~estimator.filter.Estimator`, writing
-into preallocated columns. Hindsight used here (allowed headless, DESIGN.md): the rows
+into preallocated columns. Hindsight used here (allowed headless, docs/contracts.md): the rows
 before the pad alignment completed are back-filled with the first aligned state.
 
 There is one row per IMU sample with a finite, increasing time stamp (samples whose time
@@ -21,10 +21,10 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from estimator import nbmath
 from estimator.config import EstimatorConfig
-from estimator.euler import euler_from_quat
-from estimator.filter_memory import (
+from estimator.eskf.fuse_gps import GPS_ROWS
+from estimator.eskf.fuse_static import STATIC_ROWS
+from estimator.eskf.memory import (
     HISTORY_COLS,
     HISTORY_LEN,
     LANDED,
@@ -33,13 +33,23 @@ from estimator.filter_memory import (
     counters,
     new_memory,
 )
-from estimator.fuse_gps import GPS_ROWS
-from estimator.fuse_static import STATIC_ROWS
-from estimator.params import FilterParams
-from estimator.samples import SensorLog
-from estimator.state import EVENT_KEYS, Phase
-from estimator.state_layout import BA_I, BG_I, DBA_I, DP_I, DSG_I, DTHETA_I, DV_I, NE, NX, P_I, Q_I, SG_I, V_I
-from estimator.step import (
+from estimator.eskf.params import FilterParams
+from estimator.eskf.state_layout import (
+    BA_I,
+    BG_I,
+    DBA_I,
+    DP_I,
+    DSG_I,
+    DTHETA_I,
+    DV_I,
+    NE,
+    NX,
+    P_I,
+    Q_I,
+    SG_I,
+    V_I,
+)
+from estimator.eskf.step import (
     IMU_ALIGNED,
     IMU_NOT_ALIGNED,
     IMU_OK,
@@ -49,6 +59,10 @@ from estimator.step import (
     imu_step,
     state_summary,
 )
+from estimator.math import nbmath
+from estimator.math.euler import euler_from_quat
+from estimator.samples import SensorLog
+from estimator.state import EVENT_KEYS, Phase
 
 FloatArray = NDArray[np.float64]
 
@@ -97,7 +111,7 @@ class FlightEvents:
         )
 
     def to_dict(self) -> dict[str, float | list[float] | None]:
-        """The est.events.json object, keys in DESIGN.md's order."""
+        """The est.events.json object, keys in docs/contracts.md's order."""
         return {key: getattr(self, key) for key in EVENT_KEYS}
 
 
@@ -155,7 +169,7 @@ class Estimate:
 
 
 @njit(cache=True)
-def _seed_row(x, f_m, w_m, axis_b, mem, t, thrust_t, thrust_over_mass, out) -> None:
+def axial_accel_row(x, f_m, w_m, axis_b, mem, t, thrust_t, thrust_over_mass, out) -> None:
     """out = (seed axial acceleration, measured axial acceleration) (m/s²), one row of the diagnostic.
 
     Implements: a_seed = [T/m a − ω×v_b + g_b]·a (the seed's (thrust + Coriolis + gravity)/m) and
@@ -307,7 +321,7 @@ def run_kernel(
             out_sum[i, 0] = summ[0]
             out_sum[i, 1] = summ[1]
             out_axial[i] = mem[0].last_axial_mps2
-            _seed_row(x, imu_f[i], imu_w[i], axis_b, mem, ti, thrust_t, thrust_over_mass, out_seed[i])
+            axial_accel_row(x, imu_f[i], imu_w[i], axis_b, mem, ti, thrust_t, thrust_over_mass, out_seed[i])
             out_pred[i, 0] = mem[0].pred_apogee_m
             out_pred[i, 1] = mem[0].pred_apogee_s
             out_pred[i, 2] = mem[0].pred_land_n_m
@@ -368,7 +382,7 @@ def run(
 ) -> Estimate:
     """Estimate attitude, trajectory, phases and events of a whole flight.
 
-    Hindsight (headless only, DESIGN.md allows it): the sensor errors the flight itself makes
+    Hindsight (headless only, docs/contracts.md allows it): the sensor errors the flight itself makes
     observable — the accelerometer bias (separated from the pad tilt by the boost) and the
     roll-axis gyro scale factor (observable once the rocket tumbles under its parachute) —
     are taken from a first causal pass and the flight is estimated again starting from them.
@@ -386,9 +400,9 @@ def run(
     """
     config = config or EstimatorConfig()
     if config.filter == "seed":
-        from estimator.seed_filter import run_seed
+        from estimator.baseline.first_order_filter import run_first_order
 
-        return run_seed(log, config=config, progress=progress)
+        return run_first_order(log, config=config, progress=progress)
     if not hindsight or config.filter != "eskf":
         return _run_once(log, config, progress)
     half = None if progress is None else (lambda f: progress(0.5 * f))
@@ -487,7 +501,7 @@ def _run_once(log, config, progress, want_state: bool = False):
         config.azimuth_rad(),
     )
     out_seed = np.full((n, 2), np.nan)
-    thrust_t, thrust_over_mass = _thrust_table(config)
+    thrust_t, thrust_over_mass = thrust_table(config)
     outs = (
         out_kind,
         out_q,
@@ -601,7 +615,7 @@ def gyro_moves(gyro_rps: np.ndarray) -> bool:
     return bool(len(w) > 1 and np.any(np.ptp(w, axis=0) > 0.0))
 
 
-def _thrust_table(config: EstimatorConfig) -> tuple[np.ndarray, np.ndarray]:
+def thrust_table(config: EstimatorConfig) -> tuple[np.ndarray, np.ndarray]:
     """The seed's T(t)/m(t) on a 2 ms grid from liftoff (empty without a thrust model)."""
     if config.thrust is None or config.mass is None:
         return np.zeros(1), np.zeros(1)

@@ -73,7 +73,7 @@ EST_CSV_COLUMNS: tuple[str, ...] = (
     "vd_mps",
     "phase",
 )
-"""The public columns of est.csv and TRUTH.csv, in order (DESIGN.md); extra columns may follow."""
+"""The public columns of est.csv and TRUTH.csv, in order (docs/contracts.md); extra columns may follow."""
 
 EVENT_KEYS: tuple[str, ...] = (
     "liftoff_s",
@@ -86,4 +86,4 @@ EVENT_KEYS: tuple[str, ...] = (
     "landing_north_m",
     "landing_east_m",
 )
-"""The keys of est.events.json (DESIGN.md): absent events are null, ``burnout_s`` is a list."""
+"""The keys of est.events.json (docs/contracts.md): absent events are null, ``burnout_s`` is a list."""

@@ -19,7 +19,7 @@ import time
 
 import numpy as np
 
-from estimator.dynamics import STANDARD_GRAVITY_MPS2 as STANDARD_GRAVITY
+from estimator.math.constants import STANDARD_GRAVITY_MPS2
 from estimator.samples import SensorLog
 
 
@@ -31,9 +31,9 @@ def synthetic_flight(
     nose along +x. Baro from the ISA troposphere, p = 101325 (1 − 2.25577e-5 h)^5.25588 Pa; GPS
     10 Hz with its velocity."""
     v_burnout = thrust_accel_mps2 * burn_s
-    t_apogee = pad_s + burn_s + v_burnout / STANDARD_GRAVITY
+    t_apogee = pad_s + burn_s + v_burnout / STANDARD_GRAVITY_MPS2
     h_burnout = 0.5 * thrust_accel_mps2 * burn_s**2
-    h_apogee = h_burnout + v_burnout**2 / (2 * STANDARD_GRAVITY)
+    h_apogee = h_burnout + v_burnout**2 / (2 * STANDARD_GRAVITY_MPS2)
     descent_mps = 20.0
     t_end = t_apogee + 8.0
 
@@ -42,13 +42,13 @@ def synthetic_flight(
         tb = np.clip(t - pad_s, 0.0, burn_s)
         tc = np.clip(t - pad_s - burn_s, 0.0, t_apogee - pad_s - burn_s)
         td = np.clip(t - t_apogee, 0.0, None)
-        h = 0.5 * thrust_accel_mps2 * tb**2 + v_burnout * tc - 0.5 * STANDARD_GRAVITY * tc**2
+        h = 0.5 * thrust_accel_mps2 * tb**2 + v_burnout * tc - 0.5 * STANDARD_GRAVITY_MPS2 * tc**2
         h = h - np.minimum(td * descent_mps, h_apogee)
-        v = np.where(t < pad_s + burn_s, thrust_accel_mps2 * tb, v_burnout - STANDARD_GRAVITY * tc)
+        v = np.where(t < pad_s + burn_s, thrust_accel_mps2 * tb, v_burnout - STANDARD_GRAVITY_MPS2 * tc)
         v = np.where(td > 0, -descent_mps, v)
-        f = np.where(t < pad_s, STANDARD_GRAVITY, 0.0)
-        f = np.where((t >= pad_s) & (t < pad_s + burn_s), thrust_accel_mps2 + STANDARD_GRAVITY, f)
-        f = np.where(td > 0.5, STANDARD_GRAVITY, f)  # under the drogue after a 0.5 s free fall
+        f = np.where(t < pad_s, STANDARD_GRAVITY_MPS2, 0.0)
+        f = np.where((t >= pad_s) & (t < pad_s + burn_s), thrust_accel_mps2 + STANDARD_GRAVITY_MPS2, f)
+        f = np.where(td > 0.5, STANDARD_GRAVITY_MPS2, f)  # under the drogue after a 0.5 s free fall
         return h, v, f
 
     t = np.arange(0.0, t_end, 1.0 / rate_hz)

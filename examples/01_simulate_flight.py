@@ -16,9 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
-from replay.encode import write_sensor_log
-from replay.rocket_config import load_preset
-from replay.simulate import simulate, write_events_json, write_truth_csv
+from replay.mavio.encode import write_sensor_log
+from replay.sim.rocket_config import load_preset
+from replay.sim.simulate import simulate, write_events_json, write_truth_csv
 
 
 def main(out_dir: Path | None = None) -> None:

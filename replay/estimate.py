@@ -1,6 +1,6 @@
 """Headless estimation of a recording: tlog → :class:`~estimator.run.Estimate` → est.csv + est.events.json.
 
-``est.csv`` has exactly DESIGN.md's columns first —
+``est.csv`` has exactly the columns of docs/contracts.md first —
 ``time_s,qw,qx,qy,qz,tilt_deg,roll_deg,pitch_deg,yaw_deg,north_m,east_m,down_m,vn_mps,ve_mps,vd_mps,phase`` —
 then extra columns (uncertainties, the axial acceleration, the seed diagnostic, predictions),
 one row per IMU sample from the first to the last, ``time_s`` the vehicle time unshifted.
@@ -19,18 +19,19 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from estimator.baseline.motor import LinearMass, PiecewiseThrustCurve
 from estimator.config import EstimatorConfig
-from estimator.motor import LinearMass, SeedThrustCurve
-from estimator.params import FilterParams
+from estimator.eskf.params import FilterParams
+from estimator.math.constants import STANDARD_GRAVITY_MPS2
 from estimator.run import Estimate, run
 from estimator.state import EST_CSV_COLUMNS
-from replay.rocket_config import RocketConfig
+from replay.sim.rocket_config import RocketConfig
 
 if TYPE_CHECKING:
-    from estimator.calibration import Calibration
+    from estimator.calibration.fit import Calibration
 
 CSV_COLUMNS = EST_CSV_COLUMNS
-"""DESIGN.md's est.csv columns, in order."""
+"""The est.csv columns of docs/contracts.md, in order."""
 EXTRA_COLUMNS = (
     "tilt_sigma_deg",
     "north_sigma_m",
@@ -62,7 +63,7 @@ def estimator_config_from_rocket(
     """
     s = rocket.sensors
     base = params or FilterParams()
-    g0 = 9.80665
+    g0 = STANDARD_GRAVITY_MPS2
     baro_sigma_m = max(0.5, 2.0 * s.baro.noise_pa / (1.0 * g0))
     p = replace(
         base,
@@ -83,7 +84,7 @@ def estimator_config_from_rocket(
         pad_latitude_deg=rocket.launch.pad_lat_deg,
     )
     azimuth = rocket.launch.heading_deg if rocket.launch.inclination_deg >= 1.0 else None
-    thrust, mass = _seed_models(rocket)
+    thrust, mass = _baseline_models(rocket)
     return EstimatorConfig(
         axis=axis or s.axis,
         launch_azimuth_deg=azimuth,
@@ -95,7 +96,7 @@ def estimator_config_from_rocket(
     )
 
 
-def _seed_models(rocket: RocketConfig):
+def _baseline_models(rocket: RocketConfig):
     """The seed's F(t) and m(t) of the first stage (the diagnostic is for single-stage flights)."""
     stage = rocket.stages[0]
     upper_mass = sum(_stage_mass(st) for st in rocket.stages[1:])
@@ -103,7 +104,7 @@ def _seed_models(rocket: RocketConfig):
     if stage.eng is not None:
         return stage.eng, stage.eng.mass_model(airframe_mass_kg=airframe)
     if stage.peak_thrust_n > 0 and stage.propellant_mass_kg > 0:
-        curve = SeedThrustCurve(
+        curve = PiecewiseThrustCurve(
             peak_thrust_n=stage.peak_thrust_n,
             ramp_end_s=stage.ramp_end_s,
             hold_end_s=stage.hold_end_s,
@@ -132,14 +133,14 @@ def estimate_file(
     progress: bool = False,
     calibration: Calibration | None = None,
 ) -> Estimate:
-    """Read a tlog (:func:`replay.decode.read_sensor_log`) and run the estimator over it, its IMU
+    """Read a tlog (:func:`replay.mavio.decode.read_sensor_log`) and run the estimator over it, its IMU
     samples corrected by ``calibration`` first when one is given (as the ground station does).
 
     Raises:
         ValueError: the file holds no IMU data.
         OSError: the file cannot be read.
     """
-    from replay.decode import read_sensor_log
+    from replay.mavio.decode import read_sensor_log
 
     log = read_sensor_log(path, progress=progress)
     if len(log.imu_time_s) == 0:
@@ -169,7 +170,7 @@ def _fmt(value: float) -> str:
 
 
 def write_estimate_csv(est: Estimate, path: str | os.PathLike[str]) -> tuple[Path, Path]:
-    """Write ``est.csv`` (DESIGN columns, then extras) and ``est.events.json`` beside it.
+    """Write ``est.csv`` (the contract's columns, then extras) and ``est.events.json`` beside it.
 
     Returns:
         ``(csv_path, events_path)``; the events file is ``<stem>.events.json``.
@@ -244,7 +245,9 @@ def summary_lines(est: Estimate) -> list[str]:
     else:
         lines.append("apogee        —")
     lines.append(f"max speed     {est.max_speed_mps:.1f} m/s")
-    lines.append(f"max accel     {est.max_accel_mps2:.1f} m/s² ({est.max_accel_mps2 / 9.80665:.1f} g)")
+    lines.append(
+        f"max accel     {est.max_accel_mps2:.1f} m/s² ({est.max_accel_mps2 / STANDARD_GRAVITY_MPS2:.1f} g)"
+    )
     lines.append(f"drogue, main  {_t(ev.drogue_s)}, {_t(ev.main_s)}")
     if ev.landing_s is not None:
         lines.append(
@@ -263,6 +266,6 @@ def _t(value: float | None) -> str:
 
 
 def _axis_text(axis_b: np.ndarray) -> str:
-    from estimator.alignment import axis_name
+    from estimator.rocket_axis import axis_name
 
     return axis_name(axis_b) if np.linalg.norm(axis_b) > 0 else "not detected"

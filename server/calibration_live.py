@@ -4,9 +4,9 @@ The browser's guided six-position calibration. The station's dispatcher hands ev
 IMU sample (raw, before any calibration correction) to :meth:`LiveCalibration.add` — a row
 written into a preallocated ring under a lock, nothing else on the receive path. The work is
 done when the page asks: :meth:`LiveCalibration.live` runs the recording flow's own still
-detector (:mod:`estimator.static_detect`) over the samples since the last reset and says
+detector (:mod:`estimator.calibration.static_detect`) over the samples since the last reset and says
 which poses have been held long enough; :meth:`LiveCalibration.solve` runs
-:func:`estimator.calibration_session.solve_session` on them — the same thresholds, checks
+:func:`estimator.calibration.session.solve_session` on them — the same thresholds, checks
 and formulas as ``apogee calibrate``.
 """
 
@@ -22,10 +22,15 @@ from typing import Any
 
 import numpy as np
 
-from estimator.calibration_session import SessionLimits, SessionResult, solve_session
-from estimator.dynamics import STANDARD_GRAVITY_MPS2
+from estimator.calibration.session import SessionLimits, SessionResult, solve_session
+from estimator.calibration.static_detect import (
+    AXIS_POSES,
+    classify_pose,
+    default_thresholds,
+    find_still_intervals,
+)
+from estimator.math.constants import STANDARD_GRAVITY_MPS2
 from estimator.samples import ImuSample
-from estimator.static_detect import AXIS_POSES, classify_pose, default_thresholds, find_still_intervals
 from server.frames import json_safe
 
 

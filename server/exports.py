@@ -6,7 +6,7 @@ import math
 from pathlib import Path
 from xml.sax.saxutils import escape
 
-from replay.tlog import read_tlog
+from replay.mavio.tlog import read_tlog
 
 _GPS_TYPES = {"GPS_RAW_INT", "GLOBAL_POSITION_INT"}
 

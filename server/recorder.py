@@ -3,7 +3,7 @@
 It runs on its own thread behind an unbounded queue, so the disk never blocks ingest; the file is
 flushed to the operating system at least every ``flush_interval_s`` (100 ms), so a ``kill -9`` of
 the server loses at most the last 100 ms. The file format is pymavlink's tlog
-(``[u64 big-endian µs since the epoch][raw packet]...``), written by :class:`replay.tlog.TlogWriter`.
+(``[u64 big-endian µs since the epoch][raw packet]...``), written by :class:`replay.mavio.tlog.TlogWriter`.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import threading
 import time
 from pathlib import Path
 
-from replay.tlog import TlogWriter
+from replay.mavio.tlog import TlogWriter
 
 
 def default_flights_dir() -> Path:

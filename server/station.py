@@ -32,9 +32,9 @@ from typing import Any
 
 from estimator.samples import GpsSample, ImuSample
 from replay.clock import ReplayClock
-from replay.decode import Decoder
 from replay.importers import decode_reference_message
-from replay.tlog import TlogStats, read_tlog
+from replay.mavio.decode import Decoder
+from replay.mavio.tlog import TlogStats, read_tlog
 from server.calibration_live import LiveCalibration
 from server.frames import events_frame, replay_frame, state_frame
 from server.framing import Packet, PacketParser
@@ -76,8 +76,8 @@ class StationConfig:
 
 
 def load_calibration(path: Path) -> dict:
-    """Read and check cal.json (estimator.calibration.Calibration); ValueError naming the file."""
-    from estimator.calibration import Calibration
+    """Read and check cal.json (estimator.calibration.fit.Calibration); ValueError naming the file."""
+    from estimator.calibration.fit import Calibration
 
     try:
         data = json.loads(Path(path).read_text())
@@ -676,7 +676,7 @@ class Station:
     def _hindsight(self) -> None:
         try:
             from estimator.run import run
-            from replay.decode import read_sensor_log
+            from replay.mavio.decode import read_sensor_log
 
             estimate = run(read_sensor_log(self.replay_file))
             events = estimate.events

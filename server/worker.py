@@ -113,7 +113,7 @@ def _events_dict(events: Any) -> dict | None:
 def _corrector(calibration: dict | None) -> Callable[[Any], Any] | None:
     if calibration is None:
         return None
-    from estimator.calibration import Calibration
+    from estimator.calibration.fit import Calibration
     from estimator.samples import ImuSample
 
     cal = Calibration.from_dict(calibration)
@@ -177,7 +177,7 @@ def worker_main(
     """The worker process: ``load``/``samples``/``stop`` in, ``state``/``events``/``checkpoint`` out.
 
     ``calibration`` (a cal.json object) corrects every IMU sample before the estimator sees it:
-    a = G⁻¹ (a_m − b), ω = ω_m − b_g (estimator.calibration.Calibration).
+    a = G⁻¹ (a_m − b), ω = ω_m − b_g (estimator.calibration.fit.Calibration).
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the main process's to handle
     if isinstance(in_q, Connection):

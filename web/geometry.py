@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from estimator import quaternion as quat
+from estimator.math import quaternion as quat
 
 FloatArray = NDArray[np.float64]
 IndexArray = NDArray[np.uint32]

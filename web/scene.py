@@ -37,7 +37,7 @@ import numpy as np
 import viser
 from viser import _messages as viser_messages
 
-from estimator import quaternion as quat
+from estimator.math import quaternion as quat
 from estimator.state import FlightState, Phase
 from web.geometry import (
     WORLD_UP,

@@ -13,7 +13,7 @@ The tlog (:func:`write_imported_tlog`)
 ---------------------------------------
 From system 1, component 1 (the "vehicle"): HEARTBEAT (1 Hz, MAV_TYPE_ROCKET), HIGHRES_IMU
 (``time_usec`` = vehicle µs; accel m/s², gyro rad/s in the IMU frame), GPS_RAW_INT,
-SCALED_PRESSURE — written by :func:`replay.encode.write_sensor_log`. Vehicle time is the source
+SCALED_PRESSURE — written by :func:`replay.mavio.encode.write_sensor_log`. Vehicle time is the source
 time plus a whole number of seconds so that it starts in [0, 1) s (``time_usec`` is unsigned);
 the report gives the offset. A GPS without altitude (CATS) is sent as a 2-D fix
 (``fix_type = 2``) with ``alt = 0``: MAVLink has no "unknown altitude", so readers must not use

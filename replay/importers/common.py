@@ -25,12 +25,12 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from estimator.math.constants import STANDARD_GRAVITY_MPS2
 from estimator.samples import SensorLog
 from estimator.state import Phase
 
 FloatArray = NDArray[np.float64]
 
-STANDARD_GRAVITY_MPS2 = 9.80665
 """g₀ (m/s²), the conversion between g and m/s² used by every importer."""
 
 PHASE_CODES: tuple[Phase, ...] = (
@@ -578,9 +578,6 @@ def reference_events(ref: OnboardReference) -> dict[str, float | list[float] | N
     else:
         events["apogee_s"] = first(Phase.APOGEE, Phase.DROGUE)
     return events
-
-
-AXIS_NAMES = ("+x", "-x", "+y", "-y", "+z", "-z")
 
 
 def pad_up_axis(accel_mps2: FloatArray, *, count: int = 5) -> tuple[str, float]:

@@ -16,9 +16,9 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from estimator.samples import SensorLog
-from replay.encode import MavlinkEncoder, write_sensor_log
 from replay.importers.common import PHASE_CODES, ImportedFlight, ImportReport, OnboardReference, phase_array
-from replay.tlog import read_tlog
+from replay.mavio.encode import MavlinkEncoder, write_sensor_log
+from replay.mavio.tlog import read_tlog
 
 REFERENCE_COMPONENT_ID = mavlink2.MAV_COMP_ID_ONBOARD_COMPUTER
 """Component id (191) of the reference stream's sender; the system id is the vehicle's."""

@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from estimator.math.constants import STANDARD_GRAVITY_MPS2
 from estimator.samples import SensorLog
 from estimator.state import Phase
 from replay.importers.common import (
@@ -155,7 +156,7 @@ def infer_tick_hz(
     chosen = math.nan
     for hz in TICK_CANDIDATES_HZ:
         descent_s = ticks / hz
-        free_fall_s = math.sqrt(2 * 0.9 * h / 9.80665) if h > 0 else 0.0
+        free_fall_s = math.sqrt(2 * 0.9 * h / STANDARD_GRAVITY_MPS2) if h > 0 else 0.0
         rate_ok = descent_s >= free_fall_s and (0.9 * h / descent_s if descent_s > 0 else math.inf) >= 2.0
         gps_ok = math.isnan(gps_dt) or 0.05 <= gps_dt / hz <= 10.0
         verdicts.append(f"{hz:g} Hz: descent {descent_s:.4g} s, GPS every {gps_dt / hz:.3g} s")

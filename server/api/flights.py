@@ -163,7 +163,7 @@ async def upload_flight(
 
 
 def _inspect_tlog(path: Path) -> dict:
-    from replay.tlog import TlogStats, read_tlog
+    from replay.mavio.tlog import TlogStats, read_tlog
 
     stats = TlogStats()
     first = last = None

@@ -38,7 +38,7 @@ def _num(value: float, spec: str) -> str:
 
 
 def format_table(result) -> str:  # type: ignore[no-untyped-def]
-    """The pose table of a :class:`estimator.calibration_session.SessionResult`."""
+    """The pose table of a :class:`estimator.calibration.session.SessionResult`."""
     rows = [
         (
             "pose",
@@ -75,9 +75,9 @@ def _vector(values, spec: str = "+.5f") -> str:  # type: ignore[no-untyped-def]
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from estimator.calibration_session import solve_session
-    from estimator.dynamics import STANDARD_GRAVITY_MPS2
-    from replay.decode import read_sensor_log
+    from estimator.calibration.session import solve_session
+    from estimator.math.constants import STANDARD_GRAVITY_MPS2
+    from replay.mavio.decode import read_sensor_log
 
     source = Path(args.file)
     out = Path(args.out)

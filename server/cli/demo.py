@@ -2,8 +2,8 @@
 
 import argparse
 
-from server.cli._serving import add_serving_arguments, common_config, serve
 from server.cli.errors import CliError
+from server.cli.serving_options import add_serving_arguments, common_config, serve
 from server.station import StationConfig
 
 
@@ -22,10 +22,10 @@ def run(args: argparse.Namespace) -> int:
     from replay.clock import check_speed
 
     try:
-        from replay.demo import DEMO_PRESET, demo_flight_path
+        from replay.sim.demo import DEMO_PRESET, demo_flight_path
     except ImportError as exc:
         raise CliError(f"the bundled demo flight is not available in this build ({exc})") from None
-    from replay.rocket_config import load_preset
+    from replay.sim.rocket_config import load_preset
 
     config = StationConfig(
         replay_file=demo_flight_path(),

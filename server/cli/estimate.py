@@ -38,8 +38,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from estimator.alignment import parse_axis
     from estimator.config import EstimatorConfig
+    from estimator.rocket_axis import parse_axis
     from replay.estimate import estimate_file, estimator_config_from_rocket, summary_lines, write_estimate_csv
 
     path = Path(args.file)
@@ -48,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
     if args.axis is not None:
         parse_axis(args.axis, where="--axis")
     if args.config:
-        from replay.rocket_config import load_rocket_config
+        from replay.sim.rocket_config import load_rocket_config
 
         config = estimator_config_from_rocket(
             load_rocket_config(args.config), axis=args.axis, filter=args.filter
@@ -57,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
         config = EstimatorConfig(axis=args.axis, filter=args.filter)
     calibration = None
     if args.calibration:
-        from estimator.calibration import Calibration
+        from estimator.calibration.fit import Calibration
         from server.station import load_calibration
 
         try:

@@ -3,7 +3,7 @@
 import argparse
 from pathlib import Path
 
-from server.cli._serving import add_serving_arguments, common_config, serve
+from server.cli.serving_options import add_serving_arguments, common_config, serve
 from server.station import StationConfig
 
 

@@ -43,9 +43,9 @@ def _fmt(value: float | None, spec: str, unit: str) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from replay.encode import write_sensor_log
-    from replay.rocket_config import check_axis, load_preset, load_rocket_config
-    from replay.simulate import simulate, write_events_json, write_truth_csv
+    from replay.mavio.encode import write_sensor_log
+    from replay.sim.rocket_config import check_axis, load_preset, load_rocket_config
+    from replay.sim.simulate import simulate, write_events_json, write_truth_csv
 
     if args.axis is not None:
         check_axis(args.axis)

@@ -2,7 +2,7 @@
 
 Short flights: 2 s on the pad, 100 Hz (one at 400 Hz, +z mounting), and for the boost/coast
 checks a recovery cut short (a small drogue, no main) so the descent does not cost test time.
-Thresholds are DESIGN's goals (issue 4); every assert says expected vs actual.
+Thresholds are the goals of issue 4; every assert says expected vs actual.
 """
 
 from __future__ import annotations
@@ -19,14 +19,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from estimator import quaternion as quat
 from estimator.config import EstimatorConfig
 from estimator.filter import Estimator
+from estimator.math import quaternion as quat
 from estimator.run import Estimate, run
 from estimator.samples import SensorLog
 from replay.estimate import CSV_COLUMNS, estimator_config_from_rocket
-from replay.rocket_config import load_preset
-from replay.simulate import SimulatedFlight, simulate
+from replay.sim.rocket_config import load_preset
+from replay.sim.simulate import SimulatedFlight, simulate
 
 pytestmark = pytest.mark.slow
 
@@ -262,7 +262,7 @@ def test_clipped_accelerometer_is_detected_and_survived() -> None:
 
 @pytest.mark.parametrize("preset", ["high-power", "two-stage", "gentle", "model"])
 def test_cli_estimate_on_every_preset(preset: str, tmp_path) -> None:
-    from replay.encode import write_sensor_log
+    from replay.mavio.encode import write_sensor_log
 
     sim = flight(preset, short=preset != "model")
     tlog = tmp_path / f"{preset}.tlog"
@@ -270,7 +270,7 @@ def test_cli_estimate_on_every_preset(preset: str, tmp_path) -> None:
     out = tmp_path / "est.csv"
     exe = Path(sys.executable).with_name("apogee")
     cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "server.cli.main"]
-    preset_toml = Path(__file__).resolve().parents[2] / "replay" / "presets" / f"{preset}.toml"
+    preset_toml = Path(__file__).resolve().parents[2] / "replay" / "sim" / "presets" / f"{preset}.toml"
     result = subprocess.run(
         [*cmd, "estimate", str(tlog), "--out", str(out), "--config", str(preset_toml)],
         capture_output=True,
@@ -338,7 +338,7 @@ def test_seed_filter_as_written_points_the_wrong_way_in_coast() -> None:
     assert seed.filter == "seed" and np.array_equal(seed.time_s, sim.truth.time_s)
     sel = boost_coast(sim)
     err = np.abs(seed.tilt_deg - sim.truth.tilt_deg())[sel]
-    # the accelerometer is not a gravity sensor in coast (drag): DESIGN measured 20-150° for such filters
+    # the accelerometer is not a gravity sensor in coast (drag): docs/baseline.md: 20-150° for such filters
     assert float(np.sqrt(np.mean(err**2))) > 10.0, float(np.sqrt(np.mean(err**2)))
     assert seed.events.liftoff_s == pytest.approx(sim.truth.events["liftoff_s"], abs=0.05)
 

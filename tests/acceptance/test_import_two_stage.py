@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 
 from estimator.run import run
-from replay.decode import read_sensor_log
 from replay.importers import OnboardReference, import_flight, write_imported_tlog
 from replay.importers.cats import write_cats
 from replay.importers.common import phase_array
-from replay.simulate import simulate
+from replay.mavio.decode import read_sensor_log
+from replay.sim.simulate import simulate
 
 BURNOUT_TOL_S = 0.5
 APOGEE_REL_TOL = 0.02

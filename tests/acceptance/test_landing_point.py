@@ -1,4 +1,4 @@
-"""The track and the landing point follow GPS when the IMU cannot give a heading (estimator/fuse_gps.py).
+"""The track and the landing point follow GPS when the IMU cannot give a heading (estimator/eskf/fuse_gps.py).
 
 A rocketry team recovers the rocket where GPS says it landed. With no launch azimuth configured the
 estimator turns its inertial solution onto the GPS velocity once both move fast enough
@@ -24,13 +24,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from estimator import quaternion as quat
+from estimator.math import quaternion as quat
 from estimator.run import Estimate, run
-from replay.decode import read_sensor_log
 from replay.estimate import estimator_config_from_rocket
 from replay.importers import import_flight, write_imported_tlog
-from replay.rocket_config import load_preset
-from replay.simulate import SimulatedFlight, simulate
+from replay.mavio.decode import read_sensor_log
+from replay.sim.rocket_config import load_preset
+from replay.sim.simulate import SimulatedFlight, simulate
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 TELEMETRUM_FULL = DATA / "altos_prometheus_full" / "2022-06-24-serial-5115-flight-0001-TeleMetrum.csv.gz"

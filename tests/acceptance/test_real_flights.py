@@ -1,7 +1,7 @@
 """Apogee's estimate of real flights against the flight computer's own, on the committed MIT cuts.
 
 Each flight goes the way the ground station replays it: import → tlog →
-``replay.decode.read_sensor_log`` → ``estimator.run.run``. The onboard numbers are themselves
+``replay.mavio.decode.read_sensor_log`` → ``estimator.run.run``. The onboard numbers are themselves
 estimates (CATS and AltOS fuse a barometer and an accelerometer), so the tolerances are what two
 barometric estimators should agree to on the same air: apogee height within 2 %, apogee time
 within 1.5 s (the flight computers mark apogee on a falling barometer), one boost.
@@ -10,7 +10,7 @@ The real logs start 0.05–0.3 s before liftoff, the AltOS axial accelerometer s
 on the pad in 0.49 m/s² steps and the TeleMetrum export is axial only (no gyro): all run with the
 estimator's DEFAULT configuration — the alignment on a pad cut short by liftoff, the static
 thresholds adapted to the pad noise and the height reset after persistent baro rejection are what
-make that work (estimator/step.py), and these tests hold them to it.
+make that work (estimator/eskf/step.py), and these tests hold them to it.
 """
 
 from __future__ import annotations
@@ -20,8 +20,8 @@ from pathlib import Path
 import pytest
 
 from estimator.run import run
-from replay.decode import read_sensor_log
 from replay.importers import import_flight, read_onboard_reference, reference_events, write_imported_tlog
+from replay.mavio.decode import read_sensor_log
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 FLIGHTS = {

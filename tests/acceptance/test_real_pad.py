@@ -17,8 +17,8 @@ import pytest
 from estimator.filter import Estimator
 from estimator.run import Estimate, run
 from estimator.samples import SensorLog
-from replay.rocket_config import load_preset
-from replay.simulate import SimulatedFlight, simulate
+from replay.sim.rocket_config import load_preset
+from replay.sim.simulate import SimulatedFlight, simulate
 
 pytestmark = pytest.mark.slow
 

@@ -29,7 +29,7 @@ BROWSER_ARGS = [
     "--use-angle=swiftshader",
     "--enable-unsafe-swiftshader",
 ]
-"""DESIGN.md's launch flags for Debian's Chromium (software WebGL)."""
+"""The launch flags of docs/pitfalls.md for Debian's Chromium (software WebGL)."""
 URL_RE = re.compile(r"(http://[0-9.]+:\d+/)")
 HIDE_VISER_NOTICES = ".mantine-Notifications-root { display: none !important; }"
 """CSS hiding viser's toasts (its orange "software WebGL" notice) from screenshots."""

@@ -1,7 +1,7 @@
 """Browser tests: Debian's Chromium driven by Playwright, against a ground station on loopback.
 
 Chromium is ``/usr/bin/chromium`` (``.ci/system-deps`` installs it), launched with the flags of
-DESIGN.md and a fresh user-data-dir per browser; never a browser download. Where a browser
+docs/pitfalls.md and a fresh user-data-dir per browser; never a browser download. Where a browser
 test cannot run (no Chromium, no Playwright) it is skipped — except in CI (``CI=true``),
 where it fails instead.
 

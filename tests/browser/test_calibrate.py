@@ -1,7 +1,7 @@
 """The guided calibration page in a real headless Chromium: a live `apogee serve` hears a six-pose session.
 
-The sender (tests/integration/mavtools.py) plays a synthetic session (replay.calibration_session,
-encoded by replay.encode) over UDP; the page ticks the poses off as they are held, solves, shows
+The sender (tests/integration/mavtools.py) plays a synthetic session (replay.sim.calibration_poses,
+encoded by replay.mavio.encode) over UDP; the page ticks the poses off as they are held, solves, shows
 the residuals, and saves the calibration, which becomes the active one.
 """
 
@@ -17,9 +17,9 @@ import numpy as np
 import pytest
 from browser_util import start_station, wait_for
 
-from estimator.calibration import Calibration
-from replay.calibration_session import simulate_calibration_session
-from replay.encode import write_sensor_log
+from estimator.calibration.fit import Calibration
+from replay.mavio.encode import write_sensor_log
+from replay.sim.calibration_poses import simulate_calibration_session
 
 pytestmark = pytest.mark.browser
 REPO = Path(__file__).resolve().parents[2]

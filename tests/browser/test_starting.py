@@ -10,7 +10,7 @@ import pytest
 from browser_util import start_station, wait_for
 
 from estimator.samples import ImuSample
-from replay.encode import MavlinkEncoder
+from replay.mavio.encode import MavlinkEncoder
 
 pytestmark = pytest.mark.browser
 

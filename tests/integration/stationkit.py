@@ -23,7 +23,7 @@ TOY = "toy_estimator:ToyEstimator"
 
 @contextlib.contextmanager
 def running_station(config, **kwargs):
-    from server.serving import GroundStation
+    from server.ground_station import GroundStation
 
     gs = GroundStation(
         config, host=kwargs.pop("host", "127.0.0.1"), port=0, viser=kwargs.pop("viser", False), **kwargs

@@ -1,7 +1,7 @@
 """The guided calibration live: a six-pose session sent over UDP, each pose ticks off, solve, save, apply.
 
 A real ground station on loopback (the toy estimator), the sender process playing a synthetic
-session (replay.calibration_session) encoded as MAVLink (replay.encode), and the HTTP API.
+session (replay.sim.calibration_poses) encoded as MAVLink (replay.mavio.encode), and the HTTP API.
 """
 
 from __future__ import annotations
@@ -13,11 +13,11 @@ import httpx
 import numpy as np
 from stationkit import TOY, running_station, send_tlog, wait_until
 
-from estimator.calibration import Calibration
+from estimator.calibration.fit import Calibration
+from estimator.calibration.static_detect import AXIS_POSES
 from estimator.samples import SensorLog
-from estimator.static_detect import AXIS_POSES
-from replay.calibration_session import simulate_calibration_session
-from replay.encode import write_sensor_log
+from replay.mavio.encode import write_sensor_log
+from replay.sim.calibration_poses import simulate_calibration_session
 from server.station import StationConfig
 
 ERRORS = {

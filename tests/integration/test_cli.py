@@ -1,4 +1,4 @@
-"""The CLI contract of DESIGN.md: every command has --help and exits 0 on it; errors are one line."""
+"""The CLI contract of docs/contracts.md: every command has --help and exits 0 on it; errors are one line."""
 
 from __future__ import annotations
 

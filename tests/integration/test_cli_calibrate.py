@@ -11,9 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from estimator.calibration import Calibration
-from replay.calibration_session import simulate_calibration_session
-from replay.encode import write_sensor_log
+from estimator.calibration.fit import Calibration
+from replay.mavio.encode import write_sensor_log
+from replay.sim.calibration_poses import simulate_calibration_session
 
 APOGEE = Path(sys.executable).with_name("apogee")
 ERRORS = {

@@ -15,7 +15,7 @@ REPO = Path(__file__).resolve().parents[2]
 APOGEE = Path(sys.executable).with_name("apogee")
 CUT = REPO / "tests" / "data" / "tlog" / "dronekit_flight_cut.tlog"
 FULL = REPO.parent / "shared" / "data" / "real" / "tlog" / "dronekit_flight.tlog"
-DESIGN_COLUMNS = [
+CONTRACT_COLUMNS = [
     "time_s",
     "qw",
     "qx",
@@ -61,7 +61,7 @@ def test_estimate_a_real_tlog_without_crashing(path: Path, tmp_path: Path) -> No
     assert "liftoff       —" in result.stdout, result.stdout  # a copter log: no rocket flight in it
     with open(out) as fh:
         rows = list(csv.reader(fh))
-    assert rows[0][: len(DESIGN_COLUMNS)] == DESIGN_COLUMNS
+    assert rows[0][: len(CONTRACT_COLUMNS)] == CONTRACT_COLUMNS
     times = [float(r[0]) for r in rows[1:]]
     assert len(times) > 50 and times == sorted(times)
     assert {r[15] for r in rows[1:]} == {"pad"}

@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from estimator.calibration import AccelCalibration, Calibration
-from replay.encode import write_sensor_log
-from replay.simulate import simulate
+from estimator.calibration.fit import AccelCalibration, Calibration
+from replay.mavio.encode import write_sensor_log
+from replay.sim.simulate import simulate
 
 APOGEE = Path(sys.executable).with_name("apogee")
 G = np.array([[1.03, 0.01, 0.0], [-0.008, 0.97, 0.006], [0.004, 0.0, 1.02]])

@@ -12,9 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from replay.decode import read_sensor_log
-from replay.rocket_config import preset_names
-from replay.simulate import TRUTH_COLUMNS, read_truth_csv
+from replay.mavio.decode import read_sensor_log
+from replay.sim.rocket_config import preset_names
+from replay.sim.simulate import TRUTH_COLUMNS, read_truth_csv
 
 APOGEE = Path(sys.executable).with_name("apogee")
 
@@ -53,7 +53,7 @@ def test_simulate_every_preset(preset: str, tmp_path: Path) -> None:
 
 def test_axis_and_config_options(tmp_path: Path) -> None:
     config = tmp_path / "rocket.toml"
-    preset = (Path(__file__).resolve().parents[2] / "replay" / "presets" / "model.toml").read_text()
+    preset = (Path(__file__).resolve().parents[2] / "replay" / "sim" / "presets" / "model.toml").read_text()
     config.write_text(preset.replace("pad_time_s = 60.0", "pad_time_s = 2.0"))
     tlog, truth = tmp_path / "f.tlog", tmp_path / "t.csv"
     result = run_cli(

@@ -133,7 +133,7 @@ def test_replay_command_serves_the_file(tmp_path) -> None:
         (["serve", "--source", "/dev/ttyNOPE0,57600"], "cannot open serial port"),
         (["replay", "missing.tlog"], "no such file"),
         (["replay", "x.tlog", "--speed", "99"], "outside 0.1-20"),
-        (["serve", "--source", "udpin:127.0.0.1:0", "--axis", "+w"], "--axis '+w' is not one of"),
+        (["serve", "--source", "udpin:127.0.0.1:0", "--axis", "+w"], "--axis = '+w' is not one of"),
         (["serve", "--source", "udpin:127.0.0.1:0", "--out", "tcp:1.2.3.4:5"], "expected udp:HOST:PORT"),
         (["serve", "--source", "udpin:127.0.0.1:0", "--calibration", "missing.json"], "No such file"),
         (["serve", "--source", "udpin:127.0.0.1:0", "--calibration", "bad.json"], "bad.json: model must be"),

@@ -13,8 +13,8 @@ from server.station import StationConfig
 @pytest.fixture(scope="module")
 def sideways_imu_flight(tmp_path_factory):
     """The model rocket with its IMU mounted so that the nose is −y (not the scene's default +x)."""
-    from replay.encode import write_sensor_log
-    from replay.simulate import simulate
+    from replay.mavio.encode import write_sensor_log
+    from replay.sim.simulate import simulate
 
     flight = simulate("model", seed=7, axis="-y", pad_time_s=4.0, imu_rate_hz=400.0)
     path = tmp_path_factory.mktemp("axis") / "sideways.tlog"

@@ -21,8 +21,8 @@ ORDER = ["pad", "boost", "coast", "apogee", "drogue", "main", "landed"]
 
 @pytest.fixture(scope="module")
 def simulated(tmp_path_factory):
-    from replay.encode import write_sensor_log
-    from replay.simulate import simulate
+    from replay.mavio.encode import write_sensor_log
+    from replay.sim.simulate import simulate
 
     flight = simulate("model", seed=3, pad_time_s=5.0, imu_rate_hz=400.0)
     folder = tmp_path_factory.mktemp("flight")

@@ -194,7 +194,7 @@ def test_worker_killed_mid_flight_restarts_and_recording_never_stops(tmp_path) -
     assert len(read_tlog_raw(recording)) == n
     from toy_estimator import ToyEstimator
 
-    from replay.decode import read_sensor_log
+    from replay.mavio.decode import read_sensor_log
 
     est = ToyEstimator()
     for s in read_sensor_log(tlog).samples():

@@ -4,7 +4,7 @@ A real CATS flight (tests/data/cats_hedy_cut) goes through ``apogee import`` int
 station replays it, and the state frames' ``onboard`` values are compared with what
 :func:`replay.importers.read_onboard_reference` reads from the same tlog. The real ArduPilot log
 (tests/data/tlog/dronekit_flight_cut.tlog) carries ATTITUDE: the frames' ``vehicle_q_nb`` must be
-the vehicle's own attitudes (:func:`replay.decode.read_vehicle_attitude`).
+the vehicle's own attitudes (:func:`replay.mavio.decode.read_vehicle_attitude`).
 """
 
 from __future__ import annotations
@@ -18,8 +18,8 @@ import numpy as np
 import pytest
 from stationkit import REPO, TOY, FrameReader, running_station, wait_until, ws_url
 
-from replay.decode import read_vehicle_attitude
 from replay.importers import read_onboard_reference
+from replay.mavio.decode import read_vehicle_attitude
 from server.station import StationConfig
 
 DATA = REPO / "tests" / "data"

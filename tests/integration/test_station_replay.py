@@ -10,7 +10,7 @@ from mavtools import read_tlog_raw, write_tlog
 from stationkit import TOY, FrameReader, running_station, wait_until, ws_url
 from test_station_live import boost_stream
 
-from replay.decode import read_sensor_log
+from replay.mavio.decode import read_sensor_log
 from server.station import StationConfig
 
 

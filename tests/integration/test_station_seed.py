@@ -15,15 +15,15 @@ import numpy as np
 import pytest
 from stationkit import FrameReader, running_station, wait_until, ws_url
 
-from replay.rocket_config import PRESETS_DIR
-from server.cli._serving import add_serving_arguments, common_config
+from replay.sim.rocket_config import PRESETS_DIR
+from server.cli.serving_options import add_serving_arguments, common_config
 from server.station import StationConfig
 
 
 @pytest.fixture(scope="module")
 def model_flight(tmp_path_factory):
-    from replay.encode import write_sensor_log
-    from replay.simulate import simulate
+    from replay.mavio.encode import write_sensor_log
+    from replay.sim.simulate import simulate
 
     flight = simulate("model", seed=5, pad_time_s=4.0, imu_rate_hz=400.0)
     path = tmp_path_factory.mktemp("seed") / "model.tlog"

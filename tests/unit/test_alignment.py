@@ -1,4 +1,4 @@
-"""estimator.alignment: axis detection, initial attitude from gravity and azimuth, still detection."""
+"""estimator.eskf.alignment: axis detection, initial attitude from gravity and azimuth, still detection."""
 
 from __future__ import annotations
 
@@ -9,8 +9,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from estimator import quaternion as quat
-from estimator.alignment import axis_name, detect_axis, initial_attitude, pad_window, parse_axis
+from estimator.eskf.alignment import detect_axis, initial_attitude, pad_window
+from estimator.math import quaternion as quat
+from estimator.rocket_axis import axis_name, parse_axis
 
 G = 9.80665
 

@@ -10,17 +10,17 @@ from hypothesis.extra.numpy import arrays
 from scipy.integrate import solve_ivp
 from scipy.spatial.transform import Rotation
 
-from estimator import quaternion as quat
-from estimator.attitude import (
+from estimator.math import quaternion as quat
+from estimator.math.attitude import (
     coning_rotation_vector,
     cubic_rotation_vectors,
     integrate_gyro,
     omega_matrix,
     propagate_cubic,
     propagate_exact,
-    propagate_seed,
+    propagate_first_order,
 )
-from estimator.euler import tilt_deg
+from estimator.math.euler import tilt_deg
 
 ROLL_RPS = np.radians(1000.0)
 PITCH_RPS = np.radians(10.0)
@@ -124,7 +124,7 @@ def test_omega_matrix_is_right_multiplication_by_the_rate(q: np.ndarray, w: np.n
 def test_seed_step_turns_by_twice_atan_of_half_the_angle(q: np.ndarray, w: np.ndarray, dt: float) -> None:
     # Closed form of normalise(I + Δt/2 Ω): about ω̂ by 2·atan(|ω|Δt/2), not |ω|Δt.
     angle = np.linalg.norm(w) * dt
-    got = propagate_seed(q, w, dt)
+    got = propagate_first_order(q, w, dt)
     if angle < 1e-12:
         np.testing.assert_allclose(got, q, atol=1e-12)
         return
@@ -156,7 +156,7 @@ def test_batch_methods_equal_their_single_step_functions() -> None:
     q_seed = q_mid = q_con = q0
     for k in range(1, len(t)):
         dt = t[k] - t[k - 1]
-        q_seed = propagate_seed(q_seed, gyro[k], dt)
+        q_seed = propagate_first_order(q_seed, gyro[k], dt)
         q_mid = propagate_exact(q_mid, gyro[k - 1], gyro[k], dt)
         q_con = propagate_exact(q_con, gyro[k - 1], gyro[k], dt, coning=True)
         assert float(quat.angle_between(q_seed, seed[k])) < 1e-9
@@ -195,9 +195,9 @@ def test_linear_rate_increments_against_an_ode_solution() -> None:
 def test_bad_input_is_rejected() -> None:
     q = quat.IDENTITY
     with pytest.raises(ValueError, match="not a unit quaternion"):
-        propagate_seed([1.0, 0.2, 0.0, 0.0], [0.0, 0.0, 1.0], 0.01)
+        propagate_first_order([1.0, 0.2, 0.0, 0.0], [0.0, 0.0, 1.0], 0.01)
     with pytest.raises(ValueError, match=r"gyro_rps: NaN or inf at index \(1,\)"):
-        propagate_seed(q, [0.0, np.nan, 1.0], 0.01)
+        propagate_first_order(q, [0.0, np.nan, 1.0], 0.01)
     with pytest.raises(ValueError, match="dt_s"):
         propagate_exact(q, np.zeros(3), np.zeros(3), -0.01)
     with pytest.raises(ValueError, match="aliased"):

@@ -1,4 +1,4 @@
-"""The layering of DESIGN.md: estimator/ imports numpy and itself only; data flows one way."""
+"""The layering of docs/architecture.md: estimator/ imports numpy and itself only; data flows one way."""
 
 from __future__ import annotations
 
@@ -52,4 +52,4 @@ def test_package_imports_stay_in_their_layer(package: str) -> None:
                 continue
             if name not in ALLOWED[package]:
                 bad.append(f"{path.relative_to(REPO)} imports {name}")
-    assert not bad, "imports across the layering of DESIGN.md:\n" + "\n".join(bad)
+    assert not bad, "imports across the layering of docs/architecture.md:\n" + "\n".join(bad)

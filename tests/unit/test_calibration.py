@@ -9,7 +9,7 @@ import pytest
 from scipy.linalg import sqrtm
 from scipy.spatial.transform import Rotation
 
-from estimator.calibration import (
+from estimator.calibration.fit import (
     MODEL,
     POSES,
     AccelCalibration,

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from estimator.calibration_session import solve_session
-from replay.calibration_session import simulate_calibration_session
+from estimator.calibration.session import solve_session
+from replay.sim.calibration_poses import simulate_calibration_session
 
 G_TOL = 2e-3
 B_TOL_MPS2 = 0.01

@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from replay.decode import read_sensor_log
-from replay.demo import DEMO_REVISION, cache_dir, demo_flight_path, demo_truth_path
-from replay.simulate import read_truth_csv
+from replay.mavio.decode import read_sensor_log
+from replay.sim.demo import DEMO_REVISION, cache_dir, demo_flight_path, demo_truth_path
+from replay.sim.simulate import read_truth_csv
 
 
 @pytest.mark.slow

@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from estimator.dynamics import STANDARD_GRAVITY_MPS2, seed_body_acceleration, seed_specific_force
-from estimator.motor import LinearMass
+from estimator.baseline.dynamics import baseline_body_acceleration, baseline_specific_force
+from estimator.baseline.motor import LinearMass
+from estimator.math.constants import STANDARD_GRAVITY_MPS2
 
 G_NED = np.array([0.0, 0.0, STANDARD_GRAVITY_MPS2])
 A_RATE = np.array([0.3, -0.2, 0.5])  # rad/s, NED-side factor of the attitude
@@ -47,18 +48,18 @@ def test_seed_acceleration_is_the_derivative_of_body_velocity(t: float) -> None:
     m = MASS.mass_kg(t)
     thrust_b = m * r.T @ (a_ned(t) - G_NED)  # the force that makes v_ned follow its polynomial
     v_b = r.T @ v_ned(t)
-    got = seed_body_acceleration(thrust_b, m, body_rate(t), v_b, r.T @ G_NED)
+    got = baseline_body_acceleration(thrust_b, m, body_rate(t), v_b, r.T @ G_NED)
     h = 1e-5
     numeric = (attitude(t + h).T @ v_ned(t + h) - attitude(t - h).T @ v_ned(t - h)) / (2 * h)
     np.testing.assert_allclose(got, numeric, atol=1e-5, err_msg=f"t = {t}")
     # The accelerometer sees thrust/m only = R(t)ᵀ (a_ned − g).
-    np.testing.assert_allclose(seed_specific_force(thrust_b, m), r.T @ (a_ned(t) - G_NED), atol=1e-9)
+    np.testing.assert_allclose(baseline_specific_force(thrust_b, m), r.T @ (a_ned(t) - G_NED), atol=1e-9)
 
 
 def test_transport_term_sign_for_pure_spin() -> None:
     # No force at all, spinning about body z: a constant NED velocity appears to rotate
     # backwards in body axes: v̇_b = −ω × v_b.
-    got = seed_body_acceleration(np.zeros(3), 2.0, [0.0, 0.0, 1.0], [1.0, 0.0, 0.0], np.zeros(3))
+    got = baseline_body_acceleration(np.zeros(3), 2.0, [0.0, 0.0, 1.0], [1.0, 0.0, 0.0], np.zeros(3))
     np.testing.assert_allclose(got, [0.0, -1.0, 0.0])
 
 
@@ -67,14 +68,14 @@ def test_vectorised_and_bad_input() -> None:
     rng = np.random.default_rng(1)
     args = [rng.normal(size=(n, 3)) for _ in range(4)]
     masses = np.linspace(1.0, 2.0, n)
-    batch = seed_body_acceleration(args[0], masses, args[1], args[2], args[3])
+    batch = baseline_body_acceleration(args[0], masses, args[1], args[2], args[3])
     assert batch.shape == (n, 3)
     for i in range(n):
-        one = seed_body_acceleration(args[0][i], masses[i], args[1][i], args[2][i], args[3][i])
+        one = baseline_body_acceleration(args[0][i], masses[i], args[1][i], args[2][i], args[3][i])
         np.testing.assert_allclose(batch[i], one)
     with pytest.raises(ValueError, match="mass_kg"):
-        seed_body_acceleration(np.zeros(3), 0.0, np.zeros(3), np.zeros(3), np.zeros(3))
+        baseline_body_acceleration(np.zeros(3), 0.0, np.zeros(3), np.zeros(3), np.zeros(3))
     with pytest.raises(ValueError, match="omega_b_rps: contains NaN"):
-        seed_body_acceleration(np.zeros(3), 1.0, [np.nan, 0, 0], np.zeros(3), np.zeros(3))
+        baseline_body_acceleration(np.zeros(3), 1.0, [np.nan, 0, 0], np.zeros(3), np.zeros(3))
     with pytest.raises(ValueError, match="v_b_mps: expected shape"):
-        seed_body_acceleration(np.zeros(3), 1.0, np.zeros(3), np.zeros(2), np.zeros(3))
+        baseline_body_acceleration(np.zeros(3), 1.0, np.zeros(3), np.zeros(2), np.zeros(3))

@@ -1,4 +1,4 @@
-"""replay.encode / replay.decode: samples → MAVLink 2 → samples, on real pymavlink packets and files."""
+"""replay.mavio.encode / decode: samples → MAVLink 2 → samples, on real pymavlink packets and files."""
 
 from __future__ import annotations
 
@@ -12,9 +12,9 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from estimator import quaternion as quat
+from estimator.math import quaternion as quat
 from estimator.samples import BaroSample, GpsSample, ImuSample, SensorLog
-from replay.decode import (
+from replay.mavio.decode import (
     MG_TO_MPS2,
     Decoder,
     DecodeStats,
@@ -22,8 +22,8 @@ from replay.decode import (
     read_sensor_log,
     read_vehicle_attitude,
 )
-from replay.encode import EPOCH_US, MavlinkEncoder, write_sensor_log
-from replay.tlog import TlogStats, read_tlog
+from replay.mavio.encode import EPOCH_US, MavlinkEncoder, write_sensor_log
+from replay.mavio.tlog import TlogStats, read_tlog
 
 REAL_CUT = Path(__file__).resolve().parents[1] / "data" / "tlog" / "dronekit_flight_cut.tlog"
 
@@ -242,7 +242,7 @@ def _merge(*tlogs: bytes) -> bytes:
 
 
 def read_tlog_bytes(data: bytes):
-    from replay.tlog import iter_frames
+    from replay.mavio.tlog import iter_frames
 
     return [(ts, data[s:e]) for ts, s, e, *_ in iter_frames(data)]
 

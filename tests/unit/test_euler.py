@@ -9,8 +9,8 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from scipy.spatial.transform import Rotation
 
-from estimator import quaternion as quat
-from estimator.euler import (
+from estimator.math import quaternion as quat
+from estimator.math.euler import (
     euler_from_quat,
     euler_rate_matrix,
     is_gimbal_locked,

@@ -1,4 +1,4 @@
-"""estimator.fuse_gps / fuse_baro / fuse_static: one fuse step each (GIVEN / WHEN / THEN), and the
+"""estimator.eskf.fuse_gps / fuse_baro / fuse_static: one fuse step each (GIVEN / WHEN / THEN), and the
 sequential scalar form against the textbook batch Kalman update (filterpy's procedure-form test)."""
 
 from __future__ import annotations
@@ -8,13 +8,18 @@ import math
 import numpy as np
 import pytest
 
-from estimator import quaternion as quat
-from estimator.filter_memory import DROGUE, HISTORY_COLS, HISTORY_LEN, new_memory
-from estimator.fuse_baro import altitude_above_pad_m, fuse_baro, isa_pad_temperature_k, track_baro_scatter
-from estimator.fuse_gps import GPS_RESET, GPS_ROWS, derived_velocity, fuse_gps, fuse_gps_kernel
-from estimator.fuse_static import fuse_static
-from estimator.params import FilterParams
-from estimator.state_layout import BA, BB, DBA, DBB, DP, DTHETA, DV, NE, NX, POS, Q, V
+from estimator.eskf.fuse_baro import (
+    altitude_above_pad_m,
+    fuse_baro,
+    isa_pad_temperature_k,
+    track_baro_scatter,
+)
+from estimator.eskf.fuse_gps import GPS_RESET, GPS_ROWS, derived_velocity, fuse_gps, fuse_gps_kernel
+from estimator.eskf.fuse_static import fuse_static
+from estimator.eskf.memory import DROGUE, HISTORY_COLS, HISTORY_LEN, new_memory
+from estimator.eskf.params import FilterParams
+from estimator.eskf.state_layout import BA, BB, DBA, DBB, DP, DTHETA, DV, NE, NX, POS, Q, V
+from estimator.math import quaternion as quat
 
 G = 9.80665
 
@@ -173,7 +178,7 @@ def test_gps_reset_leaves_the_height_to_a_working_barometer() -> None:
 
 
 def test_canopy_watch_turns_the_accelerometer_off_only_on_a_persistent_baro_bias() -> None:
-    from estimator.step import _watch_canopy_descent
+    from estimator.eskf.step import _watch_canopy_descent
 
     rng = np.random.default_rng(3)
     prm = FilterParams().to_record()

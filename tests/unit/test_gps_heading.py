@@ -1,4 +1,4 @@
-"""estimator.fuse_gps with no heading: the decoupled, GPS-driven horizontal channel and the resets.
+"""estimator.eskf.fuse_gps with no heading: the decoupled, GPS-driven horizontal channel and the resets.
 
 GIVEN / WHEN / THEN, one behaviour each: the decoupled update moves the horizontal track and nothing
 else (the coupled update of the same fix turns the attitude: the coupling the decoupling removes is
@@ -14,9 +14,7 @@ import math
 import numpy as np
 import pytest
 
-from estimator import quaternion as quat
-from estimator.filter_memory import APOGEE, BOOST, COAST, DROGUE, HISTORY_COLS, HISTORY_LEN, PAD, new_memory
-from estimator.fuse_gps import (
+from estimator.eskf.fuse_gps import (
     GPS_DECOUPLE_AFTER_LIFTOFF_S,
     GPS_DECOUPLED_ACCEL_NOISE_MPS2_RTHZ,
     GPS_FUSED,
@@ -32,8 +30,10 @@ from estimator.fuse_gps import (
     fuse_gps_kernel,
     heading_unavailable,
 )
-from estimator.params import FilterParams
-from estimator.state_layout import BA, BG, DP, DTHETA, DV, NE, NX, POS, Q, V
+from estimator.eskf.memory import APOGEE, BOOST, COAST, DROGUE, HISTORY_COLS, HISTORY_LEN, PAD, new_memory
+from estimator.eskf.params import FilterParams
+from estimator.eskf.state_layout import BA, BG, DP, DTHETA, DV, NE, NX, POS, Q, V
+from estimator.math import quaternion as quat
 
 HORIZONTAL = [DP.start, DP.start + 1, DV.start, DV.start + 1]
 

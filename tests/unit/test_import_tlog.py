@@ -1,4 +1,4 @@
-"""Import → tlog → replay.decode.read_sensor_log gives the imported samples back, within the
+"""Import → tlog → replay.mavio.decode.read_sensor_log gives the imported samples back, within the
 quantisation of the MAVLink fields; the onboard reference and the report travel beside them."""
 
 from __future__ import annotations
@@ -8,7 +8,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from replay.decode import read_sensor_log
 from replay.importers import (
     import_flight,
     read_import_notes,
@@ -16,7 +15,8 @@ from replay.importers import (
     reference_events,
     write_imported_tlog,
 )
-from replay.tlog import read_tlog
+from replay.mavio.decode import read_sensor_log
+from replay.mavio.tlog import read_tlog
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 TELEMEGA = DATA / "altos_prometheus_cut" / "2022-06-24-serial-6583-flight-0003-TeleMega.csv.gz"

@@ -7,10 +7,10 @@ import json
 import numpy as np
 import pytest
 
-from estimator.calibration import Calibration
+from estimator.calibration.fit import Calibration
+from estimator.calibration.static_detect import AXIS_POSES
 from estimator.samples import ImuSample
-from estimator.static_detect import AXIS_POSES
-from replay.calibration_session import simulate_calibration_session
+from replay.sim.calibration_poses import simulate_calibration_session
 from server.calibration_live import LiveCalibration
 
 ERRORS = {

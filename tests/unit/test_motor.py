@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from estimator.motor import EngMotor, LinearMass, SeedThrustCurve, impulse_class, parse_eng
+from estimator.baseline.motor import EngMotor, LinearMass, PiecewiseThrustCurve, impulse_class, parse_eng
 
 REPO = Path(__file__).resolve().parents[2]
 TEST_DATA = REPO / "tests" / "data"
@@ -21,7 +21,7 @@ ALL_MOTORS = COMMITTED_MOTORS + SHARED_MOTORS
 
 
 def test_seed_thrust_piecewise_values() -> None:
-    curve = SeedThrustCurve(peak_thrust_n=1000.0, ramp_end_s=0.1, hold_end_s=2.0, decay_n_per_s=2000.0)
+    curve = PiecewiseThrustCurve(peak_thrust_n=1000.0, ramp_end_s=0.1, hold_end_s=2.0, decay_n_per_s=2000.0)
     t = np.array([-1.0, 0.0, 0.05, 0.1, 1.0, 2.0, 2.25, 2.5, 3.0])
     expected = [0.0, 0.0, 500.0, 1000.0, 1000.0, 1000.0, 500.0, 0.0, 0.0]
     np.testing.assert_allclose(curve.thrust_n(t), expected, atol=1e-9)
@@ -39,7 +39,7 @@ def test_seed_thrust_piecewise_values() -> None:
 def test_seed_thrust_is_continuous_nonnegative_and_integrates_to_closed_form(
     f: float, t1: float, hold: float, m: float
 ) -> None:
-    curve = SeedThrustCurve(peak_thrust_n=f, ramp_end_s=t1, hold_end_s=t1 + hold, decay_n_per_s=m)
+    curve = PiecewiseThrustCurve(peak_thrust_n=f, ramp_end_s=t1, hold_end_s=t1 + hold, decay_n_per_s=m)
     # The corners are on the grid, so the trapezoid rule is exact up to rounding.
     t = np.unique(np.r_[np.linspace(0.0, curve.burnout_s + 1.0, 20_001), t1, t1 + hold, curve.burnout_s])
     thrust = curve.thrust_n(t)
@@ -57,12 +57,12 @@ def test_seed_thrust_is_continuous_nonnegative_and_integrates_to_closed_form(
 
 def test_seed_thrust_rejects_bad_parameters() -> None:
     with pytest.raises(ValueError, match="hold_end_s"):
-        SeedThrustCurve(peak_thrust_n=100.0, ramp_end_s=1.0, hold_end_s=0.5, decay_n_per_s=10.0)
+        PiecewiseThrustCurve(peak_thrust_n=100.0, ramp_end_s=1.0, hold_end_s=0.5, decay_n_per_s=10.0)
     with pytest.raises(ValueError, match="peak_thrust_n"):
-        SeedThrustCurve(peak_thrust_n=float("nan"), ramp_end_s=0.1, hold_end_s=1.0, decay_n_per_s=10.0)
+        PiecewiseThrustCurve(peak_thrust_n=float("nan"), ramp_end_s=0.1, hold_end_s=1.0, decay_n_per_s=10.0)
     with pytest.raises(ValueError, match="decay_n_per_s"):
-        SeedThrustCurve(peak_thrust_n=100.0, ramp_end_s=0.1, hold_end_s=1.0, decay_n_per_s=0.0)
-    curve = SeedThrustCurve(peak_thrust_n=100.0, ramp_end_s=0.1, hold_end_s=1.0, decay_n_per_s=10.0)
+        PiecewiseThrustCurve(peak_thrust_n=100.0, ramp_end_s=0.1, hold_end_s=1.0, decay_n_per_s=0.0)
+    curve = PiecewiseThrustCurve(peak_thrust_n=100.0, ramp_end_s=0.1, hold_end_s=1.0, decay_n_per_s=10.0)
     with pytest.raises(ValueError, match="NaN"):
         curve.thrust_n(np.array([0.0, np.nan]))
 

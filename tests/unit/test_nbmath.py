@@ -1,4 +1,4 @@
-"""estimator.nbmath: the numba scalar twins agree with estimator.quaternion (independent code)."""
+"""estimator.math.nbmath: the numba scalar twins agree with estimator.math.quaternion (independent code)."""
 
 from __future__ import annotations
 
@@ -6,9 +6,9 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from estimator import nbmath
-from estimator import quaternion as quat
-from estimator.alignment import quat_from_matrix_kernel
+from estimator.eskf.alignment import quat_from_matrix_kernel
+from estimator.math import nbmath
+from estimator.math import quaternion as quat
 
 finite = st.floats(-3.0, 3.0, allow_nan=False)
 

@@ -1,4 +1,4 @@
-"""estimator.phases: apogee prediction vs an integrated trajectory; the detector on a synthetic profile."""
+"""estimator.eskf.phases: apogee prediction vs an integrated trajectory; the detector on a profile."""
 
 from __future__ import annotations
 
@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from estimator.filter_memory import APOGEE, BOOST, COAST, DROGUE, MAIN, PAD, new_memory
-from estimator.params import FilterParams
-from estimator.phases import predict_apogee, predict_landing, update_phase
-from estimator.state_layout import NX, P_I, Q_I, V_I
+from estimator.eskf.memory import APOGEE, BOOST, COAST, DROGUE, MAIN, PAD, new_memory
+from estimator.eskf.params import FilterParams
+from estimator.eskf.phases import predict_apogee, predict_landing, update_phase
+from estimator.eskf.state_layout import NX, P_I, Q_I, V_I
 
 G = 9.80665
 

@@ -1,4 +1,4 @@
-"""estimator.predict: strapdown propagation and the sparse covariance step (GIVEN / WHEN / THEN)."""
+"""estimator.eskf.predict: strapdown propagation and the sparse covariance step (GIVEN / WHEN / THEN)."""
 
 from __future__ import annotations
 
@@ -8,10 +8,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from estimator import quaternion as quat
-from estimator.params import ATTITUDE_CONING, ATTITUDE_MIDPOINT, ATTITUDE_SEED, FilterParams
-from estimator.predict import predict
-from estimator.state_layout import BA, BG, DBA, DBG, DP, DSG, DTHETA, DV, NE, NX, POS, Q, V
+from estimator.eskf.params import ATTITUDE_CONING, ATTITUDE_FIRST_ORDER, ATTITUDE_MIDPOINT, FilterParams
+from estimator.eskf.predict import predict
+from estimator.eskf.state_layout import BA, BG, DBA, DBG, DP, DSG, DTHETA, DV, NE, NX, POS, Q, V
+from estimator.math import quaternion as quat
 
 G = 9.80665
 
@@ -67,14 +67,14 @@ def test_seed_first_order_model_drifts_off_a_coning_spin() -> None:
     w = np.array([roll, pitch, 0.0])
     truth = quat.exp(w * 5.0)
     results = {}
-    for model in (ATTITUDE_SEED, ATTITUDE_MIDPOINT):
+    for model in (ATTITUDE_FIRST_ORDER, ATTITUDE_MIDPOINT):
         x, P = level_state(), np.eye(NE) * 1e-6
         imu = (np.array([0.0, 0.0, -G]), w)
         for _ in range(500):
             x, P = predict(x, P, imu, imu, 0.01, FilterParams(attitude_model=float(model)), g0=G)
         results[model] = math.degrees(quat.angle_between(x[Q], truth))
     # THEN the seed's A = I + Δt/2 Ω is degrees off after 5 s, the exponential is not
-    assert results[ATTITUDE_SEED] > 1.0, results
+    assert results[ATTITUDE_FIRST_ORDER] > 1.0, results
     assert results[ATTITUDE_MIDPOINT] < 1e-6, results
 
 

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from estimator import quaternion as quat
-from estimator.attitude import integrate_gyro
-from replay.calibration_session import simulate_calibration_session
+from estimator.math import quaternion as quat
+from estimator.math.attitude import integrate_gyro
+from replay.sim.calibration_poses import simulate_calibration_session
 
 G0 = 9.80665
 

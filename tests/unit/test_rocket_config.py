@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from replay.rocket_config import load_preset, load_rocket_config, preset_names
+from replay.sim.rocket_config import load_preset, load_rocket_config, preset_names
 
 MINIMAL = """
 name = "tiny"

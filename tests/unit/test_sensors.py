@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from estimator.sensors import (
+from estimator.calibration.sensor_models import (
     accel_measurement,
     check_scale_matrix,
     correct_accel,

@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from estimator import quaternion as quat
-from replay.rocket_config import (
+from estimator.math import quaternion as quat
+from replay.sim.rocket_config import (
     AccelConfig,
     BaroConfig,
     GpsConfig,
@@ -26,7 +26,7 @@ from replay.rocket_config import (
     WindConfig,
     load_preset,
 )
-from replay.simulate import (
+from replay.sim.simulate import (
     TRUTH_COLUMNS,
     SimulatedFlight,
     read_truth_csv,
@@ -462,7 +462,7 @@ def test_baro_reads_isa_pressure_with_its_lag() -> None:
 
 
 def test_mass_follows_burnt_impulse_and_drops_at_separation() -> None:
-    from replay.simulate import _schedule, _thrust_and_mass
+    from replay.sim.simulate import _schedule, _thrust_and_mass
 
     config = load_preset("two-stage")
     stages = _schedule(config, 10.0)
@@ -485,7 +485,7 @@ def test_mass_follows_burnt_impulse_and_drops_at_separation() -> None:
 
 
 def test_cd_follows_the_mach_table() -> None:
-    from replay.simulate import flight_model
+    from replay.sim.simulate import flight_model
 
     config = load_preset("high-power")
     model = flight_model(config, np.random.default_rng(0))

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from estimator.static_detect import (
+from estimator.calibration.static_detect import (
     StillnessThresholds,
     classify_pose,
     default_thresholds,

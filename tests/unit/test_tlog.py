@@ -1,4 +1,4 @@
-"""replay.tlog: the crash-safe writer and the corruption-tolerant reader, on real pymavlink packets."""
+"""replay.mavio.tlog: the crash-safe writer and the corruption-tolerant reader, on real pymavlink packets."""
 
 from __future__ import annotations
 
@@ -14,8 +14,8 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from estimator.samples import BaroSample, GpsSample, ImuSample
-from replay.encode import MavlinkEncoder
-from replay.tlog import TlogStats, TlogWriter, read_tlog
+from replay.mavio.encode import MavlinkEncoder
+from replay.mavio.tlog import TlogStats, TlogWriter, read_tlog
 
 REAL_CUT = Path(__file__).resolve().parents[1] / "data" / "tlog" / "dronekit_flight_cut.tlog"
 T0_US = 1_780_272_000_000_000
@@ -310,7 +310,7 @@ def test_writer_flushes_at_interpreter_exit_without_close(tmp_path):
     path = tmp_path / "exit.tlog"
     packet = _packets(1)[0]
     code = (
-        "from replay.tlog import TlogWriter\n"
+        "from replay.mavio.tlog import TlogWriter\n"
         f"w = TlogWriter({str(path)!r}, flush_interval_s=3600)\n"
         f"w.write({packet!r}, {T0_US})\n"
     )

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from estimator.config import EstimatorConfig
-from estimator.dynamics import STANDARD_GRAVITY_MPS2 as STANDARD_GRAVITY
+from estimator.math.constants import STANDARD_GRAVITY_MPS2
 from estimator.run import run
 from estimator.warmup import synthetic_flight
 
@@ -16,8 +16,8 @@ def test_the_warm_up_flight_reaches_every_phase_at_its_analytic_times() -> None:
         synthetic_flight(pad_s=pad_s, burn_s=burn_s, thrust_accel_mps2=a), config=EstimatorConfig(axis="+x")
     )
     v_burnout = a * burn_s
-    apogee_s = pad_s + burn_s + v_burnout / STANDARD_GRAVITY
-    apogee_m = 0.5 * a * burn_s**2 + v_burnout**2 / (2 * STANDARD_GRAVITY)
+    apogee_s = pad_s + burn_s + v_burnout / STANDARD_GRAVITY_MPS2
+    apogee_m = 0.5 * a * burn_s**2 + v_burnout**2 / (2 * STANDARD_GRAVITY_MPS2)
     ev = est.events
     assert ev.liftoff_s == pytest.approx(pad_s, abs=0.05)
     assert ev.burnout_s == [pytest.approx(pad_s + burn_s, abs=0.1)]

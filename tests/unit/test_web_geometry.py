@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from estimator import quaternion as quat
+from estimator.math import quaternion as quat
 from web.geometry import (
     cone_mesh,
     cone_scale,

@@ -10,7 +10,7 @@ import pytest
 import viser
 from viser import _messages as viser_messages
 
-from estimator import quaternion as quat
+from estimator.math import quaternion as quat
 from estimator.state import FlightState, Phase
 from web.scene import PHASE_COLORS, TRAIL_CHUNK, RocketScene
 

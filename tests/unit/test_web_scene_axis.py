@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import viser
 
-from estimator import quaternion as quat
+from estimator.math import quaternion as quat
 from estimator.state import FlightState, Phase
 from web.scene import RocketScene
 

@@ -1,5 +1,5 @@
 // Apogee guided calibration: polls GET /api/calibration/live (raw accelerometer, stillness, pose
-// progress — computed on the server by estimator/static_detect), then solve / save / reset.
+// progress — computed on the server by estimator/calibration/static_detect), then solve / save / reset.
 "use strict";
 
 (function () {

@@ -1,0 +1,163 @@
+"""Barometric altitude, relative to the pad pressure, with its own bias state.
+
+Implements the ISA troposphere (ICAO Doc 7488) relative to the pad:
+
+    h_baro = (T_pad / L) · (1 − (p / p_pad)^(R L / g M)),   R L / g M = 0.190263,
+    T_pad  = 288.15 K − L · h_ISA(p_pad),   L = 0.0065 K/m
+
+and fuses it as ``z = h_baro``, ``h(x) = −p_d + b_baro``, ``H = [0 … −1 (p_d) … 1 (b_baro)]``,
+gated at ``baro_gate_sigma``, with the measurement 1σ of the flight phase (:func:`baro_sigma_m`:
+``baro_sigma_m`` on the pad and going up, ``baro_sigma_descent_m`` from apogee on). Not fused
+while the speed exceeds ``baro_max_speed_mps`` (and for ``baro_hold_after_speed_s`` after):
+dynamic pressure and transonic shocks at the static port make the reading wrong by hundreds of
+metres of "altitude".
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from estimator.eskf.fuse_common import FuseResult, fuse_scalar, inject
+from estimator.eskf.params import FilterParams
+from estimator.eskf.state_layout import BB_I, DBB_I, DP_I, NE, NX, P_I, V_I
+from estimator.math.constants import ISA_LAPSE_K_PER_M, ISA_P0_PA, ISA_T0_K
+
+ISA_EXPONENT = 0.190263
+"""R·L/(g·M) of the ICAO standard troposphere."""
+
+BARO_FUSED = 0
+BARO_NOT_READY = 1
+BARO_SPEED_GATED = 2
+BARO_REJECTED = 3
+BARO_BAD = 4
+
+
+@njit(cache=True)
+def isa_pad_temperature_k(p_pad_pa: float) -> float:
+    """T at the pad in the ISA: 288.15 − L · h_ISA(p_pad)."""
+    h = (ISA_T0_K / ISA_LAPSE_K_PER_M) * (1.0 - (p_pad_pa / ISA_P0_PA) ** ISA_EXPONENT)
+    return ISA_T0_K - ISA_LAPSE_K_PER_M * h
+
+
+@njit(cache=True)
+def altitude_above_pad_m(pressure_pa: float, p_pad_pa: float, t_pad_k: float) -> float:
+    """ISA altitude of ``pressure_pa`` above the pad (m)."""
+    return (t_pad_k / ISA_LAPSE_K_PER_M) * (1.0 - (pressure_pa / p_pad_pa) ** ISA_EXPONENT)
+
+
+SCATTER_VAR_TIMES = 4.0
+"""The scatter's variance is averaged over this many baro_scatter_time_s."""
+
+
+@njit(cache=True)
+def track_baro_scatter(track: np.ndarray, t: float, altitude_m: float, tau_s: float) -> float:
+    """Update the barometer's own scatter from one reading; returns it (m, RMS). ``track`` (4,) =
+    (time, level, rate, variance), time NaN before the first reading.
+
+    Implements the critically damped α-β tracker (a constant-rate model) and the mean square of its
+    one-step residual:
+
+        r = h − (L + Ḣ Δt),   L ← L + Ḣ Δt + α r,   Ḣ ← Ḣ + β r / Δt,   α = min(1, Δt/τ),  β = α²/(2 − α)
+        σ² ← σ² + min(1, Δt / (k τ)) (r² − σ²),   k = SCATTER_VAR_TIMES
+
+    independent of the filter's state: what the barometer does by itself over ~τ (white noise gives
+    about its σ; a static port swinging under a parachute its swings; a real acceleration a adds
+    ~a τ², which deserves less trust too).
+    """
+    if not math.isfinite(track[0]):
+        track[0] = t
+        track[1] = altitude_m
+        track[2] = 0.0
+        track[3] = 0.0
+        return 0.0
+    dt = t - track[0]
+    if not dt > 0.0:
+        return math.sqrt(track[3])
+    a = min(1.0, dt / tau_s)
+    b = a * a / (2.0 - a)
+    predicted = track[1] + track[2] * dt
+    r = altitude_m - predicted
+    track[0] = t
+    track[1] = predicted + a * r
+    track[2] += b * r / dt
+    track[3] += min(1.0, dt / (SCATTER_VAR_TIMES * tau_s)) * (r * r - track[3])
+    return math.sqrt(track[3])
+
+
+@njit(cache=True)
+def baro_sigma_m(prm: np.ndarray, descending: bool, scatter_m: float = 0.0) -> float:
+    """The barometric altitude's 1σ (m): ``baro_sigma_m``; from apogee on at least ``baro_sigma_descent_m``
+    and the barometer's own scatter (:func:`track_baro_scatter`).
+
+    Under a parachute the static port sees the tumble, the spin and the swing: the CATS Hedy descent
+    (spinning at ~200 °/s, ±600 °/s twists) scatters 4–12 m about the onboard estimate in swings of
+    0.1–2 s, against 1.5–2 m in coast. Fused as independent 1 m readings at 100 Hz that correlated
+    scatter fails the gate until the height reset fires every few seconds (steps in height, tens of
+    m/s in the vertical velocity); at its real size it averages out.
+    """
+    p = prm[0]
+    if descending:
+        s = scatter_m if math.isfinite(scatter_m) else 0.0
+        return max(p.baro_sigma_m, p.baro_sigma_descent_m, s)
+    return p.baro_sigma_m
+
+
+@njit(cache=True)
+def fuse_baro_kernel(
+    x: np.ndarray,
+    P: np.ndarray,
+    prm: np.ndarray,
+    altitude_m: float,
+    state_alt_m: float,
+    speed_gated: bool,
+    res: np.ndarray,
+    sigma_m: float,
+) -> int:
+    """Fuse one barometric altitude above the pad (in place). ``res`` (4,). Returns a BARO_* code.
+
+    ``sigma_m`` is the reading's 1σ (:func:`baro_sigma_m`).
+
+    ``state_alt_m`` is the filter's altitude (−p_d) at the reading's valid time (the sensor's lag
+    before its stamp, from the history ring); the correction is applied to the state of now.
+    """
+    p = prm[0]
+    res[0] = np.nan
+    res[1] = np.nan
+    res[2] = np.nan
+    res[3] = 0.0
+    if not math.isfinite(altitude_m):
+        return BARO_BAD
+    if speed_gated:
+        return BARO_SPEED_GATED
+    dx = np.zeros(NE)
+    h_idx = np.empty(2, dtype=np.int64)
+    h_val = np.empty(2)
+    h_idx[0] = DP_I + 2
+    h_val[0] = -1.0
+    h_idx[1] = DBB_I
+    h_val[1] = 1.0
+    y = altitude_m - (state_alt_m + x[BB_I])
+    if fuse_scalar(P, dx, h_idx, h_val, y, sigma_m**2, p.baro_gate_sigma, res):
+        inject(x, dx)
+        return BARO_FUSED
+    return BARO_REJECTED
+
+
+def fuse_baro(
+    x: np.ndarray, P: np.ndarray, altitude_m: float, params: FilterParams, *, descending: bool = False
+) -> tuple[np.ndarray, np.ndarray, FuseResult]:
+    """Pure form: returns new ``(x, P, result)``; the speed gate is applied from ``x``'s velocity,
+    ``descending`` (from apogee on) selects ``baro_sigma_descent_m``."""
+    x = np.array(x, dtype=np.float64)
+    P = np.array(P, dtype=np.float64)
+    if x.shape != (NX,) or P.shape != (NE, NE):
+        raise ValueError(f"fuse_baro: x must be ({NX},), P ({NE}, {NE}); got {x.shape}, {P.shape}")
+    res = np.zeros(4)
+    gated = float(np.linalg.norm(x[V_I : V_I + 3])) > params.baro_max_speed_mps
+    prm = params.to_record()
+    sigma = baro_sigma_m(prm, bool(descending))
+    fuse_baro_kernel(x, P, prm, float(altitude_m), float(-x[P_I + 2]), gated, res, sigma)
+    return x, P, FuseResult.from_row(res)

@@ -1,0 +1,526 @@
+"""GNSS position and velocity: quality check, latency compensation, gates, heading and resets.
+
+Whether (PX4 ``gps_checks``): a fix is used only with ``fix_type >= gps_min_fix_type`` and at
+least ``gps_min_satellites`` satellites (255 = unknown passes) and a plausible speed.
+
+How (PX4 ``vel_pos_fusion``), per fix, with the fix valid ``gps_delay_s`` before its stamp:
+
+    x_then = the state at t − delay (interpolated in the history ring of past p, v)
+    y_p = p_gps − p_then,  y_v = v_gps − v_then          innovations against the state of then
+    test_ratio = y² / (gate² S) per component;  N/E gated as a pair, D alone (PX4 EKF2)
+    δx = K y applied to the state of now (the error is assumed constant over the delay)
+
+A 2-D fix (``gps_min_fix_type_2d <= fix_type < gps_min_fix_type``: no altitude, e.g. CATS) is
+fused horizontally only (N/E position and velocity) and counted ``n_gps_2d``; it never sets the
+pad origin's altitude.
+
+Heading (rotation about NED down) when no launch azimuth is known: no fix is fused until the
+inertial and the GPS horizontal velocity both exceed
+``gps_yaw_align_speed_mps``; then the whole horizontal solution is turned by the angle
+between them (Δψ = atan2(v_ins × v_gps, v_ins · v_gps)) — exact for an inertial solution
+integrated from rest — and the yaw variance set from the GPS velocity noise. A receiver that
+sends no velocity (CATS: 2-D position only) gets one from consecutive fixes at least
+``gps_derived_vel_min_dt_s`` apart (:func:`derived_velocity`: the mean velocity over the
+interval, valid at its midpoint, σ² = 2 σ_h² / Δt²), compared with the inertial velocity of then,
+for the heading reset and then fused as the N/E velocity (and used by the reset).
+
+No heading (PX4 EKF2 starts GPS aiding with a position reset, and resets again when fusion keeps
+failing): when the heading reset has not come and cannot be expected — the gyro never moved (an
+axial-only IMU: no attitude at all), the rocket is past apogee (descending: the inertial solution is
+no longer one integrated from rest), or :data:`GPS_DECOUPLE_AFTER_LIFTOFF_S` have passed — the
+horizontal channel becomes GPS-driven with the yaw *decoupled* (``yaw_aligned`` =
+:data:`YAW_DECOUPLED`, for the rest of the flight): the first such fix resets the N/E position (and
+velocity, when the receiver or consecutive fixes give one) to GPS; every later fix is fused N/E
+only, after
+
+    P_hx ← 0                                 for h ∈ {p_N, p_E, v_N, v_E}, x any other state
+    P_hh ← P_hh + Q(Δt),  Q = q [[Δt³/3, Δt²/2], [Δt²/2, Δt]] per axis,  q = σ_a²
+
+(Δt since the last accepted fix, σ_a = :data:`GPS_DECOUPLED_ACCEL_NOISE_MPS2_RTHZ`, the inflation
+taken back when nothing is accepted): with no cross-covariance the gain K = P Hᵀ/S is zero outside
+the horizontal block, so GPS moves the track and the landing point and never the attitude, the
+biases or the height (the barometer's); the white-acceleration Q stands for the inertial horizontal
+acceleration that an unknown heading (or no attitude) makes wrong.
+
+Reset: when no fix has had its N/E position or velocity accepted for ``gps_reset_timeout_s`` (a
+long dropout or a diverged solution; an accepted height alone does not hold it off — it kept TARS
+Intrepid III's horizontal, 2.4 km away and rejected, from any reset for 60 s)
+position and velocity are reset to the GPS fix (PX4 ``resetHorizontal…``) —
+the height only when the barometer is not holding it (no baro reading fused within
+``gps_reset_timeout_s``): the barometer is the height reference, as in PX4 (TARS Intrepid III
+re-acquires after the boost with 3-D fixes whose altitude climbs from 220 m while the rocket is
+at 4400 m; resetting the height to them, and the barometer's reset back 2 s later, made the height
+jump by 3.7 km three times).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from estimator.eskf.fuse_common import FuseResult, fuse_scalar, inject, scalar_test_ratio
+from estimator.eskf.memory import APOGEE, HISTORY_COLS, HISTORY_LEN, PAD
+from estimator.eskf.params import FilterParams
+from estimator.eskf.state_layout import DP_I, DTHETA_I, DV_I, NE, NX, P_I, Q_I, V_I
+from estimator.math import nbmath
+
+GPS_FUSED = 0
+GPS_BAD_FIX = 1
+GPS_NAN = 2
+GPS_REJECTED = 3
+GPS_RESET = 4
+GPS_PARTIAL = 5
+"""Some components fused, some rejected."""
+GPS_NO_HEADING = 6
+"""Not fused: waiting for the heading reset (no launch azimuth configured)."""
+
+YAW_DECOUPLED = 2
+"""``yaw_aligned`` value: no heading, the horizontal channel is GPS-driven (module docstring)."""
+GPS_DECOUPLE_AFTER_LIFTOFF_S = 60.0
+"""With a gyro but no heading reset this long after liftoff, the horizontal goes GPS-driven (s) —
+a backstop: apogee (or no gyro at all) normally decides it first."""
+GPS_DECOUPLED_ACCEL_NOISE_MPS2_RTHZ = 2.0
+"""σ_a of the white horizontal acceleration added between fixes while decoupled (m/s²/√Hz): the
+drift of a rocket under its parachute changes by a few m/s over seconds (gusts, swinging), and a
+wrongly oriented inertial acceleration is of that order in coast and descent."""
+GPS_DECOUPLED_VEL_SIGMA_MPS = 10.0
+"""Horizontal velocity 1σ after the decoupling reset when the fix gives no velocity (m/s)."""
+GPS_DECOUPLED_MAX_DT_S = 30.0
+"""Q(Δt) is taken over at most this long a gap (s): after a long outage the reset takes over."""
+
+GPS_ROWS = 6
+"""Rows of the result array: position N, E, D, velocity N, E, D."""
+
+
+@njit(cache=True)
+def gps_fix_is_good(fix_type: float, satellites: float, speed_mps: float, prm: np.ndarray) -> bool:
+    """PX4-style quality check: fix type, satellites (255 = unknown), plausible speed."""
+    p = prm[0]
+    if fix_type < p.gps_min_fix_type:
+        return False
+    if satellites < p.gps_min_satellites:
+        return False
+    return not (math.isfinite(speed_mps) and speed_mps > p.gps_max_speed_mps)
+
+
+@njit(cache=True)
+def derived_velocity(
+    t0: float, n0: float, e0: float, t1: float, n1: float, e1: float, sigma_h_m: float
+) -> tuple[float, float, float, float]:
+    """(v_N, v_E, σ_v, age) from two fixes: the mean velocity over [t0, t1], valid at its midpoint.
+
+    Implements: v = (p₁ − p₀) / Δt,  σ_v² = 2 σ_h² / Δt² (independent fix errors),  age = Δt / 2
+    before t1 (exact for a constant acceleration over the interval).
+    """
+    dt = t1 - t0
+    if not dt > 0.0:
+        return math.nan, math.nan, math.nan, math.nan
+    return (n1 - n0) / dt, (e1 - e0) / dt, math.sqrt(2.0) * sigma_h_m / dt, 0.5 * dt
+
+
+@njit(cache=True)
+def history_push(hist: np.ndarray, mem: np.ndarray, t: float, x: np.ndarray) -> None:
+    """Append (t, p, v) to the ring of past states."""
+    m = mem[0]
+    i = m.hist_i
+    hist[i, 0] = t
+    for k in range(3):
+        hist[i, 1 + k] = x[P_I + k]
+        hist[i, 4 + k] = x[V_I + k]
+    m.hist_i = (i + 1) % hist.shape[0]
+    if m.hist_n < hist.shape[0]:
+        m.hist_n += 1
+
+
+@njit(cache=True)
+def history_state(hist: np.ndarray, mem: np.ndarray, t: float, x: np.ndarray, out: np.ndarray) -> None:
+    """out = (p, v) at time ``t`` from the ring, interpolated; the current state if ``t`` is newer."""
+    m = mem[0]
+    n = m.hist_n
+    size = hist.shape[0]
+    newest = (m.hist_i - 1) % size
+    if n == 0 or t >= hist[newest, 0]:
+        for k in range(3):
+            out[k] = x[P_I + k]
+            out[3 + k] = x[V_I + k]
+        return
+    later = newest
+    for back in range(1, n):
+        j = (newest - back) % size
+        if hist[j, 0] <= t:
+            t0 = hist[j, 0]
+            t1 = hist[later, 0]
+            a = (t - t0) / (t1 - t0) if t1 > t0 else 0.0
+            for k in range(6):
+                out[k] = hist[j, 1 + k] + a * (hist[later, 1 + k] - hist[j, 1 + k])
+            return
+        later = j
+    for k in range(6):  # older than the whole ring: the oldest we have
+        out[k] = hist[later, 1 + k]
+
+
+@njit(cache=True)
+def _rotate_about_down(x: np.ndarray, hist: np.ndarray, mem: np.ndarray, dpsi: float) -> None:
+    """Turn attitude, horizontal velocity, position and the history ring by Δψ about NED down."""
+    q = x[Q_I : Q_I + 4].copy()
+    qn = np.empty(4)
+    nbmath.rotate_about_down(q, dpsi, qn)
+    for i in range(4):
+        x[Q_I + i] = qn[i]
+    c = math.cos(dpsi)
+    s = math.sin(dpsi)
+    for base in (P_I, V_I):
+        n_ = x[base]
+        e_ = x[base + 1]
+        x[base] = c * n_ - s * e_
+        x[base + 1] = s * n_ + c * e_
+    for j in range(mem[0].hist_n):
+        for col in (1, 4):
+            n_ = hist[j, col]
+            e_ = hist[j, col + 1]
+            hist[j, col] = c * n_ - s * e_
+            hist[j, col + 1] = s * n_ + c * e_
+
+
+@njit(cache=True)
+def heading_unavailable(mem: np.ndarray, t: float) -> bool:
+    """True when no heading reset can be expected any more (in flight): the gyro never moved (no
+    attitude at all), the rocket is past apogee, or GPS_DECOUPLE_AFTER_LIFTOFF_S have passed."""
+    m = mem[0]
+    if m.phase == PAD:
+        return False
+    if m.gyro_moved == 0 or m.phase >= APOGEE:
+        return True
+    return math.isfinite(m.liftoff_s) and t - m.liftoff_s > GPS_DECOUPLE_AFTER_LIFTOFF_S
+
+
+HORIZONTAL_ERRORS = (DP_I, DP_I + 1, DV_I, DV_I + 1)
+"""The error states of the horizontal channel: δp_N, δp_E, δv_N, δv_E."""
+
+
+@njit(cache=True)
+def decouple_horizontal(P: np.ndarray) -> None:
+    """P_hx ← 0 between the horizontal block h = (δp_N, δp_E, δv_N, δv_E) and every other state.
+
+    What is left is block-diagonal (still positive semi-definite), so a fused N/E measurement
+    has zero gain outside h: it cannot turn the attitude, the biases or the height."""
+    for i in HORIZONTAL_ERRORS:
+        for j in range(NE):
+            if j in (DP_I, DP_I + 1, DV_I, DV_I + 1):
+                continue
+            P[i, j] = 0.0
+            P[j, i] = 0.0
+
+
+@njit(cache=True)
+def add_white_acceleration(P: np.ndarray, dt: float, q: float) -> None:
+    """P_hh ← P_hh + Q(Δt), per horizontal axis Q = q [[Δt³/3, Δt²/2], [Δt²/2, Δt]].
+
+    The discrete covariance of a white acceleration of spectral density q (m²/s³) integrated into
+    velocity and position over Δt (Bar-Shalom, the continuous white-noise acceleration model);
+    ``q`` < 0 takes a previous addition back."""
+    for a in range(2):
+        ip = DP_I + a
+        iv = DV_I + a
+        P[ip, ip] += q * dt**3 / 3.0
+        P[ip, iv] += q * dt**2 / 2.0
+        P[iv, ip] += q * dt**2 / 2.0
+        P[iv, iv] += q * dt
+
+
+@njit(cache=True)
+def _reset_to_fix(
+    x: np.ndarray,
+    P: np.ndarray,
+    hist: np.ndarray,
+    mem: np.ndarray,
+    y: np.ndarray,
+    r: np.ndarray,
+    idx: np.ndarray,
+    use: np.ndarray,
+    already: np.ndarray,
+) -> None:
+    """Reset the components ``use`` (rows p_N p_E p_D v_N v_E v_D) to the fix (PX4 ``resetHorizontal…``).
+
+    Implements: x_k ← x_k + y_k − δx_k (y_k against the state of then, δx_k what this fix already
+    injected), the history ring moved by the same (a later fix's "then" is post-reset),
+    P row/column k ← 0, P_kk ← r_k."""
+    for k in range(6):
+        if not use[k]:
+            continue
+        d = y[k] - already[k]
+        base = P_I + k if k < 3 else V_I + k - 3
+        x[base] += d
+        col = 1 + k
+        for j in range(mem[0].hist_n):
+            hist[j, col] += d
+        i = idx[k]
+        for j in range(NE):
+            P[i, j] = 0.0
+            P[j, i] = 0.0
+        P[i, i] = r[k]
+
+
+@njit(cache=True)
+def fuse_gps_kernel(
+    x: np.ndarray,
+    P: np.ndarray,
+    mem: np.ndarray,
+    hist: np.ndarray,
+    prm: np.ndarray,
+    t: float,
+    pos_ned_m: np.ndarray,
+    vel_ned_mps: np.ndarray,
+    sigma_h_m: float,
+    sigma_v_m: float,
+    sigma_vel_mps: float,
+    res: np.ndarray,
+    horizontal_only: bool,
+    vel_derived_ne_mps: np.ndarray,
+    sigma_vel_derived_mps: float,
+    vel_derived_age_s: float,
+) -> int:
+    """Fuse one GNSS fix already converted to NED from the pad (in place). ``res`` (6, 4).
+
+    ``horizontal_only``: a 2-D fix (no altitude): only the N/E position and velocity are fused.
+    ``vel_derived_ne_mps``: when the receiver sends no velocity, the N/E velocity from consecutive
+    fixes (NaN when none), valid ``vel_derived_age_s`` before this fix, 1σ ``sigma_vel_derived_mps``:
+    used for the heading reset and fused as the N/E velocity (with no velocity the inertial
+    solution under a parachute runs away faster than 2-D positions alone can hold it).
+
+    Returns a GPS_* code. Updates ``mem`` (yaw alignment, last accepted time, reset counter).
+    """
+    p = prm[0]
+    m = mem[0]
+    for i in range(GPS_ROWS):
+        res[i, 0] = np.nan
+        res[i, 1] = np.nan
+        res[i, 2] = np.nan
+        res[i, 3] = 0.0
+    then = np.empty(6)
+    history_state(hist, mem, t - p.gps_delay_s, x, then)
+    have_vel = (
+        math.isfinite(vel_ned_mps[0]) and math.isfinite(vel_ned_mps[1]) and math.isfinite(vel_ned_mps[2])
+    )
+
+    # heading from GPS velocity (the receiver's, else from consecutive fixes) when no azimuth was configured
+    horizontal_ok = m.yaw_known == 1 or m.yaw_aligned == 1
+    decoupled = m.yaw_aligned == YAW_DECOUPLED
+    have_derived = math.isfinite(vel_derived_ne_mps[0]) and math.isfinite(vel_derived_ne_mps[1])
+    if not horizontal_ok and not decoupled and (have_vel or have_derived):
+        then_v = then
+        sigma_align = sigma_vel_mps
+        if have_vel:
+            vg_n, vg_e = vel_ned_mps[0], vel_ned_mps[1]
+        else:
+            vg_n, vg_e = vel_derived_ne_mps[0], vel_derived_ne_mps[1]
+            sigma_align = sigma_vel_derived_mps
+            then_v = np.empty(6)
+            history_state(hist, mem, t - p.gps_delay_s - vel_derived_age_s, x, then_v)
+        vi_n, vi_e = then_v[3], then_v[4]
+        si = math.hypot(vi_n, vi_e)
+        sg = math.hypot(vg_n, vg_e)
+        if si > p.gps_yaw_align_speed_mps and sg > p.gps_yaw_align_speed_mps:
+            dpsi = math.atan2(vi_n * vg_e - vi_e * vg_n, vi_n * vg_n + vi_e * vg_e)
+            _rotate_about_down(x, hist, mem, dpsi)
+            history_state(hist, mem, t - p.gps_delay_s, x, then)
+            yaw_var = (sigma_align / sg) ** 2 + math.radians(1.0) ** 2
+            iz = DTHETA_I + 2
+            for j in range(NE):
+                P[iz, j] = 0.0
+                P[j, iz] = 0.0
+            P[iz, iz] = yaw_var
+            m.yaw_aligned = 1
+            horizontal_ok = True
+
+    entering = False
+    if not horizontal_ok and not decoupled:
+        if not heading_unavailable(mem, t):
+            # before the heading reset the inertial solution is a rotated copy of the truth; fusing
+            # even the vertical would bend it (the gains assume the heading is known): wait for it
+            return GPS_NO_HEADING
+        # no heading will come: from now on the horizontal is GPS-driven, the yaw decoupled
+        m.yaw_aligned = YAW_DECOUPLED
+        decoupled = True
+        entering = True
+
+    y = np.empty(6)
+    for k in range(3):
+        y[k] = pos_ned_m[k] - then[k]
+        y[3 + k] = vel_ned_mps[k] - then[3 + k]
+    r = np.empty(6)
+    r[0] = sigma_h_m**2
+    r[1] = sigma_h_m**2
+    r[2] = sigma_v_m**2
+    for k in range(3):
+        r[3 + k] = sigma_vel_mps**2
+    use_derived = have_derived and not have_vel
+    if use_derived:
+        # the N/E velocity from consecutive fixes, against the inertial velocity at its midpoint
+        then_v = np.empty(6)
+        history_state(hist, mem, t - p.gps_delay_s - vel_derived_age_s, x, then_v)
+        for k in range(2):
+            y[3 + k] = vel_derived_ne_mps[k] - then_v[3 + k]
+            r[3 + k] = sigma_vel_derived_mps**2
+    idx = np.empty(6, dtype=np.int64)
+    for k in range(3):
+        idx[k] = DP_I + k
+        idx[3 + k] = DV_I + k
+    vel_ne = have_vel or use_derived
+    use = np.zeros(6, dtype=np.bool_)
+    none = np.zeros(6)
+
+    if entering:
+        # the first decoupled fix: N/E position (and velocity) reset to it, the block decoupled
+        use[0] = True
+        use[1] = True
+        use[3] = vel_ne
+        use[4] = vel_ne
+        decouple_horizontal(P)
+        _reset_to_fix(x, P, hist, mem, y, r, idx, use, none)
+        if not vel_ne:
+            for k in range(3, 5):
+                P[idx[k], idx[k]] = max(P[idx[k], idx[k]], GPS_DECOUPLED_VEL_SIGMA_MPS**2)
+        m.gps_last_accept_t = t
+        m.n_gps_reset += 1
+        return GPS_RESET
+    q_dt = 0.0
+    q = GPS_DECOUPLED_ACCEL_NOISE_MPS2_RTHZ**2
+    if decoupled:
+        decouple_horizontal(P)
+        if math.isfinite(m.gps_last_accept_t):
+            q_dt = min(max(t - m.gps_last_accept_t, 0.0), GPS_DECOUPLED_MAX_DT_S)
+        add_white_acceleration(P, q_dt, q)
+
+    dx = np.zeros(NE)
+    h_idx = np.empty(1, dtype=np.int64)
+    h_val = np.ones(1)
+    gate = p.gps_gate_sigma
+    n_ok = 0
+    n_tried = 0
+    # groups: (N, E) position, D position, (N, E) velocity, D velocity
+    for g in range(4):
+        if g == 0:
+            lo, hi = 0, 2
+        elif g == 1:
+            lo, hi = 2, 3
+        elif g == 2:
+            lo, hi = 3, 5
+        else:
+            lo, hi = 5, 6
+        if g >= 2 and not (have_vel or (use_derived and g == 2)):
+            continue
+        if (horizontal_only or decoupled) and (g == 1 or g == 3):
+            continue
+        if hi - lo == 2 and not (horizontal_ok or decoupled):
+            continue
+        n_tried += hi - lo
+        passed = True
+        for k in range(lo, hi):
+            h_idx[0] = idx[k]
+            y_eff, s, ratio = scalar_test_ratio(P, dx, h_idx, h_val, y[k], r[k], gate)
+            res[k, 0] = y_eff
+            res[k, 1] = s
+            res[k, 2] = ratio
+            if not ratio <= 1.0:
+                passed = False
+        if passed:
+            for k in range(lo, hi):
+                h_idx[0] = idx[k]
+                if fuse_scalar(P, dx, h_idx, h_val, y[k], r[k], 1e6, res[k]):
+                    n_ok += 1
+            # keep the gate's test ratio (fuse_scalar with an open gate overwrote it)
+            for k in range(lo, hi):
+                res[k, 2] = res[k, 0] ** 2 / (gate * gate * res[k, 1])
+    h_ok = 0  # horizontal components accepted: what keeps the reset away (a vertical-only
+    for k in (0, 1, 3, 4):  # acceptance kept TARS Intrepid III's N/E rejected for 60 s, unreset)
+        if res[k, 3] > 0.5:
+            h_ok += 1
+    already = np.zeros(6)
+    if n_ok > 0:
+        for k in range(6):
+            already[k] = dx[idx[k]]
+        inject(x, dx)
+    if h_ok > 0:
+        m.gps_last_accept_t = t
+        return GPS_FUSED if n_ok == n_tried else GPS_PARTIAL
+    if q_dt > 0.0:
+        add_white_acceleration(P, q_dt, -q)  # nothing accepted: the inflation is taken back
+    if not math.isfinite(m.gps_last_accept_t):
+        m.gps_last_accept_t = t
+    if t - m.gps_last_accept_t > p.gps_reset_timeout_s and (horizontal_ok or decoupled):
+        # reset position (and velocity) to the fix, shifted by what the state did since "then";
+        # not the height (nor the vertical velocity) while the barometer holds it
+        baro_holds = math.isfinite(m.baro_fused_t) and t - m.baro_fused_t <= p.gps_reset_timeout_s
+        keep_height = horizontal_only or decoupled or baro_holds or res[2, 3] > 0.5
+        for k in range(6):
+            use[k] = k < 3 or have_vel or (use_derived and k < 5)
+            if keep_height and (k == 2 or k == 5):
+                use[k] = False
+        _reset_to_fix(x, P, hist, mem, y, r, idx, use, already)
+        m.gps_last_accept_t = t
+        m.n_gps_reset += 1
+        return GPS_RESET
+    if n_ok > 0:
+        return GPS_PARTIAL
+    return GPS_REJECTED
+
+
+def fuse_gps(
+    x: np.ndarray,
+    P: np.ndarray,
+    pos_ned_m: np.ndarray,
+    vel_ned_mps: np.ndarray,
+    params: FilterParams,
+    *,
+    time_s: float = 0.0,
+    sigma_h_m: float | None = None,
+    sigma_v_m: float | None = None,
+    sigma_vel_mps: float | None = None,
+    heading_known: bool = True,
+    horizontal_only: bool = False,
+    vel_derived_ne_mps: np.ndarray | None = None,
+    sigma_vel_derived_mps: float = math.nan,
+    decoupled: bool = False,
+) -> tuple[np.ndarray, np.ndarray, list[FuseResult]]:
+    """Pure form without history (the fix is valid now): returns new ``(x, P, results)`` (6 rows).
+
+    ``vel_derived_ne_mps``: N/E velocity from consecutive fixes for a receiver that sends none
+    (see :func:`derived_velocity`): the heading reset when ``heading_known`` is False, then fused as
+    N/E velocity. ``decoupled``: the heading is unknown and the horizontal channel already GPS-driven
+    (``yaw_aligned`` = YAW_DECOUPLED; the fix is fused N/E only with the yaw decoupled)."""
+    from estimator.eskf.memory import new_memory
+
+    x = np.array(x, dtype=np.float64)
+    P = np.array(P, dtype=np.float64)
+    if x.shape != (NX,) or P.shape != (NE, NE):
+        raise ValueError(f"fuse_gps: x must be ({NX},), P ({NE}, {NE}); got {x.shape}, {P.shape}")
+    mem = new_memory()
+    mem[0]["yaw_known"] = 1 if heading_known else 0
+    mem[0]["yaw_aligned"] = YAW_DECOUPLED if decoupled else 0
+    mem[0]["gps_last_accept_t"] = time_s
+    hist = np.zeros((HISTORY_LEN, HISTORY_COLS))
+    res = np.zeros((GPS_ROWS, 4))
+    fuse_gps_kernel(
+        x,
+        P,
+        mem,
+        hist,
+        params.to_record(),
+        float(time_s),
+        np.asarray(pos_ned_m, dtype=np.float64),
+        np.asarray(vel_ned_mps, dtype=np.float64),
+        params.gps_pos_sigma_h_m if sigma_h_m is None else float(sigma_h_m),
+        params.gps_pos_sigma_v_m if sigma_v_m is None else float(sigma_v_m),
+        params.gps_vel_sigma_mps if sigma_vel_mps is None else float(sigma_vel_mps),
+        res,
+        bool(horizontal_only),
+        np.full(2, np.nan)
+        if vel_derived_ne_mps is None
+        else np.asarray(vel_derived_ne_mps, dtype=np.float64),
+        float(sigma_vel_derived_mps),
+        0.0,
+    )
+    return x, P, [FuseResult.from_row(r) for r in res]

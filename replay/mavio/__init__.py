@@ -1,0 +1,4 @@
+"""MAVLink in and out.
+
+Reading and writing .tlog files, decoding packets to samples, encoding samples to packets.
+"""

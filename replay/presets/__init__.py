@@ -1,1 +1,0 @@
-"""Bundled rocket presets (TOML), read by replay.rocket_config.load_preset."""

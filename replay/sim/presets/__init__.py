@@ -1,0 +1,1 @@
+"""Bundled rocket presets (TOML), read by replay.sim.rocket_config.load_preset."""

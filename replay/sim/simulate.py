@@ -1016,7 +1016,7 @@ def write_truth_csv(truth: Truth, path: str | Path) -> None:
 
 
 def write_events_json(events: dict[str, Any], path: str | Path) -> None:
-    """Write the events in est.events.json form: every key of docs/contracts.md present, absent events null."""
+    """Write the events in est.events.json form: every contract key present, absent events null."""
     out = {key: events.get(key) for key in EVENT_KEYS}
     if out["burnout_s"] is None:
         out["burnout_s"] = []

@@ -1,26 +1,69 @@
 """MAVLink framing for one byte stream: raw bytes in, whole packets (with their exact bytes) out.
 
-Each source owns one :class:`PacketParser` (pymavlink's parser keeps per-stream state). The parser
-is pymavlink's own ``MAVLink.parse_char`` in robust mode, with two additions a radio link needs:
+Each source owns one :class:`PacketParser`. It finds frames itself (``re`` finds the start
+markers, ``binascii`` computes the CRC, both at C speed) and asks pymavlink only to decode frames
+that passed, so a datagram of noise costs a few microseconds instead of pymavlink's per-byte
+state machine. The rules, each against a failure seen on a noisy radio link (docs/pitfalls.md):
 
-* datagram mode (UDP): a datagram holds whole packets, so bytes left over at its end are counted
-  as bad and dropped instead of being glued to the next datagram;
-* re-synchronisation (streams): when a frame fails its CRC or length check, pymavlink throws the
-  whole frame away — and with it any good packet that started inside the bogus frame. Here only
-  the first byte is dropped and the rest is parsed again, so one noise byte that looks like a
-  start marker costs one byte, not the next packets.
+* **Known message id: the CRC decides** (X.25 over header and payload plus the message's
+  CRC_EXTRA). A frame that fails costs its start byte only: the rest is scanned again, so a
+  noise byte that looks like a start marker never swallows the good packet that follows.
+* **Unknown message id: the framing decides.** There is no CRC_EXTRA to check against, so such
+  a frame is kept only when the stream stays framed after it — its last byte ends the datagram,
+  or the next byte starts a valid frame — and no valid frame starts inside it (a valid frame
+  wins, and the scan goes on from the byte after the false start); and only from a sender this
+  parser has already heard with a valid CRC (every MAVLink component sends HEARTBEAT, so a
+  real sender of custom messages is known; noise has a random system/component id). mavlink-router
+  (``Endpoint::read_msg``) and pymavlink/MAVProxy (``MAVLink.decode`` returns
+  ``MAVLink_unknown`` before any CRC check) forward unknown ids unchecked, "better forward than
+  silently drop"; both then lose the packets the bogus length swallowed. mavlink-router also
+  counts a sender only after a valid CRC — :mod:`server.link` does the same.
+* **MAVLink 2 incompatibility flags other than "signed" (0x01) reject the frame**, as the C
+  library does: a receiver must not parse what it does not understand.
+* **Datagram mode (UDP):** a datagram holds whole packets; an incomplete frame at its end is
+  noise, never glued to the next datagram. **Stream mode (TCP, serial):** an incomplete frame
+  waits for its remaining bytes (at most one frame, 280 bytes, is ever held) — unless a frame
+  with a valid CRC starts inside it: then it was a false start.
 """
 
 from __future__ import annotations
 
+import binascii
 import math
+import re
 from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-_HEADER_LEN_V1 = 6
 _MARKER_V1 = 0xFE
 _MARKER_V2 = 0xFD
+_MARKERS = re.compile(rb"[\xfd\xfe]")
+_IFLAG_SIGNED = 0x01
+_SIGNATURE_LEN = 13
+_CONFIRM_DEPTH = 4
+"""How many unknown-id frames in a row may vouch for each other before a valid one must come."""
+_MAX_KNOWN_SENDERS = 256
+"""Senders remembered per parser as heard with a valid CRC (the set starts over when full)."""
+
+# What a frame at a start marker turned out to be.
+_VALID, _UNKNOWN, _SHORT, _BAD, _BAD_CRC = range(5)
+
+_REV8 = bytes(int(f"{i:08b}"[::-1], 2) for i in range(256))
+_CRC_EXTRA = {msgid: bytes((_REV8[cls.crc_extra],)) for msgid, cls in mavlink.mavlink_map.items()}
+"""Each known message's CRC_EXTRA byte, bit-reversed for :func:`x25_crc`."""
+
+
+def x25_crc(data: bytes, extra: bytes = b"") -> int:
+    """MAVLink's checksum (CRC-16/MCRF4XX: X.25 polynomial, reflected, init 0xFFFF) at C speed.
+
+    Implements: a reflected CRC is the bit-reversal of the plain CRC over the bit-reversed bytes;
+    ``binascii.crc_hqx`` is the plain CRC-CCITT (polynomial 0x1021) and 0xFFFF reverses to
+    itself. ``extra`` is already bit-reversed (``_CRC_EXTRA``).
+    """
+    c = binascii.crc_hqx(data.translate(_REV8), 0xFFFF)
+    if extra:
+        c = binascii.crc_hqx(extra, c)
+    return (_REV8[c & 0xFF] << 8) | _REV8[c >> 8]
 
 
 @dataclass(frozen=True, slots=True)
@@ -47,6 +90,11 @@ class Packet:
         return self.msg.get_type()
 
 
+def sender_at(buf: bytes, i: int) -> tuple[int, int]:
+    """(system_id, component_id) of the frame starting at ``buf[i]`` (its header is complete)."""
+    return (buf[i + 5], buf[i + 6]) if buf[i] == _MARKER_V2 else (buf[i + 3], buf[i + 4])
+
+
 def packet_header(raw: bytes | bytearray) -> tuple[int, int, int, int]:
     """(system_id, component_id, seq, msg_id) read from a packet's own header bytes.
 
@@ -58,6 +106,39 @@ def packet_header(raw: bytes | bytearray) -> tuple[int, int, int, int]:
     return raw[3], raw[4], raw[2], raw[5]
 
 
+def frame_at(buf: bytes, i: int) -> tuple[int, int]:
+    """(verdict, end) of the frame starting at ``buf[i]`` (a start marker); ``end`` is one past it.
+
+    Implements: MAVLink 1 frame = 6-byte header + payload + CRC (2); MAVLink 2 frame = 10-byte
+    header + payload + CRC (2) [+ signature (13) when incompat flag 0x01]; CRC = X.25 over
+    ``buf[i+1 : end_of_payload]`` then CRC_EXTRA of the message id.
+    """
+    n = len(buf)
+    if buf[i] == _MARKER_V2:
+        if n - i < 10:
+            return _SHORT, n
+        incompat = buf[i + 2]
+        if incompat & ~_IFLAG_SIGNED:
+            return _BAD, i + 1
+        payload_end = i + 10 + buf[i + 1]
+        end = payload_end + 2 + (_SIGNATURE_LEN if incompat else 0)
+        msgid = buf[i + 7] | (buf[i + 8] << 8) | (buf[i + 9] << 16)
+    else:
+        if n - i < 6:
+            return _SHORT, n
+        payload_end = i + 6 + buf[i + 1]
+        end = payload_end + 2
+        msgid = buf[i + 5]
+    if end > n:
+        return _SHORT, end
+    extra = _CRC_EXTRA.get(msgid)
+    if extra is None:
+        return _UNKNOWN, end
+    if x25_crc(buf[i + 1 : payload_end], extra) != buf[payload_end] | (buf[payload_end + 1] << 8):
+        return _BAD_CRC, end
+    return _VALID, end
+
+
 @dataclass(slots=True)
 class ParserCounts:
     """What one parser has seen; plain integers, written by the receive thread only."""
@@ -66,6 +147,11 @@ class ParserCounts:
     packets: int = 0
     bad_bytes: int = 0
     bad_crc: int = 0
+    unknown: int = 0
+    """Frames of a message id outside the dialect, kept (the framing confirmed them)."""
+    unknown_refused: int = 0
+    """Frames of an unknown id refused: the bytes after them were not a frame, a valid frame
+    started inside them, or their sender was never heard with a valid CRC."""
 
 
 class PacketParser:
@@ -76,46 +162,99 @@ class PacketParser:
         self.datagrams = datagrams
         self.counts = ParserCounts()
         self._mav = mavlink.MAVLink(None)
-        self._mav.robust_parsing = True
+        self._pending = b""
+        self._senders: set[tuple[int, int]] = set()
+        """Senders heard with a valid CRC: the only ones whose unknown-id frames may be kept."""
 
     def feed(self, data: bytes | bytearray, recv_time_s: float = math.nan) -> list[Packet]:
         """Parse ``data``; return the complete packets in it (bad bytes are counted, never raised)."""
         counts = self.counts
         counts.bytes += len(data)
-        mav = self._mav
+        buf = self._pending + bytes(data) if self._pending else bytes(data)
+        frames, kept_from = self._scan(buf, final=self.datagrams)
+        self._pending = buf[kept_from:]
         out: list[Packet] = []
-        m = mav.parse_char(data)
-        while m is not None:
-            if isinstance(m, mavlink.MAVLink_bad_data):
-                self._bad(m)
-            else:
-                raw = bytes(m.get_msgbuf())
-                sysid, compid, seq, msgid = packet_header(raw)
-                out.append(Packet(raw, m, recv_time_s, self.source_id, sysid, compid, seq, msgid))
-                counts.packets += 1
-            m = mav.parse_char(b"")
-        if self.datagrams and mav.buf_len() > 0:
-            counts.bad_bytes += mav.buf_len()
-            self._reset()
+        framed = 0
+        for start, end in frames:
+            raw = buf[start:end]
+            try:
+                msg = self._mav.decode(bytearray(raw))
+            except mavlink.MAVError:  # a payload the dialect cannot unpack: noise after all
+                counts.bad_crc += 1
+                continue
+            framed += end - start
+            sysid, compid, seq, msgid = packet_header(raw)
+            out.append(Packet(raw, msg, recv_time_s, self.source_id, sysid, compid, seq, msgid))
+        counts.packets += len(out)
+        counts.bad_bytes += kept_from - framed
         return out
 
-    def _bad(self, m: mavlink.MAVLink_bad_data) -> None:
-        data = bytes(m.data)
-        if m.reason == "Bad prefix" or len(data) <= 1:
-            self.counts.bad_bytes += len(data)
-            return
-        # A frame that failed CRC/length: drop its start byte only and parse the rest again.
-        if "CRC" in m.reason:
-            self.counts.bad_crc += 1
-        self.counts.bad_bytes += 1
-        mav = self._mav
-        rest = bytes(mav.buf[mav.buf_index :])
-        mav.buf = bytearray(data[1:] + rest)
-        mav.buf_index = 0
-        mav.expected_length = _HEADER_LEN_V1 + 2
+    def _scan(self, buf: bytes, *, final: bool) -> tuple[list[tuple[int, int]], int]:
+        """The frames in ``buf`` as (start, end), and where the unparsed tail begins."""
+        frames: list[tuple[int, int]] = []
+        counts = self.counts
+        search = _MARKERS.search
+        i = 0
+        while (m := search(buf, i)) is not None:
+            i = m.start()
+            verdict, end = frame_at(buf, i)
+            if verdict == _UNKNOWN:
+                confirmed = sender_at(buf, i) in self._senders and self._confirmed(
+                    buf, i, end, final=final, depth=0
+                )
+                if confirmed is None:
+                    return frames, i
+                if confirmed:
+                    counts.unknown += 1
+                    frames.append((i, end))
+                    i = end
+                    continue
+                counts.unknown_refused += 1
+            elif verdict == _VALID:
+                self._know(sender_at(buf, i))
+                frames.append((i, end))
+                i = end
+                continue
+            if verdict == _SHORT and not final and not self._valid_inside(buf, i, end):
+                return frames, i  # the rest of this frame has not arrived yet
+            if verdict == _BAD_CRC:
+                counts.bad_crc += 1
+            i += 1  # a false start costs one byte: scan again from the next
+        return frames, len(buf)
 
-    def _reset(self) -> None:
-        mav = self._mav
-        mav.buf = bytearray()
-        mav.buf_index = 0
-        mav.expected_length = _HEADER_LEN_V1 + 2
+    @staticmethod
+    def _valid_inside(buf: bytes, i: int, end: int) -> bool:
+        """Whether a complete frame with a valid CRC starts inside ``buf[i:end]`` after ``i``.
+
+        A frame still waiting for its bytes is dropped for such a one: the CRC vouches for it,
+        nothing yet for the waiting one (a stream does not stall behind a false start).
+        """
+        return any(frame_at(buf, m.start())[0] == _VALID for m in _MARKERS.finditer(buf, i + 1, end))
+
+    def _know(self, sender: tuple[int, int]) -> None:
+        senders = self._senders
+        if sender not in senders:
+            if len(senders) >= _MAX_KNOWN_SENDERS:
+                senders.clear()
+            senders.add(sender)
+
+    def _confirmed(self, buf: bytes, i: int, end: int, *, final: bool, depth: int) -> bool | None:
+        """Whether the unknown-id frame ``buf[i:end]`` is framed; None = wait for more bytes."""
+        for m in _MARKERS.finditer(buf, i + 1, end):
+            verdict, _ = frame_at(buf, m.start())
+            if verdict == _VALID:
+                return False  # a valid frame starts inside it: it is a false start
+            if verdict == _SHORT and not final:
+                return None
+        if end == len(buf):
+            return True if final else None
+        if buf[end] not in (_MARKER_V1, _MARKER_V2):
+            return False
+        verdict, next_end = frame_at(buf, end)
+        if verdict == _VALID:
+            return True
+        if verdict == _SHORT:
+            return False if final else None
+        if verdict == _UNKNOWN and depth < _CONFIRM_DEPTH:
+            return self._confirmed(buf, end, next_end, final=final, depth=depth + 1)
+        return False

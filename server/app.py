@@ -17,6 +17,7 @@ from fastapi.staticfiles import StaticFiles
 from server.api import calibration, flights, replay, sources, status
 from server.api.deps import TOKEN_COOKIE
 from server.hub import TelemetryHub
+from server.security import install_security
 from server.settings import Settings, origin_allowed, token_ok
 from server.station import Station
 
@@ -59,6 +60,7 @@ def create_app(
     app.state.pipeline = pipeline
     app.state.settings = settings
     app.state.hub = hub
+    install_security(app, settings, pipeline.config.sources)
     for module in (status, sources, replay, flights, calibration):
         app.include_router(module.router, prefix="/api")
 

@@ -110,24 +110,60 @@ class RadioStatus:
         self.time_s = now_s
 
 
+MAX_SENDERS = 32
+"""Senders tracked one by one; the rest are an "others" total (a flood of forged sender ids
+grew /api/status to 1.9 MB with 7,525 senders, issue 14)."""
+
+
 @dataclass(slots=True)
 class LinkQuality:
-    """Link quality of the merged (de-duplicated) stream, per sender and in total."""
+    """Link quality of the merged (de-duplicated) stream, per sender and in total.
+
+    At most ``max_senders`` senders have a :class:`SequenceTracker`. Which ones: the Space-Saving
+    rule (Metwally, Agrawal & El Abbadi 2005) — a new sender takes the place of the one with the
+    smallest weight and starts from that weight + 1, so any sender with more than 1/max_senders
+    of the packets (the vehicle) keeps its place however many one-packet senders pass. Packets of
+    senders without a place are counted in ``others_packets``.
+
+    The parser (:mod:`server.framing`) only hands over packets with a valid CRC of a known
+    message, or unknown-id packets the framing confirmed from a sender already heard with a valid
+    CRC, so noise does not make senders here.
+    """
 
     senders: dict[tuple[int, int], SequenceTracker] = field(default_factory=dict)
     radio: RadioStatus = field(default_factory=RadioStatus)
     packets: int = 0
     bytes: int = 0
     last_packet_s: float | None = None
+    max_senders: int = MAX_SENDERS
+    others_packets: int = 0
+    """Packets of senders that lost their place in :attr:`senders` (counted when they lose it)."""
+    evicted: int = 0
+    """How many times a sender lost its place to a new one."""
+    _weight: dict[tuple[int, int], int] = field(default_factory=dict)
 
     def observe(self, system_id: int, component_id: int, seq: int, nbytes: int, now_s: float) -> None:
-        tracker = self.senders.get((system_id, component_id))
+        key = (system_id, component_id)
+        tracker = self.senders.get(key)
         if tracker is None:
-            tracker = self.senders[(system_id, component_id)] = SequenceTracker()
+            tracker = self._admit(key)
         tracker.observe(seq)
+        self._weight[key] += 1
         self.packets += 1
         self.bytes += nbytes
         self.last_packet_s = now_s
+
+    def _admit(self, key: tuple[int, int]) -> SequenceTracker:
+        """A place for a new sender: free, or taken from the lightest one (Space-Saving)."""
+        weight = 0
+        if len(self.senders) >= self.max_senders:
+            lightest = min(self._weight, key=self._weight.__getitem__)
+            weight = self._weight.pop(lightest)
+            self.others_packets += self.senders.pop(lightest).received
+            self.evicted += 1
+        self._weight[key] = weight
+        tracker = self.senders[key] = SequenceTracker()
+        return tracker
 
     def resync(self) -> None:
         """Every sender's next packet starts its count afresh (after a replay seek)."""
@@ -154,6 +190,7 @@ class LinkQuality:
             "noise": self.radio.noise,
             "rxerrors": self.radio.rxerrors,
             "last_packet_age_s": None if self.last_packet_s is None else round(now_s - self.last_packet_s, 3),
+            "others": {"packets": self.others_packets, "evicted": self.evicted},
             "senders": [
                 {
                     "system_id": s,

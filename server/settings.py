@@ -1,10 +1,11 @@
-"""Settings of one running ground station, and its security policy.
+"""Settings of one running ground station, and the pieces of its security policy.
 
 Security by default: the server binds 127.0.0.1. Bound to any other address it is reachable
-from the network, so control (sources, replay) and uploads then need a token, made at start-up
-and printed beside the URL; reading telemetry and downloading flights stay open. The websocket
-checks the browser's Origin against the page's own host (a page on another site cannot read the
-stream through a visitor's browser).
+from the network, so control (sources, replay, calibration), uploads and downloads then need a
+token, made at start-up and printed beside the URL; reading telemetry stays open. On every bind,
+requests must name the station in their Host header (DNS rebinding) and a browser's Origin must
+be the page's own for anything that changes state and for the websocket. ``server.security``
+applies it; server/README.md, "Security", states it.
 """
 
 from __future__ import annotations
@@ -78,6 +79,14 @@ class Settings:
     allowed_origins: tuple[str, ...] = ()
     exports_dir: Path | None = None
     """Where estimates CSV / KML downloads are cached (default: <flights>/exports)."""
+    allowed_hosts: tuple[str, ...] = ()
+    """Names besides loopback, IP literals and the bound host that the page may be reached by
+    (``--allow-host``): a Host header naming anything else is refused."""
+    source_hosts: tuple[str, ...] = ()
+    """Hosts ``tcp:``/``udpout:`` sources added from the API may reach, besides those of the
+    ``--source`` strings (``--allow-source-host``)."""
+    max_sources: int = 8
+    """Live sources at most; the API adds no more (each is a thread and a socket)."""
     extra: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -85,6 +94,8 @@ class Settings:
             raise ValueError(f"port {self.port} out of range 0-65535")
         if self.upload_limit_bytes <= 0:
             raise ValueError(f"upload limit {self.upload_limit_bytes} bytes must be positive")
+        if self.max_sources < 1:
+            raise ValueError(f"max_sources {self.max_sources} must be at least 1")
 
     @property
     def token_required(self) -> bool:

@@ -32,6 +32,26 @@ PacketSink = Callable[[list[Packet]], bool]
 KINDS = ("udpin", "udpout", "tcp", "tcpin", "serial", "tlog")
 _DEFAULT_BAUD = 57600
 _POLL_S = 0.2
+RCVBUF_WANTED_BYTES = 8 * 1024 * 1024
+"""Socket receive buffer asked for a UDP source: ~1.5 s of 5k datagrams/s of 1 kB. Linux's default
+(212,992 bytes) overflowed near 5k mixed datagrams/s (kernel RcvbufErrors) while the receive
+thread was busy (issue 14)."""
+_SO_RCVBUFFORCE = getattr(socket, "SO_RCVBUFFORCE", 33 if os.uname().sysname == "Linux" else None)
+
+
+def big_receive_buffer(sock: socket.socket, wanted: int = RCVBUF_WANTED_BYTES) -> int:
+    """Ask for a ``wanted``-byte receive buffer; return what the kernel gave (bytes).
+
+    Linux caps SO_RCVBUF at ``net.core.rmem_max`` (and reports twice the size, its bookkeeping
+    included); with CAP_NET_ADMIN, SO_RCVBUFFORCE passes the cap. Whatever is granted is reported
+    in the source's status as ``rcvbuf_bytes``.
+    """
+    with contextlib.suppress(OSError):
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, wanted)
+    if sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF) < wanted and _SO_RCVBUFFORCE is not None:
+        with contextlib.suppress(OSError):
+            sock.setsockopt(socket.SOL_SOCKET, _SO_RCVBUFFORCE, wanted)
+    return sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
 
 
 @dataclass(frozen=True, slots=True)
@@ -110,6 +130,8 @@ class Source:
         self._sink = sink
         self.parser = PacketParser(source_id=source_id, datagrams=self.datagrams)
         self.drops = 0
+        self.rcvbuf_bytes: int | None = None
+        """The socket receive buffer the kernel granted (UDP sources; None for the others)."""
         self.connected = False
         self.last_error: str | None = None
         self.started_s = time.time()
@@ -177,6 +199,9 @@ class Source:
             "bytes": c.bytes,
             "bad_bytes": c.bad_bytes,
             "bad_crc": c.bad_crc,
+            "unknown": c.unknown,
+            "unknown_refused": c.unknown_refused,
+            "rcvbuf_bytes": self.rcvbuf_bytes,
             "drops": self.drops,
             "last_error": self.last_error,
         }
@@ -191,8 +216,7 @@ class UdpInSource(Source):
         family = socket.AF_INET6 if ":" in self.spec.host else socket.AF_INET
         sock = socket.socket(family, socket.SOCK_DGRAM)
         sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        with contextlib.suppress(OSError):
-            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 8 * 1024 * 1024)
+        self.rcvbuf_bytes = big_receive_buffer(sock)
         try:
             sock.bind((self.spec.host, self.spec.port))
         except OSError as exc:
@@ -227,8 +251,7 @@ class UdpOutSource(UdpInSource):
     def open(self) -> None:
         family = socket.AF_INET6 if ":" in self.spec.host else socket.AF_INET
         sock = socket.socket(family, socket.SOCK_DGRAM)
-        with contextlib.suppress(OSError):
-            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 8 * 1024 * 1024)
+        self.rcvbuf_bytes = big_receive_buffer(sock)
         sock.settimeout(_POLL_S)
         self.sock = sock
         self.remote = (self.spec.host, self.spec.port)

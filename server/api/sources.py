@@ -1,11 +1,17 @@
-"""Live sources: list, connect (POST {"conn": "udpin:..."}), disconnect (DELETE /api/sources/{id})."""
+"""Live sources: list, connect (POST {"conn": "udpin:..."}), disconnect (DELETE /api/sources/{id}).
+
+What the API may open is narrower than the command line (``server.security.SourcePolicy``):
+serial ports with a serial driver, the hosts given at start, listeners on the server's own
+address, a capped number. Every refusal is the same 403 text.
+"""
 
 from __future__ import annotations
 
-from fastapi import APIRouter, HTTPException, Response
+from fastapi import APIRouter, HTTPException, Request, Response
 from pydantic import BaseModel
 
 from server.api.deps import Control, StationDep
+from server.security import SourcePolicy, SourceRefused
 
 router = APIRouter(prefix="/sources", tags=["sources"])
 
@@ -20,13 +26,18 @@ def list_sources(station: StationDep) -> dict:
 
 
 @router.post("", status_code=201, dependencies=[Control])
-def add_source(body: SourceBody, station: StationDep) -> dict:
+def add_source(body: SourceBody, station: StationDep, request: Request) -> dict:
     if station.mode == "replay":
         raise HTTPException(409, "this station is replaying a recording; live sources cannot be added")
-    try:
-        return station.add_source(body.conn)
-    except (ValueError, OSError) as exc:
-        raise HTTPException(400, str(exc)) from None
+    policy: SourcePolicy = request.app.state.source_policy
+    with policy.lock:
+        try:
+            conn = policy.check(body.conn, open_sources=len(station.sources))
+            return station.add_source(conn)
+        except SourceRefused as exc:
+            raise HTTPException(403, str(exc)) from None
+        except (ValueError, OSError) as exc:
+            raise HTTPException(400, str(exc)) from None
 
 
 @router.delete("/{source_id}", status_code=204, dependencies=[Control])

@@ -31,6 +31,22 @@ def add_serving_arguments(parser: argparse.ArgumentParser) -> None:
         help="flight library folder (default $XDG_DATA_HOME/apogee/flights)",
     )
     parser.add_argument("--no-viser", action="store_true", help="do not start the viser 3D scene")
+    parser.add_argument(
+        "--allow-host",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="a name the page may be reached by besides loopback, IP addresses and --host "
+        "(requests naming another host are refused: DNS rebinding); repeatable",
+    )
+    parser.add_argument(
+        "--allow-source-host",
+        action="append",
+        default=[],
+        metavar="HOST",
+        help="a host that sources added from the page (tcp:, udpout:) may connect to, besides "
+        "the hosts of --source; repeatable",
+    )
 
 
 def serve(config: StationConfig, args: argparse.Namespace) -> int:
@@ -39,7 +55,14 @@ def serve(config: StationConfig, args: argparse.Namespace) -> int:
 
     if not 0 <= args.port <= 65535:
         raise ValueError(f"--port {args.port} is out of range 0-65535")
-    station = GroundStation(config, host=args.host, port=args.port, viser=not args.no_viser)
+    station = GroundStation(
+        config,
+        host=args.host,
+        port=args.port,
+        viser=not args.no_viser,
+        allowed_hosts=tuple(args.allow_host),
+        source_hosts=tuple(args.allow_source_host),
+    )
     return station.run()
 
 

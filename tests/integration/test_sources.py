@@ -6,6 +6,7 @@ import os
 import socket
 import threading
 import time
+from pathlib import Path
 
 import pytest
 from mavtools import PacketMaker, pad_stream
@@ -255,3 +256,102 @@ def test_link_quality_snapshot_and_forwarder() -> None:
     rx.close()
     with pytest.raises(ValueError, match="expected udp:HOST:PORT"):
         Forwarder("tcp:1.2.3.4:5")
+
+
+def test_senders_are_capped_and_the_vehicle_keeps_its_place() -> None:
+    import json
+
+    link = LinkQuality()
+    for i in range(7_525):  # forged senders, one packet each; the vehicle starts after the first 100
+        link.observe(2 + i // 250, i % 250, 0, 30, 1.0)
+        if i >= 100:
+            for k in range(2):
+                link.observe(1, 1, (2 * i + k) & 0xFF, 60, 1.0)
+    snap = link.snapshot(vehicle=(1, 1))
+    assert len(snap["senders"]) == 32
+    vehicle = [s for s in snap["senders"] if (s["system_id"], s["component_id"]) == (1, 1)]
+    assert vehicle and vehicle[0]["received"] == 2 * (7_525 - 100) and vehicle[0]["lost"] == 0
+    assert snap["others"]["packets"] + sum(s["received"] for s in snap["senders"]) == snap["packets"]
+    assert snap["others"]["evicted"] == 7_525 - 31
+    assert len(json.dumps(snap)) < 8_000, "the status a page polls stays small"
+
+
+def _api_station(tmp_path, **settings):
+    from stationkit import TOY, running_station
+
+    from server.station import StationConfig
+
+    config = StationConfig(
+        sources=("udpin:127.0.0.1:0",), flights_dir=tmp_path / "flights", estimator_factory=TOY
+    )
+    return running_station(config, **settings)
+
+
+def test_the_api_opens_no_terminal_and_no_file(tmp_path) -> None:
+    import termios
+
+    import httpx
+
+    master, slave = os.openpty()
+    before = termios.tcgetattr(slave)
+    conns = [
+        f"serial:{os.ttyname(slave)}",  # someone's terminal: raw mode would hand us its keystrokes
+        f"{os.ttyname(slave)},115200",
+        "/dev/../etc/passwd",
+        "serial:/etc/shadow",
+        "serial:/etc",
+        "/dev/does-not-exist",
+        "/dev/null",
+        "/dev/tty",
+        "udpin:0.0.0.0:0",  # all interfaces while the server listens on loopback
+        "tcpin:0.0.0.0:0",
+        "tcp:10.255.255.1:5760",  # a host nobody configured
+        "udpout:192.0.2.1:14550",
+    ]
+    try:
+        with _api_station(tmp_path) as gs:
+            answers = [httpx.post(gs.url + "api/sources", json={"conn": c}) for c in conns]
+            assert [r.status_code for r in answers] == [403] * len(conns)
+            assert len({r.json()["detail"] for r in answers}) == 1, "one text: it tells nothing about paths"
+            assert len(gs.station.sources) == 1
+        assert termios.tcgetattr(slave) == before, "the terminal was not touched"
+    finally:
+        os.close(master)
+        os.close(slave)
+
+
+def test_the_api_opens_configured_hosts_own_listeners_and_no_more_than_the_cap(tmp_path) -> None:
+    import httpx
+
+    listener = socket.create_server(("127.0.0.1", 0))
+    try:
+        with _api_station(tmp_path, source_hosts=("127.0.0.1",), max_sources=4) as gs:
+
+            def post(conn: str) -> httpx.Response:
+                return httpx.post(gs.url + "api/sources", json={"conn": conn})
+
+            assert post(f"tcp:127.0.0.1:{listener.getsockname()[1]}").status_code == 201, (
+                "--allow-source-host"
+            )
+            assert post("udpin:127.0.0.1:0").status_code == 201, "a listener on the server's own address"
+            assert post("tcpin:localhost:0").status_code == 201
+            r = post("udpin:127.0.0.1:0")
+            assert r.status_code == 403 and "at most 4 sources" in r.json()["detail"]
+            assert len(gs.station.sources) == 4
+    finally:
+        listener.close()
+
+
+def test_serial_port_check_follows_the_tty_driver() -> None:
+    from server.security import is_serial_port
+
+    master, slave = os.openpty()
+    try:
+        assert is_serial_port(os.ttyname(slave)) is None, "a pty is nobody's serial port"
+    finally:
+        os.close(master)
+        os.close(slave)
+    assert is_serial_port("/dev/../etc/passwd") is None and is_serial_port("/dev/tty") is None
+    real = [p.parent.name for p in Path("/sys/class/tty").glob("*/device")]
+    for name in real[:3]:
+        assert is_serial_port(f"/dev/{name}") == f"/dev/{name}"

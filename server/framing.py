@@ -3,7 +3,8 @@
 Each source owns one :class:`PacketParser`. It finds frames itself (``re`` finds the start
 markers, ``binascii`` computes the CRC, both at C speed) and asks pymavlink only to decode frames
 that passed, so a datagram of noise costs a few microseconds instead of pymavlink's per-byte
-state machine. The rules, each against a failure seen on a noisy radio link (docs/pitfalls.md):
+state machine. The rules, each against a failure seen on a noisy link (docs/pitfalls.md,
+"pymavlink and noise"):
 
 * **Known message id: the CRC decides** (X.25 over header and payload plus the message's
   CRC_EXTRA). A frame that fails costs its start byte only: the rest is scanned again, so a
@@ -12,14 +13,19 @@ state machine. The rules, each against a failure seen on a noisy radio link (doc
   a frame is kept only when the stream stays framed after it — its last byte ends the datagram,
   or the next byte starts a valid frame — and no valid frame starts inside it (a valid frame
   wins, and the scan goes on from the byte after the false start); and only from a sender this
-  parser has already heard with a valid CRC (every MAVLink component sends HEARTBEAT, so a
-  real sender of custom messages is known; noise has a random system/component id). mavlink-router
+  parser has already heard with a valid CRC, with a sequence number that follows on from that
+  sender's last (at most ``_SEQ_WINDOW`` ahead). Every MAVLink component sends HEARTBEAT and
+  numbers all its packets in one sequence, so a real sender of custom messages passes; noise
+  has a random system/component id and sequence number. mavlink-router
   (``Endpoint::read_msg``) and pymavlink/MAVProxy (``MAVLink.decode`` returns
   ``MAVLink_unknown`` before any CRC check) forward unknown ids unchecked, "better forward than
   silently drop"; both then lose the packets the bogus length swallowed. mavlink-router also
   counts a sender only after a valid CRC — :mod:`server.link` does the same.
 * **MAVLink 2 incompatibility flags other than "signed" (0x01) reject the frame**, as the C
-  library does: a receiver must not parse what it does not understand.
+  library does: a receiver must not parse what it does not understand. **A MAVLink 1 frame
+  longer than its message** (all fields, extensions included) is rejected too: MAVLink 1 has
+  no truncation and no room for newer fields, and the check removes most of the CRC
+  collisions of frame-shaped noise (the 16-bit CRC lets one random candidate in 65,536 pass).
 * **Datagram mode (UDP):** a datagram holds whole packets; an incomplete frame at its end is
   noise, never glued to the next datagram. **Stream mode (TCP, serial):** an incomplete frame
   waits for its remaining bytes (at most one frame, 280 bytes, is ever held) — unless a frame
@@ -43,7 +49,10 @@ _SIGNATURE_LEN = 13
 _CONFIRM_DEPTH = 4
 """How many unknown-id frames in a row may vouch for each other before a valid one must come."""
 _MAX_KNOWN_SENDERS = 256
-"""Senders remembered per parser as heard with a valid CRC (the set starts over when full)."""
+"""Senders remembered per parser as heard with a valid CRC (the table starts over when full)."""
+_SEQ_WINDOW = 16
+"""An unknown-id frame's sequence number may be at most this far ahead of its sender's last
+(15 packets lost in between)."""
 
 # What a frame at a start marker turned out to be.
 _VALID, _UNKNOWN, _SHORT, _BAD, _BAD_CRC = range(5)
@@ -51,6 +60,8 @@ _VALID, _UNKNOWN, _SHORT, _BAD, _BAD_CRC = range(5)
 _REV8 = bytes(int(f"{i:08b}"[::-1], 2) for i in range(256))
 _CRC_EXTRA = {msgid: bytes((_REV8[cls.crc_extra],)) for msgid, cls in mavlink.mavlink_map.items()}
 """Each known message's CRC_EXTRA byte, bit-reversed for :func:`x25_crc`."""
+_V1_MAX_LEN = {msgid: cls.unpacker.size for msgid, cls in mavlink.mavlink_map.items() if msgid < 256}
+"""Each MAVLink 1 message's whole payload (bytes): a longer MAVLink 1 frame is not that message."""
 
 
 def x25_crc(data: bytes, extra: bytes = b"") -> int:
@@ -90,11 +101,6 @@ class Packet:
         return self.msg.get_type()
 
 
-def sender_at(buf: bytes, i: int) -> tuple[int, int]:
-    """(system_id, component_id) of the frame starting at ``buf[i]`` (its header is complete)."""
-    return (buf[i + 5], buf[i + 6]) if buf[i] == _MARKER_V2 else (buf[i + 3], buf[i + 4])
-
-
 def packet_header(raw: bytes | bytearray) -> tuple[int, int, int, int]:
     """(system_id, component_id, seq, msg_id) read from a packet's own header bytes.
 
@@ -104,6 +110,12 @@ def packet_header(raw: bytes | bytearray) -> tuple[int, int, int, int]:
     if raw[0] == _MARKER_V2:
         return raw[5], raw[6], raw[4], raw[7] | (raw[8] << 8) | (raw[9] << 16)
     return raw[3], raw[4], raw[2], raw[5]
+
+
+def sender_at(buf: bytes, i: int) -> tuple[tuple[int, int], int]:
+    """((system_id, component_id), seq) of the frame starting at ``buf[i]`` (its header is complete)."""
+    system_id, component_id, seq, _ = packet_header(buf[i : i + 10])
+    return (system_id, component_id), seq
 
 
 def frame_at(buf: bytes, i: int) -> tuple[int, int]:
@@ -129,6 +141,8 @@ def frame_at(buf: bytes, i: int) -> tuple[int, int]:
         payload_end = i + 6 + buf[i + 1]
         end = payload_end + 2
         msgid = buf[i + 5]
+        if buf[i + 1] > _V1_MAX_LEN.get(msgid, 255):
+            return _BAD, i + 1
     if end > n:
         return _SHORT, end
     extra = _CRC_EXTRA.get(msgid)
@@ -163,8 +177,9 @@ class PacketParser:
         self.counts = ParserCounts()
         self._mav = mavlink.MAVLink(None)
         self._pending = b""
-        self._senders: set[tuple[int, int]] = set()
-        """Senders heard with a valid CRC: the only ones whose unknown-id frames may be kept."""
+        self._senders: dict[tuple[int, int], int] = {}
+        """Senders heard with a valid CRC and their last sequence number: the only ones whose
+        unknown-id frames may be kept."""
 
     def feed(self, data: bytes | bytearray, recv_time_s: float = math.nan) -> list[Packet]:
         """Parse ``data``; return the complete packets in it (bad bytes are counted, never raised)."""
@@ -199,19 +214,20 @@ class PacketParser:
             i = m.start()
             verdict, end = frame_at(buf, i)
             if verdict == _UNKNOWN:
-                confirmed = sender_at(buf, i) in self._senders and self._confirmed(
+                confirmed = self._follows_on(*sender_at(buf, i)) and self._confirmed(
                     buf, i, end, final=final, depth=0
                 )
                 if confirmed is None:
                     return frames, i
                 if confirmed:
                     counts.unknown += 1
+                    self._know(*sender_at(buf, i))
                     frames.append((i, end))
                     i = end
                     continue
                 counts.unknown_refused += 1
             elif verdict == _VALID:
-                self._know(sender_at(buf, i))
+                self._know(*sender_at(buf, i))
                 frames.append((i, end))
                 i = end
                 continue
@@ -231,12 +247,16 @@ class PacketParser:
         """
         return any(frame_at(buf, m.start())[0] == _VALID for m in _MARKERS.finditer(buf, i + 1, end))
 
-    def _know(self, sender: tuple[int, int]) -> None:
+    def _know(self, sender: tuple[int, int], seq: int) -> None:
         senders = self._senders
-        if sender not in senders:
-            if len(senders) >= _MAX_KNOWN_SENDERS:
-                senders.clear()
-            senders.add(sender)
+        if sender not in senders and len(senders) >= _MAX_KNOWN_SENDERS:
+            senders.clear()
+        senders[sender] = seq
+
+    def _follows_on(self, sender: tuple[int, int], seq: int) -> bool:
+        """Whether ``seq`` is at most :data:`_SEQ_WINDOW` ahead of ``sender``'s last (a known sender)."""
+        last = self._senders.get(sender)
+        return last is not None and (seq - last - 1) & 0xFF < _SEQ_WINDOW
 
     def _confirmed(self, buf: bytes, i: int, end: int, *, final: bool, depth: int) -> bool | None:
         """Whether the unknown-id frame ``buf[i:end]`` is framed; None = wait for more bytes."""

@@ -1,7 +1,7 @@
 """Who may drive the station: the HTTP checks (Host, Origin, token) and the sources the API may open.
 
-Threats, each measured against the station before this module (docs/pitfalls.md has none of
-them; server/README.md, "Security", states the policy):
+Threats, each reproduced against the station before this module (issue 14; server/README.md,
+"Security", states the policy):
 
 * a web page on another site posting to the station through a visitor's browser (cross-site
   request: a form or ``fetch`` with ``mode: "no-cors"`` needs no CORS permission to *send*);

@@ -22,7 +22,7 @@ from server.framing import PacketParser, x25_crc
 UNKNOWN_ID = 0x00FFEE  # not in the ardupilotmega dialect
 
 
-def unknown_frame(system_id: int, component_id: int, payload: bytes, seq: int = 7) -> bytes:
+def unknown_frame(system_id: int, component_id: int, payload: bytes, seq: int) -> bytes:
     """A MAVLink 2 frame of an id outside the dialect (its CRC cannot be checked by anyone)."""
     header = struct.pack(
         "<BBBBBBBHB",
@@ -40,6 +40,14 @@ def unknown_frame(system_id: int, component_id: int, payload: bytes, seq: int = 
     return header + payload + struct.pack("<H", crc)
 
 
+def custom(maker: PacketMaker, payload: bytes) -> bytes:
+    """An unknown-id frame from ``maker``'s sender with its next sequence number."""
+    mav = maker.mav
+    frame = unknown_frame(mav.srcSystem, mav.srcComponent, payload, mav.seq)
+    mav.seq = (mav.seq + 1) % 256
+    return frame
+
+
 def heard(maker: PacketMaker, *, datagrams: bool = True) -> PacketParser:
     """A parser that has heard one valid HEARTBEAT of ``maker``'s sender."""
     parser = PacketParser(datagrams=datagrams)
@@ -49,7 +57,7 @@ def heard(maker: PacketMaker, *, datagrams: bool = True) -> PacketParser:
 
 def test_unknown_frame_is_outside_the_dialect() -> None:
     assert UNKNOWN_ID not in mavlink.mavlink_map
-    assert len(unknown_frame(1, 1, b"abc")) == 12 + 3
+    assert len(unknown_frame(1, 1, b"abc", 0)) == 12 + 3
 
 
 @given(st.binary(max_size=300))
@@ -96,18 +104,19 @@ def test_a_stream_with_noise_between_packets_loses_no_packet(seed: int, n: int, 
 
 def test_unknown_ids_are_kept_only_when_the_framing_confirms_them() -> None:
     maker = PacketMaker(1, 1)
-    custom = unknown_frame(1, 1, b"custom telemetry")
-    good = maker.highres_imu(1.0)
-
     parser = heard(maker)
-    assert [p.raw for p in parser.feed(custom)] == [custom], "alone in its datagram: ends it"
-    assert [p.raw for p in parser.feed(custom + good)] == [custom, good], "a valid frame follows it"
-    assert [p.raw for p in parser.feed(custom + b"\x01\x02" + good)] == [good], "noise follows it"
+    first = custom(maker, b"custom telemetry")
+    assert [p.raw for p in parser.feed(first)] == [first], "alone in its datagram: ends it"
+    pair = [custom(maker, b"more"), maker.highres_imu(1.0)]
+    assert [p.raw for p in parser.feed(b"".join(pair))] == pair, "a valid frame follows it"
+    framed_by_noise = [custom(maker, b"again"), b"\x01\x02", maker.highres_imu(1.1)]
+    assert [p.raw for p in parser.feed(b"".join(framed_by_noise))] == [framed_by_noise[2]], "noise follows it"
     assert parser.counts.unknown == 2 and parser.counts.unknown_refused == 1
 
-    stranger = unknown_frame(77, 13, b"custom telemetry")
-    assert heard(maker).feed(stranger) == [], "from a sender never heard with a valid CRC"
-    assert PacketParser(datagrams=True).feed(custom) == [], "nobody was heard yet"
+    late = unknown_frame(1, 1, b"custom telemetry", (maker.mav.seq + 40) % 256)
+    assert parser.feed(late) == [], "its sequence number does not follow on from the sender's"
+    assert heard(maker).feed(unknown_frame(77, 13, b"x", 1)) == [], "a sender never heard with a valid CRC"
+    assert PacketParser(datagrams=True).feed(first) == [], "nobody was heard yet"
 
 
 def test_a_valid_frame_inside_an_unknown_one_wins() -> None:
@@ -115,7 +124,7 @@ def test_a_valid_frame_inside_an_unknown_one_wins() -> None:
     good = maker.highres_imu(2.0)
     parser = heard(maker)
     # A false start whose length covers the real packet and ends exactly at the datagram's end.
-    false_start = unknown_frame(1, 1, b"\x00" * 3 + good + b"\x00" * 5)
+    false_start = unknown_frame(1, 1, b"\x00" * 3 + good + b"\x00" * 5, maker.mav.seq)
     datagram = false_start[: 10 + 3] + good + false_start[10 + 3 + len(good) :]
     assert len(datagram) == len(false_start)
     assert [p.raw for p in parser.feed(datagram)] == [good]
@@ -125,11 +134,11 @@ def test_a_valid_frame_inside_an_unknown_one_wins() -> None:
 def test_a_stream_holds_an_unknown_frame_until_the_next_frame_confirms_it() -> None:
     maker = PacketMaker(1, 1)
     parser = heard(maker, datagrams=False)
-    custom = unknown_frame(1, 1, b"xyz")
+    held = custom(maker, b"xyz")
     good = maker.highres_imu(3.0)
-    assert parser.feed(custom) == [], "the bytes after it have not arrived"
+    assert parser.feed(held) == [], "the bytes after it have not arrived"
     assert [p.raw for p in parser.feed(good[:5])] == []
-    assert [p.raw for p in parser.feed(good[5:])] == [custom, good]
+    assert [p.raw for p in parser.feed(good[5:])] == [held, good]
 
 
 def test_mavlink1_and_signed_frames_pass_and_unknown_flags_do_not() -> None:

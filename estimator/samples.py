@@ -35,6 +35,9 @@ class ImuSample:
     """Ground-station receive time (s, wall clock), NaN when not received live."""
     source_id: int = 0
     """Which IMU of the vehicle (0 = first: HIGHRES_IMU id / SCALED_IMU, 1 = SCALED_IMU2, ...)."""
+    mag_gauss: FloatArray = field(default_factory=lambda: np.full(3, np.nan))
+    """Magnetic field, body frame (gauss, as MAVLink and AltOS give it; shape (3,)); NaN when the
+    IMU has no magnetometer. Only its direction matters to an estimator."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -87,7 +90,8 @@ class SensorLog:
     Shapes: ``imu_time_s (N,)``, ``accel_mps2 (N, 3)``, ``gyro_rps (N, 3)``;
     ``gps_time_s (M,)`` with ``gps_lat_deg``, ``gps_lon_deg``, ``gps_alt_m``,
     ``gps_vel_ned_mps (M, 3)``, ``gps_fix_type``, ``gps_satellites``;
-    ``baro_time_s (K,)`` with ``baro_pressure_pa``, ``baro_temperature_c``.
+    ``baro_time_s (K,)`` with ``baro_pressure_pa``, ``baro_temperature_c``;
+    ``mag_gauss (N, 3)`` on the IMU's clock (all NaN without a magnetometer).
     """
 
     imu_time_s: FloatArray
@@ -109,6 +113,8 @@ class SensorLog:
     """Vertical 1σ position accuracy per fix (m, (M,)); None → all NaN (unknown)."""
     gps_vel_acc_mps: FloatArray | None = None
     """1σ speed accuracy per fix (m/s, (M,)); None → all NaN (unknown)."""
+    mag_gauss: FloatArray | None = None
+    """Magnetic field per IMU row, body frame (gauss, (N, 3)); None → all NaN (no magnetometer)."""
 
     def __post_init__(self) -> None:
         m = len(self.gps_time_s)
@@ -118,6 +124,12 @@ class SensorLog:
             elif len(getattr(self, name)) != m:
                 raise ValueError(f"SensorLog: {name} has {len(getattr(self, name))} rows, gps_time_s {m}")
         n = len(self.imu_time_s)
+        if self.mag_gauss is None:
+            self.mag_gauss = np.full((n, 3), np.nan)
+        elif np.shape(self.mag_gauss) != (n, 3):
+            raise ValueError(
+                f"SensorLog: mag_gauss {np.shape(self.mag_gauss)} must be ({n}, 3) to match imu_time_s"
+            )
         if self.accel_mps2.shape != (n, 3) or self.gyro_rps.shape != (n, 3):
             raise ValueError(
                 f"SensorLog: accel {self.accel_mps2.shape} and gyro {self.gyro_rps.shape} "
@@ -138,7 +150,10 @@ class SensorLog:
         out: list[tuple[float, int, Sample]] = []
         for i in range(len(self.imu_time_s)):
             t = float(self.imu_time_s[i])
-            out.append((t, 0, ImuSample(t, self.accel_mps2[i].copy(), self.gyro_rps[i].copy())))
+            imu = ImuSample(
+                t, self.accel_mps2[i].copy(), self.gyro_rps[i].copy(), mag_gauss=self.mag_gauss[i].copy()
+            )
+            out.append((t, 0, imu))
         for i in range(len(self.gps_time_s)):
             t = float(self.gps_time_s[i])
             out.append(

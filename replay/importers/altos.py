@@ -15,8 +15,22 @@ first of each time is kept). Columns used, by the names of the export's header (
   time of day (``hour``, ``minute``, ``second``). The export repeats the last fix on every
   row; a new fix starts where these values change.
 
-Body frame. With a usable 3-axis IMU: accel (x, y, z) as exported, gyro roll → x, pitch → y,
-yaw → z. Without one (TeleMetrum; or a TeleMega whose IMU columns are dead, as in the
+Body frame. AltOS names its IMU axes by the board: *along* (+ toward the nose), *across*, *through*
+(the board's normal), and each IMU driver maps its chip's axes onto them per board revision (for
+TeleMega v6's BMI088: along = +x, across = −y, through = +z of the chip; v1–v3's MPU: along = +y,
+across = +x); AltosUI's CSV writes ``accel_x, accel_y, accel_z`` = along, across, through and
+``gyro_roll, gyro_pitch, gyro_yaw`` = the rates about those same axes, each positive
+counter-clockwise looking down the axis (right-handed about it), ``mag_x/y/z`` likewise (gauss).
+(along, across, through) is a *left-handed* triple on every board — a signed permutation of
+the chip's axes with determinant −1 — so a rate vector read in it is the mirror image of the
+true one: integrated as is, the attitude turns the wrong way (on the Kairos TeleMega v6 flight
+a plain gyro integration 14° RMS off the onboard tilt, the default estimate 18°). The importer's
+body frame is the right-handed (x, y, z) = (along, across, −through): accel (accel_x, accel_y,
+−accel_z), gyro (roll, pitch, −yaw), mag (mag_x, mag_y, −mag_z). (AltOS itself integrates in the
+left-handed frame with the quaternion product in world order, which undoes the mirror: its tilt
+is right.)
+
+Without a usable 3-axis IMU (TeleMetrum; or a TeleMega whose IMU columns are dead, as in the
 Prometheus export) the only accelerometer is the single axial one, so the IMU is written as
 *axial only*: body +x = the rocket axis, ``accel_x = acceleration + g₀`` (the pad reading AltOS
 subtracted is assumed to be 1 g along the axis — the rail's lean of a few degrees makes it
@@ -60,7 +74,7 @@ STATE_TO_PHASE: dict[str, Phase | None] = {
     "idle": Phase.PAD,
     "pad": Phase.PAD,
     "boost": Phase.BOOST,
-    "fast": Phase.BOOST,
+    "fast": Phase.COAST,
     "coast": Phase.COAST,
     "drogue": Phase.DROGUE,
     "main": Phase.MAIN,
@@ -68,12 +82,28 @@ STATE_TO_PHASE: dict[str, Phase | None] = {
     "invalid": None,
     "stateless": None,
 }
-"""AltOS flight states (ao_flight.h) → Phase. AltOS enters ``drogue`` at apogee."""
+"""AltOS flight states (ao_flight.h) → Phase. AltOS enters ``fast`` at motor burnout (coast with
+the barometer ignored, ao_flight.c) and ``drogue`` at apogee."""
 
 IMU_ACCEL = ("accel_x", "accel_y", "accel_z")
 IMU_GYRO = ("gyro_roll", "gyro_pitch", "gyro_yaw")
+IMU_MAG = ("mag_x", "mag_y", "mag_z")
+ALTOS_TO_BODY = np.array([1.0, 1.0, -1.0])
+"""(along, across, through) → the right-handed body (along, across, −through), for every vector
+column (accel, gyro, mag): see the module docstring."""
 GPS_COLUMNS = ("nsat", "latitude", "longitude", "altitude#2", "hour", "minute", "second")
-OPTIONAL = (*IMU_ACCEL, *IMU_GYRO, "tilt", "speed", "temperature", "locked", "serial", "flight", *GPS_COLUMNS)
+OPTIONAL = (
+    *IMU_ACCEL,
+    *IMU_GYRO,
+    *IMU_MAG,
+    "tilt",
+    "speed",
+    "temperature",
+    "locked",
+    "serial",
+    "flight",
+    *GPS_COLUMNS,
+)
 
 
 def _device_name(path: Path, has_imu: bool, has_gps: bool, serial: float, flight: float) -> str:
@@ -198,14 +228,19 @@ def import_altos(inputs: Sequence[str | Path]) -> ImportedFlight:
                 ", ".join(f"{c} is {health[c].problem}" for c in dead_gyro) + " — attitude unavailable"
             )
         imu_ok = not dead_accel and not dead_gyro
+    mag = None
     if imu_ok:
         accel_raw = np.column_stack([cols[c] for c in IMU_ACCEL])
-        accel = accel_raw * infer_accel_unit("imu", accel_raw, "m/s²", report)
+        accel = accel_raw * infer_accel_unit("imu", accel_raw, "m/s²", report) * ALTOS_TO_BODY
         gyro_raw = np.column_stack([cols[c] for c in IMU_GYRO])
-        gyro = gyro_raw * check_gyro_unit("imu", gyro_raw, "°/s", report)
+        gyro = gyro_raw * check_gyro_unit("imu", gyro_raw, "°/s", report) * ALTOS_TO_BODY
+        if all(c in cols for c in IMU_MAG):
+            mag = np.column_stack([cols[c] for c in IMU_MAG]) * ALTOS_TO_BODY
+            report.found.append("mag: mag_x/y/z (gauss), uncalibrated as exported")
         axis, lean = pad_up_axis(accel)
         report.axis_note = (
-            f"3-axis IMU as exported (accel x, y, z; gyro roll→x, pitch→y, yaw→z); pad up axis {axis} "
+            "AltOS along/across/through made right-handed: x = along (accel_x, gyro_roll), y = across "
+            f"(accel_y, gyro_pitch), z = −through (−accel_z, −gyro_yaw); pad up axis {axis} "
             f"({lean:.1f}° from vertical)"
         )
     else:
@@ -270,6 +305,7 @@ def import_altos(inputs: Sequence[str | Path]) -> ImportedFlight:
         baro_time_s=t[baro_ok],
         baro_pressure_pa=pressure[baro_ok],
         baro_temperature_c=temperature[baro_ok],
+        mag_gauss=mag,
     )
 
     # ----- reference: AltosUI's height, speed, tilt and the onboard state

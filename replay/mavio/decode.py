@@ -10,7 +10,8 @@ Units and assumptions (one place):
 - HIGHRES_IMU: m/s² and rad/s in the IMU frame, ``time_usec`` µs. A sample needs all six
   accel/gyro bits of ``fields_updated`` (0x3F), or ``fields_updated == 0`` (a sender that does
   not fill the bitmask); a partial update repeats stale values and is skipped (counted).
-  Its pressure fields are not used (SCALED_PRESSURE is the barometer).
+  Its pressure fields are not used (SCALED_PRESSURE is the barometer). The magnetometer
+  ``xmag..zmag`` (gauss) is read where ``fields_updated`` marks it (0x1C0), NaN elsewhere.
 - SCALED_IMU / SCALED_IMU2 / SCALED_IMU3: mG and mrad/s (MAVLink units), ``time_boot_ms``.
 - RAW_IMU: MAVLink calls the values "raw", but ArduPilot — the autopilot that sends it —
   fills it exactly like SCALED_IMU (mG, mrad/s; common.xml: "On ArduPilot platforms, this message
@@ -51,6 +52,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from estimator.math.constants import STANDARD_GRAVITY_MPS2
 from estimator.samples import BaroSample, GpsSample, ImuSample, Sample, SensorLog
+from replay.mavio.encode import HIGHRES_IMU_MAG
 from replay.mavio.tlog import TlogStats, iter_frames
 
 __all__ = [
@@ -267,6 +269,7 @@ class Decoder:
         elif rank != self._imu_rank:
             st.imu_not_selected += 1
             return None
+        mag = np.full(3, np.nan)
         if mtype == "HIGHRES_IMU":
             bits = msg.fields_updated & 0x3F
             if bits != 0x3F and msg.fields_updated != 0:
@@ -275,6 +278,8 @@ class Decoder:
             t = msg.time_usec * 1e-6
             accel = np.array((msg.xacc, msg.yacc, msg.zacc), dtype=float)
             gyro = np.array((msg.xgyro, msg.ygyro, msg.zgyro), dtype=float)
+            if msg.fields_updated & HIGHRES_IMU_MAG == HIGHRES_IMU_MAG:
+                mag = np.array((msg.xmag, msg.ymag, msg.zmag), dtype=float)
         else:
             t = msg.time_usec * 1e-6 if mtype == "RAW_IMU" else msg.time_boot_ms * 1e-3
             accel = np.array((msg.xacc, msg.yacc, msg.zacc), dtype=float) * MG_TO_MPS2
@@ -286,7 +291,7 @@ class Decoder:
             return None
         self._now_s = t
         st.imu += 1
-        return ImuSample(t, accel, gyro, recv_time_s, instance)
+        return ImuSample(t, accel, gyro, recv_time_s, instance, mag)
 
     def _gps_raw(self, msg, recv_time_s: float) -> GpsSample | None:
         st = self.stats
@@ -653,15 +658,15 @@ def read_sensor_log(
             st.other_senders += count
     st.not_sensor += counts.get(vehicle, 0) - sum(len(p) for (s, _), (p, _) in groups.items() if s == vehicle)
 
-    imu_t, accel, gyro, imu_order = _bulk_imu(groups, vehicle, imu, st)
+    imu_t, accel, gyro, mag, imu_order = _bulk_imu(groups, vehicle, imu, st)
     window = _boot_window(imu_t, imu_order, boot, st)
     inside = (imu_order >= window[0]) & (imu_order < window[1])
     st.other_boot += int(np.count_nonzero(~inside))
-    imu_t, accel, gyro, imu_order = imu_t[inside], accel[inside], gyro[inside], imu_order[inside]
+    imu_t, accel, gyro, mag, imu_order = (a[inside] for a in (imu_t, accel, gyro, mag, imu_order))
     keep = _increasing(imu_t)
     st.out_of_order += int(np.count_nonzero(~keep))
     st.imu = int(np.count_nonzero(keep))
-    imu_t, accel, gyro, imu_order = imu_t[keep], accel[keep], gyro[keep], imu_order[keep]
+    imu_t, accel, gyro, mag, imu_order = (a[keep] for a in (imu_t, accel, gyro, mag, imu_order))
     gps = _bulk_gps(groups, vehicle, imu_t, imu_order, window, st)
     baro_arr, _ = _columns(groups, vehicle, "SCALED_PRESSURE", window, st)
     baro_t = baro_arr["time_boot_ms"].astype(np.float64) * 1e-3
@@ -680,12 +685,14 @@ def read_sensor_log(
         baro_time_s=baro_t[keep],
         baro_pressure_pa=baro_p[keep],
         baro_temperature_c=baro_c[keep],
+        mag_gauss=mag,
         **gps,
     )
 
 
 def _bulk_imu(groups, vehicle, imu_only: str | None, st: DecodeStats):
-    """The best IMU stream of the vehicle → (time_s, accel, gyro, file-order index)."""
+    """The best IMU stream of the vehicle → (time_s, accel, gyro, mag, file-order index); mag in
+    gauss from HIGHRES_IMU rows that mark it updated (fields_updated 0x1C0), NaN otherwise."""
     candidates = []  # (rank, name, instance, array, order)
     for name in IMU_TYPES:
         if imu_only is not None and name != imu_only:
@@ -705,18 +712,21 @@ def _bulk_imu(groups, vehicle, imu_only: str | None, st: DecodeStats):
                 ((_IMU_RANK[name], _SCALED_INSTANCE[name]), name, _SCALED_INSTANCE[name], arr, order)
             )
     if not candidates:
-        return np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, dtype=np.int64)
+        return np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, dtype=np.int64)
     candidates.sort(key=lambda c: c[0])
     _, name, instance, arr, order = candidates[0]
     st.imu_not_selected += sum(len(c[3]) for c in candidates[1:])
     st.imu_source = f"{name} id {instance}"
     acc = np.stack((arr["xacc"], arr["yacc"], arr["zacc"]), axis=1).astype(np.float64)
     gyro = np.stack((arr["xgyro"], arr["ygyro"], arr["zgyro"]), axis=1).astype(np.float64)
+    mag = np.full((len(arr), 3), np.nan)
     if name == "HIGHRES_IMU":
         t = arr["time_usec"].astype(np.float64) * 1e-6
         fu = arr["fields_updated"].astype(np.int64)
         full = ((fu & 0x3F) == 0x3F) | (fu == 0)
         st.imu_partial_update += int(np.count_nonzero(~full))
+        has_mag = (fu & HIGHRES_IMU_MAG) == HIGHRES_IMU_MAG
+        mag[has_mag] = np.stack((arr["xmag"], arr["ymag"], arr["zmag"]), axis=1)[has_mag]
     else:
         t = (
             (arr["time_usec"].astype(np.float64) * 1e-6)
@@ -729,7 +739,7 @@ def _bulk_imu(groups, vehicle, imu_only: str | None, st: DecodeStats):
     finite = np.all(np.isfinite(acc), axis=1) & np.all(np.isfinite(gyro), axis=1)
     st.non_finite += int(np.count_nonzero(full & ~finite))
     ok = full & finite
-    return t[ok], acc[ok], gyro[ok], order[ok]
+    return t[ok], acc[ok], gyro[ok], mag[ok], order[ok]
 
 
 def _bulk_gps(groups, vehicle, imu_t, imu_order, window, st: DecodeStats) -> dict[str, np.ndarray]:
@@ -828,7 +838,7 @@ def read_vehicle_attitude(
         path, {*_SENSOR_TYPES, "ATTITUDE", "ATTITUDE_QUATERNION"}, False, st
     )
     vehicle = _pick_vehicle(first_imu, first_sensor, system_id, component_id, groups)
-    imu_t, _, _, imu_order = _bulk_imu(groups, vehicle, None, st)
+    imu_t, _, _, _, imu_order = _bulk_imu(groups, vehicle, None, st)
     window = _boot_window(imu_t, imu_order, boot, st)
     quat, _ = _columns(groups, vehicle, "ATTITUDE_QUATERNION", window)
     if len(quat):

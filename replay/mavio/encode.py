@@ -34,6 +34,8 @@ EPOCH_US = 1_780_272_000_000_000
 
 HIGHRES_IMU_ACCEL_GYRO = 0x3F
 """HIGHRES_IMU.fields_updated bits for x/y/z acceleration and x/y/z rate."""
+HIGHRES_IMU_MAG = 0x1C0
+"""HIGHRES_IMU.fields_updated bits for x/y/z magnetic field (gauss)."""
 _HIGHRES_ABS_PRESSURE = mavlink2.HIGHRES_IMU_UPDATED_ABS_PRESSURE
 _HIGHRES_TEMPERATURE = mavlink2.HIGHRES_IMU_UPDATED_TEMPERATURE
 
@@ -145,13 +147,14 @@ class MavlinkEncoder:
     ) -> bytes:
         """HIGHRES_IMU: time_usec = vehicle µs, accel m/s² and rate rad/s in the IMU frame.
 
-        ``fields_updated`` marks accel and gyro (0x3F), plus pressure/temperature when given;
-        ``id`` = ``sample.source_id``.
+        ``fields_updated`` marks accel and gyro (0x3F), the magnetometer (0x1C0, gauss) when the
+        sample has one, pressure/temperature when given; ``id`` = ``sample.source_id``.
         """
         return self.highres_imu_values(
             _time_us(sample.time_s, "ImuSample.time_s"),
             sample.accel_mps2,
             sample.gyro_rps,
+            mag_gauss=sample.mag_gauss,
             imu_id=sample.source_id,
             abs_pressure_hpa=abs_pressure_hpa,
             temperature_c=temperature_c,
@@ -163,14 +166,22 @@ class MavlinkEncoder:
         accel_mps2,
         gyro_rps,
         *,
+        mag_gauss=None,
         imu_id: int = 0,
         abs_pressure_hpa: float | None = None,
         temperature_c: float | None = None,
     ) -> bytes:
-        """HIGHRES_IMU from plain numbers (the hot path of :func:`write_sensor_log`)."""
+        """HIGHRES_IMU from plain numbers (the hot path of :func:`write_sensor_log`); a
+        magnetometer reading with a NaN component is not sent (its bits stay clear)."""
         fields = HIGHRES_IMU_ACCEL_GYRO
         press = 0.0
         temp = 0.0
+        mx = my = mz = 0.0
+        if mag_gauss is not None:
+            bx, by, bz = (float(v) for v in mag_gauss)
+            if math.isfinite(bx) and math.isfinite(by) and math.isfinite(bz):
+                fields |= HIGHRES_IMU_MAG
+                mx, my, mz = bx, by, bz
         if abs_pressure_hpa is not None:
             fields |= _HIGHRES_ABS_PRESSURE
             press = float(abs_pressure_hpa)
@@ -183,7 +194,7 @@ class MavlinkEncoder:
         # pressure_alt, temperature, fields_updated, id
         return self._frame(
             _FRAMES["HIGHRES_IMU"],
-            (time_us, ax, ay, az, gx, gy, gz, 0.0, 0.0, 0.0, press, 0.0, 0.0, temp, fields, imu_id),
+            (time_us, ax, ay, az, gx, gy, gz, mx, my, mz, press, 0.0, 0.0, temp, fields, imu_id),
         )
 
     def gps_raw_int(self, sample: GpsSample) -> bytes:
@@ -365,6 +376,8 @@ def write_sensor_log(
     imu_us = np.round(np.asarray(log.imu_time_s, float) * 1e6).astype(np.int64)
     accel = np.asarray(log.accel_mps2, float).tolist()
     gyro = np.asarray(log.gyro_rps, float).tolist()
+    has_mag = np.all(np.isfinite(log.mag_gauss), axis=1)
+    mag = [row if ok else None for row, ok in zip(log.mag_gauss.tolist(), has_mag.tolist(), strict=True)]
     imu_us_list = imu_us.tolist()
     gps = _gps_samples(log)
     home_alt_m = float(log.gps_alt_m[0]) if len(log.gps_alt_m) else 0.0
@@ -383,7 +396,7 @@ def write_sensor_log(
     for k, i, j in zip(kind_list, idx_list, order.tolist(), strict=True):
         if k == 1:
             chunks.append(ts_pack(EPOCH_US + imu_us_list[i]))
-            chunks.append(imu(imu_us_list[i], accel[i], gyro[i]))
+            chunks.append(imu(imu_us_list[i], accel[i], gyro[i], mag_gauss=mag[i]))
             count += 1
             continue
         stamp = ts_pack(EPOCH_US + round(t_list[j] * 1e6))

@@ -164,3 +164,90 @@ def test_cats_tumbling_descent_is_smooth_and_no_main(tmp_path: Path, hindsight: 
     assert h_err <= DESCENT_H_MAX_ERR_M, f"height ours − onboard up to {h_err:.1f} m"
     step = float(np.abs(np.diff(vd[s])).max())
     assert step <= DESCENT_VD_STEP_MPS, f"vertical velocity steps by {step:.1f} m/s between two rows"
+
+
+# ----------------------------------------------------------------------------- Kairos (TeleMega v6)
+
+SHARED_REAL = Path(__file__).resolve().parents[3] / "shared" / "data" / "real"
+KAIROS = SHARED_REAL / "altos_kairos_booster" / "Kairos-Booster-March-TeleMega.csv"
+"""ISS UIUC Kairos booster, 2024-03-23, TeleMega v6.0, 24 g, Mach 1.07. No licence stated: read
+from the shared folder, never copied into the repository; the tests skip without it."""
+KAIROS_GYRO_TILT_TOL_DEG = 1.0
+"""Plain gyro integration vs AltosUI's own (both from the pad's gravity): 0.30° RMS measured."""
+KAIROS_TILT_TOL_DEG = 3.0
+"""Issue 13: our tilt within 3° RMS of the onboard tilt (liftoff → apogee) and of the GPS flight
+path (coast above 100 m/s; the onboard tilt itself is 2.83° RMS off that path)."""
+
+
+def _kairos_estimate(tmp_path: Path, *extra: str):
+    """``apogee import altos`` + ``apogee estimate`` in subprocesses, as a user runs them."""
+    import subprocess
+    import sys
+
+    import numpy as np
+
+    from replay.sim.simulate import read_truth_csv
+
+    if not KAIROS.exists():
+        pytest.skip(f"{KAIROS} not present (shared data, not in the repository)")
+    apogee = Path(sys.executable).with_name("apogee")
+    tlog, est_csv = tmp_path / "kairos.tlog", tmp_path / "est.csv"
+    for cmd in (
+        [str(apogee), "import", "altos", str(KAIROS), "--out", str(tlog)],
+        [str(apogee), "estimate", str(tlog), "--out", str(est_csv), *extra],
+    ):
+        done = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+        assert done.returncode == 0, f"{' '.join(cmd[1:3])}: {done.stderr[-2000:]}"
+    est = read_truth_csv(est_csv)
+    ref = read_onboard_reference(tlog)
+    log = read_sensor_log(tlog)
+    onboard = reference_events(ref)
+    window = (ref.time_s >= onboard["liftoff_s"]) & (ref.time_s <= onboard["apogee_s"])
+    window &= np.isfinite(ref.tilt_deg)
+    d_onboard = np.interp(ref.time_s[window], est["time_s"], est["tilt_deg"]) - ref.tilt_deg[window]
+    from replay.gps_truth import compare_to_gps
+
+    fix = log.gps_fix_type >= 3
+    gps = compare_to_gps(
+        est_time_s=est["time_s"],
+        est_tilt_deg=est["tilt_deg"],
+        est_height_m=-est["down_m"],
+        gps_time_s=log.gps_time_s[fix],
+        gps_lat_deg=log.gps_lat_deg[fix],
+        gps_lon_deg=log.gps_lon_deg[fix],
+        gps_alt_m=log.gps_alt_m[fix],
+        liftoff_s=onboard["liftoff_s"],
+        coast_start_s=onboard["burnout_s"][0],
+        apogee_s=onboard["apogee_s"],
+    )
+    return float(np.sqrt(np.mean(d_onboard**2))), gps
+
+
+@pytest.mark.slow
+def test_kairos_axes_gyro_tilt_follows_the_onboard_tilt_and_the_gps_path(tmp_path: Path) -> None:
+    """The AltOS axes (replay/importers/altos.py): the estimator's gyro-only reference
+    (``--filter gyro``) on the imported flight. Read as exported (a left-handed triple taken for a
+    right-handed one) it was 14° RMS off the onboard tilt."""
+    rms_onboard, gps = _kairos_estimate(tmp_path, "--filter", "gyro")
+    assert rms_onboard <= KAIROS_GYRO_TILT_TOL_DEG, (
+        f"gyro tilt {rms_onboard:.2f}° RMS off the onboard tilt (allowed {KAIROS_GYRO_TILT_TOL_DEG}°)"
+    )
+    assert gps.tilt_pairs >= 8, gps
+    assert gps.tilt_rms_deg <= KAIROS_TILT_TOL_DEG, (
+        f"gyro tilt {gps.tilt_rms_deg:.2f}° RMS off the GPS flight path over {gps.tilt_pairs} fix pairs "
+        f"(allowed {KAIROS_TILT_TOL_DEG}°)"
+    )
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="issue 13, the filter: the ESKF pulls the tilt 5° below the gyro's in boost (the barometer "
+    "reads 130–280 m high around Mach 1 and the fusion turns that into a steeper attitude)",
+)
+def test_kairos_default_estimate_tilt_within_3_deg_of_onboard_and_gps(tmp_path: Path) -> None:
+    rms_onboard, gps = _kairos_estimate(tmp_path)
+    assert rms_onboard <= KAIROS_TILT_TOL_DEG and gps.tilt_rms_deg <= KAIROS_TILT_TOL_DEG, (
+        f"tilt {rms_onboard:.2f}° RMS off the onboard, {gps.tilt_rms_deg:.2f}° off the GPS path "
+        f"(allowed {KAIROS_TILT_TOL_DEG}°)"
+    )

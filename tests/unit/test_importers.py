@@ -282,8 +282,9 @@ def test_altos_with_a_working_imu_uses_all_three_axes(tmp_path: Path, rng) -> No
     assert report.attitude_available, report.warnings
     assert not any("stuck" in w or "all zero" in w for w in report.warnings), report.warnings
     assert any("accel unit m/s²" in f for f in report.found), report.found
-    assert "pad up axis +z" in report.axis_note
-    assert np.median(np.degrees(flight.log.gyro_rps[:, 2])) == pytest.approx(200.0, abs=1.0)
+    # through (accel_z, gyro_yaw) is −z of the right-handed body frame (AltOS's axes are left-handed)
+    assert "pad up axis -z" in report.axis_note
+    assert np.median(np.degrees(flight.log.gyro_rps[:, 2])) == pytest.approx(-200.0, abs=1.0)
 
 
 def test_reference_states_that_contradict_the_height_are_reported() -> None:

@@ -14,10 +14,12 @@ Sections (see ``replay/sim/presets/high-power.toml`` for a commented example):
   (``motor = "AeroTech_K1000T.eng"``) or the seed's thrust model (``peak_thrust_n`` ...), the
   ignition delay after the previous stage's burnout, and what separates.
 - ``[launch]``  rail, inclination and heading, pad position, pad time.
+- ``[atmosphere]`` the day's air: temperature offset from ISA, lapse rate, pad pressure offset.
 - ``[wind]``    steady wind with shear, and gusts.
 - ``[recovery]`` drogue (at apogee + delay), main (at an altitude), landing.
-- ``[sensors]`` IMU rate and mounting, and ``[sensors.gyro]``, ``[sensors.accel]``,
-  ``[sensors.baro]``, ``[sensors.gps]`` error models.
+- ``[sensors]`` IMU rate and mounting, and ``[sensors.gyro]``, ``[sensors.accel]`` (with a
+  high-g accelerometer beside it), ``[sensors.baro]`` (with the static-port error),
+  ``[sensors.gps]``, ``[sensors.mag]`` error models and ``[sensors.timing]`` (the rows' timing).
 
 Degrees appear in keys named ``_deg``/``_dps`` only (the config is an edge); the simulator
 converts to SI at once.
@@ -192,6 +194,33 @@ class LaunchConfig:
 
 
 @dataclass(frozen=True)
+class AtmosphereConfig:
+    """The day's air, which the barometer senses (the estimator knows only the ISA).
+
+    T(h) = 288.15 K + ``temperature_offset_k`` − L·h with L = ``lapse_rate_k_per_km``, and the
+    pressure hydrostatic from the pad's, which is the ISA pressure at ``pad_alt_m`` plus
+    ``pad_pressure_offset_pa`` (replay/sim/atmosphere.py ``Atmosphere``). All defaults = ISA.
+    """
+
+    temperature_offset_k: float = 0.0
+    """Sea-level temperature minus ISA's 288.15 K (K): a desert summer +25, a winter field −20."""
+    lapse_rate_k_per_km: float = 6.5
+    """Temperature fall with altitude (K/km); ISA 6.5, a dry-adiabatic day up to 9.8."""
+    pad_pressure_offset_pa: float = 0.0
+    """The pad's pressure minus ISA's at the pad altitude (Pa): a high or a low (±3000)."""
+
+    def __post_init__(self) -> None:
+        _check(
+            -40 <= self.temperature_offset_k <= 40, "[atmosphere] temperature_offset_k must be in [-40, 40]"
+        )
+        _check(0 <= self.lapse_rate_k_per_km <= 10, "[atmosphere] lapse_rate_k_per_km must be in [0, 10]")
+        _check(
+            -10000 <= self.pad_pressure_offset_pa <= 10000,
+            "[atmosphere] pad_pressure_offset_pa must be in [-10000, 10000]",
+        )
+
+
+@dataclass(frozen=True)
 class WindConfig:
     """Wind: a steady power-law profile plus gusts (a first-order Gauss-Markov process)."""
 
@@ -295,16 +324,29 @@ class AccelConfig:
     """Full scale: readings clip at ± this many g0."""
     vibration_mps2: float = 0.0
     """1σ of extra white noise per sample while a motor burns (m/s²)."""
+    highg_range_g: float = 0.0
+    """A high-g accelerometer beside the low-g one (0 = none): where a low-g axis clips, the
+    sample is the high-g one's on all three axes (as TARS logs are merged), clipping at ± this."""
+    highg_noise_density_mps2_per_rthz: float = 0.03
+    """The high-g accelerometer's white noise density ((m/s²)/√Hz)."""
+    highg_bias_mps2: tuple[float, ...] = (0.0, 0.0, 0.0)
+    """The high-g accelerometer's bias per axis (m/s²)."""
 
     def __post_init__(self) -> None:
         _check(len(self.bias_mps2) == 3, "[sensors.accel] bias_mps2 needs 3 values")
+        _check(len(self.highg_bias_mps2) == 3, "[sensors.accel] highg_bias_mps2 needs 3 values")
         _check(len(self.scale_error) == 3, "[sensors.accel] scale_error needs 3 values")
         _positive("[sensors.accel] range_g", self.range_g)
+        _check(
+            self.highg_range_g == 0 or self.highg_range_g > self.range_g,
+            "[sensors.accel] highg_range_g must be 0 (none) or above range_g",
+        )
         for name in (
             "bias_random_walk_mps2_per_rts",
             "noise_density_mps2_per_rthz",
             "misalignment_deg",
             "vibration_mps2",
+            "highg_noise_density_mps2_per_rthz",
         ):
             _positive(f"[sensors.accel] {name}", getattr(self, name), allow_zero=True)
 
@@ -321,11 +363,24 @@ class BaroConfig:
     """Time constant of the first-order lag (s), 0 = none."""
     temperature_c: float = 25.0
     """Reported sensor temperature (°C)."""
+    static_port_q_fraction: float = 0.0
+    """Static-port error at every speed, as a fraction of the dynamic pressure q̄ = ½ρV²: the port
+    reads p − fraction·q̄ (> 0 reads low pressure, i.e. high)."""
+    transonic_q_fraction: float = 0.0
+    """Extra static-port error at Mach 1 (fraction of q̄), a Gaussian bump in Mach: the shock
+    passing the port (the Kairos TeleMega read 130–280 m high around Mach 1)."""
+    transonic_width_mach: float = 0.15
+    """1σ width of that bump (Mach)."""
+    aoa_q_fraction_per_rad2: float = 0.0
+    """Angle-of-attack term: the port reads low by this·α²·q̄ (α in rad)."""
 
     def __post_init__(self) -> None:
         _positive("[sensors.baro] rate_hz", self.rate_hz)
         _positive("[sensors.baro] noise_pa", self.noise_pa, allow_zero=True)
         _positive("[sensors.baro] lag_s", self.lag_s, allow_zero=True)
+        _positive("[sensors.baro] transonic_width_mach", self.transonic_width_mach)
+        for name in ("static_port_q_fraction", "transonic_q_fraction", "aoa_q_fraction_per_rad2"):
+            _check(-1 <= getattr(self, name) <= 1, f"[sensors.baro] {name} must be in [-1, 1]")
 
 
 @dataclass(frozen=True)
@@ -358,9 +413,19 @@ class GpsConfig:
     u-blox in its "airborne < 4 g" model: about 4)."""
     reacquire_s: float = 3.0
     """Time to regain the fix after the acceleration falls below ``lock_loss_g`` (s)."""
+    lock_loss_speed_mps: float = 0.0
+    """The receiver loses lock above this speed (0 = never; COCOM: 515 m/s; some modules far lower)
+    and regains it ``reacquire_s`` after falling below it."""
+    outlier_probability: float = 0.0
+    """Chance that a fix is an outlier (a multipath or bad-geometry jump)."""
+    outlier_sigma_m: float = 50.0
+    """1σ of an outlier's position jump, each axis (m)."""
 
     def __post_init__(self) -> None:
         _positive("[sensors.gps] rate_hz", self.rate_hz)
+        _positive("[sensors.gps] lock_loss_speed_mps", self.lock_loss_speed_mps, allow_zero=True)
+        _check(0 <= self.outlier_probability <= 0.5, "[sensors.gps] outlier_probability must be in [0, 0.5]")
+        _positive("[sensors.gps] outlier_sigma_m", self.outlier_sigma_m, allow_zero=True)
         _positive("[sensors.gps] lock_loss_g", self.lock_loss_g, allow_zero=True)
         _positive("[sensors.gps] reacquire_s", self.reacquire_s, allow_zero=True)
         for name in (
@@ -379,21 +444,90 @@ class GpsConfig:
 
 
 @dataclass(frozen=True)
+class MagConfig:
+    """Magnetometer on the IMU's axes: m = S·(C_bn·B) + h + n, in gauss (0 field = none).
+
+    B is the Earth's field in NED from its intensity, inclination (dip, down positive) and
+    declination; h the hard iron (the board's own magnetised parts, fixed in the body); S the soft
+    iron, diag(1 + scale)·(I + E) with E symmetric off-diagonal ~ N(0, skew²), drawn per seed.
+    """
+
+    field_gauss: float = 0.0
+    """Earth's field intensity (gauss; 0.25–0.65 on Earth); 0 = no magnetometer."""
+    inclination_deg: float = 60.0
+    """Dip of the field below the horizontal (°; ~60 at mid northern latitudes)."""
+    declination_deg: float = 8.0
+    """Field azimuth east of true north (°)."""
+    hard_iron_gauss: tuple[float, ...] = (0.0, 0.0, 0.0)
+    scale_error: tuple[float, ...] = (0.0, 0.0, 0.0)
+    """Soft-iron scale per axis (fraction)."""
+    soft_iron_skew: float = 0.0
+    """1σ of each symmetric off-diagonal soft-iron term (fraction), drawn per seed."""
+    noise_gauss: float = 0.002
+    """1σ white noise per sample (gauss)."""
+
+    def __post_init__(self) -> None:
+        _check(0 <= self.field_gauss <= 2, "[sensors.mag] field_gauss must be in [0, 2]")
+        _check(-90 <= self.inclination_deg <= 90, "[sensors.mag] inclination_deg must be in [-90, 90]")
+        _check(len(self.hard_iron_gauss) == 3, "[sensors.mag] hard_iron_gauss needs 3 values")
+        _check(len(self.scale_error) == 3, "[sensors.mag] scale_error needs 3 values")
+        _positive("[sensors.mag] soft_iron_skew", self.soft_iron_skew, allow_zero=True)
+        _positive("[sensors.mag] noise_gauss", self.noise_gauss, allow_zero=True)
+
+
+@dataclass(frozen=True)
+class TimingConfig:
+    """The IMU rows as real telemetry and AltOS exports deliver them (``rate_hz`` 0 = every
+    simulated IMU sample, evenly spaced): rows at about ``rate_hz`` picked from the simulated
+    samples, each interval jittered, and now and then a gap — the Kairos export has intervals of
+    10–130 ms. The truth is sampled at the same rows."""
+
+    rate_hz: float = 0.0
+    """Mean row rate (Hz), below the simulated IMU rate; 0 = no resampling."""
+    jitter_fraction: float = 0.0
+    """1σ of each interval as a fraction of the mean interval."""
+    gap_rate_per_s: float = 0.0
+    """Mean number of gaps per second (Poisson)."""
+    gap_min_s: float = 0.01
+    gap_max_s: float = 0.13
+    """A gap's length is uniform in [gap_min_s, gap_max_s] (s)."""
+
+    def __post_init__(self) -> None:
+        _positive("[sensors.timing] rate_hz", self.rate_hz, allow_zero=True)
+        _check(0 <= self.jitter_fraction <= 0.45, "[sensors.timing] jitter_fraction must be in [0, 0.45]")
+        _positive("[sensors.timing] gap_rate_per_s", self.gap_rate_per_s, allow_zero=True)
+        _check(
+            0 <= self.gap_min_s <= self.gap_max_s <= 2,
+            "[sensors.timing] need 0 <= gap_min_s <= gap_max_s <= 2",
+        )
+
+
+@dataclass(frozen=True)
 class SensorsConfig:
     """The flight computer's sensors and how its IMU is mounted."""
 
     imu_rate_hz: float = 400.0
     axis: str = "+x"
     """The rocket axis (nose) in the IMU frame: one of +x -x +y -y +z -z."""
+    mounting_error_deg: tuple[float, ...] = (0.0, 0.0, 0.0)
+    """The IMU board turned off its nominal mounting by this rotation vector (°, rocket frame):
+    the nose is then not exactly along ``axis`` in the IMU frame."""
     integration_rate_hz: float = 1000.0
     """Minimum rate of the RK4 dynamics; the step divides the IMU period exactly."""
     gyro: GyroConfig = field(default_factory=GyroConfig)
     accel: AccelConfig = field(default_factory=AccelConfig)
     baro: BaroConfig = field(default_factory=BaroConfig)
     gps: GpsConfig = field(default_factory=GpsConfig)
+    mag: MagConfig = field(default_factory=MagConfig)
+    timing: TimingConfig = field(default_factory=TimingConfig)
 
     def __post_init__(self) -> None:
         check_axis(self.axis, where="[sensors] ")
+        _check(len(self.mounting_error_deg) == 3, "[sensors] mounting_error_deg needs 3 values")
+        _check(
+            all(abs(v) <= 30 for v in self.mounting_error_deg),
+            "[sensors] mounting_error_deg: each within ±30°",
+        )
         _check(5 <= self.imu_rate_hz <= 5000, f"[sensors] imu_rate_hz = {self.imu_rate_hz} not in [5, 5000]")
         _check(
             self.integration_rate_hz >= 1000, "[sensors] integration_rate_hz must be >= 1000 (RK4 ≥ 1 kHz)"
@@ -409,6 +543,7 @@ class RocketConfig:
     name: str = "rocket"
     description: str = ""
     launch: LaunchConfig = field(default_factory=LaunchConfig)
+    atmosphere: AtmosphereConfig = field(default_factory=AtmosphereConfig)
     wind: WindConfig = field(default_factory=WindConfig)
     recovery: RecoveryConfig = field(default_factory=RecoveryConfig)
     sensors: SensorsConfig = field(default_factory=SensorsConfig)

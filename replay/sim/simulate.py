@@ -279,6 +279,7 @@ class _Flight:
     first_index: int
     states: FloatArray  # (M, 13): pn pe pd vn ve vd qw qx qy qz p q r (rocket frame rates)
     specific_force_r: FloatArray  # (M, 3) rocket frame
+    air: FloatArray  # (M, 4): density kg/m³, speed of sound m/s, wind north, wind east m/s
     events: dict[str, Any]
     landed_state: FloatArray | None  # (13,) the resting state, None if it never landed
 
@@ -300,6 +301,17 @@ class FlightModel:
     canopy_cda: Callable[[float, float | None, float | None], float]
     q_pad: FloatArray
     rail_dir_ned: tuple[float, float, float]
+
+
+def day_atmosphere(config: RocketConfig) -> atmosphere.Atmosphere:
+    """The flight's air from ``[atmosphere]`` (the ISA when every offset is zero)."""
+    atm = config.atmosphere
+    return atmosphere.Atmosphere(
+        temperature_offset_k=atm.temperature_offset_k,
+        lapse_k_per_m=atm.lapse_rate_k_per_km / 1000.0,
+        pad_alt_m=config.launch.pad_alt_m,
+        pad_pressure_offset_pa=atm.pad_pressure_offset_pa,
+    )
 
 
 def flight_model(config: RocketConfig, rng_wind: np.random.Generator) -> FlightModel:
@@ -413,6 +425,7 @@ def flight_model(config: RocketConfig, rng_wind: np.random.Generator) -> FlightM
         )
 
     pad_alt = launch.pad_alt_m
+    air_at = day_atmosphere(config).density_and_sound_speed
     ref_alt, shear_exp = wind.reference_alt_m, wind.shear_exponent
     n_gust = len(gust_n) - 1
     cd_const = rocket.cd
@@ -420,7 +433,7 @@ def flight_model(config: RocketConfig, rng_wind: np.random.Generator) -> FlightM
 
     def environment(t: float, y: list[float]) -> tuple[float, float, float, float, float]:
         alt_agl = -y[2]
-        rho, sound = atmosphere.density_and_sound_speed(pad_alt + alt_agl)
+        rho, sound = air_at(pad_alt + alt_agl)
         shear = (max(alt_agl, 1.0) / ref_alt) ** shear_exp if shear_exp else 1.0
         gi = min(max(t, 0.0) / gust_dt, n_gust - 1e-9)
         gk = int(gi)
@@ -543,6 +556,7 @@ def _integrate(
     rail_len = launch.rail_length_m
     states: list[tuple[float, ...]] = []
     forces: list[tuple[float, float, float]] = []
+    air: list[tuple[float, float, float, float]] = []
     landed = None
     h2, h6 = h / 2, h / 6
     n = n0
@@ -560,7 +574,7 @@ def _integrate(
         else:
             th0 = th1 = th2 = 0.0
             m0 = m1 = m2 = final_mass
-        rho, _, wn, we, cd = environment(t, y)
+        rho, sound, wn, we, cd = environment(t, y)
         cda = canopy_cda(t, drogue_s, main_s)
 
         deriv = rail if on_rail else free
@@ -568,6 +582,7 @@ def _integrate(
         if (n - n0) % substeps == 0:
             states.append(tuple(y))
             forces.append(sf)
+            air.append((rho, sound, wn, we))
         y2 = _axpy(y, h2, k1)
         k2, _ = deriv(y2, th1, m1, rho, wn, we, cd, cda)
         y3 = _axpy(y, h2, k2)
@@ -636,6 +651,7 @@ def _integrate(
         first_index=first_index,
         states=np.array(states),
         specific_force_r=np.array(forces),
+        air=np.array(air),
         events=events,
         landed_state=landed,
     )
@@ -689,13 +705,15 @@ def _imu_model(
     thrusting: NDArray[np.bool_],
     imu_rate_hz: float,
     rng: np.random.Generator,
+    rng_highg: np.random.Generator,
 ) -> tuple[FloatArray, FloatArray, ImuErrors]:
     """Measured (accel, gyro) from the true body specific force and rate.
 
     Implements:
         a_m = clip(G_a·f + b_a + b_a,rw(t) + n_a (+ vibration while thrusting), ±range_g·g0)
         w_m = clip(G_g·(w + w_ie) + b_g + b_g,rw(t) + k_g·f/g0 + n_g, ±range)
-    with per-sample noise σ = density·sqrt(rate) and w_ie the Earth rate in the body frame.
+    with per-sample noise σ = density·sqrt(rate) and w_ie the Earth rate in the body frame; with
+    a high-g accelerometer, a sample where a low-g axis clips is clip(f + b_h + n_h, ±highg_range).
     """
     gyro_cfg, accel_cfg = config.sensors.gyro, config.sensors.accel
     n = len(truth.time_s)
@@ -716,6 +734,13 @@ def _imu_model(
         accel += rng.standard_normal((n, 3)) * accel_cfg.vibration_mps2 * thrusting[:, None]
     accel_range = accel_cfg.range_g * G0
     np.clip(accel, -accel_range, accel_range, out=accel)
+    if accel_cfg.highg_range_g > 0:
+        clipped = np.any(np.abs(accel) >= accel_range, axis=1)
+        sigma_h = accel_cfg.highg_noise_density_mps2_per_rthz * math.sqrt(imu_rate_hz)
+        highg = f[clipped] + np.asarray(accel_cfg.highg_bias_mps2)
+        highg += rng_highg.standard_normal(highg.shape) * sigma_h
+        limit = accel_cfg.highg_range_g * G0
+        accel[clipped] = np.clip(highg, -limit, limit)
 
     k_g = math.radians(gyro_cfg.g_sensitivity_dps_per_g) / G0
     gyro = (truth.omega_b_rps + earth_b) @ gyro_g.T + gyro_bias + k_g * f
@@ -729,19 +754,101 @@ def _imu_model(
     return accel, gyro, errors
 
 
+@dataclass(frozen=True)
+class AirData:
+    """The air the rocket flies through, at every IMU sample (zero speed on the pad and landed)."""
+
+    q_pa: FloatArray
+    """Dynamic pressure ½ρV² of the air-relative velocity (Pa)."""
+    mach: FloatArray
+    alpha_rad: FloatArray
+    """Angle of attack: between the air-relative velocity and the rocket axis (rad)."""
+
+
+def _air_data(flight: _Flight, vel_ned: FloatArray, nose_ned: FloatArray, n_pad: int, n: int) -> AirData:
+    """Air data at every sample from the integrator's density, speed of sound and wind."""
+    q_pa, mach, alpha = np.zeros(n), np.zeros(n), np.zeros(n)
+    m = len(flight.air)
+    sl = slice(n_pad, n_pad + m)
+    rho, sound, wn, we = flight.air.T
+    v_air = vel_ned[sl] - np.column_stack([wn, we, np.zeros(m)])
+    speed = np.linalg.norm(v_air, axis=1)
+    q_pa[sl] = 0.5 * rho * speed**2
+    mach[sl] = speed / sound
+    cos_a = np.einsum("ij,ij->i", v_air, nose_ned[sl]) / np.maximum(speed, 1e-9)
+    alpha[sl] = np.where(speed > 1e-6, np.arccos(np.clip(cos_a, -1.0, 1.0)), 0.0)
+    return AirData(q_pa, mach, alpha)
+
+
+def _mag_model(config: RocketConfig, q_nb: FloatArray, rng: np.random.Generator) -> FloatArray | None:
+    """Magnetometer readings (gauss, body frame), None without one.
+
+    Implements: m = S·(C_bn·B_ned) + h + n, B_ned = F·(cos I cos D, cos I sin D, sin I),
+    S = diag(1 + s)·(I + E), E symmetric off-diagonal ~ N(0, skew²).
+    """
+    mag = config.sensors.mag
+    if mag.field_gauss <= 0:
+        return None
+    inc, dec = math.radians(mag.inclination_deg), math.radians(mag.declination_deg)
+    b_ned = mag.field_gauss * np.array(
+        [math.cos(inc) * math.cos(dec), math.cos(inc) * math.sin(dec), math.sin(inc)]
+    )
+    e = np.triu(rng.standard_normal((3, 3)) * mag.soft_iron_skew, 1)
+    soft = np.diag(1.0 + np.asarray(mag.scale_error)) @ (np.eye(3) + e + e.T)
+    b_body = quat.rotate(quat.conjugate(q_nb), np.broadcast_to(b_ned, (len(q_nb), 3)))
+    out = b_body @ soft.T + np.asarray(mag.hard_iron_gauss)
+    return out + rng.standard_normal(out.shape) * mag.noise_gauss
+
+
+def telemetry_rows(time_s: FloatArray, timing, rng: np.random.Generator) -> NDArray[np.int64]:
+    """Indices of the simulated IMU samples that become rows: a mean interval 1/rate_hz, each
+    jittered by N(0, jitter²), gaps of U(gap_min, gap_max) at gap_rate_per_s; the nearest sample
+    to each target time, strictly increasing."""
+    period = 1.0 / timing.rate_hz
+    t0, t1 = float(time_s[0]), float(time_s[-1])
+    n_max = (
+        int((t1 - t0) / (period * (1 - 2 * timing.jitter_fraction) if timing.jitter_fraction else period)) + 2
+    )
+    steps = period * (1.0 + timing.jitter_fraction * rng.standard_normal(n_max))
+    steps = np.maximum(steps, 0.1 * period)
+    gaps = rng.random(n_max) < timing.gap_rate_per_s * period
+    steps[gaps] += rng.uniform(timing.gap_min_s, timing.gap_max_s, int(gaps.sum()))
+    target = t0 + np.concatenate([[0.0], np.cumsum(steps)])
+    target = target[target <= t1]
+    idx = np.clip(np.searchsorted(time_s, target), 0, len(time_s) - 1)
+    prev = np.clip(idx - 1, 0, len(time_s) - 1)
+    idx = np.where(np.abs(time_s[prev] - target) < np.abs(time_s[idx] - target), prev, idx)
+    return np.unique(idx)
+
+
+def static_port_error_pa(baro, air: AirData) -> FloatArray:
+    """The static port's pressure error (Pa) at each IMU sample (negative: the port reads low).
+
+    Implements: Δp = −q̄·(c₀ + c_t·exp(−½((M − 1)/w)²) + c_α·α²), q̄ = ½ρV² of the air-relative
+    velocity, M its Mach number, α the angle between it and the rocket axis.
+    """
+    bump = np.exp(-0.5 * ((air.mach - 1.0) / baro.transonic_width_mach) ** 2)
+    coeff = baro.static_port_q_fraction + baro.transonic_q_fraction * bump
+    coeff = coeff + baro.aoa_q_fraction_per_rad2 * air.alpha_rad**2
+    return -air.q_pa * coeff
+
+
 def _baro_model(
-    config: RocketConfig, truth: Truth, rng: np.random.Generator
+    config: RocketConfig, truth: Truth, air: AirData, rng: np.random.Generator
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """(time_s, pressure_pa, temperature_c) of the barometer.
 
-    Implements: p_m[k] = y[k] + bias + n, y[k] = y[k−1] + α·(p(h(t_k)) − y[k−1]),
-    α = 1 − exp(−Δt/τ) (a first-order lag), p(h) the ISA static pressure.
+    Implements: p_m[k] = y[k] + bias + n, y[k] = y[k−1] + α·(p(h(t_k)) + Δp(t_k) − y[k−1]),
+    α = 1 − exp(−Δt/τ) (a first-order lag), p(h) the day's static pressure (``[atmosphere]``),
+    Δp the static-port error (:func:`static_port_error_pa`, zero by default).
     """
     baro = config.sensors.baro
     t0, t1 = float(truth.time_s[0]), float(truth.time_s[-1])
     times = t0 + np.arange(int(math.floor((t1 - t0) * baro.rate_hz)) + 1) / baro.rate_hz
     alt = truth.pad_alt_m - np.interp(times, truth.time_s, truth.pos_ned_m[:, 2])
-    p_true = atmosphere.pressure_pa(alt)
+    p_true = day_atmosphere(config).pressure_pa(alt)
+    if baro.static_port_q_fraction or baro.transonic_q_fraction or baro.aoa_q_fraction_per_rad2:
+        p_true = p_true + np.interp(times, truth.time_s, static_port_error_pa(baro, air))
     if baro.lag_s > 0:
         alpha = 1.0 - math.exp(-1.0 / (baro.rate_hz * baro.lag_s))
         lagged = np.empty_like(p_true)
@@ -783,7 +890,9 @@ def _gauss_markov(rng: np.random.Generator, n: int, sigma: FloatArray, phi: floa
     return out
 
 
-def _gps_model(config: RocketConfig, truth: Truth, rng: np.random.Generator) -> dict[str, Any]:
+def _gps_model(
+    config: RocketConfig, truth: Truth, rng: np.random.Generator, rng_outlier: np.random.Generator
+) -> dict[str, Any]:
     """GPS columns of the SensorLog: fixes at rate_hz, stamped at valid time + latency."""
     gps = config.sensors.gps
     t0, t1 = float(truth.time_s[0]), float(truth.time_s[-1])
@@ -798,6 +907,9 @@ def _gps_model(config: RocketConfig, truth: Truth, rng: np.random.Generator) -> 
     drift = _gauss_markov(rng, m, gps.drift_sigma_m * np.array([1.0, 1.0, 1.5]), phi)
     pos_m = pos + white + drift
     vel_m = vel + rng.standard_normal((m, 3)) * gps.velocity_sigma_mps
+    if gps.outlier_probability > 0:
+        jump = rng_outlier.random(m) < gps.outlier_probability
+        pos_m[jump] += rng_outlier.standard_normal((int(jump.sum()), 3)) * gps.outlier_sigma_m
     lat, lon, alt = ned_to_geodetic(pos_m, truth.pad_lat_deg, truth.pad_lon_deg, truth.pad_alt_m)
 
     sats = np.clip(
@@ -818,6 +930,14 @@ def _gps_model(config: RocketConfig, truth: Truth, rng: np.random.Generator) -> 
             last = np.searchsorted(t_high, valid, side="right") - 1
             seen = last >= 0
             outage[seen] |= valid[seen] - t_high[last[seen]] < gps.reacquire_s
+    if gps.lock_loss_speed_mps > 0:
+        # lock lost above the speed, regained reacquire_s after the speed falls back below it
+        fast = np.flatnonzero(np.linalg.norm(truth.vel_ned_mps, axis=1) > gps.lock_loss_speed_mps)
+        if len(fast):
+            t_fast = truth.time_s[fast]
+            last = np.searchsorted(t_fast, valid, side="right") - 1
+            seen = last >= 0
+            outage[seen] |= valid[seen] - t_fast[last[seen]] < gps.reacquire_s
     # During an outage the receiver reports no fix and holds its last position and velocity.
     good = np.flatnonzero(~outage)
     if len(good):
@@ -903,9 +1023,15 @@ def simulate(
     if not (0.0 <= pad <= 3600.0):
         raise ValueError(f"pad_time_s = {pad!r} must be in [0, 3600] s")
 
-    rng_wind, rng_imu, rng_baro, rng_gps = (
-        np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(4)
+    # the first four streams are those of every earlier version (a seed gives the same flight);
+    # the real-world models draw from streams of their own
+    rng_wind, rng_imu, rng_baro, rng_gps, rng_mag, rng_timing, rng_highg, rng_outlier = (
+        np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(8)
     )
+    if config.sensors.timing.rate_hz and config.sensors.timing.rate_hz >= rate:
+        raise ValueError(
+            f"[sensors.timing] rate_hz = {config.sensors.timing.rate_hz} must be below the IMU rate {rate} Hz"
+        )
     substeps = max(1, math.ceil(config.sensors.integration_rate_hz / rate))
     stages = _schedule(config, pad)
     first_index = int(math.floor(pad * rate))
@@ -937,6 +1063,9 @@ def simulate(
     n = len(states)
     time_s = np.arange(n) / rate
     c_br = np.array(_MOUNTINGS[axis], dtype=np.float64)
+    if any(config.sensors.mounting_error_deg):
+        turn = quat.to_matrix(quat.exp(np.radians(np.asarray(config.sensors.mounting_error_deg))))
+        c_br = c_br @ turn.T  # the IMU's axes turned by `turn` in the rocket frame
     q_rb = quat.from_matrix(c_br.T)
     q_nb = quat.normalize(quat.multiply(states[:, 6:10], q_rb))
     # keep the quaternion sign continuous (w >= 0 is not required, jumps are confusing)
@@ -949,7 +1078,9 @@ def simulate(
         pos_ned_m=states[:, 0:3].copy(),
         vel_ned_mps=states[:, 3:6].copy(),
         phase=_phases(time_s, events, stages),
-        rocket_axis_b=np.array(AXIS_NAMES[axis]),
+        rocket_axis_b=np.array(AXIS_NAMES[axis])
+        if not any(config.sensors.mounting_error_deg)
+        else c_br[:, 0],
         events=events,
         pad_lat_deg=config.launch.pad_lat_deg,
         pad_lon_deg=config.launch.pad_lon_deg,
@@ -961,8 +1092,16 @@ def simulate(
     thrusting = np.zeros(n, dtype=bool)
     for s in stages:
         thrusting |= (time_s >= s.ignition_s) & (time_s < s.burnout_s)
-    accel, gyro, imu_errors = _imu_model(config, truth, thrusting, rate, rng_imu)
-    baro_t, baro_p, baro_temp = _baro_model(config, truth, rng_baro)
+    accel, gyro, imu_errors = _imu_model(config, truth, thrusting, rate, rng_imu, rng_highg)
+    nose_ned = quat.rotate(q_nb, np.broadcast_to(truth.rocket_axis_b, (n, 3)))
+    air = _air_data(flight, truth.vel_ned_mps, nose_ned, first_index, n)
+    baro_t, baro_p, baro_temp = _baro_model(config, truth, air, rng_baro)
+    mag = _mag_model(config, q_nb, rng_mag)
+    if config.sensors.timing.rate_hz:
+        rows = telemetry_rows(time_s, config.sensors.timing, rng_timing)
+        truth = _truth_rows(truth, rows)
+        time_s, accel, gyro = time_s[rows], accel[rows], gyro[rows]
+        mag = None if mag is None else mag[rows]
     log = SensorLog(
         imu_time_s=time_s,
         accel_mps2=accel,
@@ -970,9 +1109,18 @@ def simulate(
         baro_time_s=baro_t,
         baro_pressure_pa=baro_p,
         baro_temperature_c=baro_temp,
-        **_gps_model(config, truth, rng_gps),
+        mag_gauss=mag,
+        **_gps_model(config, truth, rng_gps, rng_outlier),
     )
     return SimulatedFlight(log=log, truth=truth, config=config, imu_errors=imu_errors)
+
+
+def _truth_rows(truth: Truth, rows: NDArray[np.int64]) -> Truth:
+    """The truth at the chosen rows only (it stays sampled at exactly the log's IMU times)."""
+    import dataclasses
+
+    per_row = ("time_s", "q_nb", "pos_ned_m", "vel_ned_mps", "phase", "omega_b_rps", "specific_force_b_mps2")
+    return dataclasses.replace(truth, **{name: getattr(truth, name)[rows] for name in per_row})
 
 
 # --- output -------------------------------------------------------------------------------------

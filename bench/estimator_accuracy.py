@@ -14,7 +14,16 @@ Peers get what they can use: the IMU (the accelerometer negated, as ahrs expects
 specific force), 1/Δt, and the same pad attitude as a start (q0), so the comparison is the
 filter, not the alignment.
 
-Run: ``python -m bench estimator_accuracy`` (``--quick`` for 8 flights). PNGs go to bench/out/.
+The **real-world set** (issue 13): 20 flights of the same presets, each with the day, the static
+port, the GPS, the IMU and the telemetry drawn at random from what real flights show
+(replay/sim/real_world.py: ISA ± 30 K, other lapse rates and pad pressures, a transonic static-port
+error, GPS lock loss, latency and outliers, a clipping low-g accelerometer beside a high-g one, a
+turned IMU board, a magnetometer, rows at 20–100 Hz with jitter and gaps), fixed seeds. Both sets
+report the headless estimate and the live (causal) filter side by side: tilt RMS / max liftoff →
+apogee, pointing at apogee, apogee altitude (% of the geometric truth) and time.
+
+Run: ``python -m bench estimator_accuracy`` (``--quick`` for 8 flights of each set; ``--set today``
+or ``--set real-world`` for one). PNGs go to bench/out/.
 """
 
 from __future__ import annotations
@@ -32,6 +41,7 @@ from estimator.eskf.alignment import initial_attitude
 from estimator.math import quaternion as quat
 from estimator.run import Estimate, run
 from replay.estimate import estimator_config_from_rocket
+from replay.sim.real_world import SIM_IMU_RATE_HZ, real_world
 from replay.sim.rocket_config import load_preset
 from replay.sim.simulate import SimulatedFlight, simulate
 
@@ -56,15 +66,37 @@ def flights(quick: bool) -> list[tuple[str, int, float, str, float]]:
     return out
 
 
-def make_flight(preset: str, seed: int, rate: float, axis: str, wind: float) -> SimulatedFlight:
+def _bench_config(preset: str, wind: float):
     cfg = load_preset(preset)
-    cfg = replace(
+    return replace(
         cfg,
         recovery=replace(cfg.recovery, drogue_cd_area_m2=0.02, main_cd_area_m2=0.0, landed_time_s=3.0),
         wind=replace(
             cfg.wind, speed_mps=cfg.wind.speed_mps * wind, gust_sigma_mps=cfg.wind.gust_sigma_mps * wind
         ),
     )
+
+
+def make_flight(preset: str, seed: int, rate: float, axis: str, wind: float) -> SimulatedFlight:
+    return simulate(_bench_config(preset, wind), seed=seed, imu_rate_hz=rate, pad_time_s=2.0, axis=axis)
+
+
+REAL_WORLD_AXES = ("+x", "+z", "-y", "+x", "-z")
+REAL_WORLD_METHODS = ("eskf", "eskf-causal")
+
+
+def real_world_flights(quick: bool) -> list[tuple[str, int, float, str, float]]:
+    """(preset, seed, rate, axis, wind) of the real-world set: the seed also seeds the draw."""
+    n = 2 if quick else 5
+    return [
+        (preset, 500 + 10 * p_i + k, SIM_IMU_RATE_HZ, REAL_WORLD_AXES[k], 1.0 + 0.5 * (k % 3))
+        for p_i, preset in enumerate(PRESETS)
+        for k in range(n)
+    ]
+
+
+def make_real_world_flight(preset: str, seed: int, rate: float, axis: str, wind: float) -> SimulatedFlight:
+    cfg = real_world(_bench_config(preset, wind), np.random.default_rng(seed))
     return simulate(cfg, seed=seed, imu_rate_hz=rate, pad_time_s=2.0, axis=axis)
 
 
@@ -90,7 +122,7 @@ def peers(sim: SimulatedFlight, q0: np.ndarray, stop: int) -> dict[str, np.ndarr
     return out
 
 
-def evaluate(sim: SimulatedFlight) -> dict[str, dict[str, float]]:
+def evaluate(sim: SimulatedFlight, methods: tuple[str, ...] = METHODS) -> dict[str, dict[str, float]]:
     tr = sim.truth
     ev = tr.events
     cfg = estimator_config_from_rocket(sim.config, axis=None)
@@ -102,7 +134,7 @@ def evaluate(sim: SimulatedFlight) -> dict[str, dict[str, float]]:
     axis_true = tr.rocket_axis_b
     estimates: dict[str, Estimate] = {}
     attitudes: dict[str, np.ndarray] = {}
-    for method in ("eskf", "eskf-causal", "seed", "gyro"):
+    for method in [m for m in ("eskf", "eskf-causal", "seed", "gyro") if m in methods]:
         kind = "eskf" if method == "eskf-causal" else method
         est = run(sim.log, config=replace(cfg, filter=kind), hindsight=method == "eskf")
         estimates[method] = est
@@ -110,8 +142,9 @@ def evaluate(sim: SimulatedFlight) -> dict[str, dict[str, float]]:
     pad = slice(0, int(np.searchsorted(tr.time_s, ev["liftoff_s"])))
     f_pad = sim.log.accel_mps2[pad][-100:].mean(axis=0)
     q0, _ = initial_attitude(f_pad, axis_true, launch_azimuth_deg=cfg.launch_azimuth_deg)
-    attitudes.update(peers(sim, q0, i_apo + 1))
-    for method in METHODS:
+    if "Madgwick" in methods:
+        attitudes.update(peers(sim, q0, i_apo + 1))
+    for method in methods:
         q = attitudes[method]
         m = min(len(q), len(tr.time_s))
         s = sel[:m]
@@ -151,9 +184,10 @@ def evaluate(sim: SimulatedFlight) -> dict[str, dict[str, float]]:
                 nees = np.einsum("ni,nij,nj->n", e, np.linalg.inv(cov), e)
                 r["nees_mean"] = float(np.mean(nees))
         results[method] = r
-    results["eskf"]["landing_m_err_noaz"] = _landing_error(
-        run(sim.log, config=replace(cfg, launch_azimuth_deg=None)), ev
-    )
+    if methods == METHODS:
+        results["eskf"]["landing_m_err_noaz"] = _landing_error(
+            run(sim.log, config=replace(cfg, launch_azimuth_deg=None)), ev
+        )
     results["_series"] = {
         "time": tr.time_s,
         "tilt_true": tilt_true,
@@ -181,28 +215,88 @@ def _fmt(v: float, width: int = 8, prec: int = 2) -> str:
     return f"{v:{width}.{prec}f}" if math.isfinite(v) else f"{'—':>{width}}"
 
 
-def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m bench estimator_accuracy")
-    parser.add_argument("--quick", action="store_true", help="8 flights instead of 20")
-    args = parser.parse_args(argv or [])
-    plan = flights(args.quick)
+def _run_set(name: str, plan, make, methods) -> list:
     rows = []
     t0 = time.perf_counter()
     for k, (preset, seed, rate, axis, wind) in enumerate(plan):
-        sim = make_flight(preset, seed, rate, axis, wind)
-        res = evaluate(sim)
+        sim = make(preset, seed, rate, axis, wind)
+        res = evaluate(sim, methods)
         rows.append(((preset, seed, rate, axis, wind), res))
         e = res["eskf"]
         print(
-            f"[{k + 1:2d}/{len(plan)}] {preset:10s} seed {seed} {rate:3.0f} Hz {axis} wind×{wind:.0f}: "
+            f"[{name} {k + 1:2d}/{len(plan)}] {preset:10s} seed {seed} {rate:3.0f} Hz {axis} "
+            f"wind×{wind:.1f}: "
             f"eskf tilt rms {e['tilt_rms_deg']:.3f}° max {e['tilt_max_deg']:.3f}°, "
             f"pointing {e['point_apogee_deg']:.2f}°, apogee {e['apogee_pct_err']:+.3f} % "
             f"{e['apogee_s_err']:+.3f} s  ({time.perf_counter() - t0:.0f} s)",
             file=sys.stderr,
             flush=True,
         )
-    _print_tables(rows)
-    _plots(rows)
+    return rows
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="python -m bench estimator_accuracy")
+    parser.add_argument("--quick", action="store_true", help="8 flights of each set instead of 20")
+    parser.add_argument("--set", choices=("both", "today", "real-world"), default="both")
+    args = parser.parse_args(argv or [])
+    sets = {}
+    if args.set in ("both", "today"):
+        sets["today"] = _run_set("today", flights(args.quick), make_flight, METHODS)
+        _print_tables(sets["today"])
+        _plots(sets["today"])
+    if args.set in ("both", "real-world"):
+        sets["real-world"] = _run_set(
+            "real-world", real_world_flights(args.quick), make_real_world_flight, REAL_WORLD_METHODS
+        )
+        _print_per_flight(sets["real-world"], "real-world set")
+    print(side_by_side(sets))
+
+
+SIDE_BY_SIDE = (
+    ("tilt_rms_deg", "tilt RMS °", False),
+    ("tilt_max_deg", "tilt max °", False),
+    ("point_apogee_deg", "point@apo °", False),
+    ("apogee_pct_err", "apogee %", True),
+    ("apogee_s_err", "apogee s", True),
+)
+
+
+def side_by_side(sets: dict[str, list]) -> str:
+    """Each set, headless (eskf) and live (eskf-causal): median / worst of every metric."""
+    head = f"{'set':12s} {'estimate':9s}" + "".join(f"{label:>20s}" for _, label, _ in SIDE_BY_SIDE)
+    lines = ["", "Headless and live, liftoff → apogee (median / worst |error|)", head]
+    for name, rows in sets.items():
+        for method, label in (("eskf", "headless"), ("eskf-causal", "live")):
+            cells = []
+            for key, _, signed in SIDE_BY_SIDE:
+                vals = np.array([r[method][key] for _, r in rows], dtype=float)
+                vals = np.abs(vals) if signed else vals
+                vals = vals[np.isfinite(vals)]
+                cells.append(f"{np.median(vals):9.3f} / {np.max(vals):8.3f}" if len(vals) else "—")
+            lines.append(f"{name:12s} {label:9s}" + "".join(f"{c:>20s}" for c in cells))
+        lines.append(f"{'':12s} ({len(rows)} flights)")
+    return "\n".join(lines)
+
+
+def _print_per_flight(rows, title: str) -> None:
+    print(f"\nPer flight, {title}: headless | live")
+    print(
+        f"{'preset':10s} {'seed':>4s} {'axis':>4s} "
+        + " | ".join(
+            f"{'tiltRMS':>8s} {'tiltMax':>8s} {'point':>7s} {'apo%':>8s} {'apo s':>7s}" for _ in range(2)
+        )
+    )
+    for (preset, seed, _rate, axis, _wind), r in rows:
+        cells = []
+        for method in ("eskf", "eskf-causal"):
+            e = r[method]
+            cells.append(
+                f"{_fmt(e['tilt_rms_deg'], 8, 3)} {_fmt(e['tilt_max_deg'], 8, 3)} "
+                f"{_fmt(e['point_apogee_deg'], 7)} {_fmt(e['apogee_pct_err'], 8, 3)} "
+                f"{_fmt(e['apogee_s_err'], 7, 3)}"
+            )
+        print(f"{preset:10s} {seed:4d} {axis:>4s} " + " | ".join(cells))
 
 
 def _print_tables(rows) -> None:

@@ -7,7 +7,10 @@ shared folder is absent):
   ``replay.mavio.decode.read_sensor_log`` → ``estimator.run.run`` — the same path the ground station
   replays — then apogee height vs the onboard maximum, phase event times vs the onboard states,
   the number of boosts (stages), tilt vs the onboard tilt where there is one, and our position at
-  the last GPS fix vs that fix;
+  the last GPS fix vs that fix; and the GPS truth proxy (replay/gps_truth.py) where the fixes
+  have an altitude: tilt vs the GPS flight-path tilt in coast above 100 m/s, height vs GPS height
+  liftoff → apogee, our maximum height vs the GPS apogee — the same for the flight computer's own
+  numbers beside ours, for scale;
 - MAVLink tlogs with an autopilot's own ATTITUDE (dronekit radio log, ArduPilot SITL VTOL): our
   attitude vs the autopilot's, RMS of the rotation angle between them and of the roll, pitch and
   yaw differences.
@@ -51,6 +54,12 @@ ROCKET_FLIGHTS = (
         [TEST_DATA / "altos_prometheus_cut" / "2022-06-24-serial-5115-flight-0001-TeleMetrum.csv.gz"],
     ),
     ("TARS Intrepid III", "tars", [SHARED / "tars_intrepid3"], []),
+    (
+        "AltOS TeleMega Kairos booster",
+        "altos",
+        [SHARED / "altos_kairos_booster" / "Kairos-Booster-March-TeleMega.csv"],
+        [],  # no licence stated: read from the shared folder only, never committed
+    ),
 )
 TLOGS = (
     (
@@ -84,6 +93,10 @@ class RocketResult:
     (its d(height)/dt over 2 s where the flight computer gives none), RMS."""
     descent_vd_step_mps: float = math.nan
     """… and the largest change of our vertical speed between two rows (a height reset's kick)."""
+    gps: object = None
+    """Ours against the GPS truth proxy (replay.gps_truth.GpsComparison), None without 3-D fixes."""
+    gps_onboard: object = None
+    """The flight computer's own tilt and height against the same proxy."""
     baro_resets: int = 0
     attitude: bool = True
     seconds: float = 0.0
@@ -223,8 +236,10 @@ def rocket_flight(name, label, flight, log, ref, config, slug: str) -> RocketRes
             a = a[0] if a else None
             b = b[0] if b else None
         result.event_dt[key] = (a - b) if (a is not None and b is not None) else None
-    # tilt vs onboard tilt during the ascent, where the flight computer gives one
+    # tilt vs onboard tilt during the ascent (liftoff → apogee), where the flight computer gives one
     has_tilt = np.isfinite(ref.tilt_deg)
+    if onboard["liftoff_s"] is not None and onboard["apogee_s"] is not None:
+        has_tilt &= (ref.time_s >= onboard["liftoff_s"]) & (ref.time_s <= onboard["apogee_s"])
     if has_tilt.any() and result.attitude:
         idx = np.clip(np.searchsorted(est.time_s, ref.time_s[has_tilt]), 0, len(est.time_s) - 1)
         result.tilt_rms_deg = _rms(est.tilt_deg[idx] - ref.tilt_deg[has_tilt])
@@ -239,10 +254,70 @@ def rocket_flight(name, label, flight, log, ref, config, slug: str) -> RocketRes
         i = min(int(np.searchsorted(est.time_s, t_fix[-1])), len(est.time_s) - 1)
         result.last_fix_distance_m = float(np.hypot(*(est.pos_ned_m[i, :2] - ne_fix)))
     _descent_quality(result, est, ref, ours)
+    result.gps, result.gps_onboard = _gps_proxy(log, est, ref, ours, onboard)
     result.ok = True
     result.seconds = time.perf_counter() - t0
     result.png = _plot_rocket(name, est, ref, ours, onboard, flight.report.attitude_available, slug)
     return result
+
+
+def _gps_proxy(log, est, ref, ours: dict, onboard: dict):
+    """Ours and the onboard estimate against the GPS proxy; the window (liftoff, burnout, apogee)
+    from the onboard events where the flight computer gives them, else ours."""
+    from replay.gps_truth import compare_to_gps
+
+    fix = log.gps_fix_type >= 3
+    if fix.sum() < 3:
+        return None, None
+
+    def event(key: str):
+        value = onboard.get(key) if onboard.get(key) not in (None, []) else ours.get(key)
+        return (value[0] if value else None) if isinstance(value, list) else value
+
+    liftoff, burnout, apogee = event("liftoff_s"), event("burnout_s"), event("apogee_s")
+    if liftoff is None or apogee is None:
+        return None, None
+    fixes = dict(
+        gps_time_s=log.gps_time_s[fix],
+        gps_lat_deg=log.gps_lat_deg[fix],
+        gps_lon_deg=log.gps_lon_deg[fix],
+        gps_alt_m=log.gps_alt_m[fix],
+        liftoff_s=liftoff,
+        coast_start_s=burnout if burnout is not None else liftoff,
+        apogee_s=apogee,
+    )
+    theirs = None
+    ours_vs = compare_to_gps(
+        est_time_s=est.time_s, est_tilt_deg=est.tilt_deg, est_height_m=-est.pos_ned_m[:, 2], **fixes
+    )
+    if len(ref.time_s):
+        theirs = compare_to_gps(
+            est_time_s=ref.time_s, est_tilt_deg=ref.tilt_deg, est_height_m=ref.height_m, **fixes
+        )
+    return ours_vs, theirs
+
+
+def gps_proxy_table(results: list[RocketResult]) -> str:
+    head = (
+        "| flight | tilt rms vs GPS path, ours / onboard (fix pairs) | height rms vs GPS, ours / onboard "
+        "| max height ours / onboard / GPS apogee (m) | Δ ours vs GPS apogee |"
+    )
+    lines = [head, "|" + "---|" * 5]
+    for r in results:
+        if not r.ok or r.gps is None:
+            continue
+        g, o = r.gps, r.gps_onboard
+        o_tilt = _fmt(o.tilt_rms_deg, ".1f") if o is not None else "—"
+        o_h = _fmt(o.height_rms_m, ".0f") if o is not None else "—"
+        o_max = _fmt(o.max_height_m, ".0f") if o is not None else "—"
+        d = g.max_height_m - g.gps_apogee_m
+        pct = 100 * d / g.gps_apogee_m if g.gps_apogee_m else math.nan
+        lines.append(
+            f"| {r.name} | {_fmt(g.tilt_rms_deg, '.1f')}° / {o_tilt}° ({g.tilt_pairs}) "
+            f"| {_fmt(g.height_rms_m, '.0f')} / {o_h} m | {_fmt(g.max_height_m, '.0f')} / {o_max} / "
+            f"{_fmt(g.gps_apogee_m, '.0f')} | {_fmt(d, '+.0f')} m ({_fmt(pct, '+.1f')} %) |"
+        )
+    return "\n".join(lines)
 
 
 def _onboard_vertical_speed(ref) -> np.ndarray:
@@ -494,7 +569,7 @@ def _events_text(events: dict) -> str:
 def rocket_table(results: list[RocketResult]) -> str:
     head = (
         "| flight | data | estimator | apogee ours / onboard (m) | Δ apogee | Δt liftoff | Δt burnout "
-        "| Δt apogee | Δt drogue | Δt main | Δt landing | boosts ours/onboard | tilt rms vs onboard "
+        "| Δt apogee | Δt drogue | Δt main | Δt landing | boosts ours/onboard | tilt rms vs onboard, ascent "
         "| at last fix | descent v_d rms vs onboard / max step / baro resets | attitude |"
     )
     lines = [head, "|" + "---|" * 16]
@@ -583,6 +658,12 @@ def main(argv: list[str] | None = None) -> int:
             if r.variant == "default":
                 print(f"  {r.name}: onboard {_events_text(r.onboard_events)}")
             print(f"  {r.name} [{r.variant}]: {r.warnings} import warnings; {r.seconds:.1f} s; plot {r.png}")
+    print()
+    print(
+        "GPS truth proxy (3-D fixes): tilt vs the flight path in coast above 100 m/s, height vs GPS "
+        "height liftoff → apogee, max height vs the GPS apogee"
+    )
+    print(gps_proxy_table(rockets))
     print()
     print("Autopilot tlogs: Apogee's attitude vs the autopilot's ATTITUDE (at the ATTITUDE times)")
     print(attitude_table(tlogs))

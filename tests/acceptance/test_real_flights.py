@@ -207,11 +207,24 @@ def _kairos_estimate(tmp_path: Path, *extra: str):
     d_onboard = np.interp(ref.time_s[window], est["time_s"], est["tilt_deg"]) - ref.tilt_deg[window]
     from replay.gps_truth import compare_to_gps
 
-    fix = log.gps_fix_type >= 3
     gps = compare_to_gps(
         est_time_s=est["time_s"],
         est_tilt_deg=est["tilt_deg"],
         est_height_m=-est["down_m"],
+        **_fixes(log, onboard),
+    )
+    import json
+
+    events = json.loads(est_csv.with_name("est.events.json").read_text())
+    onboard_gps = compare_to_gps(
+        est_time_s=ref.time_s, est_tilt_deg=ref.tilt_deg, est_height_m=ref.height_m, **_fixes(log, onboard)
+    )
+    return float(np.sqrt(np.mean(d_onboard**2))), gps, events, onboard, onboard_gps
+
+
+def _fixes(log, onboard) -> dict:
+    fix = log.gps_fix_type >= 3
+    return dict(
         gps_time_s=log.gps_time_s[fix],
         gps_lat_deg=log.gps_lat_deg[fix],
         gps_lon_deg=log.gps_lon_deg[fix],
@@ -220,7 +233,6 @@ def _kairos_estimate(tmp_path: Path, *extra: str):
         coast_start_s=onboard["burnout_s"][0],
         apogee_s=onboard["apogee_s"],
     )
-    return float(np.sqrt(np.mean(d_onboard**2))), gps
 
 
 @pytest.mark.slow
@@ -228,7 +240,9 @@ def test_kairos_axes_gyro_tilt_follows_the_onboard_tilt_and_the_gps_path(tmp_pat
     """The AltOS axes (replay/importers/altos.py): the estimator's gyro-only reference
     (``--filter gyro``) on the imported flight. Read as exported (a left-handed triple taken for a
     right-handed one) it was 14° RMS off the onboard tilt."""
-    rms_onboard, gps = _kairos_estimate(tmp_path, "--filter", "gyro")
+    rms_onboard, gps, _, _, onboard_gps = _kairos_estimate(tmp_path, "--filter", "gyro")
+    # the proxy itself: the flight computer's own tilt follows the GPS path (small angle of attack)
+    assert onboard_gps.tilt_rms_deg <= KAIROS_TILT_TOL_DEG, onboard_gps
     assert rms_onboard <= KAIROS_GYRO_TILT_TOL_DEG, (
         f"gyro tilt {rms_onboard:.2f}° RMS off the onboard tilt (allowed {KAIROS_GYRO_TILT_TOL_DEG}°)"
     )
@@ -246,8 +260,32 @@ def test_kairos_axes_gyro_tilt_follows_the_onboard_tilt_and_the_gps_path(tmp_pat
     "reads 130–280 m high around Mach 1 and the fusion turns that into a steeper attitude)",
 )
 def test_kairos_default_estimate_tilt_within_3_deg_of_onboard_and_gps(tmp_path: Path) -> None:
-    rms_onboard, gps = _kairos_estimate(tmp_path)
+    rms_onboard, gps, _, _, _ = _kairos_estimate(tmp_path)
     assert rms_onboard <= KAIROS_TILT_TOL_DEG and gps.tilt_rms_deg <= KAIROS_TILT_TOL_DEG, (
         f"tilt {rms_onboard:.2f}° RMS off the onboard, {gps.tilt_rms_deg:.2f}° off the GPS path "
         f"(allowed {KAIROS_TILT_TOL_DEG}°)"
     )
+
+
+KAIROS_APOGEE_REL_TOL = 0.01
+KAIROS_DROGUE_TOL_S = 0.5
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="issue 13, the filter: the height follows the barometer's transonic error (max height 3187 m "
+    "vs the GPS apogee 2928 m, +8.9 %), the drogue 1.3 s late, a main 2 s after it (onboard: at 250 s)",
+)
+def test_kairos_height_apogee_and_events_against_gps_and_onboard(tmp_path: Path) -> None:
+    """Issue 13's done-when on the Kairos booster: our maximum height within 1 % of the GPS apogee,
+    no false main, the drogue within 0.5 s of the onboard one (AltOS fires it at apogee)."""
+    _, gps, events, onboard, _ = _kairos_estimate(tmp_path)
+    problems = []
+    if abs(gps.max_height_m - gps.gps_apogee_m) > KAIROS_APOGEE_REL_TOL * gps.gps_apogee_m:
+        problems.append(f"max height {gps.max_height_m:.0f} m vs GPS apogee {gps.gps_apogee_m:.0f} m")
+    if events["main_s"] is not None and abs(events["main_s"] - onboard["main_s"]) > 5.0:
+        problems.append(f"main at {events['main_s']:.2f} s, onboard {onboard['main_s']:.2f} s")
+    if events["drogue_s"] is None or abs(events["drogue_s"] - onboard["drogue_s"]) > KAIROS_DROGUE_TOL_S:
+        problems.append(f"drogue {events['drogue_s']} s vs onboard {onboard['drogue_s']:.2f} s")
+    assert not problems, "; ".join(problems)

@@ -19,15 +19,22 @@ Sensor models (after the flight, vectorised):
 - IMU at ``imu_rate_hz``: specific force f = a − g and angular rate in the body frame, with
   the error terms of :class:`~replay.sim.rocket_config.GyroConfig`/``AccelConfig``; the gyro
   also senses the Earth's rotation (15 °/h).
-- barometer: ISA pressure at the rocket's altitude, first-order lag, bias, noise.
+- barometer: the day's pressure at the rocket's altitude (``[atmosphere]``: ISA by default), the
+  static-port error (a fraction of the dynamic pressure, a transonic bump, an α² term; none by
+  default), first-order lag, bias, noise.
 - GPS: WGS-84 lat/lon/alt (local-tangent-plane conversion with the meridian and prime-vertical
   radii at the pad), NED velocity, noise and drift, outages. **Latency:** a fix is stamped when
   it reaches the flight computer, as ArduPilot and PX4 stamp theirs — ``log.gps_time_s`` is the
   fix's valid time + ``config.sensors.gps.latency_s``, and the tlog carries it in that order.
-  An estimator compensates with a GPS delay parameter (PX4 ``EKF2_GPS_DELAY``).
+  An estimator compensates with a GPS delay parameter (PX4 ``EKF2_GPS_DELAY``). Lock lost above
+  an acceleration or a speed, rare outliers.
+- magnetometer (``[sensors.mag]``, none by default): the Earth's field through hard and soft iron.
+- rows (``[sensors.timing]``, off by default): the IMU rows thinned to 20–100 Hz with jitter and
+  gaps as telemetry delivers them; the truth is kept at exactly those rows.
 
 Everything random comes from one ``numpy.random.Generator`` per stream (wind, IMU, baro,
-GPS) spawned from ``seed``, so a seed gives the same flight bit for bit.
+GPS, then magnetometer, rows, high-g accelerometer, GPS outliers) spawned from ``seed``, so a
+seed gives the same flight bit for bit, and a preset the same flight as before those existed.
 """
 
 from __future__ import annotations
@@ -922,22 +929,18 @@ def _gps_model(
     n_out = rng.poisson(gps.dropout_rate_per_min * (t1 - t0) / 60.0) if gps.dropout_duration_s > 0 else 0
     for start in rng.uniform(t0, t1, n_out):
         outage |= (valid >= start) & (valid < start + gps.dropout_duration_s)
-    if gps.lock_loss_g > 0:
-        # lock lost while |f| > lock_loss_g, regained reacquire_s after it falls back
-        high = np.flatnonzero(np.linalg.norm(truth.specific_force_b_mps2, axis=1) > gps.lock_loss_g * G0)
-        if len(high):
-            t_high = truth.time_s[high]
-            last = np.searchsorted(t_high, valid, side="right") - 1
+    # lock lost while |f| > lock_loss_g or the speed > lock_loss_speed_mps, regained reacquire_s
+    # after it falls back
+    for limit, value in (
+        (gps.lock_loss_g * G0, np.linalg.norm(truth.specific_force_b_mps2, axis=1)),
+        (gps.lock_loss_speed_mps, np.linalg.norm(truth.vel_ned_mps, axis=1)),
+    ):
+        bad = np.flatnonzero(value > limit) if limit > 0 else np.zeros(0, dtype=np.int64)
+        if len(bad):
+            t_bad = truth.time_s[bad]
+            last = np.searchsorted(t_bad, valid, side="right") - 1
             seen = last >= 0
-            outage[seen] |= valid[seen] - t_high[last[seen]] < gps.reacquire_s
-    if gps.lock_loss_speed_mps > 0:
-        # lock lost above the speed, regained reacquire_s after the speed falls back below it
-        fast = np.flatnonzero(np.linalg.norm(truth.vel_ned_mps, axis=1) > gps.lock_loss_speed_mps)
-        if len(fast):
-            t_fast = truth.time_s[fast]
-            last = np.searchsorted(t_fast, valid, side="right") - 1
-            seen = last >= 0
-            outage[seen] |= valid[seen] - t_fast[last[seen]] < gps.reacquire_s
+            outage[seen] |= valid[seen] - t_bad[last[seen]] < gps.reacquire_s
     # During an outage the receiver reports no fix and holds its last position and velocity.
     good = np.flatnonzero(~outage)
     if len(good):
@@ -1097,6 +1100,7 @@ def simulate(
     air = _air_data(flight, truth.vel_ned_mps, nose_ned, first_index, n)
     baro_t, baro_p, baro_temp = _baro_model(config, truth, air, rng_baro)
     mag = _mag_model(config, q_nb, rng_mag)
+    gps = _gps_model(config, truth, rng_gps, rng_outlier)
     if config.sensors.timing.rate_hz:
         rows = telemetry_rows(time_s, config.sensors.timing, rng_timing)
         truth = _truth_rows(truth, rows)
@@ -1110,7 +1114,7 @@ def simulate(
         baro_pressure_pa=baro_p,
         baro_temperature_c=baro_temp,
         mag_gauss=mag,
-        **_gps_model(config, truth, rng_gps, rng_outlier),
+        **gps,
     )
     return SimulatedFlight(log=log, truth=truth, config=config, imu_errors=imu_errors)
 

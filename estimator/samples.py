@@ -124,7 +124,10 @@ class SensorLog:
             elif len(getattr(self, name)) != m:
                 raise ValueError(f"SensorLog: {name} has {len(getattr(self, name))} rows, gps_time_s {m}")
         n = len(self.imu_time_s)
-        if self.mag_gauss is None:
+        if self.mag_gauss is None or (
+            np.shape(self.mag_gauss) != (n, 3) and np.all(np.isnan(self.mag_gauss))
+        ):
+            # no magnetometer (also after dataclasses.replace() cut the IMU columns of such a log)
             self.mag_gauss = np.full((n, 3), np.nan)
         elif np.shape(self.mag_gauss) != (n, 3):
             raise ValueError(

@@ -52,3 +52,23 @@ def test_live_decoder_reads_the_mag() -> None:
     assert msg.fields_updated == 0x1FF
     sample = Decoder().decode(msg)
     np.testing.assert_allclose(sample.mag_gauss, (0.2, -0.1, 0.4), rtol=1e-6)
+
+
+def test_cutting_the_imu_columns_of_a_log_without_magnetometer_still_works() -> None:
+    from dataclasses import replace
+
+    import pytest
+
+    log = _log(40, np.random.default_rng(7), with_mag=False)
+    cut = replace(
+        log, imu_time_s=log.imu_time_s[10:], accel_mps2=log.accel_mps2[10:], gyro_rps=log.gyro_rps[10:]
+    )
+    assert cut.mag_gauss.shape == (30, 3) and np.all(np.isnan(cut.mag_gauss))
+    with_mag = _log(40, np.random.default_rng(7), with_mag=True)
+    with pytest.raises(ValueError, match=r"mag_gauss \(40, 3\) must be \(30, 3\)"):
+        replace(
+            with_mag,
+            imu_time_s=log.imu_time_s[10:],
+            accel_mps2=log.accel_mps2[10:],
+            gyro_rps=log.gyro_rps[10:],
+        )

@@ -28,7 +28,7 @@ a plain gyro integration 14° RMS off the onboard tilt, the default estimate 18�
 body frame is the right-handed (x, y, z) = (along, across, −through): accel (accel_x, accel_y,
 −accel_z), gyro (roll, pitch, −yaw), mag (mag_x, mag_y, −mag_z). (AltOS itself integrates in the
 left-handed frame with the quaternion product in world order, which undoes the mirror: its tilt
-is right.)
+is right.) The sources of all this: docs/pitfalls.md, "AltOS IMU axes".
 
 Without a usable 3-axis IMU (TeleMetrum; or a TeleMega whose IMU columns are dead, as in the
 Prometheus export) the only accelerometer is the single axial one, so the IMU is written as
@@ -83,7 +83,7 @@ STATE_TO_PHASE: dict[str, Phase | None] = {
     "stateless": None,
 }
 """AltOS flight states (ao_flight.h) → Phase. AltOS enters ``fast`` at motor burnout (coast with
-the barometer ignored, ao_flight.c) and ``drogue`` at apogee."""
+the barometer ignored: docs/pitfalls.md) and ``drogue`` at apogee."""
 
 IMU_ACCEL = ("accel_x", "accel_y", "accel_z")
 IMU_GYRO = ("gyro_roll", "gyro_pitch", "gyro_yaw")

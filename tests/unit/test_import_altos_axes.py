@@ -1,9 +1,9 @@
 """The AltOS axes: a simulated flight written as AltosUI exports it, through two boards' IMU drivers.
 
 The AltOS firmware maps each IMU chip's right-handed axes onto along/across/through by a signed
-permutation per board (``ao_pins.h``), and AltosUI's CSV writes ``accel_x/y/z`` = along, across,
-through and ``gyro_roll/pitch/yaw`` = the rates about them (docs in replay/importers/altos.py). The
-two mappings below are those of TeleMega v6 (BMI088) and v1–v3 (MPU6000/MPU9250); both have
+permutation per board, and AltosUI's CSV writes ``accel_x/y/z`` = along, across, through and
+``gyro_roll/pitch/yaw`` = the rates about them (docs/pitfalls.md, "AltOS IMU axes"). The two
+mappings below are those of TeleMega v6 (BMI088) and v1–v3 (MPU6000/MPU9250); both have
 determinant −1. Whatever the board, the import must give accelerometer and gyro in one
 right-handed frame: the gyro integrated from the pad's gravity direction then follows the true
 tilt. Read as a right-handed triple as exported, the attitude turns the wrong way.
@@ -22,7 +22,7 @@ from estimator.math.attitude import integrate_gyro
 from replay.importers import import_flight
 from replay.sim.simulate import simulate
 
-# rows: along, across, through in the chip's axes (ao_pins.h: ao_data_along(...) etc.)
+# rows: along, across, through in the chip's axes, per board (docs/pitfalls.md)
 BOARDS = {
     "telemega-v6-bmi088": np.array([[1, 0, 0], [0, -1, 0], [0, 0, 1]], dtype=float),
     "telemega-v1-mpu6000": np.array([[0, 1, 0], [1, 0, 0], [0, 0, 1]], dtype=float),

@@ -34,14 +34,14 @@ PLACEHOLDER_PAGE = """<!doctype html>
 
 def create_app(
     *,
-    pipeline: Station,
+    station: Station,
     settings: Settings,
     hub: TelemetryHub | None = None,
     on_startup: Callable[[], None] | None = None,
 ) -> FastAPI:
-    """A FastAPI app serving ``pipeline`` (a started or startable Station) as ``settings`` say."""
+    """A FastAPI app serving ``station`` (a started or startable :class:`Station`) as ``settings`` say."""
     hub = hub or TelemetryHub(max_rate_hz=settings.ws_max_rate_hz, send_timeout_s=settings.ws_send_timeout_s)
-    pipeline.attach_hub(hub)
+    station.attach_hub(hub)
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
@@ -57,10 +57,10 @@ def create_app(
         openapi_url="/api/openapi.json",
         redoc_url=None,
     )
-    app.state.pipeline = pipeline
+    app.state.station = station
     app.state.settings = settings
     app.state.hub = hub
-    install_security(app, settings, pipeline.config.sources)
+    install_security(app, settings, station.config.sources)
     for module in (status, sources, replay, flights, calibration):
         app.include_router(module.router, prefix="/api")
 

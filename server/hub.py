@@ -1,10 +1,11 @@
 """The telemetry hub: fans frames out to every websocket client, each at its own pace.
 
 Each client has one *latest-value slot* per frame type (state, events, replay) instead of a
-queue: a publisher overwrites the slot, the client's sender takes whatever is newest when it is
-ready. So a client is decimated to what it can take (and to at most ``max_rate_hz`` state frames
-per second); one whose socket stops draining has its send time out after ``send_timeout_s`` and
-is dropped. Nothing a client does can stall the publisher, the other clients or ingest.
+queue (:class:`web.latest.LatestByKey`): a publisher overwrites the slot, the client's sender
+takes whatever is newest when it is ready. So a client is decimated to what it can take (and to
+at most ``max_rate_hz`` state frames per second); one whose socket stops draining has its send
+time out after ``send_timeout_s`` and is dropped. Nothing a client does can stall the publisher,
+the other clients or ingest.
 
 Publishing is thread-safe (the estimator's receiver thread publishes) and wakes the clients at
 once: a client's state is sent the moment its period allows, never on a fixed tick. A frame's
@@ -24,6 +25,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from starlette.websockets import WebSocket, WebSocketDisconnect
+
+from web.latest import LatestByKey
 
 KINDS = ("events", "replay", "state")  # events and replay first: they are rare and small
 
@@ -57,8 +60,7 @@ def _dumps(frame: dict) -> str:
 class _Client:
     id: int
     websocket: WebSocket
-    min_period_s: float
-    slots: dict[str, _Frame] = field(default_factory=dict)
+    slots: LatestByKey[str, _Frame]
     wake: asyncio.Event = field(default_factory=asyncio.Event)
     sent: int = 0
     connected_s: float = field(default_factory=time.monotonic)
@@ -128,7 +130,7 @@ class TelemetryHub:
 
     def _offer(self, kind: str, frame: _Frame) -> None:
         for client in self._clients.values():
-            client.slots[kind] = frame
+            client.slots.offer(kind, frame)
             client.wake.set()
 
     def status(self) -> dict:
@@ -145,11 +147,16 @@ class TelemetryHub:
         if self._loop is None:
             self._loop = asyncio.get_running_loop()
         rate = self.max_rate_hz if rate_hz is None else max(0.5, min(float(rate_hz), self.max_rate_hz))
-        client = _Client(self._next_id, websocket, 1.0 / rate)
+        slots: LatestByKey[str, _Frame] = LatestByKey(
+            {kind: 1.0 / rate if kind == "state" else 0.0 for kind in KINDS}
+        )
+        client = _Client(self._next_id, websocket, slots)
         self._next_id += 1
         with self._lock:
-            client.slots.update(self._latest)
-        if client.slots:
+            latest = dict(self._latest)
+        for kind, frame in latest.items():
+            slots.offer(kind, frame)
+        if latest:
             client.wake.set()
         self._clients[client.id] = client
         reader = asyncio.create_task(self._read(client))
@@ -170,23 +177,18 @@ class TelemetryHub:
             return
 
     async def _send_loop(self, client: _Client, reader: asyncio.Task) -> None:
-        last_state = -1e9
         while not reader.done():
-            waiter = asyncio.ensure_future(client.wake.wait())
-            done, _ = await asyncio.wait({waiter, reader}, return_when=asyncio.FIRST_COMPLETED)
-            if reader in done:
+            wait_s = client.slots.wait_s(time.monotonic())
+            if wait_s is None or wait_s > 0:  # nothing due: sleep until a frame comes or one falls due
+                waiter = asyncio.ensure_future(client.wake.wait())
+                done, _ = await asyncio.wait(
+                    {waiter, reader}, timeout=wait_s, return_when=asyncio.FIRST_COMPLETED
+                )
                 waiter.cancel()
-                return
-            client.wake.clear()
-            for kind in KINDS:
-                if kind == "state" and "state" in client.slots:
-                    delay = last_state + client.min_period_s - time.monotonic()
-                    if delay > 0:
-                        await asyncio.sleep(delay)  # the slot may be overwritten meanwhile: newest wins
-                    last_state = time.monotonic()
-                frame = client.slots.pop(kind, None)
-                if frame is None:
-                    continue
+                if reader in done:
+                    return
+                client.wake.clear()
+            for _kind, frame in client.slots.take_due(time.monotonic()):
                 try:
                     text = frame.text
                 except (ValueError, TypeError):

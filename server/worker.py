@@ -41,6 +41,8 @@ from collections.abc import Callable, Sequence
 from multiprocessing.connection import Connection
 from typing import Any
 
+from web.latest import RateCap
+
 DEFAULT_FACTORY = "estimator.filter:Estimator"
 _PARENT_CHECK_S = 0.5
 
@@ -142,7 +144,7 @@ def _freeze_after_full_collection(phase: str, info: dict) -> None:
         gc.freeze()
 
 
-def _die_with_parent() -> None:
+def die_with_parent() -> None:
     """Linux: have the kernel kill this process when the station dies (even by kill -9)."""
     if sys.platform.startswith("linux"):
         try:
@@ -184,7 +186,7 @@ def worker_main(
         in_q = PipeQueue(in_q)  # the pipe ends the station passes (see PipeQueue)
     if isinstance(out_q, Connection):
         out_q = PipeQueue(out_q)
-    _die_with_parent()
+    die_with_parent()
     try:
         factory = _load_factory(factory_spec)
         est = _make(factory, config)
@@ -199,8 +201,7 @@ def worker_main(
     gen = 0
     processed = -1
     max_altitude_m = -math.inf
-    pending = None  # (idx, state, recv_time_s, extras) not yet sent
-    last_emit = 0.0
+    latest: RateCap[tuple] = RateCap(min_emit_period_s)  # (idx, state, recv_time_s, extras) not yet sent
     last_phase = None
     last_events: dict | None = None
     may_emit = True
@@ -209,8 +210,8 @@ def worker_main(
     parent = os.getppid()
     while True:
         timeout = _PARENT_CHECK_S
-        if pending is not None and may_emit:  # held only by the rate cap: sent when it has passed
-            timeout = max(0.0, min(timeout, last_emit + min_emit_period_s - time.monotonic()))
+        if may_emit and latest.pending:  # held only by the rate cap: sent when it has passed
+            timeout = min(timeout, latest.wait_s(time.monotonic()))
         try:
             msg = in_q.get(timeout=timeout)
         except (EOFError, OSError):
@@ -218,10 +219,9 @@ def worker_main(
         except queue.Empty:
             if os.getppid() != parent:
                 return  # the station was killed (kill -9): do not linger as an orphan
-            if pending is not None and may_emit:
+            pending = latest.take(time.monotonic()) if may_emit else None
+            if pending is not None:
                 out_q.put(("state", gen, *pending))
-                pending = None
-                last_emit = time.monotonic()
             continue
         kind = msg[0]
         if kind == "stop":
@@ -232,7 +232,7 @@ def worker_main(
                 pickle.loads(blob) if blob is not None else (_make(factory, config), -math.inf)
             )
             processed = idx
-            pending = None
+            latest.clear()
             last_phase = None
             last_events = None
             continue
@@ -259,7 +259,7 @@ def worker_main(
                 if altitude_m > max_altitude_m:
                     max_altitude_m = altitude_m
                 extras = {"max_altitude_m": max_altitude_m, "rocket_axis_b": _axis(est)}
-                pending = (processed, state, getattr(sample, "recv_time_s", math.nan), extras)
+                latest.offer((processed, state, getattr(sample, "recv_time_s", math.nan), extras))
                 if state.phase != last_phase:
                     phase_changed = last_phase is not None or phase_changed
                     last_phase = state.phase
@@ -277,14 +277,15 @@ def worker_main(
         if events is not None and events != last_events:
             last_events = events
             out_q.put(("events", gen, events))
-        if not may_emit or pending is None:
+        if not may_emit or not latest.pending:
             continue
-        since = time.monotonic() - last_emit
-        caught_up = not in_q.waiting()
-        if phase_changed or since >= emit_period_s or (caught_up and since >= min_emit_period_s):
+        # Behind (more input waiting): one state per emit_period_s; caught up: at once, capped at
+        # min_emit_period_s; a phase change: at once.
+        period_s = min_emit_period_s if not in_q.waiting() else emit_period_s
+        now = time.monotonic()
+        pending = latest.take_now(now) if phase_changed else latest.take(now, min(period_s, emit_period_s))
+        if pending is not None:
             out_q.put(("state", gen, *pending))
-            pending = None
-            last_emit = time.monotonic()
 
 
 # ---------------------------------------------------------------------------------------------------

@@ -1,12 +1,12 @@
 """The viser 3D scene of a flight: rocket, trail, pad, predictions, cameras.
 
 :class:`RocketScene` owns every node under ``/apogee`` of one :class:`viser.ViserServer`.
-The server calls :meth:`RocketScene.update` with each :class:`FlightState` the estimator
-returns, from any thread (viser's setters are thread-safe). States are drawn at most
-``max_draw_hz`` (60) times a second, each draw one ``server.atomic()`` group; a state that
-arrives sooner is kept as pending and a background thread draws it when the period is up, so
-the newest state is always drawn and a 400 Hz stream costs ~60 draws/s (~4 µs per call that
-only stores). viser sends what changed at about 60 frames/s.
+The station calls :meth:`RocketScene.update` with each :class:`FlightState` the estimator
+returns, from any thread (viser's setters are thread-safe). The call only stores the state; the
+scene's draw thread draws the newest one at most ``max_draw_hz`` (60) times a second, each draw
+one ``server.atomic()`` group — the scene's one throttle (:class:`web.latest.RateCap`), so a
+400 Hz stream costs ~60 draws/s and a few µs per call. viser sends what changed at about 60
+frames/s.
 
 World frame: NED from the pad, up = ``-z`` (see :mod:`web.geometry`). The drawn rocket stands
 on its tail at the estimated position and is enlarged (GUI "Rocket size ×", default 8) so that
@@ -47,6 +47,7 @@ from web.geometry import (
     rotation_between,
     world_from_ned,
 )
+from web.latest import RateCap
 
 ROCKET_COLOR = (235, 80, 20)
 """Body tube colour (orange); the browser tests look for it in the canvas."""
@@ -135,9 +136,10 @@ class RocketScene:
         self._rocket_q = np.array([1.0, 0.0, 0.0, 0.0])
         self._updates = 0
         self._received = 0
-        self._draw_period_s = 1.0 / max_draw_hz
-        self._last_draw_s = -math.inf
-        self._pending: tuple[FlightState, Sequence[float] | np.ndarray | None] | None = None
+        self._latest: RateCap[tuple[FlightState, Sequence[float] | np.ndarray | None]] = RateCap(
+            1.0 / max_draw_hz
+        )
+        """The state to draw next (with the vehicle's attitude), and when the last was drawn."""
         self._cone_scale: tuple[float, float, float] | None = None
         self._wake = threading.Event()
         self._closed = threading.Event()
@@ -381,28 +383,22 @@ class RocketScene:
     def update(self, state: FlightState, *, vehicle_q_nb: Sequence[float] | np.ndarray | None = None) -> None:
         """Take one estimated state (and the vehicle's own attitude, when it sends one).
 
-        Drawn at once when the last draw is older than ``1/max_draw_hz``; otherwise kept as
-        the pending state, which a background thread draws when the period is up (so the
-        newest state is always drawn, and a 400 Hz stream costs ~60 draws/s).
+        Only stored (a few µs: the caller is the estimator's receiver thread): the scene's draw
+        thread draws the newest state as soon as the last draw is ``1/max_draw_hz`` old, so a
+        400 Hz stream costs ~60 draws/s. :meth:`flush` draws it at once.
         """
         pos = np.asarray(state.pos_ned_m, dtype=np.float64)
         if pos.shape != (3,) or not np.all(np.isfinite(pos)):
             raise ValueError(f"RocketScene.update: pos_ned_m must be 3 finite numbers, got {state.pos_ned_m}")
         with self._lock:
-            self._pending = (state, vehicle_q_nb)
+            self._latest.offer((state, vehicle_q_nb))
             self._received += 1
-            due = time.monotonic() - self._last_draw_s >= self._draw_period_s
-            if due:
-                self._draw_pending()
-            else:
-                self._start_flusher()
-        if due:
-            self._move_cameras()
+            self._start_flusher()
 
     def flush(self) -> None:
         """Draw the pending state now (if any)."""
         with self._lock:
-            self._draw_pending()
+            self._draw(self._latest.take_now(time.monotonic()))
         self._move_cameras(force=True)
 
     def close(self) -> None:
@@ -422,11 +418,12 @@ class RocketScene:
             self._wake.clear()
             if self._closed.is_set():
                 return
-            delay = self._last_draw_s + self._draw_period_s - time.monotonic()
-            if delay > 0:
+            with self._lock:
+                delay = self._latest.wait_s(time.monotonic())
+            if delay:
                 time.sleep(delay)
             with self._lock:
-                drew = self._draw_pending()
+                drew = self._draw(self._latest.take_now(time.monotonic()))
             if drew:
                 self._move_cameras()
             self._pay_camera_move()
@@ -445,13 +442,16 @@ class RocketScene:
             time.sleep(delay)
         self._move_cameras(force=True)
 
-    def _draw_pending(self) -> bool:
-        """Draw ``self._pending`` (caller holds the lock). Returns whether there was one."""
-        if self._pending is None:
+    @property
+    def _last_draw_s(self) -> float:
+        """When the last state was drawn (``time.monotonic``)."""
+        return self._latest.last_s
+
+    def _draw(self, item: tuple[FlightState, Sequence[float] | np.ndarray | None] | None) -> bool:
+        """Draw a taken state (caller holds the lock). Returns whether there was one."""
+        if item is None:
             return False
-        state, vehicle_q_nb = self._pending
-        self._pending = None
-        self._last_draw_s = time.monotonic()
+        state, vehicle_q_nb = item
         pos = np.asarray(state.pos_ned_m, dtype=np.float64)
         q_nb = quat.normalize(np.asarray(state.q_nb, dtype=np.float64))
         p_world = world_from_ned(pos)
@@ -581,7 +581,7 @@ class RocketScene:
             self._landing_marker.visible = False
             self._vehicle.visible = False
             self._tilt_cone.visible = False
-            self._pending = None
+            self._latest.clear()
 
     # ---------------------------------------------------------------- cameras
 

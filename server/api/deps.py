@@ -14,7 +14,7 @@ TOKEN_COOKIE = "apogee_token"
 
 
 def get_station(request: Request) -> Station:
-    return request.app.state.pipeline
+    return request.app.state.station
 
 
 def get_settings(request: Request) -> Settings:

@@ -51,11 +51,11 @@ def add_serving_arguments(parser: argparse.ArgumentParser) -> None:
 
 def serve(config: StationConfig, args: argparse.Namespace) -> int:
     """Start the ground station as ``args`` say, print its URL, serve until Ctrl-C/SIGTERM."""
-    from server.ground_station import GroundStation
+    from server.station_server import StationServer
 
     if not 0 <= args.port <= 65535:
         raise ValueError(f"--port {args.port} is out of range 0-65535")
-    station = GroundStation(
+    station = StationServer(
         config,
         host=args.host,
         port=args.port,

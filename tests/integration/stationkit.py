@@ -23,9 +23,9 @@ TOY = "toy_estimator:ToyEstimator"
 
 @contextlib.contextmanager
 def running_station(config, **kwargs):
-    from server.ground_station import GroundStation
+    from server.station_server import StationServer
 
-    gs = GroundStation(
+    gs = StationServer(
         config, host=kwargs.pop("host", "127.0.0.1"), port=0, viser=kwargs.pop("viser", False), **kwargs
     )
     gs.start_background()

@@ -128,7 +128,9 @@ def test_replay_jumps_to_apogee_and_the_library_exports_the_flight(tmp_path, sim
     config = StationConfig(replay_file=tlog, flights_dir=tmp_path / "flights", start_paused=True)
     with running_station(config) as gs:
         c = httpx.Client(base_url=gs.url, timeout=60)
-        wait_until(lambda: gs.station.hindsight is not None, 60, "the headless events")
+        headless = gs.station.replay.headless
+        wait_until(lambda: headless.events is not None, 60, "the headless events")
+        assert headless.pid not in (None, os.getpid()), "the headless estimate runs in its own process"
         events = c.get("/api/replay").json()["events"]
         assert abs(events["apogee_s"] - truth["apogee_s"]) < 0.5, (events, truth)
         reader = FrameReader(ws_url(gs))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import time
 
 import httpx
@@ -11,6 +12,7 @@ from stationkit import TOY, FrameReader, running_station, wait_until, ws_url
 from test_station_live import boost_stream
 
 from replay.mavio.decode import read_sensor_log
+from server.headless_events import HeadlessEvents
 from server.station import StationConfig
 
 
@@ -128,7 +130,9 @@ def test_seeks_while_playing_are_not_counted_as_radio_loss(tmp_path, flight) -> 
 
 def test_jump_to_a_known_event(tmp_path, flight) -> None:
     with running_station(replay_config(tmp_path, flight, start_paused=True)) as gs:
-        gs.station.hindsight = {"liftoff_s": 1.0, "apogee_s": 7.5, "burnout_s": [3.0]}
+        known = HeadlessEvents(flight)  # not started: its answer given here
+        known.events = {"liftoff_s": 1.0, "apogee_s": 7.5, "burnout_s": [3.0]}
+        gs.station.replay.headless = known
         c = httpx.Client(base_url=gs.url)
         assert c.post("/api/replay/jump", json={"event": "apogee"}).json()["cursor_s"] == 7.5
         assert c.post("/api/replay/jump", json={"event": "burnout", "lead_s": 0.5}).json()["cursor_s"] == 2.5
@@ -158,3 +162,15 @@ def test_replay_refuses_live_sources_and_bad_files(tmp_path, flight) -> None:
         ReplayData.load(junk)
     with pytest.raises(ValueError, match="no such file"):
         ReplayData.load(tmp_path / "missing.tlog")
+
+
+def test_headless_events_run_in_a_spawned_process_and_say_why_they_failed(tmp_path) -> None:
+    """The headless estimate (numba kernels, the GIL held for seconds) never runs in the station's process."""
+    headless = HeadlessEvents(tmp_path / "missing.tlog").start()
+    try:
+        assert headless.pid not in (None, os.getpid())
+        wait_until(lambda: headless.note is not None or headless.events is not None, 60, "the child's answer")
+    finally:
+        headless.stop()
+    assert headless.events is None
+    assert "missing.tlog" in headless.note and "\n" not in headless.note, headless.note

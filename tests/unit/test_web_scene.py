@@ -63,8 +63,9 @@ def test_trail_is_chunked_coloured_by_phase_and_capped(server):
     for i in range(n):
         phase = Phase.BOOST if i < 500 else Phase.COAST
         scene.update(_state(i * 0.01, (0.0, 0.0, -1.0 * i), phase=phase))
+        scene.flush()
     trail = scene._trail
-    assert scene.updates == n, f"every state drawn with max_draw_hz=1e9: {scene.updates}/{n}"
+    assert scene.updates == n, f"every state flushed is drawn: {scene.updates}/{n}"
     assert trail.points_total == pytest.approx(n / 2, abs=2), trail.points_total
     assert len(trail.chunks) == 3, f"cap of 3 closed chunks, got {len(trail.chunks)}"
     assert all(c.points.shape == (TRAIL_CHUNK, 2, 3) for c in trail.chunks)
@@ -79,12 +80,14 @@ def test_trail_is_chunked_coloured_by_phase_and_capped(server):
 def test_predictions_and_tilt_cone_show_and_hide(server):
     scene = RocketScene(server, max_draw_hz=1e9)
     scene.update(_state(0.0, (0, 0, -100), apogee=2500.0, landing=(120.0, -40.0), sigma=3.0))
+    scene.flush()
     assert scene._apogee_marker.visible and np.allclose(scene._apogee_marker.position, (0, 0, -2500))
     assert scene._landing_marker.visible and np.allclose(scene._landing_marker.position[:2], (120, -40))
     assert scene._tilt_cone.visible
     sy = scene._tilt_cone.scale[1] / scene._tilt_cone.scale[0]
     assert sy == pytest.approx(math.tan(math.radians(6.0)), rel=1e-6), "cone half-angle = 2σ"
     scene.update(_state(0.1, (0, 0, -101), sigma=math.nan))
+    scene.flush()
     assert not scene._apogee_marker.visible and not scene._landing_marker.visible
     assert not scene._tilt_cone.visible
     scene.close()
@@ -93,9 +96,11 @@ def test_predictions_and_tilt_cone_show_and_hide(server):
 def test_vehicle_ghost_only_when_the_vehicle_sends_attitude(server):
     scene = RocketScene(server, max_draw_hz=1e9)
     scene.update(_state(0.0, (0, 0, -1)))
+    scene.flush()
     assert not scene._vehicle.visible
     q = quat.exp(np.array([0.0, 0.3, 0.0]))
     scene.update(_state(0.1, (0, 0, -2)), vehicle_q_nb=q)
+    scene.flush()
     assert scene._vehicle.visible and np.allclose(scene._vehicle.wxyz, q)
     scene.close()
 

@@ -42,7 +42,7 @@ def bind_http_socket(host: str, port: int) -> socket.socket:
     return sock
 
 
-class GroundStation:
+class StationServer:
     """A :class:`Station` served over HTTP/websocket with its viser 3D scene.
 
     Args:
@@ -83,7 +83,7 @@ class GroundStation:
         except BaseException:
             self._cleanup()
             raise
-        self.app = create_app(pipeline=self.station, settings=self.settings, on_startup=self._announce)
+        self.app = create_app(station=self.station, settings=self.settings, on_startup=self._announce)
         self._ready = threading.Event()
         # Everything made so far (modules, dialect classes, numpy, FastAPI, viser) lives as long as the
         # process: keep it out of the cyclic collector's full passes, which otherwise pause every thread
@@ -166,7 +166,7 @@ class GroundStation:
         return 0
 
     # -- background (tests, benchmarks) ----------------------------------------------------------
-    def start_background(self, timeout_s: float = 30.0) -> GroundStation:
+    def start_background(self, timeout_s: float = 30.0) -> StationServer:
         server = self._uvicorn()
         self._thread = threading.Thread(
             target=server.run, kwargs={"sockets": [self._sock]}, name="uvicorn", daemon=True
@@ -187,7 +187,7 @@ class GroundStation:
             self._thread.join(10.0)
         self._cleanup()
 
-    def __enter__(self) -> GroundStation:
+    def __enter__(self) -> StationServer:
         return self
 
     def __exit__(self, *exc: object) -> None:

@@ -1,0 +1,91 @@
+"""The replayed file's flight events from the headless estimate, computed in a spawned process.
+
+A replay can jump to an event the live estimator has not reached yet: the headless estimate of
+the whole file (:func:`estimator.run.run`, with its hindsight pass) knows them all. It runs in
+its own process for the reason the estimator worker does (``server.worker``): its numba kernels
+hold the GIL for long stretches, and on a thread of the station they would delay the receive
+threads, the dispatcher and the websocket. The process is spawned (no fork of a threaded
+process), dies with the station (``PR_SET_PDEATHSIG``), and sends one message back: the events
+dict, or the one-line reason there are none.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing as mp
+import threading
+from multiprocessing.connection import Connection
+from pathlib import Path
+
+
+def headless_events_main(path: str, conn: Connection) -> None:
+    """The child: estimate ``path`` headless, send ``("events", dict)`` or ``("error", reason)``."""
+    from server.worker import die_with_parent
+
+    die_with_parent()
+    try:
+        from estimator.run import run
+        from replay.mavio.decode import read_sensor_log
+
+        events = run(read_sensor_log(Path(path))).events
+        conn.send(("events", events.to_dict() if hasattr(events, "to_dict") else dict(events)))
+    except Exception as exc:  # the live events still work; say why these are missing
+        conn.send(("error", f"{type(exc).__name__}: {exc}"))
+    finally:
+        conn.close()
+
+
+class HeadlessEvents:
+    """Starts the child, waits for its answer on a thread (a pipe read: no GIL held), ends it on stop.
+
+    :attr:`events` is None until the answer came (or for ever, with :attr:`note` saying why).
+    """
+
+    def __init__(self, path: Path, *, start_method: str = "spawn") -> None:
+        self.path = Path(path)
+        self.events: dict | None = None
+        self.note: str | None = None
+        self._ctx = mp.get_context(start_method)
+        self._proc: mp.process.BaseProcess | None = None
+        self._conn: Connection | None = None
+        self._thread = threading.Thread(target=self._wait, name="headless-events", daemon=True)
+
+    def start(self) -> HeadlessEvents:
+        reader, writer = self._ctx.Pipe(duplex=False)
+        self._proc = self._ctx.Process(
+            target=headless_events_main, args=(str(self.path), writer), name="apogee-headless", daemon=True
+        )
+        self._proc.start()
+        writer.close()  # the child's end: closed here, so the read sees EOF if the child dies
+        self._conn = reader
+        self._thread.start()
+        return self
+
+    @property
+    def pid(self) -> int | None:
+        return None if self._proc is None else self._proc.pid
+
+    def _wait(self) -> None:
+        try:
+            kind, value = self._conn.recv()
+        except (EOFError, OSError):
+            if self.note is None:
+                code = None if self._proc is None else self._proc.exitcode
+                self.note = f"the headless estimate's process ended without an answer (exit code {code})"
+            return
+        if kind == "events":
+            self.events = value
+        else:
+            self.note = value
+
+    def stop(self) -> None:
+        proc = self._proc
+        if proc is not None and proc.is_alive():
+            self.note = self.note or "stopped before it finished"
+            proc.kill()
+            proc.join(2.0)
+        if self._thread.is_alive():
+            self._thread.join(2.0)  # the child gone, its read ends (EOF)
+        if self._conn is not None:
+            with contextlib.suppress(OSError):
+                self._conn.close()

@@ -1,0 +1,130 @@
+"""Publishing: the estimator worker's states and events → the websocket hub and the viser scene.
+
+The worker's receiver thread calls :meth:`Publisher.on_state` for each state it delivers. Nothing
+here waits: the hub keeps the newest frame per client and builds its JSON only for the frames it
+sends (:meth:`server.hub.TelemetryHub.publish_lazy`); the scene keeps the newest state and draws
+at most 60 a second (:meth:`web.scene.RocketScene.update`) — each rate capped once, by
+:mod:`web.latest`. A state frame carries, beside the state, what ingest knows at that moment (the
+GPS fix, the link summary, the vehicle's own attitude, the flight computer's estimate at the
+state's time) and the rocket axis: the configured one, else the estimator's once it found it.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import time
+from typing import Any
+
+from server.frames import events_frame, state_frame
+from server.ingest import Ingest
+from server.replay_control import ReplayControl
+
+
+class Publisher:
+    """What the station shows: the newest state and events, to the hub and the scene when attached.
+
+    Args:
+        ingest: the dispatcher's side (GPS fix, vehicle attitude, onboard track).
+        replay: the replay control, or None live (a state's sample age is then wall-clock age).
+        rocket_axis_b: the configured nose direction in the IMU frame; None = the estimator's.
+    """
+
+    def __init__(
+        self,
+        ingest: Ingest,
+        replay: ReplayControl | None,
+        *,
+        rocket_axis_b: tuple[float, float, float] | None = None,
+    ) -> None:
+        self.ingest = ingest
+        self.replay = replay
+        self.hub = None
+        self.scene = None
+        self._configured_axis_b = rocket_axis_b
+        self.axis_b: tuple[float, ...] | None = rocket_axis_b
+        """The axis the frames use: the configured one, else the estimator's once it found it."""
+        self._scene_axis_b: tuple[float, ...] | None = rocket_axis_b
+        """The axis the scene draws along (it was created with the configured one, or +x)."""
+        self.latest: tuple[Any, float, dict] | None = None
+        """The newest (state, recv_time_s, extras) from the worker."""
+        self.events: dict = {}
+        self.known_events: dict = {}
+        """Each event's first non-empty value since the start (kept through seeks: jump targets)."""
+        self.max_altitude_m: float | None = None
+        self.link_brief: dict = {}
+        """The link summary the state frames carry (refreshed by the station's housekeeping)."""
+        self.scene_errors = 0
+
+    @property
+    def latest_state(self):
+        return None if self.latest is None else self.latest[0]
+
+    # -- the worker's callbacks (its receiver thread) ----------------------------------------------
+    def on_state(self, state, recv_time_s: float, extras: dict) -> None:
+        self.latest = (state, recv_time_s, extras)
+        if self.replay is not None:
+            self.replay.state_made(state.time_s)
+        detected = extras.get("rocket_axis_b")
+        if self._configured_axis_b is None and detected is not None and math.hypot(*detected) > 0.5:
+            self.axis_b = tuple(detected)  # the estimator's, once it has found it on the pad
+        max_alt = extras.get("max_altitude_m")
+        if max_alt is not None and math.isfinite(max_alt):
+            known = self.max_altitude_m
+            self.max_altitude_m = max_alt if known is None else max(known, max_alt)
+        else:
+            max_alt = None
+        vehicle_q = self.ingest.decoder.vehicle_q_nb
+        if self.hub is not None:
+            liftoff = self.events.get("liftoff_s")
+            frame = functools.partial(  # built only if a client sends it (most are decimated away)
+                state_frame,
+                state,
+                rocket_axis_b=self.axis_b or (1.0, 0.0, 0.0),
+                max_altitude_m=max_alt,
+                liftoff_s=liftoff if liftoff is not None and liftoff <= state.time_s else None,
+                gps=self.ingest.gps,
+                link=self.link_brief,
+                sample_age_s=self._sample_age_s(recv_time_s),
+                vehicle_q_nb=vehicle_q,
+                onboard=self.ingest.onboard.at(state.time_s),
+            )
+            self.hub.publish_lazy("state", frame)
+        if self.scene is not None:
+            self._draw(state, vehicle_q)
+
+    def _draw(self, state, vehicle_q) -> None:
+        try:
+            axis = self.axis_b
+            if axis is not None and axis != self._scene_axis_b:
+                self._scene_axis_b = axis
+                self.scene.set_rocket_axis(axis)
+            self.scene.update(state, vehicle_q_nb=vehicle_q)  # the scene's one rate cap (60 draws/s)
+        except Exception:
+            self.scene_errors += 1
+
+    def _sample_age_s(self, recv_time_s: float) -> float | None:
+        """Age of the newest sample: live, since it was received (wall clock); replay, behind the cursor."""
+        if self.replay is not None:
+            return self.replay.sample_age_s()
+        return time.time() - recv_time_s if math.isfinite(recv_time_s) else None
+
+    def on_events(self, events: dict) -> None:
+        self.events = events
+        for k, v in events.items():
+            if v not in (None, []) and self.known_events.get(k) in (None, []):
+                self.known_events[k] = v
+        if self.hub is not None:
+            self.hub.publish(events_frame(events))
+
+    def on_reset(self) -> None:
+        """After a backwards seek or a worker restart: the newest state and events are stale."""
+        self.latest = None
+        self.events = {}
+        if self.hub is not None:
+            self.hub.clear("state")
+        if self.scene is not None:
+            try:
+                self.scene.reset()
+            except Exception:
+                self.scene_errors += 1

@@ -1,0 +1,253 @@
+"""Replay control: a tlog decoded once, released at the replay clock's pace, and the events to jump to.
+
+A replay is the live station with a :class:`ReplayFeeder` in place of the sources: the tlog is
+decoded once at start (:class:`ReplayData`), its samples feed the estimator worker as the shared
+:class:`~replay.clock.ReplayClock` passes them, and its raw packets go through the dispatcher at
+the same pace (link counters, vehicle attitude, GPS status behave as live).
+:class:`ReplayControl` owns the clock (one cursor shared by every browser: play, pause, seek,
+speed, jump), the feeder, and the events of the headless estimate of the whole file
+(:class:`~server.headless_events.HeadlessEvents`, a spawned process).
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from estimator.samples import ImuSample
+from replay.clock import ReplayClock
+from replay.mavio.decode import Decoder
+from replay.mavio.tlog import TlogStats, read_tlog
+from server.framing import Packet, PacketParser
+from server.headless_events import HeadlessEvents
+from server.worker import SampleHistory
+
+
+@dataclass(slots=True)
+class ReplayData:
+    """A tlog decoded for replay: raw packets with their vehicle time, and the vehicle's samples."""
+
+    path: Path
+    raws: list[bytes]
+    packet_time_s: list[float]
+    """Vehicle time of each packet: the latest IMU time at or before it (non-decreasing)."""
+    samples: list[Any]
+    sample_time_s: list[float]
+    stats: TlogStats
+
+    @staticmethod
+    def load(path: Path) -> ReplayData:
+        path = Path(path)
+        if not path.is_file():
+            raise ValueError(f"replay file {path}: no such file")
+        stats = TlogStats()
+        decoder = Decoder()
+        raws: list[bytes] = []
+        ptimes: list[float] = []
+        samples: list[Any] = []
+        stimes: list[float] = []
+        t_imu = -math.inf
+        for record in read_tlog(path, stats=stats):
+            sample = decoder.decode(record.msg)
+            if isinstance(sample, ImuSample):
+                t_imu = max(t_imu, sample.time_s)
+            raws.append(record.raw)
+            ptimes.append(t_imu)
+            if sample is not None:
+                samples.append(sample)
+                stimes.append(t_imu)
+        if not math.isfinite(t_imu):
+            raise ValueError(
+                f"replay file {path}: no IMU messages of a vehicle ({stats.messages} messages read)"
+            )
+        first = next(t for t in ptimes if math.isfinite(t))
+        ptimes = [first if not math.isfinite(t) else t for t in ptimes]
+        stimes = [first if not math.isfinite(t) else t for t in stimes]
+        return ReplayData(path, raws, ptimes, samples, stimes, stats)
+
+
+class ReplayFeeder:
+    """Releases a replay's raw packets to the dispatcher as the clock passes them."""
+
+    def __init__(self, data: ReplayData, clock: ReplayClock, sink: Callable[[list[Packet]], None]) -> None:
+        self.data = data
+        self.clock = clock
+        self._sink = sink
+        self.parser = PacketParser(source_id=0)
+        self.released = 0
+        self._pos = 0
+        self._gen = clock.generation
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="replay-feeder", daemon=True)
+
+    def start(self) -> ReplayFeeder:
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(2.0)
+
+    def _run(self) -> None:
+        times = self.data.packet_time_s
+        while not self._stop.is_set():
+            clock = self.clock
+            cursor = clock.cursor_s
+            if clock.generation != self._gen:
+                self._gen = clock.generation
+                self._pos = bisect.bisect_right(times, cursor)
+                continue
+            end = min(bisect.bisect_right(times, cursor), self._pos + 500)
+            if self._pos < end:
+                packets: list[Packet] = []
+                now = time.time()
+                for i in range(self._pos, end):
+                    for p in self.parser.feed(self.data.raws[i], now):
+                        packets.append(_with_index(p, i))
+                self._pos = end
+                self.released += len(packets)
+                self._sink(packets)
+                continue
+            if self._pos >= len(times):
+                clock.wait_for_change(0.1)
+            else:
+                clock.wait_for_change(min(0.02, max(0.001, clock.wall_time_until(times[self._pos]))))
+
+    def status(self) -> dict:
+        c = self.parser.counts
+        return {
+            "id": 0,
+            "conn": str(self.data.path),
+            "kind": "tlog",
+            "connected": True,
+            "alive": self._thread.is_alive(),
+            "packets": c.packets,
+            "bytes": c.bytes,
+            "bad_bytes": c.bad_bytes + self.data.stats.bad_bytes,
+            "bad_crc": c.bad_crc + self.data.stats.bad_crc,
+            "drops": 0,
+            "last_error": None,
+        }
+
+
+def _with_index(p: Packet, index: int) -> Packet:
+    return Packet(
+        p.raw, p.msg, p.recv_time_s, p.source_id, p.system_id, p.component_id, p.seq, p.msg_id, index
+    )
+
+
+class ReplayControl:
+    """The replay's clock, feeder and jump targets.
+
+    Args:
+        data: the decoded file.
+        speed, paused: how the replay starts.
+        sink: where the feeder releases raw packets (the dispatcher's blocking sink).
+        on_seek: called with the number of samples before the new cursor after a seek (or a play
+            from the end): derived state is rebuilt there (decoder, onboard track, estimator).
+        headless_events: estimate the whole file headless in a spawned process (jump targets).
+    """
+
+    def __init__(
+        self,
+        data: ReplayData,
+        *,
+        speed: float | str = 1.0,
+        paused: bool = False,
+        sink: Callable[[list[Packet]], None],
+        on_seek: Callable[[int], None],
+        headless_events: bool = True,
+    ) -> None:
+        self.data = data
+        self.history = SampleHistory(data.samples, data.sample_time_s)
+        times = data.packet_time_s
+        self.clock = ReplayClock(times[0], times[-1], speed=speed, paused=paused)
+        self.feeder = ReplayFeeder(data, self.clock, sink)
+        self.headless = HeadlessEvents(data.path) if headless_events else None
+        self._on_seek = on_seek
+        self._generation = self.clock.generation
+        self._lock = threading.Lock()
+
+    def start(self) -> ReplayControl:
+        self.feeder.start()
+        if self.headless is not None:
+            self.headless.start()
+        return self
+
+    def stop(self) -> None:
+        self.feeder.stop()
+        if self.headless is not None:
+            self.headless.stop()
+
+    # -- what the estimator worker may be fed ------------------------------------------------------
+    def worker_limit(self) -> int:
+        """How many samples the worker may have: up to the cursor (all, as fast as possible)."""
+        clock = self.clock
+        if clock.as_fast_as_possible and not clock.paused:
+            return len(self.history)
+        return self.history.count_until(clock.cursor_s)
+
+    def worker_wait(self, next_index: int) -> None:
+        """Sleep until sample ``next_index`` may be fed (or the clock changed)."""
+        clock = self.clock
+        if next_index >= len(self.history):
+            clock.wait_for_change(0.1)
+            return
+        wait_s = clock.wall_time_until(self.history.time_of(next_index))
+        clock.wait_for_change(min(0.02, max(0.001, wait_s)))
+
+    def state_made(self, time_s: float) -> None:
+        """As fast as possible, the cursor is where the estimator is."""
+        if self.clock.as_fast_as_possible:
+            self.clock.advance_to(time_s)
+
+    def sample_age_s(self) -> float | None:
+        """How far the newest sample released lies behind the cursor (vehicle time; a gap in the
+        recording shows as a growing age, as it would have live)."""
+        cursor = self.clock.cursor_s
+        n = self.history.count_until(cursor)
+        return None if n <= self.history.base else max(0.0, cursor - self.history.time_of(n - 1))
+
+    # -- control -----------------------------------------------------------------------------------
+    def check_clock(self) -> None:
+        """After a seek (or play from the end): derived state is rebuilt for the new cursor."""
+        with self._lock:
+            gen = self.clock.generation
+            if gen == self._generation:
+                return
+            self._generation = gen
+            self._on_seek(self.history.count_until(self.clock.cursor_s))
+
+    def play(self) -> None:
+        self.clock.play()
+
+    def pause(self) -> None:
+        self.clock.pause()
+
+    def seek(self, time_s: float) -> None:
+        self.clock.seek(time_s)
+
+    def set_speed(self, speed: float | str) -> None:
+        self.clock.set_speed(speed)
+
+    def jump(self, event: str, seen: dict, *, lead_s: float = 0.0) -> None:
+        self.clock.jump(event, self.jump_events(seen), lead_s=lead_s)
+
+    def jump_events(self, seen: dict) -> dict:
+        """Events to jump to: the headless estimate's for the whole file, else those ``seen`` live."""
+        merged = dict(seen)
+        headless = None if self.headless is None else self.headless.events
+        if headless:
+            merged.update({k: v for k, v in headless.items() if v not in (None, [])})
+        return merged
+
+    def snapshot(self) -> dict:
+        snap = self.clock.snapshot()
+        snap["file"] = str(self.data.path)
+        return snap

@@ -7,6 +7,7 @@ liftoff/apogee within a fraction of a second, apogee height within a few percent
 
 from __future__ import annotations
 
+import os
 import struct
 
 import httpx

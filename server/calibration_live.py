@@ -1,20 +1,23 @@
-"""A live calibration session: raw IMU samples from the station, pose progress and the solve on request.
+"""Running a calibration session live: raw IMU samples from the station, pose progress, solve, save.
 
-The browser's guided six-position calibration. The station's dispatcher hands every decoded
-IMU sample (raw, before any calibration correction) to :meth:`LiveCalibration.add` — a row
-written into a preallocated ring under a lock, nothing else on the receive path. The work is
-done when the page asks: :meth:`LiveCalibration.live` runs the recording flow's own still
-detector (:mod:`estimator.calibration.static_detect`) over the samples since the last reset and says
+The browser's guided six-position calibration (page ``/calibrate.html``). Of the three
+"calibration session" modules this one *runs* a session on the station's live stream;
+:mod:`estimator.calibration.session` *solves* one (shared with ``apogee calibrate``), and
+:mod:`replay.sim.calibration_poses` *simulates* one (the tests' recordings).
+
+The station's dispatcher hands every decoded IMU sample (raw, before any calibration
+correction) to :meth:`LiveCalibration.add` — a row written into a preallocated ring under a
+lock, nothing else on the receive path. The work is done when the page asks:
+:meth:`LiveCalibration.live` runs the recording flow's own still detector
+(:mod:`estimator.calibration.static_detect`) over the samples since the last reset and says
 which poses have been held long enough; :meth:`LiveCalibration.solve` runs
-:func:`estimator.calibration.session.solve_session` on them — the same thresholds, checks
-and formulas as ``apogee calibrate``.
+:func:`estimator.calibration.session.solve_session` on them — the same thresholds, checks and
+formulas as ``apogee calibrate``.
 """
 
 from __future__ import annotations
 
-import json
 import math
-import os
 import threading
 import time
 from pathlib import Path
@@ -31,43 +34,6 @@ from estimator.calibration.static_detect import (
 )
 from estimator.math.constants import STANDARD_GRAVITY_MPS2
 from estimator.samples import ImuSample
-from server.frames import json_safe
-
-
-def session_dict(result: SessionResult) -> dict[str, Any]:
-    """A solved session as JSON-ready data (the ``session`` part of cal.json, plus the result)."""
-    cal = result.calibration
-    out: dict[str, Any] = {
-        "ok": result.ok,
-        "verdict": "GOOD" if result.ok else "REJECTED",
-        "method": result.method,
-        "problems": list(result.problems),
-        "warnings": list(result.warnings),
-        "poses": [
-            {
-                "pose": p.pose,
-                "start_s": p.start_s,
-                "stop_s": p.stop_s,
-                "samples": p.samples,
-                "accel_std_mg": p.accel_std_mg,
-                "gyro_std_dps": p.gyro_std_dps,
-                "off_axis_deg": p.off_axis_deg,
-                "residual_mg": p.residual_mg,
-                "verdict": p.verdict,
-            }
-            for p in result.poses
-        ],
-        "calibration": None,
-    }
-    if cal is not None:
-        out["calibration"] = {
-            "G": cal.accel.g_matrix.tolist(),
-            "bias_mps2": cal.accel.bias_mps2.tolist(),
-            "gyro_bias_rps": cal.gyro_bias_rps.tolist(),
-            "gyro_bias_dps": np.degrees(cal.gyro_bias_rps).tolist(),
-            "rms_residual_mg": cal.accel.rms_residual_mg,
-        }
-    return out
 
 
 class LiveCalibration:
@@ -258,14 +224,14 @@ class LiveCalibration:
             )
         with self._lock:
             self.result = result
-        return session_dict(result)
+        return result.to_dict()
 
     def save(self, folder: Path, *, source: str = "live session") -> Path:
         """Write the last good result as cal.json into ``folder`` (created); ValueError without one."""
         result = self.result
         if result is None:
             raise ValueError("no calibration to save: solve the session first")
-        if not result.ok or result.calibration is None:
+        if not result.ok:
             first = result.problems[0] if result.problems else "no calibration"
             raise ValueError(f"the last solve was rejected, nothing to save: {first}")
         folder.mkdir(parents=True, exist_ok=True)
@@ -275,15 +241,4 @@ class LiveCalibration:
         while path.exists():
             k += 1
             path = folder / f"cal-{stamp}-{k}.json"
-        data = result.calibration.to_dict()
-        data["source"] = source
-        session = session_dict(result)
-        data["session"] = {
-            "method": session["method"],
-            "warnings": session["warnings"],
-            "poses": session["poses"],
-        }
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(json.dumps(json_safe(data), indent=2, allow_nan=False) + "\n")
-        os.replace(tmp, path)
-        return path
+        return result.save(path, source=source)

@@ -112,24 +112,15 @@ def _events_dict(events: Any) -> dict | None:
     return None
 
 
-def _corrector(calibration: dict | None) -> Callable[[Any], Any] | None:
+def imu_corrector(calibration: dict | None) -> Callable[[Any], Any] | None:
+    """The live correction of each sample by a cal.json object: :meth:`Calibration.correct_sample
+    <estimator.calibration.fit.Calibration.correct_sample>`, the function the headless estimate's
+    ``Calibration.apply_to`` goes through too (the same bits)."""
     if calibration is None:
         return None
     from estimator.calibration.fit import Calibration
-    from estimator.samples import ImuSample
 
-    cal = Calibration.from_dict(calibration)
-
-    def correct(sample: Any) -> Any:
-        if not isinstance(sample, ImuSample):
-            return sample
-        return dataclasses.replace(
-            sample,
-            accel_mps2=cal.correct_accel(sample.accel_mps2),
-            gyro_rps=cal.correct_gyro(sample.gyro_rps),
-        )
-
-    return correct
+    return Calibration.from_dict(calibration).correct_sample
 
 
 def _freeze_after_full_collection(phase: str, info: dict) -> None:
@@ -190,7 +181,7 @@ def worker_main(
     try:
         factory = _load_factory(factory_spec)
         est = _make(factory, config)
-        correct = _corrector(calibration)
+        correct = imu_corrector(calibration)
     except Exception:
         out_q.put(("fatal", traceback.format_exc()))
         return

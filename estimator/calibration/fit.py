@@ -36,9 +36,12 @@ local g differs by up to ±0.3 %, so pass ``gravity_mps2`` for sub-percent scale
 
 from __future__ import annotations
 
+import json
 import math
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
@@ -47,7 +50,7 @@ from scipy.optimize import least_squares
 
 from estimator.calibration.sensor_models import check_scale_matrix, correct_accel, correct_gyro
 from estimator.math.constants import STANDARD_GRAVITY_MPS2
-from estimator.samples import SensorLog
+from estimator.samples import ImuSample, SensorLog
 
 FloatArray = NDArray[np.float64]
 
@@ -292,13 +295,57 @@ class Calibration:
         """ω = ω_m − b_g."""
         return correct_gyro(gyro_measured_rps, self.gyro_bias_rps)
 
+    def correct_imu(
+        self, accel_measured_mps2: ArrayLike, gyro_measured_rps: ArrayLike
+    ) -> tuple[FloatArray, FloatArray]:
+        """The one IMU correction, live and headless: a = G⁻¹ (a_m − b), ω = ω_m − b_g.
+
+        ``(3,)`` readings or ``(N, 3)`` series; a reading gives the same bits alone as in a
+        series (:func:`~estimator.calibration.sensor_models.solve_3x3_rows`), so the live
+        estimate of a flight is corrected exactly as its headless estimate.
+        """
+        return self.correct_accel(accel_measured_mps2), self.correct_gyro(gyro_measured_rps)
+
+    def correct_sample(self, sample: Any) -> Any:
+        """One sample as the live estimator gets it: an :class:`ImuSample` corrected (:meth:`correct_imu`),
+        any other sample unchanged."""
+        if not isinstance(sample, ImuSample):
+            return sample
+        accel, gyro = self.correct_imu(sample.accel_mps2, sample.gyro_rps)
+        return replace(sample, accel_mps2=accel, gyro_rps=gyro)
+
     def apply_to(self, log: SensorLog) -> SensorLog:
-        """The flight's IMU samples corrected, a = G⁻¹ (a_m − b) and ω = ω_m − b_g (the rest as is)."""
+        """The flight's IMU samples corrected by :meth:`correct_imu` (the rest as is): the headless path."""
         if len(log.imu_time_s) == 0:
             return log
-        return replace(
-            log, accel_mps2=self.correct_accel(log.accel_mps2), gyro_rps=self.correct_gyro(log.gyro_rps)
-        )
+        accel, gyro = self.correct_imu(log.accel_mps2, log.gyro_rps)
+        return replace(log, accel_mps2=accel, gyro_rps=gyro)
+
+    def save(
+        self, path: Path, *, source: str | None = None, session: Mapping[str, Any] | None = None
+    ) -> Path:
+        """Write cal.json atomically (a temporary file renamed over ``path``): the one writer.
+
+        Args:
+            path: the file to write (its folder must exist).
+            source: where the calibration came from (a recording's name, "live session").
+            session: the solve's poses and method (:meth:`SessionResult.cal_json_session
+                <estimator.calibration.session.SessionResult.cal_json_session>`).
+
+        Raises:
+            ValueError: a value JSON cannot hold (NaN); OSError from the file system.
+        """
+        data = self.to_dict()
+        if source is not None:
+            data["source"] = source
+        if session is not None:
+            data["session"] = dict(session)
+        text = json.dumps(data, indent=2, allow_nan=False) + "\n"
+        path = Path(path)
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text(text)
+        os.replace(tmp, path)
+        return path
 
     def to_dict(self) -> dict[str, Any]:
         """The cal.json object (docs/contracts.md): SI units, G and b as in the model."""

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.linalg import lu_factor
 
 FloatArray = NDArray[np.float64]
 
@@ -76,9 +77,32 @@ def accel_measurement(
 def correct_accel(accel_measured_mps2: ArrayLike, g_matrix: ArrayLike, bias_mps2: ArrayLike) -> FloatArray:
     """Specific force from an accelerometer reading. Implements: a = G⁻¹ (a_m − b_a).
 
-    Solved with a linear solve (no explicit inverse); rows of an (N, 3) series at once.
+    Solved with G's LU factors (no explicit inverse), by :func:`solve_3x3_rows`: a reading gives
+    the same bits alone as within a series (the live worker corrects one sample at a time, the
+    headless estimate a whole log).
     """
     a_m = _vec(accel_measured_mps2, "accel_measured_mps2")
     g = check_scale_matrix(g_matrix)
-    centred = a_m - _bias(bias_mps2, "bias_mps2")
-    return np.linalg.solve(g, centred.reshape(-1, 3).T).T.reshape(centred.shape)
+    return solve_3x3_rows(g, a_m - _bias(bias_mps2, "bias_mps2"))
+
+
+def solve_3x3_rows(m: FloatArray, rhs: FloatArray) -> FloatArray:
+    """x with M x = r for each row r of ``rhs`` ((3,) or (..., 3)); M (3, 3) invertible.
+
+    Implements: P M = L U (LAPACK getrf, partial pivoting), then L y = P r and U x = y by
+    substitution, written out per component so that every row takes the same operations in
+    the same order whatever the number of rows (a LAPACK solve with many right-hand sides
+    blocks them and may differ from a single one in the last bit).
+    """
+    lu, piv = lu_factor(m, check_finite=False)
+    r = np.array(rhs, dtype=np.float64, copy=True)
+    c = [r[..., 0], r[..., 1], r[..., 2]]
+    for i, p in enumerate(piv):  # the row interchanges, in order
+        c[i], c[p] = c[p], c[i]
+    y0 = c[0]
+    y1 = c[1] - lu[1, 0] * y0
+    y2 = c[2] - lu[2, 0] * y0 - lu[2, 1] * y1
+    x2 = y2 / lu[2, 2]
+    x1 = (y1 - lu[1, 2] * x2) / lu[1, 1]
+    x0 = (y0 - lu[0, 1] * x1 - lu[0, 2] * x2) / lu[0, 0]
+    return np.stack([x0, x1, x2], axis=-1)

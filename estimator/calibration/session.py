@@ -1,4 +1,9 @@
-"""A calibration session: still poses found in a recording, checked, and solved.
+"""Solving a calibration session: still poses found in a recording, checked, and solved.
+
+Of the three "calibration session" modules this one *solves* a session (for ``apogee
+calibrate`` and the live page alike); :mod:`server.calibration_live` *runs* one on the
+station's live stream, :mod:`replay.sim.calibration_poses` *simulates* one. The result,
+:class:`SessionResult`, is written as cal.json by :meth:`SessionResult.save` (the one writer).
 
 The recording flow of ``apogee calibrate``: find the still intervals
 (:mod:`estimator.calibration.static_detect`), name each by the axis that points up, check the
@@ -13,6 +18,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -76,6 +83,20 @@ class PoseReport:
     residual_mg: float = math.nan
     verdict: str = ""
 
+    def to_dict(self) -> dict[str, Any]:
+        """The row of cal.json's ``session.poses`` (NaN → null)."""
+        return {
+            "pose": self.pose,
+            "start_s": _number(self.start_s),
+            "stop_s": _number(self.stop_s),
+            "samples": self.samples,
+            "accel_std_mg": _number(self.accel_std_mg),
+            "gyro_std_dps": _number(self.gyro_std_dps),
+            "off_axis_deg": _number(self.off_axis_deg),
+            "residual_mg": _number(self.residual_mg),
+            "verdict": self.verdict,
+        }
+
 
 @dataclass(slots=True, eq=False)
 class SessionResult:
@@ -92,6 +113,48 @@ class SessionResult:
     @property
     def ok(self) -> bool:
         return not self.problems and self.calibration is not None
+
+    def cal_json_session(self) -> dict[str, Any]:
+        """The ``session`` part of cal.json: method, warnings and the pose table (NaN → null)."""
+        return {
+            "method": self.method,
+            "warnings": list(self.warnings),
+            "poses": [p.to_dict() for p in self.poses],
+        }
+
+    def to_dict(self) -> dict[str, Any]:
+        """The solve as JSON-ready data (``POST /api/calibration/solve``): verdict, problems, the
+        pose table, and the calibration found (G, b, b_g in rad/s and °/s, rms residual) or None."""
+        cal = self.calibration
+        out: dict[str, Any] = {
+            "ok": self.ok,
+            "verdict": "GOOD" if self.ok else "REJECTED",
+            "problems": list(self.problems),
+            **self.cal_json_session(),
+            "calibration": None,
+        }
+        if cal is not None:
+            out["calibration"] = {
+                "G": cal.accel.g_matrix.tolist(),
+                "bias_mps2": cal.accel.bias_mps2.tolist(),
+                "gyro_bias_rps": cal.gyro_bias_rps.tolist(),
+                "gyro_bias_dps": np.degrees(cal.gyro_bias_rps).tolist(),
+                "rms_residual_mg": _number(cal.accel.rms_residual_mg),
+            }
+        return out
+
+    def save(self, path: Path, *, source: str) -> Path:
+        """Write the accepted calibration as cal.json (:meth:`Calibration.save`, atomic) with this
+        session's pose table; ValueError, naming the first problem, when the session was rejected."""
+        if not self.ok or self.calibration is None:
+            first = self.problems[0] if self.problems else "no calibration"
+            raise ValueError(f"the session was rejected, nothing to save: {first}")
+        return self.calibration.save(path, source=source, session=self.cal_json_session())
+
+
+def _number(value: float) -> float | None:
+    """JSON has no NaN: a missing value is null."""
+    return float(value) if math.isfinite(value) else None
 
 
 def _up(a: FloatArray) -> FloatArray:

@@ -1,4 +1,8 @@
-"""Synthetic calibration sessions: an IMU held still in a series of poses, moved by hand between them.
+"""Simulating a calibration session: an IMU held still in a series of poses, moved by hand between them.
+
+Of the three "calibration session" modules this one *simulates* a session (the tests'
+recordings); :mod:`estimator.calibration.session` *solves* one, :mod:`server.calibration_live`
+*runs* one live.
 
 The IMU data a team would record at the field table for ``apogee calibrate``: each pose
 held for ``hold_s`` (the chosen body axis up, a random heading), hand motion between poses

@@ -14,7 +14,6 @@ from __future__ import annotations
 from fastapi import APIRouter, HTTPException
 
 from server.api.deps import Control, StationDep
-from server.calibration_live import session_dict
 from server.frames import json_safe
 
 router = APIRouter(prefix="/calibration", tags=["calibration"])
@@ -31,7 +30,7 @@ def live(station: StationDep) -> dict:
     body["mode"] = station.mode
     body["active"] = _active(station)
     result = session.result
-    body["result"] = None if result is None else session_dict(result)
+    body["result"] = None if result is None else result.to_dict()
     return json_safe(body)
 
 

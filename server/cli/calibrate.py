@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
-import os
 import sys
 from pathlib import Path
 
@@ -117,29 +115,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"gyro bias = {_vector(np.degrees(cal.gyro_bias_rps), '+.4f')} °/s")
     residuals = np.abs(accel.residuals_mg)
     print(f"residuals: rms {accel.rms_residual_mg:.2f} mg, max {residuals.max():.2f} mg")
-    data = cal.to_dict()
-    data["source"] = source.name
-    data["session"] = {
-        "method": result.method,
-        "warnings": result.warnings,
-        "poses": [
-            {
-                "pose": p.pose,
-                "start_s": p.start_s,
-                "stop_s": p.stop_s,
-                "samples": p.samples,
-                "accel_std_mg": p.accel_std_mg,
-                "gyro_std_dps": p.gyro_std_dps,
-                "off_axis_deg": p.off_axis_deg,
-                "residual_mg": p.residual_mg,
-                "verdict": p.verdict,
-            }
-            for p in result.poses
-        ],
-    }
-    tmp = out.with_name(out.name + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2) + "\n")
-    os.replace(tmp, out)
+    result.save(out, source=source.name)
     print(f"verdict: GOOD — wrote {out}")
     sys.stdout.flush()
     return 0

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
@@ -44,6 +45,76 @@ def json_safe(obj: Any) -> Any:
     return obj
 
 
+Vector = list[float | None]
+"""A vector in JSON: its components, null where not finite."""
+
+
+@dataclass(frozen=True, slots=True)
+class StateFrame:
+    """The ``{"type": "state"}`` websocket frame: one flight state and what the station knew with it.
+
+    The one definition of the frame: :func:`state_frame` builds it, server/README.md lists its
+    fields ("State frame fields", checked by tests/unit/test_state_frame_schema.py), and the page
+    (web/static/app.js) reads only these. SI units and local NED from the pad unless a name says
+    otherwise; ``null`` where a value is unknown or not finite.
+    """
+
+    time_s: float | None
+    """Vehicle time of the IMU sample the state came from (s)."""
+    q_nb: Vector | None
+    """Attitude, body → NED, Hamilton scalar-first (w, x, y, z)."""
+    pos_ned_m: Vector | None
+    """Position north, east, down from the pad (m)."""
+    vel_ned_mps: Vector | None
+    """Velocity north, east, down (m/s)."""
+    phase: str
+    """Flight phase (pad, boost, coast, apogee, drogue, main, landed)."""
+    tilt_deg: float | None
+    """Angle between the rocket axis and up (°): 0 = vertical."""
+    tilt_sigma_deg: float | None
+    """1σ tilt uncertainty from the filter covariance (°)."""
+    altitude_m: float | None
+    """Height above the pad (m): −down."""
+    vertical_speed_mps: float | None
+    """Vertical speed, up positive (m/s): −v_down."""
+    accel_mps2: float | None
+    """Axial specific force (m/s²): f_b · rocket axis."""
+    seed_accel_mps2: float | None
+    """The seed dynamics model's axial acceleration (m/s²); null without the rocket's motor."""
+    roll_rate_dps: float | None
+    """Roll rate about the rocket axis (°/s): ω_b · rocket axis."""
+    time_since_liftoff_s: float | None
+    """Vehicle time since liftoff (s); null before liftoff."""
+    max_altitude_m: float | None
+    """Highest altitude since the start (m), through seeks."""
+    predicted_apogee_m: float | None
+    """Predicted apogee above the pad (m), during boost and coast."""
+    predicted_apogee_s: float | None
+    """Predicted apogee's vehicle time (s)."""
+    predicted_landing_ne_m: Vector | None
+    """Predicted landing point north, east of the pad (m), during descent."""
+    gps: dict[str, Any] | None
+    """The newest GPS fix: fix_type, satellites, lat_deg, lon_deg, alt_m."""
+    link: dict[str, Any] | None
+    """Link summary: packets, loss_pct, lost, bad_bytes, bad_crc, drops, duplicates, rssi,
+    remrssi, last_packet_age_s."""
+    sample_age_s: float | None
+    """Live: wall-clock age of the newest sample (s); replay: the cursor minus its vehicle time."""
+    vehicle_q_nb: Vector | None
+    """The vehicle's own attitude, ATTITUDE(_QUATERNION), body → NED (w, x, y, z)."""
+    onboard: dict[str, Any] | None
+    """The flight computer's own estimate at ``time_s``: altitude_m, vertical_speed_mps,
+    tilt_deg, accel_mps2, state, time_s (null without a reference stream)."""
+
+    def to_dict(self) -> dict[str, Any]:
+        """The frame's JSON object: ``type`` first, then the fields in order."""
+        return {"type": "state", **{name: getattr(self, name) for name in STATE_FRAME_FIELDS}}
+
+
+STATE_FRAME_FIELDS: tuple[str, ...] = tuple(f.name for f in fields(StateFrame))
+"""The state frame's fields, in order (besides ``type``)."""
+
+
 def state_frame(
     state: FlightState,
     *,
@@ -56,7 +127,7 @@ def state_frame(
     vehicle_q_nb: Sequence[float] | None = None,
     onboard: Mapping[str, Any] | None = None,
 ) -> dict:
-    """The ``{"type": "state"}`` frame for one flight state.
+    """The ``{"type": "state"}`` frame (:class:`StateFrame`) for one flight state, as JSON-ready data.
 
     Implements: altitude_m = −down; vertical_speed_mps = −v_down; accel_mps2 = f_b · axis_b
     (axial specific force); roll_rate_dps = ω_b · axis_b in °/s. ``onboard`` is the flight
@@ -71,31 +142,30 @@ def state_frame(
     )
     altitude = -float(pos[2])
     landing = state.predicted_landing_ne_m
-    return {
-        "type": "state",
-        "time_s": _num(state.time_s),
-        "q_nb": _vec(state.q_nb, 7),
-        "pos_ned_m": _vec(pos, 3),
-        "vel_ned_mps": _vec(vel, 3),
-        "phase": str(state.phase),
-        "tilt_deg": _num(state.tilt_deg, 3),
-        "tilt_sigma_deg": _num(state.tilt_sigma_deg, 3),
-        "altitude_m": _num(altitude, 3),
-        "vertical_speed_mps": _num(-float(vel[2]), 3),
-        "accel_mps2": _num(accel, 3),
-        "seed_accel_mps2": _num(state.seed_accel_mps2, 3),
-        "roll_rate_dps": _num(roll_rate, 2),
-        "time_since_liftoff_s": None if liftoff_s is None else _num(state.time_s - liftoff_s, 3),
-        "max_altitude_m": _num(altitude if max_altitude_m is None else max(max_altitude_m, altitude), 3),
-        "predicted_apogee_m": _num(state.predicted_apogee_m, 2),
-        "predicted_apogee_s": _num(state.predicted_apogee_s, 3),
-        "predicted_landing_ne_m": None if landing is None else _vec(landing, 2),
-        "gps": None if gps is None else json_safe(dict(gps)),
-        "link": None if link is None else json_safe(dict(link)),
-        "sample_age_s": _num(sample_age_s, 4),
-        "vehicle_q_nb": _vec(vehicle_q_nb, 7),
-        "onboard": None if onboard is None else json_safe(dict(onboard)),
-    }
+    return StateFrame(
+        time_s=_num(state.time_s),
+        q_nb=_vec(state.q_nb, 7),
+        pos_ned_m=_vec(pos, 3),
+        vel_ned_mps=_vec(vel, 3),
+        phase=str(state.phase),
+        tilt_deg=_num(state.tilt_deg, 3),
+        tilt_sigma_deg=_num(state.tilt_sigma_deg, 3),
+        altitude_m=_num(altitude, 3),
+        vertical_speed_mps=_num(-float(vel[2]), 3),
+        accel_mps2=_num(accel, 3),
+        seed_accel_mps2=_num(state.seed_accel_mps2, 3),
+        roll_rate_dps=_num(roll_rate, 2),
+        time_since_liftoff_s=None if liftoff_s is None else _num(state.time_s - liftoff_s, 3),
+        max_altitude_m=_num(altitude if max_altitude_m is None else max(max_altitude_m, altitude), 3),
+        predicted_apogee_m=_num(state.predicted_apogee_m, 2),
+        predicted_apogee_s=_num(state.predicted_apogee_s, 3),
+        predicted_landing_ne_m=None if landing is None else _vec(landing, 2),
+        gps=None if gps is None else json_safe(dict(gps)),
+        link=None if link is None else json_safe(dict(link)),
+        sample_age_s=_num(sample_age_s, 4),
+        vehicle_q_nb=_vec(vehicle_q_nb, 7),
+        onboard=None if onboard is None else json_safe(dict(onboard)),
+    ).to_dict()
 
 
 def events_frame(events: Mapping[str, Any]) -> dict:

@@ -142,22 +142,22 @@
     if (el && el.textContent !== text) el.textContent = text;
   }
 
-  function drawNumbers(m) {
-    setText("v-altitude", fmt(m.altitude_m, 1));
-    setText("v-vspeed", fmt(m.vertical_speed_mps, 1));
-    setText("v-accel", fmt(m.accel_mps2, 1));
-    setText("v-tilt", fmt(m.tilt_deg, 1));
-    setText("v-tilt-sigma", Number.isFinite(m.tilt_sigma_deg) ? `° ± ${m.tilt_sigma_deg.toFixed(1)}` : "°");
-    setText("v-roll", fmt(m.roll_rate_dps, 0));
-    setText("v-tsl", fmt(m.time_since_liftoff_s, 1));
-    setText("v-maxalt", fmt(m.max_altitude_m, 1));
-    setText("v-papogee", fmt(m.predicted_apogee_m, 0));
-    setText("v-time", fmt(m.time_s, 2));
-    setText("v-age", fmt(m.sample_age_s, 2));
-    const gps = m.gps;
+  function drawNumbers(stateFrame) {
+    setText("v-altitude", fmt(stateFrame.altitude_m, 1));
+    setText("v-vspeed", fmt(stateFrame.vertical_speed_mps, 1));
+    setText("v-accel", fmt(stateFrame.accel_mps2, 1));
+    setText("v-tilt", fmt(stateFrame.tilt_deg, 1));
+    setText("v-tilt-sigma", Number.isFinite(stateFrame.tilt_sigma_deg) ? `° ± ${stateFrame.tilt_sigma_deg.toFixed(1)}` : "°");
+    setText("v-roll", fmt(stateFrame.roll_rate_dps, 0));
+    setText("v-tsl", fmt(stateFrame.time_since_liftoff_s, 1));
+    setText("v-maxalt", fmt(stateFrame.max_altitude_m, 1));
+    setText("v-papogee", fmt(stateFrame.predicted_apogee_m, 0));
+    setText("v-time", fmt(stateFrame.time_s, 2));
+    setText("v-age", fmt(stateFrame.sample_age_s, 2));
+    const gps = stateFrame.gps;
     setText("v-gps", gps ? `fix ${gps.fix_type ?? "?"}` : "none");
     setText("v-sats", gps && gps.satellites !== undefined ? `${gps.satellites} sats` : "");
-    const link = m.link;
+    const link = stateFrame.link;
     if (link) {
       setText("v-link", link.packets !== undefined ? `${link.packets}` : "ok");
       const loss = `packets${Number.isFinite(link.loss_pct) ? ` · ${link.loss_pct.toFixed(1)} % loss` : ""}`;
@@ -167,8 +167,8 @@
       setText("v-link", "–");
       setText("v-loss", "");
     }
-    drawOnboard(m.onboard);
-    const phase = m.phase || "";
+    drawOnboard(stateFrame.onboard);
+    const phase = stateFrame.phase || "";
     const badge = $("phase");
     if (badge.dataset.phase !== phase) {
       badge.dataset.phase = phase;
@@ -206,25 +206,25 @@
   }
 
   // ------------------------------------------------------------------ telemetry websocket
-  function onState(m) {
+  function onState(stateFrame) {
     stats.stateFrames++;
     if (stats.firstStateAtMs === null) stats.firstStateAtMs = performance.now();
-    stats.lastState = m;
-    latest = m;
+    stats.lastState = stateFrame;
+    latest = stateFrame;
     dirty = true;
-    const t = m.time_s;
+    const t = stateFrame.time_s;
     if (!Number.isFinite(t)) return;
-    const ob = m.onboard || {};
-    if (!onboardShown && m.onboard && plots.alt) {
+    const ob = stateFrame.onboard || {};
+    if (!onboardShown && stateFrame.onboard && plots.alt) {
       onboardShown = true;
       showOnboardLegend(plots.alt, true);
       showOnboardLegend(plots.vs, true);
     }
-    pushPoint(series.alt, t, [m.altitude_m, ob.altitude_m]);
-    pushPoint(series.vs, t, [m.vertical_speed_mps, ob.vertical_speed_mps]);
-    pushPoint(series.acc, t, [m.accel_mps2, m.seed_accel_mps2]);
-    const sigma = num(m.tilt_sigma_deg);
-    pushPoint(series.tilt, t, [m.tilt_deg, sigma === null ? null : m.tilt_deg + 2 * sigma]);
+    pushPoint(series.alt, t, [stateFrame.altitude_m, ob.altitude_m]);
+    pushPoint(series.vs, t, [stateFrame.vertical_speed_mps, ob.vertical_speed_mps]);
+    pushPoint(series.acc, t, [stateFrame.accel_mps2, stateFrame.seed_accel_mps2]);
+    const sigma = num(stateFrame.tilt_sigma_deg);
+    pushPoint(series.tilt, t, [stateFrame.tilt_deg, sigma === null ? null : stateFrame.tilt_deg + 2 * sigma]);
   }
 
   function connect() {
@@ -248,7 +248,7 @@
       stats.wsBytes += ev.data.length;
       let m;
       try { m = JSON.parse(ev.data); } catch (_) { return; }
-      if (m.type === "state") onState(m);
+      if (m.type === "state") onState(m); // m: a StateFrame (server/frames.py)
       else if (m.type === "replay") onReplay(m);
       else if (m.type === "events") onEvents(m.events || {});
     };

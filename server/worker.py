@@ -39,12 +39,50 @@ import time
 import traceback
 from collections.abc import Callable, Sequence
 from multiprocessing.connection import Connection
-from typing import Any
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 from web.latest import RateCap
 
+if TYPE_CHECKING:
+    from estimator.state import FlightState
+
 DEFAULT_FACTORY = "estimator.filter:Estimator"
 _PARENT_CHECK_S = 0.5
+
+
+@runtime_checkable
+class WorkerEstimator(Protocol):
+    """What the worker needs from an estimator: ``estimator.filter.Estimator`` is one,
+    ``tests/integration/toy_estimator.py`` a second.
+
+    It is made by a factory named ``module:name``, called with the station's estimator config
+    (or with nothing when there is none), and must pickle: checkpoints are the pickled estimator.
+    """
+
+    def step(self, sample: Any) -> FlightState | None:
+        """Take the next sample (IMU, GPS, baro, … in time order); the state after it, or None."""
+        ...
+
+    @property
+    def events(self) -> Any:
+        """The flight events so far: an object with ``to_dict()``, a dataclass or a dict (None: none)."""
+        ...
+
+    @property
+    def rocket_axis_b(self) -> Any:
+        """The nose direction in the IMU frame (3 numbers), None while it is not known."""
+        ...
+
+
+def make_estimator(factory: Callable[..., Any], config: Any) -> WorkerEstimator:
+    """``factory()`` or ``factory(config)``; TypeError naming what is missing if it is no WorkerEstimator."""
+    est = factory() if config is None else factory(config)
+    if not isinstance(est, WorkerEstimator):
+        missing = [n for n in ("step", "events", "rocket_axis_b") if not hasattr(est, n)]
+        raise TypeError(
+            f"{type(est).__name__} is not an estimator the worker can run: no {', '.join(missing)}"
+        )
+    return est
 
 
 class PipeQueue:
@@ -96,10 +134,6 @@ def _load_factory(spec: str) -> Callable[..., Any]:
     return getattr(importlib.import_module(module), name)
 
 
-def _make(factory: Callable[..., Any], config: Any) -> Any:
-    return factory() if config is None else factory(config)
-
-
 def _events_dict(events: Any) -> dict | None:
     if events is None:
         return None
@@ -147,8 +181,8 @@ def die_with_parent() -> None:
             pass  # the getppid() check in the loop still ends an orphan
 
 
-def _axis(est: Any) -> list[float] | None:
-    axis = getattr(est, "rocket_axis_b", None)
+def _axis(est: WorkerEstimator) -> list[float] | None:
+    axis = est.rocket_axis_b
     if axis is None:
         return None
     try:
@@ -180,7 +214,7 @@ def worker_main(
     die_with_parent()
     try:
         factory = _load_factory(factory_spec)
-        est = _make(factory, config)
+        est = make_estimator(factory, config)
         correct = imu_corrector(calibration)
     except Exception:
         out_q.put(("fatal", traceback.format_exc()))
@@ -220,7 +254,7 @@ def worker_main(
         if kind == "load":
             _, gen, idx, blob = msg
             est, max_altitude_m = (
-                pickle.loads(blob) if blob is not None else (_make(factory, config), -math.inf)
+                pickle.loads(blob) if blob is not None else (make_estimator(factory, config), -math.inf)
             )
             processed = idx
             latest.clear()
@@ -262,7 +296,7 @@ def worker_main(
                     can_checkpoint = False
                     out_q.put(("no_checkpoint", f"{type(exc).__name__}: {exc}"))
         try:
-            events = _events_dict(getattr(est, "events", None))
+            events = _events_dict(est.events)
         except Exception:
             events = None
         if events is not None and events != last_events:

@@ -221,3 +221,25 @@ def test_calibration_corrects_the_imu_before_the_estimator() -> None:
         expected = est.step(corrected)
     np.testing.assert_allclose(state.vel_ned_mps, expected.vel_ned_mps, rtol=1e-9)
     assert abs(state.vel_ned_mps[2] - straight_run(samples, len(samples)).vel_ned_mps[2]) > 0.3, "it mattered"
+
+
+def test_both_estimators_meet_the_worker_protocol_and_a_non_estimator_is_named() -> None:
+    from toy_estimator import ToyEstimator
+
+    from estimator.filter import Estimator
+    from server.worker import WorkerEstimator
+
+    assert isinstance(Estimator(), WorkerEstimator) and isinstance(ToyEstimator(), WorkerEstimator)
+    worker = EstimatorWorker(
+        SampleHistory(flight_samples(10)), on_state=States().on_state, factory="collections:Counter"
+    )
+    worker.start()
+    try:
+        deadline = time.monotonic() + 30
+        while worker.status()["last_error"] is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+    finally:
+        worker.stop()
+    assert worker.status()["last_error"] == (
+        "TypeError: Counter is not an estimator the worker can run: no step, events, rocket_axis_b"
+    )

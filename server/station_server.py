@@ -105,21 +105,14 @@ class StationServer:
         port = self.port + 1 if self.port < 65535 else 0
         with contextlib.redirect_stdout(sys.stderr):  # viser's banner would come before our URL line
             self.viser_server = viser.ViserServer(host=self.host, port=port, verbose=False)
+        from web.scene import RocketScene
+
         try:
-            from web.scene import RocketScene
-        except ImportError:  # the 3D scene is issue 6's; the viser server runs without it
-            RocketScene = None
-        if RocketScene is not None:
-            try:
-                self.scene = RocketScene(
-                    self.viser_server, rocket_axis_b=config.rocket_axis_b or (1.0, 0.0, 0.0)
-                )
-            except Exception as exc:  # the dashboard and the API still work without the 3D scene
-                print(
-                    f"apogee: warning: 3D scene not available: {type(exc).__name__}: {exc}", file=sys.stderr
-                )
-            else:
-                self.station.attach_scene(self.scene)
+            self.scene = RocketScene(self.viser_server, rocket_axis_b=config.rocket_axis_b or (1.0, 0.0, 0.0))
+        except Exception as exc:  # the dashboard and the API still work without the 3D scene
+            print(f"apogee: warning: 3D scene not available: {type(exc).__name__}: {exc}", file=sys.stderr)
+        else:
+            self.station.attach_scene(self.scene)
         return int(self.viser_server.get_port())
 
     def _announce(self) -> None:

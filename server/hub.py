@@ -179,15 +179,15 @@ class TelemetryHub:
     async def _send_loop(self, client: _Client, reader: asyncio.Task) -> None:
         while not reader.done():
             wait_s = client.slots.wait_s(time.monotonic())
-            if wait_s is None or wait_s > 0:  # nothing due: sleep until a frame comes or one falls due
+            if wait_s is None:  # nothing pending: sleep until a frame is published or the client goes
                 waiter = asyncio.ensure_future(client.wake.wait())
-                done, _ = await asyncio.wait(
-                    {waiter, reader}, timeout=wait_s, return_when=asyncio.FIRST_COMPLETED
-                )
-                waiter.cancel()
+                done, _ = await asyncio.wait({waiter, reader}, return_when=asyncio.FIRST_COMPLETED)
                 if reader in done:
+                    waiter.cancel()
                     return
                 client.wake.clear()
+            elif wait_s > 0:  # the state's period is not up: the slot may be overwritten meanwhile
+                await asyncio.sleep(wait_s)
             for _kind, frame in client.slots.take_due(time.monotonic()):
                 try:
                     text = frame.text

@@ -140,6 +140,8 @@ class RocketScene:
             1.0 / max_draw_hz
         )
         """The state to draw next (with the vehicle's attitude), and when the last was drawn."""
+        self._latest_lock = threading.Lock()
+        """Guards ``_latest`` only: :meth:`update` never waits for a draw (which holds ``_lock``)."""
         self._cone_scale: tuple[float, float, float] | None = None
         self._wake = threading.Event()
         self._closed = threading.Event()
@@ -390,15 +392,17 @@ class RocketScene:
         pos = np.asarray(state.pos_ned_m, dtype=np.float64)
         if pos.shape != (3,) or not np.all(np.isfinite(pos)):
             raise ValueError(f"RocketScene.update: pos_ned_m must be 3 finite numbers, got {state.pos_ned_m}")
-        with self._lock:
+        with self._latest_lock:
             self._latest.offer((state, vehicle_q_nb))
             self._received += 1
-            self._start_flusher()
+        self._start_flusher()
 
     def flush(self) -> None:
         """Draw the pending state now (if any)."""
+        with self._latest_lock:
+            item = self._latest.take_now(time.monotonic())
         with self._lock:
-            self._draw(self._latest.take_now(time.monotonic()))
+            self._draw(item)
         self._move_cameras(force=True)
 
     def close(self) -> None:
@@ -409,7 +413,12 @@ class RocketScene:
     def _start_flusher(self) -> None:
         self._wake.set()
         if self._flusher is None and not self._closed.is_set():
-            self._flusher = threading.Thread(target=self._flush_loop, name="rocket-scene-draw", daemon=True)
+            with self._latest_lock:
+                if self._flusher is not None:
+                    return
+                self._flusher = threading.Thread(
+                    target=self._flush_loop, name="rocket-scene-draw", daemon=True
+                )
             self._flusher.start()
 
     def _flush_loop(self) -> None:
@@ -418,12 +427,14 @@ class RocketScene:
             self._wake.clear()
             if self._closed.is_set():
                 return
-            with self._lock:
+            with self._latest_lock:
                 delay = self._latest.wait_s(time.monotonic())
             if delay:
                 time.sleep(delay)
+            with self._latest_lock:
+                item = self._latest.take_now(time.monotonic())
             with self._lock:
-                drew = self._draw(self._latest.take_now(time.monotonic()))
+                drew = self._draw(item)
             if drew:
                 self._move_cameras()
             self._pay_camera_move()
@@ -581,7 +592,8 @@ class RocketScene:
             self._landing_marker.visible = False
             self._vehicle.visible = False
             self._tilt_cone.visible = False
-            self._latest.clear()
+            with self._latest_lock:
+                self._latest.clear()
 
     # ---------------------------------------------------------------- cameras
 

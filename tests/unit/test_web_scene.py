@@ -163,3 +163,21 @@ def test_cameras_move_after_the_last_state_of_a_burst(server):
         f"last camera move at {scene._last_camera_s:.3f}, last draw at {scene._last_draw_s:.3f}"
     )
     scene.close()
+
+
+def test_update_never_waits_for_a_draw_in_progress(server):
+    """The caller is the estimator's receiver thread: a draw (which holds the scene's lock) must not
+    hold it up (the station's own scene thread, which used to absorb that wait, is gone)."""
+    import threading
+
+    scene = RocketScene(server)
+    with scene._lock:  # a draw in progress
+        caller = threading.Thread(target=scene.update, args=(_state(0.0, (0.0, 0.0, -5.0)),))
+        caller.start()
+        caller.join(2.0)
+        assert not caller.is_alive(), "update() waited for the draw"
+    deadline = time.monotonic() + 2.0
+    while time.monotonic() < deadline and scene.updates == 0:
+        time.sleep(0.01)
+    assert scene.updates == 1 and np.allclose(scene._rocket.position, (0, 0, -5))
+    scene.close()

@@ -39,10 +39,50 @@ import time
 import traceback
 from collections.abc import Callable, Sequence
 from multiprocessing.connection import Connection
-from typing import Any
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
+
+from web.latest import RateCap
+
+if TYPE_CHECKING:
+    from estimator.state import FlightState
 
 DEFAULT_FACTORY = "estimator.filter:Estimator"
 _PARENT_CHECK_S = 0.5
+
+
+@runtime_checkable
+class WorkerEstimator(Protocol):
+    """What the worker needs from an estimator: ``estimator.filter.Estimator`` is one,
+    ``tests/integration/toy_estimator.py`` a second.
+
+    It is made by a factory named ``module:name``, called with the station's estimator config
+    (or with nothing when there is none), and must pickle: checkpoints are the pickled estimator.
+    """
+
+    def step(self, sample: Any) -> FlightState | None:
+        """Take the next sample (IMU, GPS, baro, … in time order); the state after it, or None."""
+        ...
+
+    @property
+    def events(self) -> Any:
+        """The flight events so far: an object with ``to_dict()``, a dataclass or a dict (None: none)."""
+        ...
+
+    @property
+    def rocket_axis_b(self) -> Any:
+        """The nose direction in the IMU frame (3 numbers), None while it is not known."""
+        ...
+
+
+def make_estimator(factory: Callable[..., Any], config: Any) -> WorkerEstimator:
+    """``factory()`` or ``factory(config)``; TypeError naming what is missing if it is no WorkerEstimator."""
+    est = factory() if config is None else factory(config)
+    if not isinstance(est, WorkerEstimator):
+        missing = [n for n in ("step", "events", "rocket_axis_b") if not hasattr(est, n)]
+        raise TypeError(
+            f"{type(est).__name__} is not an estimator the worker can run: no {', '.join(missing)}"
+        )
+    return est
 
 
 class PipeQueue:
@@ -94,10 +134,6 @@ def _load_factory(spec: str) -> Callable[..., Any]:
     return getattr(importlib.import_module(module), name)
 
 
-def _make(factory: Callable[..., Any], config: Any) -> Any:
-    return factory() if config is None else factory(config)
-
-
 def _events_dict(events: Any) -> dict | None:
     if events is None:
         return None
@@ -110,24 +146,15 @@ def _events_dict(events: Any) -> dict | None:
     return None
 
 
-def _corrector(calibration: dict | None) -> Callable[[Any], Any] | None:
+def imu_corrector(calibration: dict | None) -> Callable[[Any], Any] | None:
+    """The live correction of each sample by a cal.json object: :meth:`Calibration.correct_sample
+    <estimator.calibration.fit.Calibration.correct_sample>`, the function the headless estimate's
+    ``Calibration.apply_to`` goes through too (the same bits)."""
     if calibration is None:
         return None
     from estimator.calibration.fit import Calibration
-    from estimator.samples import ImuSample
 
-    cal = Calibration.from_dict(calibration)
-
-    def correct(sample: Any) -> Any:
-        if not isinstance(sample, ImuSample):
-            return sample
-        return dataclasses.replace(
-            sample,
-            accel_mps2=cal.correct_accel(sample.accel_mps2),
-            gyro_rps=cal.correct_gyro(sample.gyro_rps),
-        )
-
-    return correct
+    return Calibration.from_dict(calibration).correct_sample
 
 
 def _freeze_after_full_collection(phase: str, info: dict) -> None:
@@ -142,7 +169,7 @@ def _freeze_after_full_collection(phase: str, info: dict) -> None:
         gc.freeze()
 
 
-def _die_with_parent() -> None:
+def die_with_parent() -> None:
     """Linux: have the kernel kill this process when the station dies (even by kill -9)."""
     if sys.platform.startswith("linux"):
         try:
@@ -154,8 +181,8 @@ def _die_with_parent() -> None:
             pass  # the getppid() check in the loop still ends an orphan
 
 
-def _axis(est: Any) -> list[float] | None:
-    axis = getattr(est, "rocket_axis_b", None)
+def _axis(est: WorkerEstimator) -> list[float] | None:
+    axis = est.rocket_axis_b
     if axis is None:
         return None
     try:
@@ -184,11 +211,11 @@ def worker_main(
         in_q = PipeQueue(in_q)  # the pipe ends the station passes (see PipeQueue)
     if isinstance(out_q, Connection):
         out_q = PipeQueue(out_q)
-    _die_with_parent()
+    die_with_parent()
     try:
         factory = _load_factory(factory_spec)
-        est = _make(factory, config)
-        correct = _corrector(calibration)
+        est = make_estimator(factory, config)
+        correct = imu_corrector(calibration)
     except Exception:
         out_q.put(("fatal", traceback.format_exc()))
         return
@@ -199,8 +226,7 @@ def worker_main(
     gen = 0
     processed = -1
     max_altitude_m = -math.inf
-    pending = None  # (idx, state, recv_time_s, extras) not yet sent
-    last_emit = 0.0
+    latest: RateCap[tuple] = RateCap(min_emit_period_s)  # (idx, state, recv_time_s, extras) not yet sent
     last_phase = None
     last_events: dict | None = None
     may_emit = True
@@ -209,8 +235,8 @@ def worker_main(
     parent = os.getppid()
     while True:
         timeout = _PARENT_CHECK_S
-        if pending is not None and may_emit:  # held only by the rate cap: sent when it has passed
-            timeout = max(0.0, min(timeout, last_emit + min_emit_period_s - time.monotonic()))
+        if may_emit and latest.pending:  # held only by the rate cap: sent when it has passed
+            timeout = min(timeout, latest.wait_s(time.monotonic()))
         try:
             msg = in_q.get(timeout=timeout)
         except (EOFError, OSError):
@@ -218,10 +244,9 @@ def worker_main(
         except queue.Empty:
             if os.getppid() != parent:
                 return  # the station was killed (kill -9): do not linger as an orphan
-            if pending is not None and may_emit:
+            pending = latest.take(time.monotonic()) if may_emit else None
+            if pending is not None:
                 out_q.put(("state", gen, *pending))
-                pending = None
-                last_emit = time.monotonic()
             continue
         kind = msg[0]
         if kind == "stop":
@@ -229,10 +254,10 @@ def worker_main(
         if kind == "load":
             _, gen, idx, blob = msg
             est, max_altitude_m = (
-                pickle.loads(blob) if blob is not None else (_make(factory, config), -math.inf)
+                pickle.loads(blob) if blob is not None else (make_estimator(factory, config), -math.inf)
             )
             processed = idx
-            pending = None
+            latest.clear()
             last_phase = None
             last_events = None
             continue
@@ -259,7 +284,7 @@ def worker_main(
                 if altitude_m > max_altitude_m:
                     max_altitude_m = altitude_m
                 extras = {"max_altitude_m": max_altitude_m, "rocket_axis_b": _axis(est)}
-                pending = (processed, state, getattr(sample, "recv_time_s", math.nan), extras)
+                latest.offer((processed, state, getattr(sample, "recv_time_s", math.nan), extras))
                 if state.phase != last_phase:
                     phase_changed = last_phase is not None or phase_changed
                     last_phase = state.phase
@@ -271,20 +296,21 @@ def worker_main(
                     can_checkpoint = False
                     out_q.put(("no_checkpoint", f"{type(exc).__name__}: {exc}"))
         try:
-            events = _events_dict(getattr(est, "events", None))
+            events = _events_dict(est.events)
         except Exception:
             events = None
         if events is not None and events != last_events:
             last_events = events
             out_q.put(("events", gen, events))
-        if not may_emit or pending is None:
+        if not may_emit or not latest.pending:
             continue
-        since = time.monotonic() - last_emit
-        caught_up = not in_q.waiting()
-        if phase_changed or since >= emit_period_s or (caught_up and since >= min_emit_period_s):
+        # Behind (more input waiting): one state per emit_period_s; caught up: at once, capped at
+        # min_emit_period_s; a phase change: at once.
+        period_s = min_emit_period_s if not in_q.waiting() else emit_period_s
+        now = time.monotonic()
+        pending = latest.take_now(now) if phase_changed else latest.take(now, min(period_s, emit_period_s))
+        if pending is not None:
             out_q.put(("state", gen, *pending))
-            pending = None
-            last_emit = time.monotonic()
 
 
 # ---------------------------------------------------------------------------------------------------

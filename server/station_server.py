@@ -42,7 +42,7 @@ def bind_http_socket(host: str, port: int) -> socket.socket:
     return sock
 
 
-class GroundStation:
+class StationServer:
     """A :class:`Station` served over HTTP/websocket with its viser 3D scene.
 
     Args:
@@ -83,7 +83,7 @@ class GroundStation:
         except BaseException:
             self._cleanup()
             raise
-        self.app = create_app(pipeline=self.station, settings=self.settings, on_startup=self._announce)
+        self.app = create_app(station=self.station, settings=self.settings, on_startup=self._announce)
         self._ready = threading.Event()
         # Everything made so far (modules, dialect classes, numpy, FastAPI, viser) lives as long as the
         # process: keep it out of the cyclic collector's full passes, which otherwise pause every thread
@@ -105,21 +105,14 @@ class GroundStation:
         port = self.port + 1 if self.port < 65535 else 0
         with contextlib.redirect_stdout(sys.stderr):  # viser's banner would come before our URL line
             self.viser_server = viser.ViserServer(host=self.host, port=port, verbose=False)
+        from web.scene import RocketScene
+
         try:
-            from web.scene import RocketScene
-        except ImportError:  # the 3D scene is issue 6's; the viser server runs without it
-            RocketScene = None
-        if RocketScene is not None:
-            try:
-                self.scene = RocketScene(
-                    self.viser_server, rocket_axis_b=config.rocket_axis_b or (1.0, 0.0, 0.0)
-                )
-            except Exception as exc:  # the dashboard and the API still work without the 3D scene
-                print(
-                    f"apogee: warning: 3D scene not available: {type(exc).__name__}: {exc}", file=sys.stderr
-                )
-            else:
-                self.station.attach_scene(self.scene)
+            self.scene = RocketScene(self.viser_server, rocket_axis_b=config.rocket_axis_b or (1.0, 0.0, 0.0))
+        except Exception as exc:  # the dashboard and the API still work without the 3D scene
+            print(f"apogee: warning: 3D scene not available: {type(exc).__name__}: {exc}", file=sys.stderr)
+        else:
+            self.station.attach_scene(self.scene)
         return int(self.viser_server.get_port())
 
     def _announce(self) -> None:
@@ -166,7 +159,7 @@ class GroundStation:
         return 0
 
     # -- background (tests, benchmarks) ----------------------------------------------------------
-    def start_background(self, timeout_s: float = 30.0) -> GroundStation:
+    def start_background(self, timeout_s: float = 30.0) -> StationServer:
         server = self._uvicorn()
         self._thread = threading.Thread(
             target=server.run, kwargs={"sockets": [self._sock]}, name="uvicorn", daemon=True
@@ -187,7 +180,7 @@ class GroundStation:
             self._thread.join(10.0)
         self._cleanup()
 
-    def __enter__(self) -> GroundStation:
+    def __enter__(self) -> StationServer:
         return self
 
     def __exit__(self, *exc: object) -> None:

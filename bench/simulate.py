@@ -25,7 +25,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from replay.sim.rocket_config import load_preset
-from replay.sim.simulate import _schedule, _thrust_and_mass, flight_model, simulate
+from replay.sim.simulate import flight_model, simulate, stage_schedule, thrust_and_mass
 
 
 def _bench_config():
@@ -44,9 +44,9 @@ def _peer(config, sim, *, rtol: float) -> dict[str, float]:
     y0 = np.concatenate([truth.pos_ned_m[i0], truth.vel_ned_mps[i0], truth.q_nb[i0], truth.omega_b_rps[i0]])
     rng_wind = np.random.default_rng(np.random.SeedSequence(0).spawn(4)[0])
     model = flight_model(config, rng_wind)
-    stages = _schedule(config, config.launch.pad_time_s)
+    stages = stage_schedule(config, config.launch.pad_time_s)
     grid = np.arange(config.launch.pad_time_s, stages[-1].burnout_s + 0.01, 1e-4)
-    thrust_tab, mass_tab = _thrust_and_mass(config, stages, grid)
+    thrust_tab, mass_tab = thrust_and_mass(config, stages, grid)
     state = {"drogue_s": None, "main_s": None}
     free, environment, canopy = model.free, model.environment, model.canopy_cda
     calls = [0]

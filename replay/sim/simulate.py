@@ -159,7 +159,9 @@ class SimulatedFlight:
 
 
 @dataclass(frozen=True)
-class _Stage:
+class StageBurn:
+    """One motor stage of a flight: when it burns, and its thrust and propellant curves."""
+
     ignition_s: float
     burnout_s: float
     thrust: Any  # callable: time from ignition (array) -> N
@@ -216,19 +218,20 @@ def _stage_models(stage: StageConfig) -> tuple[Any, Any, float, float]:
     return thrust, propellant_linear, dry, burn
 
 
-def _schedule(config: RocketConfig, first_ignition_s: float) -> list[_Stage]:
-    stages: list[_Stage] = []
+def stage_schedule(config: RocketConfig, first_ignition_s: float) -> list[StageBurn]:
+    """Each stage's ignition and burnout times (s, absolute) and its thrust and propellant curves."""
+    stages: list[StageBurn] = []
     t = first_ignition_s
     for i, stage in enumerate(config.stages):
         thrust, propellant, dry, burn = _stage_models(stage)
         t = t + stage.ignition_delay_s if i else first_ignition_s + stage.ignition_delay_s
-        stages.append(_Stage(t, t + burn, thrust, propellant, dry, stage.separation_mass_kg))
+        stages.append(StageBurn(t, t + burn, thrust, propellant, dry, stage.separation_mass_kg))
         t = t + burn
     return stages
 
 
-def _thrust_and_mass(
-    config: RocketConfig, stages: list[_Stage], t_abs: FloatArray
+def thrust_and_mass(
+    config: RocketConfig, stages: list[StageBurn], t_abs: FloatArray
 ) -> tuple[FloatArray, FloatArray]:
     """Total thrust (N) and mass (kg) at absolute times: airframe + motors − what has separated."""
     thrust = np.zeros_like(t_abs)
@@ -331,7 +334,7 @@ def flight_model(config: RocketConfig, rng_wind: np.random.Generator) -> FlightM
     On the rail: 1-D along the rail, s̈ = (thrust − ½ρṡ²·Cd·A)/m + g·u_d, held while s̈ < 0 at rest.
     """
     rocket, launch, wind, rec = config.rocket, config.launch, config.wind, config.recovery
-    m_ref = float(_thrust_and_mass(config, _schedule(config, 0.0), np.array([0.0]))[1][0])
+    m_ref = float(thrust_and_mass(config, stage_schedule(config, 0.0), np.array([0.0]))[1][0])
     gust_dt = GUST_DT_S
     gusts = _gust_series(config, rng_wind, MAX_FLIGHT_S + 10, gust_dt)
     gust_n = gusts[:, 0].tolist()
@@ -513,7 +516,7 @@ def _rk4_update(y: Sequence[float], h6: float, a, b, c, d) -> tuple[float, ...]:
 
 def _integrate(
     config: RocketConfig,
-    stages: list[_Stage],
+    stages: list[StageBurn],
     *,
     imu_rate_hz: float,
     substeps: int,
@@ -539,7 +542,7 @@ def _integrate(
     n_motor = int(math.ceil((t_motor_end - n0 * h) / h)) + 4
     t_steps = (n0 + np.arange(n_motor)) * h
     edge = 1e-6 * h
-    tables = [_thrust_and_mass(config, stages, t_steps + dt) for dt in (edge, 0.5 * h, h - edge)]
+    tables = [thrust_and_mass(config, stages, t_steps + dt) for dt in (edge, 0.5 * h, h - edge)]
     thrust_start, thrust_mid, thrust_end = (tab[0].tolist() for tab in tables)
     mass_start, mass_mid, mass_end = (tab[1].tolist() for tab in tables)
     n_tab = n_motor
@@ -970,7 +973,7 @@ def _gps_model(
 # --- the whole flight ---------------------------------------------------------------------------
 
 
-def _phases(time_s: FloatArray, events: dict[str, Any], stages: list[_Stage]) -> NDArray[np.str_]:
+def _phases(time_s: FloatArray, events: dict[str, Any], stages: list[StageBurn]) -> NDArray[np.str_]:
     """Phase per sample from the events: pad, boost (a motor burning after lift-off), coast,
     apogee (apogee → drogue), drogue, main, landed."""
     phase = np.full(len(time_s), Phase.PAD.value, dtype="<U6")
@@ -1036,7 +1039,7 @@ def simulate(
             f"[sensors.timing] rate_hz = {config.sensors.timing.rate_hz} must be below the IMU rate {rate} Hz"
         )
     substeps = max(1, math.ceil(config.sensors.integration_rate_hz / rate))
-    stages = _schedule(config, pad)
+    stages = stage_schedule(config, pad)
     first_index = int(math.floor(pad * rate))
     flight = _integrate(
         config,

@@ -462,14 +462,14 @@ def test_baro_reads_isa_pressure_with_its_lag() -> None:
 
 
 def test_mass_follows_burnt_impulse_and_drops_at_separation() -> None:
-    from replay.sim.simulate import _schedule, _thrust_and_mass
+    from replay.sim.simulate import stage_schedule, thrust_and_mass
 
     config = load_preset("two-stage")
-    stages = _schedule(config, 10.0)
+    stages = stage_schedule(config, 10.0)
     booster, sustainer = config.stages[0].eng, config.stages[1].eng
     full = config.rocket.dry_mass_kg + booster.total_mass_kg + sustainer.total_mass_kg
     t = np.array([5.0, stages[0].burnout_s + 0.5, stages[1].ignition_s + 1e-9, 1000.0])
-    thrust, mass = _thrust_and_mass(config, stages, t)
+    thrust, mass = thrust_and_mass(config, stages, t)
     np.testing.assert_allclose(mass[0], full)
     np.testing.assert_allclose(mass[1], full - booster.propellant_mass_kg)  # coasting between stages
     dropped = config.stages[0].separation_mass_kg + booster.dry_mass_kg
@@ -478,7 +478,7 @@ def test_mass_follows_burnt_impulse_and_drops_at_separation() -> None:
     assert thrust[0] == 0 and thrust[1] == 0 and thrust[3] == 0
     # half the impulse delivered = half the propellant burnt (RASP practice)
     tt = np.linspace(10.0, stages[0].burnout_s, 20001)
-    f, m = _thrust_and_mass(config, stages, tt)
+    f, m = thrust_and_mass(config, stages, tt)
     impulse = np.concatenate([[0.0], np.cumsum(np.diff(tt) * (f[1:] + f[:-1]) / 2)])
     half = np.searchsorted(impulse, impulse[-1] / 2)
     np.testing.assert_allclose(m[half], full - booster.propellant_mass_kg / 2, atol=1e-3)

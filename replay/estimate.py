@@ -9,10 +9,10 @@ one row per IMU sample from the first to the last, ``time_s`` the vehicle time u
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 import os
+import re
 from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -165,21 +165,18 @@ def estimate_file(
             bar.close()
 
 
-def _fmt(value: float) -> str:
-    return "" if not math.isfinite(value) else repr(float(value))
+_CSV_CHUNK_ROWS = 8192
+"""Rows formatted per string operation (bounds the memory of the Python floats it needs)."""
+_NOT_FINITE = re.compile(r",-?(?:nan|inf)(?=[,\r])")
 
 
-def write_estimate_csv(est: Estimate, path: str | os.PathLike[str]) -> tuple[Path, Path]:
-    """Write ``est.csv`` (the contract's columns, then extras) and ``est.events.json`` beside it.
+def _csv_columns(est: Estimate) -> list[tuple[np.ndarray, str]]:
+    """est.csv's columns in order, each with its printf format (docs/contracts.md).
 
-    Returns:
-        ``(csv_path, events_path)``; the events file is ``<stem>.events.json``.
+    ``time_s`` as Python's shortest round-trip ``repr``, the contract's other numbers to 9
+    significant digits, ``phase`` as text, the extras to 7.
     """
-    path = Path(path)
-    events_path = path.with_name(path.stem + ".events.json")
-    n = len(est)
-    cols = [
-        est.time_s,
+    numeric = [
         est.q_nb[:, 0],
         est.q_nb[:, 1],
         est.q_nb[:, 2],
@@ -211,18 +208,46 @@ def write_estimate_csv(est: Estimate, path: str | os.PathLike[str]) -> tuple[Pat
         est.predicted_landing_ne_m[:, 0],
         est.predicted_landing_ne_m[:, 1],
     ]
-    numeric = np.column_stack(cols) if n else np.zeros((0, len(cols)))
-    extra = np.column_stack(extras) if n else np.zeros((0, len(extras)))
+    return [
+        (np.asarray(est.time_s, dtype=np.float64), "%r"),
+        *((np.asarray(c, dtype=np.float64), "%.9g") for c in numeric),
+        (np.asarray(est.phase).astype(str), "%s"),
+        *((np.asarray(c, dtype=np.float64), "%.7g") for c in extras),
+    ]
+
+
+def _csv_text(columns: list[tuple[np.ndarray, str]], first: int, end: int) -> str:
+    """Rows ``first .. end-1`` of est.csv, formatted by one ``%`` over the whole block.
+
+    A non-finite number is an empty field (NaN and ±inf print as ``nan``/``inf``/``-inf`` and are
+    blanked after formatting); ``time_s`` is always finite (run() keeps only finite times).
+    """
+    rows = end - first
+    block = np.empty((rows, len(columns)), dtype=object)
+    for j, (values, _) in enumerate(columns):
+        block[:, j] = values[first:end]
+    row_format = ",".join(spec for _, spec in columns) + "\r\n"
+    text = (row_format * rows) % tuple(block.ravel().tolist())
+    return _NOT_FINITE.sub(",", text)
+
+
+def write_estimate_csv(est: Estimate, path: str | os.PathLike[str]) -> tuple[Path, Path]:
+    """Write ``est.csv`` (the contract's columns, then extras) and ``est.events.json`` beside it.
+
+    The rows are formatted from the column arrays a block at a time (no Python loop per row or
+    per value); lines end in CRLF, as Python's csv module writes them.
+
+    Returns:
+        ``(csv_path, events_path)``; the events file is ``<stem>.events.json``.
+    """
+    path = Path(path)
+    events_path = path.with_name(path.stem + ".events.json")
+    n = len(est)
+    columns = _csv_columns(est)
     with open(path, "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(CSV_COLUMNS + EXTRA_COLUMNS)
-        for i in range(n):
-            row = [repr(float(numeric[i, 0]))] + [
-                f"{v:.9g}" if math.isfinite(v) else "" for v in numeric[i, 1:]
-            ]
-            row.append(str(est.phase[i]))
-            row.extend(f"{v:.7g}" if math.isfinite(v) else "" for v in extra[i])
-            w.writerow(row)
+        fh.write(",".join(CSV_COLUMNS + EXTRA_COLUMNS) + "\r\n")
+        for first in range(0, n, _CSV_CHUNK_ROWS):
+            fh.write(_csv_text(columns, first, min(n, first + _CSV_CHUNK_ROWS)))
     with open(events_path, "w") as fh:
         json.dump(est.events.to_dict(), fh, indent=2)
         fh.write("\n")

@@ -38,3 +38,57 @@ def test_unknown_command_is_a_usage_error() -> None:
     result = run_cli("launch")
     assert result.returncode == 2
     assert "invalid choice" in result.stderr
+
+
+def _modules_loaded_by(*args: str) -> set[str]:
+    """The modules a fresh interpreter holds after ``apogee ARGS`` (help exits through SystemExit)."""
+    code = (
+        "import sys\n"
+        "from server.cli.main import main\n"
+        "try:\n"
+        f"    main({list(args)!r})\n"
+        "except SystemExit:\n"
+        "    pass\n"
+        "print('\\n'.join(sorted(sys.modules)))\n"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    return set(result.stdout.split())
+
+
+HEAVY = {"numpy", "numba", "scipy", "fastapi", "uvicorn", "viser", "pymavlink", "server.station"}
+
+
+def test_help_loads_no_command_and_no_heavy_package() -> None:
+    loaded = _modules_loaded_by("--help")
+    assert not HEAVY & loaded, f"apogee --help imported {sorted(HEAVY & loaded)}"
+    assert not {c.module for c in _commands()} & loaded
+
+
+def test_estimate_help_loads_only_its_own_command() -> None:
+    loaded = _modules_loaded_by("estimate", "--help")
+    assert "server.cli.estimate" in loaded
+    others = {c.module for c in _commands() if c.name != "estimate"}
+    assert not (others | HEAVY) & loaded, (
+        f"apogee estimate --help imported {sorted((others | HEAVY) & loaded)}"
+    )
+
+
+def _commands():
+    from server.cli.main import COMMANDS as table
+
+    return table
+
+
+def test_the_help_lines_of_the_table_are_the_commands_own() -> None:
+    """main.COMMANDS repeats each command's help line (so --help need not import it): they agree."""
+    import argparse
+
+    from server.cli.main import build_parser
+
+    def help_lines(parser: argparse.ArgumentParser) -> dict[str, str]:
+        sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+        return {choice.dest: choice.help for choice in sub._choices_actions}
+
+    assert [c.name for c in _commands()] == COMMANDS
+    assert help_lines(build_parser()) == help_lines(build_parser(""))

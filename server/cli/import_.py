@@ -4,8 +4,6 @@ import argparse
 import sys
 from pathlib import Path
 
-import numpy as np
-
 from server.cli.errors import CliError
 
 FORMAT_HELP = "altos (one AltosUI CSV), cats (the CATS directory or its files), tars (the TARS directory)"
@@ -26,6 +24,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from replay.importers import FORMATS, import_flight, reference_events, write_imported_tlog
 
     if args.format.lower() not in FORMATS:

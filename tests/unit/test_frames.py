@@ -162,3 +162,22 @@ def _unknown(packet: bytes) -> bool:
     """A frame whose id is outside the dialect (its CRC cannot be checked; counted as unknown)."""
     msgid = packet[7] | packet[8] << 8 | packet[9] << 16 if packet[0] == 0xFD else packet[5]
     return msgid not in CRC_EXTRA
+
+
+def test_payload_columns_equal_pymavlinks_decode():
+    """Every field of every message type in the file, MAVLink 1 and 2, trimmed payloads zero-filled."""
+    from replay.mavio.columns import payloads_by_sender
+
+    data = np.frombuffer(b"".join(RECORDS), dtype=np.uint8)
+    index = index_frames(data)
+    mav = mavlink2.MAVLink(None)
+    decoded = [mav.decode(bytearray(r[8:])) for r in RECORDS]
+    names = {m.get_type() for m in decoded}
+    groups = payloads_by_sender(data, index, names)
+    assert sum(len(arr) for arr, _ in groups.values()) == len(RECORDS)
+    for (sender, name), (arr, order) in groups.items():
+        for row, k in zip(arr, order.tolist(), strict=True):
+            msg = decoded[k]
+            assert (msg.get_type(), (msg.get_srcSystem(), msg.get_srcComponent())) == (name, sender)
+            for field in arr.dtype.names:
+                assert np.array_equal(np.asarray(row[field], float), np.asarray(getattr(msg, field), float))

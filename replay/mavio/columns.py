@@ -1,0 +1,121 @@
+"""MAVLink payloads → numpy structured arrays, a whole file's messages of a type at once.
+
+The dtype of each message is made from pymavlink's own description of it (its ``struct`` format
+and wire-order field names), so every field of the dialect — a magnetometer in HIGHRES_IMU, an
+array such as ATTITUDE_QUATERNION's ``repr_offset_q`` — is a column without a line of code here.
+MAVLink 2 senders drop the payload's trailing zero bytes and MAVLink 1 frames lack the extension
+fields: both are zero-filled, as pymavlink does.
+"""
+
+from __future__ import annotations
+
+import functools
+import re
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from replay.mavio.frames import FrameIndex
+
+__all__ = ["message_dtype", "payload_columns", "payloads_by_sender"]
+
+_STRUCT_TO_NUMPY = {
+    "Q": "<u8",
+    "q": "<i8",
+    "I": "<u4",
+    "i": "<i4",
+    "H": "<u2",
+    "h": "<i2",
+    "B": "u1",
+    "b": "i1",
+    "f": "<f4",
+    "d": "<f8",
+}
+_NAME_TO_CLASS = {cls.msgname: cls for cls in mavlink2.mavlink_map.values()}
+
+
+@functools.cache
+def message_dtype(name: str) -> np.dtype:
+    """The packed payload of message ``name`` as a numpy structured dtype (wire order, no padding).
+
+    Raises:
+        ValueError: ``name`` is not a message of the ardupilotmega dialect.
+    """
+    cls = _NAME_TO_CLASS.get(name)
+    if cls is None:
+        raise ValueError(f"unknown MAVLink message type {name!r}; use a name such as HIGHRES_IMU")
+    fmt = cls.unpacker.format
+    fmt = fmt.decode() if isinstance(fmt, bytes) else fmt
+    tokens = re.findall(r"(\d*)([a-zA-Z])", fmt)
+    fields = []
+    for field_name, (count, code) in zip(cls.ordered_fieldnames, tokens, strict=True):
+        n = int(count or 1)
+        if code in ("c", "s"):
+            fields.append((field_name, f"S{n}"))
+        elif n > 1:
+            fields.append((field_name, _STRUCT_TO_NUMPY[code], (n,)))
+        else:
+            fields.append((field_name, _STRUCT_TO_NUMPY[code]))
+    dtype = np.dtype(fields)
+    if dtype.itemsize != cls.unpacker.size:  # pragma: no cover - a format this module misreads
+        raise ValueError(f"{name}: dtype of {dtype.itemsize} bytes for a {cls.unpacker.size}-byte payload")
+    return dtype
+
+
+def payload_columns(data: np.ndarray, index: FrameIndex, name: str) -> np.ndarray:
+    """The payloads of the frames in ``index`` (all of message ``name``) as one structured array.
+
+    Args:
+        data: the file's bytes (uint8 array; a memory map is fine).
+        index: the frames, e.g. ``index_frames(...)`` filtered to one message id.
+        name: their message type.
+    """
+    dtype = message_dtype(name)
+    size = dtype.itemsize
+    start = index.payload_start
+    length = np.minimum(index.payload_end - start, size)
+    raw = np.zeros((len(start), size), dtype=np.uint8)
+    whole = start + size <= len(data)
+    if np.any(whole):  # one row copy per frame: windows of `size` bytes at each payload
+        raw[whole] = np.lib.stride_tricks.sliding_window_view(data, size)[start[whole]]
+    for k in np.flatnonzero(~whole).tolist():  # a payload near the end of the file
+        raw[k, : length[k]] = data[start[k] : start[k] + length[k]]
+    short = np.flatnonzero(length < size)  # the bytes after a short payload are its CRC: zero them
+    if len(short):
+        raw[short] *= np.arange(size) < length[short, None]
+    return raw.view(dtype).ravel()
+
+
+def payloads_by_sender(
+    data: np.ndarray, index: FrameIndex, names: set[str] | frozenset[str]
+) -> dict[tuple[tuple[int, int], str], tuple[np.ndarray, np.ndarray]]:
+    """Group the frames of message types ``names`` by sender, each group decoded to columns.
+
+    Returns:
+        ``{((system id, component id), name): (structured array, file-order frame numbers)}``,
+        each group in file order.
+    """
+    ids = {_NAME_TO_CLASS[name].id: name for name in names if name in _NAME_TO_CLASS}
+    out = {}
+    for msgid, name in ids.items():
+        rows = np.flatnonzero(index.msgid == msgid)
+        if len(rows) == 0:
+            continue
+        senders = index.sender[rows]
+        for sender in np.unique(senders).tolist():
+            mine = rows[senders == sender]
+            arr = payload_columns(data, _subset(index, mine), name)
+            out[((sender >> 8, sender & 0xFF), name)] = (arr, mine)
+    return out
+
+
+def _subset(index: FrameIndex, rows: np.ndarray) -> FrameIndex:
+    return FrameIndex(
+        timestamp_us=index.timestamp_us[rows],
+        start=index.start[rows],
+        end=index.end[rows],
+        msgid=index.msgid[rows],
+        v2=index.v2[rows],
+        signed=index.signed[rows],
+        sender=index.sender[rows],
+    )

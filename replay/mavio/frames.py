@@ -236,7 +236,7 @@ def x25_crc(buf: np.ndarray, first: np.ndarray, length: np.ndarray, extra: np.nd
     table, table16 = _CRC_TABLE, _CRC_TABLE16
     for size in np.unique(length).tolist():
         sel = np.flatnonzero(length == size)
-        rows = buf[first[sel, None] + np.arange(size)]
+        rows = np.lib.stride_tricks.sliding_window_view(buf, size)[first[sel]]  # a row copy each
         words = np.ascontiguousarray(rows[:, : size & ~1]).view("<u2").T.copy()
         c = crc[sel].astype(np.uint16)
         for column in words:

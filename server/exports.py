@@ -6,7 +6,9 @@ import math
 from pathlib import Path
 from xml.sax.saxutils import escape
 
-from replay.mavio.tlog import read_tlog
+import numpy as np
+
+from replay.mavio.columns import read_message_columns
 
 _GPS_TYPES = {"GPS_RAW_INT", "GLOBAL_POSITION_INT"}
 
@@ -16,20 +18,20 @@ def gps_track(path: Path) -> list[tuple[float, float, float]]:
 
     GPS_RAW_INT fixes with fix_type ≥ 2 are used; when a log has none, GLOBAL_POSITION_INT
     (the autopilot's fused position) is used instead. Zero lat/lon (no fix) is skipped.
+    Read as columns (:func:`replay.mavio.columns.read_message_columns`), no message object per fix.
     """
-    raw: list[tuple[float, float, float]] = []
-    fused: list[tuple[float, float, float]] = []
-    for record in read_tlog(path, types=_GPS_TYPES):
-        m = record.msg
-        if m.lat == 0 and m.lon == 0:
-            continue
-        point = (m.lon / 1e7, m.lat / 1e7, m.alt / 1e3)
-        if m.get_type() == "GPS_RAW_INT":
-            if m.fix_type >= 2:
-                raw.append(point)
-        else:
-            fused.append(point)
-    return raw or fused
+    columns = read_message_columns(path, _GPS_TYPES)
+    raw = columns["GPS_RAW_INT"]
+    raw = _points(raw[raw["fix_type"] >= 2])
+    return raw or _points(columns["GLOBAL_POSITION_INT"])
+
+
+def _points(fixes: np.ndarray) -> list[tuple[float, float, float]]:
+    fixes = fixes[(fixes["lat"] != 0) | (fixes["lon"] != 0)]
+    lon = fixes["lon"].astype(np.float64) / 1e7
+    lat = fixes["lat"].astype(np.float64) / 1e7
+    alt = fixes["alt"].astype(np.float64) / 1e3
+    return list(zip(lon.tolist(), lat.tolist(), alt.tolist(), strict=True))
 
 
 def kml_document(name: str, track: list[tuple[float, float, float]]) -> str:
@@ -70,7 +72,7 @@ def write_kml(tlog: Path, out: Path, *, name: str) -> int:
 
 def write_estimates_csv(tlog: Path, out: Path) -> Path:
     """Run the headless estimator over ``tlog`` and write est.csv (+ est.events.json beside it)."""
-    from replay.estimate import estimate_file, write_estimate_csv  # issue 4 (helper "filter")
+    from replay.estimate import estimate_file, write_estimate_csv
 
     estimate = estimate_file(tlog)
     write_estimate_csv(estimate, out)

@@ -10,14 +10,16 @@ fields: both are zero-filled, as pymavlink does.
 from __future__ import annotations
 
 import functools
+import os
 import re
 
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from replay.mavio.frames import FrameIndex
+from replay.mavio.frames import FrameIndex, TlogStats, index_frames
+from replay.mavio.tlog import map_file
 
-__all__ = ["message_dtype", "payload_columns", "payloads_by_sender"]
+__all__ = ["message_dtype", "payload_columns", "payloads_by_sender", "read_message_columns"]
 
 _STRUCT_TO_NUMPY = {
     "Q": "<u8",
@@ -106,6 +108,33 @@ def payloads_by_sender(
             mine = rows[senders == sender]
             arr = payload_columns(data, _subset(index, mine), name)
             out[((sender >> 8, sender & 0xFF), name)] = (arr, mine)
+    return out
+
+
+def read_message_columns(
+    path: str | os.PathLike[str], names: set[str], *, stats: TlogStats | None = None
+) -> dict[str, np.ndarray]:
+    """The messages of types ``names`` in a tlog, every sender's, as one structured array per type.
+
+    The file is memory mapped and framed with numpy (:func:`replay.mavio.frames.index_frames`,
+    corruption skipped and counted in ``stats``); each array is in file order. A type absent from
+    the file has an empty array.
+    """
+    for name in names:
+        message_dtype(name)  # a clear error for a name outside the dialect
+    with map_file(path) as data:
+        buf = np.frombuffer(data, dtype=np.uint8) if len(data) else np.zeros(0, dtype=np.uint8)
+        groups = payloads_by_sender(buf, index_frames(buf, stats), names)
+        del buf
+    out = {}
+    for name in names:
+        parts = [(arr, order) for (_, kind), (arr, order) in groups.items() if kind == name]
+        if not parts:
+            out[name] = np.zeros(0, dtype=message_dtype(name))
+            continue
+        arr = np.concatenate([a for a, _ in parts])
+        order = np.concatenate([o for _, o in parts])
+        out[name] = arr[np.argsort(order, kind="stable")]
     return out
 
 

@@ -11,13 +11,15 @@ child's maximum RSS from ``os.wait4``):
 - pymavlink: ``mavutil.mavlink_connection(FILE)`` and a ``recv_match()`` loop until None — merely
   reading the file, no estimate;
 - ahrs: ``ahrs.filters.EKF`` (gyro + accelerometer quaternion EKF) on the file's IMU samples; the
-  child reads the samples first and times the filter alone (on the long file, once).
+  child reads the samples first and times the filter alone (on the long file only with
+  ``--long-ahrs``: ~200 µs a sample, minutes a run).
 
 Then where our time goes, in one child: interpreter + imports, reading the file, the estimator
 (its first call includes loading numba's cache: the difference to a second call on the same
 samples), writing est.csv.
 
-Run: ``python -m bench estimate_file`` (``--repeat 3``, ``--long-repeat 3``, ``--no-long``).
+Run: ``python -m bench estimate_file`` (or ``python -m bench.estimate_file --repeat 3
+--long-repeat 3 --long-ahrs``, ``--no-long``).
 """
 
 from __future__ import annotations
@@ -135,12 +137,13 @@ def _bench_file(path: Path, out_dir: Path, repeat: int, ahrs_repeat: int) -> dic
     print(f"{'':44s} {'min s':>8s} {'median':>8s} {'n':>3s} {'RSS MB':>8s} {'ours ×':>9s}")
     print(_row("ours: apogee estimate FILE --out est.csv", ours, ours_rss, None))
     print(_row("pymavlink: mavlink_connection + recv_match", theirs, theirs_rss, min(ours)))
-    print(_row("ahrs.filters.EKF on the samples (filter only)", ahrs_times, ahrs_rss, min(ours)))
+    if ahrs_times:
+        print(_row("ahrs.filters.EKF on the samples (filter only)", ahrs_times, ahrs_rss, min(ours)))
     t_ours = min(ours)
     return {
         "ours_s": t_ours,
         "pymavlink_ratio": min(theirs) / t_ours,
-        "ahrs_ratio": min(ahrs_times) / t_ours,
+        "ahrs_ratio": min(ahrs_times) / t_ours if ahrs_times else float("nan"),
         "rss_mb": ours_rss,
         "imu_rows": float(imu) if imu.isdigit() else float("nan"),
     }
@@ -167,6 +170,7 @@ def main(argv: list[str] | None = None) -> None:
     )
     parser.add_argument("--long-repeat", type=int, default=3, help="runs on the 20-min file (default 3)")
     parser.add_argument("--no-long", action="store_true", help="skip the 20-minute 1 kHz file")
+    parser.add_argument("--long-ahrs", action="store_true", help="also run ahrs on the 20-minute file (once)")
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="apogee-bench-") as tmp:
         tmp_dir = Path(tmp)
@@ -177,7 +181,7 @@ def main(argv: list[str] | None = None) -> None:
         if not args.no_long:
             long = tmp_dir / "flight_20min_1khz.tlog"
             _simulate(long, rate_hz=1000.0, pad_s=1000.0)
-            r20 = _bench_file(long, tmp_dir, args.long_repeat, 1)
+            r20 = _bench_file(long, tmp_dir, args.long_repeat, 1 if args.long_ahrs else 0)
             growth = r20["ours_s"] / r5["ours_s"]
             rows = r20["imu_rows"] / r5["imu_rows"]
             print(f"\ncost growth: {rows:.1f}× the IMU rows took {growth:.1f}× the time (ours, minimum)")

@@ -296,7 +296,7 @@ class _Candidates:
             return self.status[idx] == 1
         first = self.pos[todo] + 1
         length = self.crc_end[todo] - first
-        sizes, group, count = np.unique(length, return_inverse=True, return_counts=True)
+        _, group, count = np.unique(length, return_inverse=True, return_counts=True)
         common = count[group] >= _VECTOR_GROUP
         data = self._buf
         if np.any(common):  # frames of a common length: a word column at a time

@@ -52,8 +52,10 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from estimator.math.constants import STANDARD_GRAVITY_MPS2
 from estimator.samples import BaroSample, GpsSample, ImuSample, Sample, SensorLog
+from replay.mavio.columns import message_dtype, payloads_by_sender
 from replay.mavio.encode import HIGHRES_IMU_MAG
-from replay.mavio.tlog import TlogStats, iter_frames
+from replay.mavio.frames import index_frames
+from replay.mavio.tlog import TlogStats, map_file
 
 __all__ = [
     "DecodeStats",
@@ -420,60 +422,19 @@ def euler_zyx_to_q_nb(rpy_rad: np.ndarray) -> np.ndarray:
 
 # -- bulk reading ----------------------------------------------------------------------------
 
-_STRUCT_TO_NUMPY = {
-    "Q": "<u8",
-    "q": "<i8",
-    "I": "<u4",
-    "i": "<i4",
-    "H": "<u2",
-    "h": "<i2",
-    "B": "u1",
-    "b": "i1",
-    "f": "<f4",
-    "d": "<f8",
-    "c": "S1",
-}
-
-
-def _payload_dtype(cls: type) -> np.dtype:
-    """numpy structured dtype of a message's packed payload (wire order; no arrays or strings)."""
-    fmt = cls.unpacker.format
-    fmt = fmt.decode() if isinstance(fmt, bytes) else fmt
-    codes = [c for c in fmt.lstrip("<") if c.isalpha()]
-    if len(codes) != len(cls.ordered_fieldnames) or any(c.isdigit() for c in fmt):
-        raise ValueError(f"bulk decoding does not handle arrays in {cls.msgname}")
-    return np.dtype(
-        [(name, _STRUCT_TO_NUMPY[c]) for name, c in zip(cls.ordered_fieldnames, codes, strict=True)]
+_BULK_ID = {
+    getattr(mavlink2, f"MAVLINK_MSG_ID_{name}"): name
+    for name in (
+        *IMU_TYPES,
+        "GPS_RAW_INT",
+        "GLOBAL_POSITION_INT",
+        "SCALED_PRESSURE",
+        "ATTITUDE",
+        "ATTITUDE_QUATERNION",
     )
-
-
-_BULK = {
-    name: (getattr(mavlink2, f"MAVLink_{name.lower()}_message"),)
-    for name in (*IMU_TYPES, "GPS_RAW_INT", "GLOBAL_POSITION_INT", "SCALED_PRESSURE", "ATTITUDE")
 }
-_BULK_ID = {cls.id: name for name, (cls,) in _BULK.items()}
-_BULK_ID[mavlink2.MAVLINK_MSG_ID_ATTITUDE_QUATERNION] = "ATTITUDE_QUATERNION"
-_DTYPES = {name: _payload_dtype(cls) for name, (cls,) in _BULK.items()}
-_IMU_MSGIDS = {_BULK[name][0].id for name in IMU_TYPES}
-
-
-def _attitude_quaternion_dtype() -> np.dtype:
-    return np.dtype(
-        [
-            ("time_boot_ms", "<u4"),
-            ("q1", "<f4"),
-            ("q2", "<f4"),
-            ("q3", "<f4"),
-            ("q4", "<f4"),
-            ("rollspeed", "<f4"),
-            ("pitchspeed", "<f4"),
-            ("yawspeed", "<f4"),
-            ("repr_offset_q", "<f4", (4,)),
-        ]
-    )
-
-
-_DTYPES["ATTITUDE_QUATERNION"] = _attitude_quaternion_dtype()
+"""The messages read in bulk (their payloads decoded by :mod:`replay.mavio.columns`)."""
+_IMU_MSGIDS = {i for i, name in _BULK_ID.items() if name in IMU_TYPES}
 
 
 class _Progress:
@@ -499,51 +460,31 @@ def _collect(path: str | os.PathLike[str], wanted: set[str], progress: bool, sta
     """Frame the file once; group the payloads of the wanted types by (sender, type), in file order.
 
     Returns ``(groups, first_imu_sender, first_sensor_sender, counts)`` where groups maps
-    ``(sender, name)`` to ``(payload bytes list, file-order index list)`` and counts gives the
-    messages per sender.
+    ``(sender, name)`` to ``(structured array, file-order index array)`` and counts gives the
+    messages per sender. Frames and payloads with numpy (:func:`replay.mavio.frames.index_frames`,
+    :func:`replay.mavio.columns.payloads_by_sender`), no Python work per frame.
     """
-    with open(path, "rb") as f:
-        data = f.read()
     tstats = TlogStats()
     stats.tlog = tstats
-    names = _BULK_ID
-    groups: dict[tuple[tuple[int, int], str], tuple[list[bytes], list[int]]] = {}
-    first_imu: tuple[int, int] | None = None
-    first_sensor: tuple[int, int] | None = None
-    counts: dict[tuple[int, int], int] = {}
-    sizes = {name: _DTYPES[name].itemsize for name in _DTYPES}
-    bar = _Progress(progress, f"reading {os.fspath(path)}", len(data))
-    k = 0
-    for _ts, start, end, msgid, v2, signed in iter_frames(data, tstats):
-        k += 1
-        if (k & 0xFFFF) == 0:
-            bar.update(start)
-        if v2:
-            sender = (data[start + 5], data[start + 6])
-            p0, p1 = start + 10, end - (15 if signed else 2)
-        else:
-            sender = (data[start + 3], data[start + 4])
-            p0, p1 = start + 6, end - 2
-        counts[sender] = counts.get(sender, 0) + 1
-        name = names.get(msgid)
-        if name is None or name not in wanted:
-            continue
-        if first_imu is None and msgid in _IMU_MSGIDS:
-            first_imu = sender
-        if first_sensor is None and name in _SENSOR_TYPES:
-            first_sensor = sender
-        size = sizes[name]
-        payload = data[p0:p1]
-        if len(payload) != size:
-            payload = (payload + bytes(size))[:size]
-        group = groups.get((sender, name))
-        if group is None:
-            group = groups[(sender, name)] = ([], [])
-        group[0].append(payload)
-        group[1].append(k)
+    bar = _Progress(progress, f"reading {os.fspath(path)}", 1)
+    with map_file(path) as data:
+        buf = np.frombuffer(data, dtype=np.uint8) if len(data) else np.zeros(0, dtype=np.uint8)
+        index = index_frames(buf, tstats)
+        groups = payloads_by_sender(buf, index, wanted & set(_BULK_ID.values()))
+        del buf
     bar.close()
-    stats.messages += k
-    return groups, first_imu, first_sensor, counts
+    senders, counts = np.unique(index.sender, return_counts=True)
+    by_sender = {(s >> 8, s & 0xFF): c for s, c in zip(senders.tolist(), counts.tolist(), strict=True)}
+
+    def first_sender(msgids) -> tuple[int, int] | None:
+        hit = np.flatnonzero(np.isin(index.msgid, list(msgids)))
+        return None if len(hit) == 0 else (int(index.sender[hit[0]]) >> 8, int(index.sender[hit[0]]) & 0xFF)
+
+    ids = {name: i for i, name in _BULK_ID.items() if name in wanted}
+    first_imu = first_sender(i for name, i in ids.items() if i in _IMU_MSGIDS)
+    first_sensor = first_sender(i for name, i in ids.items() if name in _SENSOR_TYPES)
+    stats.messages += len(index)
+    return groups, first_imu, first_sensor, by_sender
 
 
 def _columns(
@@ -556,9 +497,8 @@ def _columns(
     """
     group = groups.get((sender, name))
     if group is None:
-        return np.zeros(0, dtype=_DTYPES[name]), np.zeros(0, dtype=np.int64)
-    arr = np.frombuffer(b"".join(group[0]), dtype=_DTYPES[name])
-    order = np.asarray(group[1], dtype=np.int64)
+        return np.zeros(0, dtype=message_dtype(name)), np.zeros(0, dtype=np.int64)
+    arr, order = group
     if window is not None:
         inside = (order >= window[0]) & (order < window[1])
         if st is not None:
@@ -627,7 +567,7 @@ def read_sensor_log(
 ) -> SensorLog:
     """Read a tlog's sensor streams of one vehicle into columns, fast.
 
-    Frames the file once (:func:`replay.mavio.tlog.iter_frames`, CRC-checked, corruption skipped),
+    Frames the file once (:func:`replay.mavio.frames.index_frames`, CRC-checked, corruption skipped),
     keeps the packed payloads of the sensor messages, and decodes each (sender, type) group with
     one numpy ``frombuffer`` — no message object per sample. Rules as in the module docstring
     (the same as :class:`Decoder`), with hindsight: the IMU stream is the best one in the file.

@@ -38,8 +38,9 @@ from pathlib import Path
 import numpy as np
 
 from estimator.eskf.alignment import initial_attitude
+from estimator.estimate import Estimate
 from estimator.math import quaternion as quat
-from estimator.run import Estimate, run
+from estimator.run import run
 from replay.estimate import estimator_config_from_rocket
 from replay.sim.real_world import SIM_IMU_RATE_HZ, real_world
 from replay.sim.rocket_config import load_preset

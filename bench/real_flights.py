@@ -436,7 +436,7 @@ def attitude_flight(name: str, path: Path, label: str) -> AttitudeResult:
         result.seconds = time.perf_counter() - t0
         traceback.print_exc(file=sys.stderr)
         return result
-    from estimator.run import ROW_PRE_ALIGN
+    from estimator.estimate import ROW_PRE_ALIGN
 
     aligned = est.row_kind != ROW_PRE_ALIGN
     inside = (t_att >= est.time_s[aligned][0]) & (t_att <= est.time_s[-1]) if aligned.any() else t_att < 0

@@ -7,7 +7,7 @@ GPS in flight (the heading, when no launch azimuth is given).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Protocol
 
 import numpy as np
@@ -68,8 +68,6 @@ class EstimatorConfig:
 
     def kernel_params(self) -> FilterParams:
         """The params the kernels run with: the ``gyro`` reference turns every correction off in flight."""
-        from dataclasses import replace
-
         if self.filter == "gyro":
             return replace(self.params, use_gps=0.0, use_baro=0.0)
         if self.filter == "seed":

@@ -19,7 +19,10 @@ import time
 
 import numpy as np
 
+from estimator.config import EstimatorConfig
+from estimator.filter import Estimator
 from estimator.math.constants import STANDARD_GRAVITY_MPS2
+from estimator.run import run
 from estimator.samples import SensorLog
 
 
@@ -82,10 +85,6 @@ def synthetic_flight(
 
 def warm_up(report=print) -> float:
     """Run every estimator path once over :func:`synthetic_flight`; returns the seconds it took."""
-    from estimator.config import EstimatorConfig
-    from estimator.filter import Estimator
-    from estimator.run import run
-
     t0 = time.perf_counter()
     log = synthetic_flight()
     config = EstimatorConfig(axis="+x")

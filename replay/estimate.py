@@ -1,4 +1,4 @@
-"""Headless estimation of a recording: tlog → :class:`~estimator.run.Estimate` → est.csv + est.events.json.
+"""Headless estimation of a recording: tlog → :class:`~estimator.estimate.Estimate` → est.csv and its events.
 
 ``est.csv`` has exactly the columns of docs/contracts.md first —
 ``time_s,qw,qx,qy,qz,tilt_deg,roll_deg,pitch_deg,yaw_deg,north_m,east_m,down_m,vn_mps,ve_mps,vd_mps,phase`` —
@@ -22,8 +22,9 @@ import numpy as np
 from estimator.baseline.motor import LinearMass, PiecewiseThrustCurve
 from estimator.config import EstimatorConfig
 from estimator.eskf.params import FilterParams
+from estimator.estimate import Estimate
 from estimator.math.constants import STANDARD_GRAVITY_MPS2
-from estimator.run import Estimate, run
+from estimator.run import run
 from estimator.state import EST_CSV_COLUMNS
 from replay.sim.rocket_config import RocketConfig
 

@@ -18,21 +18,49 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
 from estimator.config import EstimatorConfig
 from estimator.eskf.alignment import detect_axis, initial_attitude, pad_window
-from estimator.eskf.memory import PAD, new_memory
+from estimator.eskf.columns import ImuColumns, ThrustTable
+from estimator.eskf.memory import PAD, PHASES, counters, new_memory
 from estimator.eskf.phases import update_phase
 from estimator.eskf.state_layout import NX, P_I, Q_I, V_I
+from estimator.estimate import Estimate, FlightEvents
 from estimator.math import nbmath
+from estimator.math import quaternion as quat
 from estimator.math.constants import STANDARD_GRAVITY_MPS2
+from estimator.math.euler import euler_from_quat
 from estimator.samples import SensorLog
 
 SEED_ACCEL_SIGMA_MPS2 = 0.5
 """The seed filter's accelerometer noise (m/s²), as a gravity sensor."""
+
+
+class FirstOrderStart(NamedTuple):
+    """What the seed filter starts from on the pad."""
+
+    gyro_bias_rps: np.ndarray
+    """(3,) the pad mean rate."""
+    q0: np.ndarray
+    """(4,) the pad attitude, q_nb."""
+    axis_b: np.ndarray
+    g0: float
+    sigma_gyro_rps: float
+    sigma_accel_mps2: float
+
+
+class FirstOrderColumns(NamedTuple):
+    """The seed filter's output, one row per IMU sample (phase −1: no row)."""
+
+    q: np.ndarray
+    pos: np.ndarray
+    vel: np.ndarray
+    phase: np.ndarray
+    axial: np.ndarray
 
 
 @njit(cache=True)
@@ -49,28 +77,21 @@ def _omega(w: np.ndarray) -> np.ndarray:
 
 @njit(cache=True)
 def first_order_kernel(
-    t,
-    f,
-    w,
-    bias,
-    q0,
-    axis_b,
-    g0,
-    thrust_t,
-    thrust_over_mass,
-    sigma_g,
-    sigma_f,
-    prm,
-    mem,
-    out_q,
-    out_p,
-    out_v,
-    out_phase,
-    out_axial,
+    imu: ImuColumns,
+    start: FirstOrderStart,
+    thrust: ThrustTable,
+    prm: np.ndarray,
+    mem: np.ndarray,
+    out: FirstOrderColumns,
 ):
     """Run the seed filter over the IMU stream (see the module docstring)."""
+    t, f, w = imu.time_s, imu.accel_mps2, imu.gyro_rps
+    bias, axis_b, g0 = start.gyro_bias_rps, start.axis_b, start.g0
+    sigma_g, sigma_f = start.sigma_gyro_rps, start.sigma_accel_mps2
+    thrust_t, thrust_over_mass = thrust.time_s, thrust.accel_mps2
+    out_q, out_p, out_v, out_phase, out_axial = out.q, out.pos, out.vel, out.phase, out.axial
     n = t.shape[0]
-    q = q0.copy()
+    q = start.q0.copy()
     P = np.eye(4) * 1e-4
     x = np.zeros(NX)
     R = np.empty((3, 3))
@@ -154,11 +175,7 @@ def first_order_kernel(
 def run_first_order(
     log: SensorLog, *, config: EstimatorConfig, progress: Callable[[float], None] | None = None
 ):
-    """The seed filter over a whole flight, as an :class:`~estimator.run.Estimate`."""
-    from estimator.eskf.memory import PHASES, counters
-    from estimator.math.euler import euler_from_quat
-    from estimator.run import Estimate, FlightEvents
-
+    """The seed filter over a whole flight, as an :class:`~estimator.estimate.Estimate`."""
     t = np.ascontiguousarray(log.imu_time_s, dtype=np.float64)
     f = np.ascontiguousarray(log.accel_mps2, dtype=np.float64)
     w = np.ascontiguousarray(log.gyro_rps, dtype=np.float64)
@@ -191,9 +208,12 @@ def run_first_order(
     out_axial = np.full(n, np.nan)
     mem = new_memory()
     mem[0]["g0"] = g0
+    start = FirstOrderStart(
+        bias, q0, axis, g0, max(params.gyro_noise_rps_rthz, 1e-4) * 10.0, SEED_ACCEL_SIGMA_MPS2
+    )
     first_order_kernel(
-        t, f, w, bias, q0, axis, g0, grid, tom, max(params.gyro_noise_rps_rthz, 1e-4) * 10.0,
-        SEED_ACCEL_SIGMA_MPS2, params.to_record(), mem, out_q, out_p, out_v, out_phase, out_axial,
+        ImuColumns(t, f, w), start, ThrustTable(grid, tom), params.to_record(), mem,
+        FirstOrderColumns(out_q, out_p, out_v, out_phase, out_axial),
     )  # fmt: skip
     if progress is not None:
         progress(1.0)
@@ -238,6 +258,5 @@ def run_first_order(
 
 
 def quat_rotate_axis(q: np.ndarray, axis_b: np.ndarray) -> np.ndarray:
-    from estimator.math import quaternion as quat
-
+    """The body vector ``axis_b`` in NED for each attitude of ``q`` (N, 4): (N, 3)."""
     return quat.rotate(q, np.broadcast_to(axis_b, (len(q), 3)))

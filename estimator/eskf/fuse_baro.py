@@ -20,9 +20,10 @@ import math
 import numpy as np
 from numba import njit
 
+from estimator.eskf.filter_state import FilterState, filter_state_around
 from estimator.eskf.fuse_common import FuseResult, fuse_scalar, inject
 from estimator.eskf.params import FilterParams
-from estimator.eskf.state_layout import BB_I, DBB_I, DP_I, NE, NX, P_I, V_I
+from estimator.eskf.state_layout import BB_I, DBB_I, DP_I, NE, P_I, V_I
 from estimator.math.constants import ISA_LAPSE_K_PER_M, ISA_P0_PA, ISA_T0_K
 
 ISA_EXPONENT = 0.190263
@@ -107,14 +108,12 @@ def baro_sigma_m(prm: np.ndarray, descending: bool, scatter_m: float = 0.0) -> f
 
 @njit(cache=True)
 def fuse_baro_kernel(
-    x: np.ndarray,
-    P: np.ndarray,
-    prm: np.ndarray,
+    state: FilterState,
     altitude_m: float,
     state_alt_m: float,
     speed_gated: bool,
-    res: np.ndarray,
     sigma_m: float,
+    res: np.ndarray,
 ) -> int:
     """Fuse one barometric altitude above the pad (in place). ``res`` (4,). Returns a BARO_* code.
 
@@ -123,6 +122,7 @@ def fuse_baro_kernel(
     ``state_alt_m`` is the filter's altitude (−p_d) at the reading's valid time (the sensor's lag
     before its stamp, from the history ring); the correction is applied to the state of now.
     """
+    x, P, prm = state.x, state.P, state.prm
     p = prm[0]
     res[0] = np.nan
     res[1] = np.nan
@@ -151,13 +151,12 @@ def fuse_baro(
 ) -> tuple[np.ndarray, np.ndarray, FuseResult]:
     """Pure form: returns new ``(x, P, result)``; the speed gate is applied from ``x``'s velocity,
     ``descending`` (from apogee on) selects ``baro_sigma_descent_m``."""
-    x = np.array(x, dtype=np.float64)
-    P = np.array(P, dtype=np.float64)
-    if x.shape != (NX,) or P.shape != (NE, NE):
-        raise ValueError(f"fuse_baro: x must be ({NX},), P ({NE}, {NE}); got {x.shape}, {P.shape}")
+    try:
+        state = filter_state_around(x, P, params)
+    except ValueError as e:
+        raise ValueError(f"fuse_baro: {e}") from None
     res = np.zeros(4)
-    gated = float(np.linalg.norm(x[V_I : V_I + 3])) > params.baro_max_speed_mps
-    prm = params.to_record()
-    sigma = baro_sigma_m(prm, bool(descending))
-    fuse_baro_kernel(x, P, prm, float(altitude_m), float(-x[P_I + 2]), gated, res, sigma)
-    return x, P, FuseResult.from_row(res)
+    gated = float(np.linalg.norm(state.x[V_I : V_I + 3])) > params.baro_max_speed_mps
+    sigma = baro_sigma_m(state.prm, bool(descending))
+    fuse_baro_kernel(state, float(altitude_m), float(-state.x[P_I + 2]), gated, sigma, res)
+    return state.x, state.P, FuseResult.from_row(res)

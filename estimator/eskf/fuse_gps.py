@@ -56,14 +56,17 @@ jump by 3.7 km three times).
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
+from estimator.eskf.filter_state import FilterState, filter_state_around
 from estimator.eskf.fuse_common import FuseResult, fuse_scalar, inject, scalar_test_ratio
-from estimator.eskf.memory import APOGEE, HISTORY_COLS, HISTORY_LEN, PAD
+from estimator.eskf.history import HIST_P, history_rotate_about_down, history_shift, history_state
+from estimator.eskf.memory import APOGEE, PAD
 from estimator.eskf.params import FilterParams
-from estimator.eskf.state_layout import DP_I, DTHETA_I, DV_I, NE, NX, P_I, Q_I, V_I
+from estimator.eskf.state_layout import DP_I, DTHETA_I, DV_I, NE, P_I, Q_I, V_I
 from estimator.math import nbmath
 
 GPS_FUSED = 0
@@ -94,6 +97,26 @@ GPS_ROWS = 6
 """Rows of the result array: position N, E, D, velocity N, E, D."""
 
 
+class GpsFix(NamedTuple):
+    """One fix as the fusion takes it: converted to NED from the pad, with its 1σ."""
+
+    pos_ned_m: np.ndarray
+    """(3,) position from the pad (m)."""
+    vel_ned_mps: np.ndarray
+    """(3,) receiver velocity (m/s); NaN when it sends none."""
+    sigma_h_m: float
+    sigma_v_m: float
+    sigma_vel_mps: float
+    horizontal_only: bool
+    """A 2-D fix (no altitude): only the N/E position and velocity are fused."""
+    vel_derived_ne_mps: np.ndarray
+    """(2,) N/E velocity from consecutive fixes when the receiver sends none (NaN when none):
+    used for the heading reset and fused as the N/E velocity."""
+    sigma_vel_derived_mps: float
+    vel_derived_age_s: float
+    """… valid this long before the fix."""
+
+
 @njit(cache=True)
 def gps_fix_is_good(fix_type: float, satellites: float, speed_mps: float, prm: np.ndarray) -> bool:
     """PX4-style quality check: fix type, satellites (255 = unknown), plausible speed."""
@@ -121,49 +144,9 @@ def derived_velocity(
 
 
 @njit(cache=True)
-def history_push(hist: np.ndarray, mem: np.ndarray, t: float, x: np.ndarray) -> None:
-    """Append (t, p, v) to the ring of past states."""
-    m = mem[0]
-    i = m.hist_i
-    hist[i, 0] = t
-    for k in range(3):
-        hist[i, 1 + k] = x[P_I + k]
-        hist[i, 4 + k] = x[V_I + k]
-    m.hist_i = (i + 1) % hist.shape[0]
-    if m.hist_n < hist.shape[0]:
-        m.hist_n += 1
-
-
-@njit(cache=True)
-def history_state(hist: np.ndarray, mem: np.ndarray, t: float, x: np.ndarray, out: np.ndarray) -> None:
-    """out = (p, v) at time ``t`` from the ring, interpolated; the current state if ``t`` is newer."""
-    m = mem[0]
-    n = m.hist_n
-    size = hist.shape[0]
-    newest = (m.hist_i - 1) % size
-    if n == 0 or t >= hist[newest, 0]:
-        for k in range(3):
-            out[k] = x[P_I + k]
-            out[3 + k] = x[V_I + k]
-        return
-    later = newest
-    for back in range(1, n):
-        j = (newest - back) % size
-        if hist[j, 0] <= t:
-            t0 = hist[j, 0]
-            t1 = hist[later, 0]
-            a = (t - t0) / (t1 - t0) if t1 > t0 else 0.0
-            for k in range(6):
-                out[k] = hist[j, 1 + k] + a * (hist[later, 1 + k] - hist[j, 1 + k])
-            return
-        later = j
-    for k in range(6):  # older than the whole ring: the oldest we have
-        out[k] = hist[later, 1 + k]
-
-
-@njit(cache=True)
-def _rotate_about_down(x: np.ndarray, hist: np.ndarray, mem: np.ndarray, dpsi: float) -> None:
+def _rotate_about_down(state: FilterState, dpsi: float) -> None:
     """Turn attitude, horizontal velocity, position and the history ring by Δψ about NED down."""
+    x = state.x
     q = x[Q_I : Q_I + 4].copy()
     qn = np.empty(4)
     nbmath.rotate_about_down(q, dpsi, qn)
@@ -176,12 +159,7 @@ def _rotate_about_down(x: np.ndarray, hist: np.ndarray, mem: np.ndarray, dpsi: f
         e_ = x[base + 1]
         x[base] = c * n_ - s * e_
         x[base + 1] = s * n_ + c * e_
-    for j in range(mem[0].hist_n):
-        for col in (1, 4):
-            n_ = hist[j, col]
-            e_ = hist[j, col + 1]
-            hist[j, col] = c * n_ - s * e_
-            hist[j, col + 1] = s * n_ + c * e_
+    history_rotate_about_down(state.hist, state.mem, c, s)
 
 
 @njit(cache=True)
@@ -232,30 +210,21 @@ def add_white_acceleration(P: np.ndarray, dt: float, q: float) -> None:
 
 @njit(cache=True)
 def _reset_to_fix(
-    x: np.ndarray,
-    P: np.ndarray,
-    hist: np.ndarray,
-    mem: np.ndarray,
-    y: np.ndarray,
-    r: np.ndarray,
-    idx: np.ndarray,
-    use: np.ndarray,
-    already: np.ndarray,
+    state: FilterState, y: np.ndarray, r: np.ndarray, idx: np.ndarray, use: np.ndarray, already: np.ndarray
 ) -> None:
     """Reset the components ``use`` (rows p_N p_E p_D v_N v_E v_D) to the fix (PX4 ``resetHorizontal…``).
 
     Implements: x_k ← x_k + y_k − δx_k (y_k against the state of then, δx_k what this fix already
     injected), the history ring moved by the same (a later fix's "then" is post-reset),
     P row/column k ← 0, P_kk ← r_k."""
+    x, P = state.x, state.P
     for k in range(6):
         if not use[k]:
             continue
         d = y[k] - already[k]
         base = P_I + k if k < 3 else V_I + k - 3
         x[base] += d
-        col = 1 + k
-        for j in range(mem[0].hist_n):
-            hist[j, col] += d
+        history_shift(state.hist, state.mem, HIST_P + k, d)
         i = idx[k]
         for j in range(NE):
             P[i, j] = 0.0
@@ -264,80 +233,34 @@ def _reset_to_fix(
 
 
 @njit(cache=True)
-def fuse_gps_kernel(
-    x: np.ndarray,
-    P: np.ndarray,
-    mem: np.ndarray,
-    hist: np.ndarray,
-    prm: np.ndarray,
-    t: float,
-    pos_ned_m: np.ndarray,
-    vel_ned_mps: np.ndarray,
-    sigma_h_m: float,
-    sigma_v_m: float,
-    sigma_vel_mps: float,
-    res: np.ndarray,
-    horizontal_only: bool,
-    vel_derived_ne_mps: np.ndarray,
-    sigma_vel_derived_mps: float,
-    vel_derived_age_s: float,
-) -> int:
+def fuse_gps_kernel(state: FilterState, t: float, fix: GpsFix, res: np.ndarray) -> int:
     """Fuse one GNSS fix already converted to NED from the pad (in place). ``res`` (6, 4).
 
-    ``horizontal_only``: a 2-D fix (no altitude): only the N/E position and velocity are fused.
-    ``vel_derived_ne_mps``: when the receiver sends no velocity, the N/E velocity from consecutive
-    fixes (NaN when none), valid ``vel_derived_age_s`` before this fix, 1σ ``sigma_vel_derived_mps``:
-    used for the heading reset and fused as the N/E velocity (with no velocity the inertial
-    solution under a parachute runs away faster than 2-D positions alone can hold it).
-
-    Returns a GPS_* code. Updates ``mem`` (yaw alignment, last accepted time, reset counter).
+    Order (module docstring): the heading reset when it is due, the decision to decouple, the
+    innovations against the state of then, the gated groups, the reset after gps_reset_timeout_s.
+    Returns a GPS_* code. Updates the memory (yaw alignment, last accepted time, reset counter).
     """
-    p = prm[0]
-    m = mem[0]
+    p = state.prm[0]
+    m = state.mem[0]
     for i in range(GPS_ROWS):
         res[i, 0] = np.nan
         res[i, 1] = np.nan
         res[i, 2] = np.nan
         res[i, 3] = 0.0
     then = np.empty(6)
-    history_state(hist, mem, t - p.gps_delay_s, x, then)
-    have_vel = (
-        math.isfinite(vel_ned_mps[0]) and math.isfinite(vel_ned_mps[1]) and math.isfinite(vel_ned_mps[2])
-    )
+    history_state(state.hist, state.mem, t - p.gps_delay_s, state.x, then)
+    vel = fix.vel_ned_mps
+    have_vel = math.isfinite(vel[0]) and math.isfinite(vel[1]) and math.isfinite(vel[2])
+    have_derived = math.isfinite(fix.vel_derived_ne_mps[0]) and math.isfinite(fix.vel_derived_ne_mps[1])
 
     # heading from GPS velocity (the receiver's, else from consecutive fixes) when no azimuth was configured
     horizontal_ok = m.yaw_known == 1 or m.yaw_aligned == 1
     decoupled = m.yaw_aligned == YAW_DECOUPLED
-    have_derived = math.isfinite(vel_derived_ne_mps[0]) and math.isfinite(vel_derived_ne_mps[1])
     if not horizontal_ok and not decoupled and (have_vel or have_derived):
-        then_v = then
-        sigma_align = sigma_vel_mps
-        if have_vel:
-            vg_n, vg_e = vel_ned_mps[0], vel_ned_mps[1]
-        else:
-            vg_n, vg_e = vel_derived_ne_mps[0], vel_derived_ne_mps[1]
-            sigma_align = sigma_vel_derived_mps
-            then_v = np.empty(6)
-            history_state(hist, mem, t - p.gps_delay_s - vel_derived_age_s, x, then_v)
-        vi_n, vi_e = then_v[3], then_v[4]
-        si = math.hypot(vi_n, vi_e)
-        sg = math.hypot(vg_n, vg_e)
-        if si > p.gps_yaw_align_speed_mps and sg > p.gps_yaw_align_speed_mps:
-            dpsi = math.atan2(vi_n * vg_e - vi_e * vg_n, vi_n * vg_n + vi_e * vg_e)
-            _rotate_about_down(x, hist, mem, dpsi)
-            history_state(hist, mem, t - p.gps_delay_s, x, then)
-            yaw_var = (sigma_align / sg) ** 2 + math.radians(1.0) ** 2
-            iz = DTHETA_I + 2
-            for j in range(NE):
-                P[iz, j] = 0.0
-                P[j, iz] = 0.0
-            P[iz, iz] = yaw_var
-            m.yaw_aligned = 1
-            horizontal_ok = True
-
+        horizontal_ok = _heading_reset(state, t, fix, have_vel, then)
     entering = False
     if not horizontal_ok and not decoupled:
-        if not heading_unavailable(mem, t):
+        if not heading_unavailable(state.mem, t):
             # before the heading reset the inertial solution is a rotated copy of the truth; fusing
             # even the vertical would bend it (the gains assume the heading is known): wait for it
             return GPS_NO_HEADING
@@ -346,62 +269,173 @@ def fuse_gps_kernel(
         decoupled = True
         entering = True
 
-    y = np.empty(6)
-    for k in range(3):
-        y[k] = pos_ned_m[k] - then[k]
-        y[3 + k] = vel_ned_mps[k] - then[3 + k]
-    r = np.empty(6)
-    r[0] = sigma_h_m**2
-    r[1] = sigma_h_m**2
-    r[2] = sigma_v_m**2
-    for k in range(3):
-        r[3 + k] = sigma_vel_mps**2
     use_derived = have_derived and not have_vel
-    if use_derived:
-        # the N/E velocity from consecutive fixes, against the inertial velocity at its midpoint
-        then_v = np.empty(6)
-        history_state(hist, mem, t - p.gps_delay_s - vel_derived_age_s, x, then_v)
-        for k in range(2):
-            y[3 + k] = vel_derived_ne_mps[k] - then_v[3 + k]
-            r[3 + k] = sigma_vel_derived_mps**2
+    y = np.empty(6)
+    r = np.empty(6)
     idx = np.empty(6, dtype=np.int64)
-    for k in range(3):
-        idx[k] = DP_I + k
-        idx[3 + k] = DV_I + k
-    vel_ne = have_vel or use_derived
-    use = np.zeros(6, dtype=np.bool_)
-    none = np.zeros(6)
-
+    _innovations(state, t, fix, then, use_derived, y, r, idx)
     if entering:
-        # the first decoupled fix: N/E position (and velocity) reset to it, the block decoupled
-        use[0] = True
-        use[1] = True
-        use[3] = vel_ne
-        use[4] = vel_ne
-        decouple_horizontal(P)
-        _reset_to_fix(x, P, hist, mem, y, r, idx, use, none)
-        if not vel_ne:
-            for k in range(3, 5):
-                P[idx[k], idx[k]] = max(P[idx[k], idx[k]], GPS_DECOUPLED_VEL_SIGMA_MPS**2)
-        m.gps_last_accept_t = t
-        m.n_gps_reset += 1
-        return GPS_RESET
+        return _enter_decoupled(state, t, y, r, idx, have_vel or use_derived)
     q_dt = 0.0
     q = GPS_DECOUPLED_ACCEL_NOISE_MPS2_RTHZ**2
     if decoupled:
-        decouple_horizontal(P)
+        decouple_horizontal(state.P)
         if math.isfinite(m.gps_last_accept_t):
             q_dt = min(max(t - m.gps_last_accept_t, 0.0), GPS_DECOUPLED_MAX_DT_S)
-        add_white_acceleration(P, q_dt, q)
+        add_white_acceleration(state.P, q_dt, q)
 
+    groups = np.zeros(4, dtype=np.bool_)
+    for g in range(4):  # (N, E) position, D position, (N, E) velocity, D velocity
+        groups[g] = not (
+            (g >= 2 and not (have_vel or (use_derived and g == 2)))
+            or ((fix.horizontal_only or decoupled) and (g == 1 or g == 3))
+            or ((g == 0 or g == 2) and not (horizontal_ok or decoupled))
+        )
     dx = np.zeros(NE)
+    n_ok, n_tried = _fuse_groups(state.P, dx, p.gps_gate_sigma, y, r, idx, groups, res)
+    h_ok = 0  # horizontal components accepted: what keeps the reset away (a vertical-only
+    for k in (0, 1, 3, 4):  # acceptance kept TARS Intrepid III's N/E rejected for 60 s, unreset)
+        if res[k, 3] > 0.5:
+            h_ok += 1
+    already = np.zeros(6)
+    if n_ok > 0:
+        for k in range(6):
+            already[k] = dx[idx[k]]
+        inject(state.x, dx)
+    if h_ok > 0:
+        m.gps_last_accept_t = t
+        return GPS_FUSED if n_ok == n_tried else GPS_PARTIAL
+    if q_dt > 0.0:
+        add_white_acceleration(state.P, q_dt, -q)  # nothing accepted: the inflation is taken back
+    if not math.isfinite(m.gps_last_accept_t):
+        m.gps_last_accept_t = t
+    if t - m.gps_last_accept_t > p.gps_reset_timeout_s and (horizontal_ok or decoupled):
+        # reset position (and velocity) to the fix, shifted by what the state did since "then";
+        # not the height (nor the vertical velocity) while the barometer holds it
+        baro_holds = math.isfinite(m.baro_fused_t) and t - m.baro_fused_t <= p.gps_reset_timeout_s
+        keep_height = fix.horizontal_only or decoupled or baro_holds or res[2, 3] > 0.5
+        use = np.zeros(6, dtype=np.bool_)
+        for k in range(6):
+            use[k] = k < 3 or have_vel or (use_derived and k < 5)
+            if keep_height and (k == 2 or k == 5):
+                use[k] = False
+        _reset_to_fix(state, y, r, idx, use, already)
+        m.gps_last_accept_t = t
+        m.n_gps_reset += 1
+        return GPS_RESET
+    if n_ok > 0:
+        return GPS_PARTIAL
+    return GPS_REJECTED
+
+
+@njit(cache=True)
+def _heading_reset(state: FilterState, t: float, fix: GpsFix, have_vel: bool, then: np.ndarray) -> bool:
+    """Turn the whole solution onto the GPS heading once both horizontal speeds exceed
+    gps_yaw_align_speed_mps (module docstring); returns True when it did (``then`` re-read after)."""
+    p = state.prm[0]
+    then_v = then
+    sigma_align = fix.sigma_vel_mps
+    if have_vel:
+        vg_n, vg_e = fix.vel_ned_mps[0], fix.vel_ned_mps[1]
+    else:
+        vg_n, vg_e = fix.vel_derived_ne_mps[0], fix.vel_derived_ne_mps[1]
+        sigma_align = fix.sigma_vel_derived_mps
+        then_v = np.empty(6)
+        history_state(state.hist, state.mem, t - p.gps_delay_s - fix.vel_derived_age_s, state.x, then_v)
+    vi_n, vi_e = then_v[3], then_v[4]
+    si = math.hypot(vi_n, vi_e)
+    sg = math.hypot(vg_n, vg_e)
+    if not (si > p.gps_yaw_align_speed_mps and sg > p.gps_yaw_align_speed_mps):
+        return False
+    dpsi = math.atan2(vi_n * vg_e - vi_e * vg_n, vi_n * vg_n + vi_e * vg_e)
+    _rotate_about_down(state, dpsi)
+    history_state(state.hist, state.mem, t - p.gps_delay_s, state.x, then)
+    yaw_var = (sigma_align / sg) ** 2 + math.radians(1.0) ** 2
+    P = state.P
+    iz = DTHETA_I + 2
+    for j in range(NE):
+        P[iz, j] = 0.0
+        P[j, iz] = 0.0
+    P[iz, iz] = yaw_var
+    state.mem[0].yaw_aligned = 1
+    return True
+
+
+@njit(cache=True)
+def _innovations(
+    state: FilterState,
+    t: float,
+    fix: GpsFix,
+    then: np.ndarray,
+    use_derived: bool,
+    y: np.ndarray,
+    r: np.ndarray,
+    idx: np.ndarray,
+) -> None:
+    """y = z − x(then), r = σ², idx = the error-state index, per row p_N p_E p_D v_N v_E v_D; the
+    N/E velocity from consecutive fixes against the inertial velocity at its midpoint."""
+    for k in range(3):
+        y[k] = fix.pos_ned_m[k] - then[k]
+        y[3 + k] = fix.vel_ned_mps[k] - then[3 + k]
+    r[0] = fix.sigma_h_m**2
+    r[1] = fix.sigma_h_m**2
+    r[2] = fix.sigma_v_m**2
+    for k in range(3):
+        r[3 + k] = fix.sigma_vel_mps**2
+    if use_derived:
+        then_v = np.empty(6)
+        delay = state.prm[0].gps_delay_s
+        history_state(state.hist, state.mem, t - delay - fix.vel_derived_age_s, state.x, then_v)
+        for k in range(2):
+            y[3 + k] = fix.vel_derived_ne_mps[k] - then_v[3 + k]
+            r[3 + k] = fix.sigma_vel_derived_mps**2
+    for k in range(3):
+        idx[k] = DP_I + k
+        idx[3 + k] = DV_I + k
+
+
+@njit(cache=True)
+def _enter_decoupled(
+    state: FilterState, t: float, y: np.ndarray, r: np.ndarray, idx: np.ndarray, vel_ne: bool
+) -> int:
+    """The first decoupled fix: N/E position (and velocity) reset to it, the block decoupled."""
+    P = state.P
+    m = state.mem[0]
+    use = np.zeros(6, dtype=np.bool_)
+    use[0] = True
+    use[1] = True
+    use[3] = vel_ne
+    use[4] = vel_ne
+    decouple_horizontal(P)
+    _reset_to_fix(state, y, r, idx, use, np.zeros(6))
+    if not vel_ne:
+        for k in range(3, 5):
+            P[idx[k], idx[k]] = max(P[idx[k], idx[k]], GPS_DECOUPLED_VEL_SIGMA_MPS**2)
+    m.gps_last_accept_t = t
+    m.n_gps_reset += 1
+    return GPS_RESET
+
+
+@njit(cache=True)
+def _fuse_groups(
+    P: np.ndarray,
+    dx: np.ndarray,
+    gate: float,
+    y: np.ndarray,
+    r: np.ndarray,
+    idx: np.ndarray,
+    groups: np.ndarray,
+    res: np.ndarray,
+) -> tuple[int, int]:
+    """Gate and fuse the selected ``groups`` — (N, E) position, D position, (N, E) velocity, D velocity —
+    each as a whole (a pair passes only when both pass); returns (components accepted, tried)."""
     h_idx = np.empty(1, dtype=np.int64)
     h_val = np.ones(1)
-    gate = p.gps_gate_sigma
     n_ok = 0
     n_tried = 0
-    # groups: (N, E) position, D position, (N, E) velocity, D velocity
     for g in range(4):
+        if not groups[g]:
+            continue
         if g == 0:
             lo, hi = 0, 2
         elif g == 1:
@@ -410,12 +444,6 @@ def fuse_gps_kernel(
             lo, hi = 3, 5
         else:
             lo, hi = 5, 6
-        if g >= 2 and not (have_vel or (use_derived and g == 2)):
-            continue
-        if (horizontal_only or decoupled) and (g == 1 or g == 3):
-            continue
-        if hi - lo == 2 and not (horizontal_ok or decoupled):
-            continue
         n_tried += hi - lo
         passed = True
         for k in range(lo, hi):
@@ -434,38 +462,7 @@ def fuse_gps_kernel(
             # keep the gate's test ratio (fuse_scalar with an open gate overwrote it)
             for k in range(lo, hi):
                 res[k, 2] = res[k, 0] ** 2 / (gate * gate * res[k, 1])
-    h_ok = 0  # horizontal components accepted: what keeps the reset away (a vertical-only
-    for k in (0, 1, 3, 4):  # acceptance kept TARS Intrepid III's N/E rejected for 60 s, unreset)
-        if res[k, 3] > 0.5:
-            h_ok += 1
-    already = np.zeros(6)
-    if n_ok > 0:
-        for k in range(6):
-            already[k] = dx[idx[k]]
-        inject(x, dx)
-    if h_ok > 0:
-        m.gps_last_accept_t = t
-        return GPS_FUSED if n_ok == n_tried else GPS_PARTIAL
-    if q_dt > 0.0:
-        add_white_acceleration(P, q_dt, -q)  # nothing accepted: the inflation is taken back
-    if not math.isfinite(m.gps_last_accept_t):
-        m.gps_last_accept_t = t
-    if t - m.gps_last_accept_t > p.gps_reset_timeout_s and (horizontal_ok or decoupled):
-        # reset position (and velocity) to the fix, shifted by what the state did since "then";
-        # not the height (nor the vertical velocity) while the barometer holds it
-        baro_holds = math.isfinite(m.baro_fused_t) and t - m.baro_fused_t <= p.gps_reset_timeout_s
-        keep_height = horizontal_only or decoupled or baro_holds or res[2, 3] > 0.5
-        for k in range(6):
-            use[k] = k < 3 or have_vel or (use_derived and k < 5)
-            if keep_height and (k == 2 or k == 5):
-                use[k] = False
-        _reset_to_fix(x, P, hist, mem, y, r, idx, use, already)
-        m.gps_last_accept_t = t
-        m.n_gps_reset += 1
-        return GPS_RESET
-    if n_ok > 0:
-        return GPS_PARTIAL
-    return GPS_REJECTED
+    return n_ok, n_tried
 
 
 def fuse_gps(
@@ -491,31 +488,21 @@ def fuse_gps(
     (see :func:`derived_velocity`): the heading reset when ``heading_known`` is False, then fused as
     N/E velocity. ``decoupled``: the heading is unknown and the horizontal channel already GPS-driven
     (``yaw_aligned`` = YAW_DECOUPLED; the fix is fused N/E only with the yaw decoupled)."""
-    from estimator.eskf.memory import new_memory
-
-    x = np.array(x, dtype=np.float64)
-    P = np.array(P, dtype=np.float64)
-    if x.shape != (NX,) or P.shape != (NE, NE):
-        raise ValueError(f"fuse_gps: x must be ({NX},), P ({NE}, {NE}); got {x.shape}, {P.shape}")
-    mem = new_memory()
+    try:
+        state = filter_state_around(x, P, params)
+    except ValueError as e:
+        raise ValueError(f"fuse_gps: {e}") from None
+    mem = state.mem
     mem[0]["yaw_known"] = 1 if heading_known else 0
     mem[0]["yaw_aligned"] = YAW_DECOUPLED if decoupled else 0
     mem[0]["gps_last_accept_t"] = time_s
-    hist = np.zeros((HISTORY_LEN, HISTORY_COLS))
     res = np.zeros((GPS_ROWS, 4))
-    fuse_gps_kernel(
-        x,
-        P,
-        mem,
-        hist,
-        params.to_record(),
-        float(time_s),
+    fix = GpsFix(
         np.asarray(pos_ned_m, dtype=np.float64),
         np.asarray(vel_ned_mps, dtype=np.float64),
         params.gps_pos_sigma_h_m if sigma_h_m is None else float(sigma_h_m),
         params.gps_pos_sigma_v_m if sigma_v_m is None else float(sigma_v_m),
         params.gps_vel_sigma_mps if sigma_vel_mps is None else float(sigma_vel_mps),
-        res,
         bool(horizontal_only),
         np.full(2, np.nan)
         if vel_derived_ne_mps is None
@@ -523,4 +510,5 @@ def fuse_gps(
         float(sigma_vel_derived_mps),
         0.0,
     )
-    return x, P, [FuseResult.from_row(r) for r in res]
+    fuse_gps_kernel(state, float(time_s), fix, res)
+    return state.x, state.P, [FuseResult.from_row(r) for r in res]

@@ -26,9 +26,10 @@ import numpy as np
 from numba import njit
 
 from estimator.eskf.alignment import MIN_LEAN_FOR_AZIMUTH_RAD
+from estimator.eskf.filter_state import FilterState, filter_state_around
 from estimator.eskf.fuse_common import FuseResult, fuse_scalar, inject
 from estimator.eskf.params import FilterParams
-from estimator.eskf.state_layout import BA_I, BG_I, DBA_I, DBG_I, DP_I, DTHETA_I, DV_I, NE, NX, P_I, Q_I, V_I
+from estimator.eskf.state_layout import BA_I, BG_I, DBA_I, DBG_I, DP_I, DTHETA_I, DV_I, NE, P_I, Q_I, V_I
 from estimator.math import nbmath
 from estimator.math.constants import STANDARD_GRAVITY_MPS2
 
@@ -39,19 +40,18 @@ launch azimuth."""
 
 @njit(cache=True)
 def fuse_static_kernel(
-    x: np.ndarray,
-    P: np.ndarray,
-    g0: float,
-    prm: np.ndarray,
+    state: FilterState,
     f_mean_b: np.ndarray,
     w_mean_b: np.ndarray,
     window_s: float,
     on_pad: bool,
-    axis_b: np.ndarray,
     azimuth_rad: float,
     res: np.ndarray,
 ) -> int:
-    """Fuse one static window (in place); returns the number of accepted scalars. ``res`` (12, 4)."""
+    """Fuse one static window (in place); returns the number of accepted scalars. ``res``
+    (STATIC_ROWS, 4). ``azimuth_rad`` NaN: no launch-azimuth update. Gravity is the memory's ``g0``."""
+    x, P, prm, axis_b = state.x, state.P, state.prm, state.axis_b
+    g0 = state.mem[0].g0
     p = prm[0]
     for i in range(res.shape[0]):
         res[i, 0] = np.nan
@@ -135,22 +135,18 @@ def fuse_static(
     launch_azimuth_deg: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray, list[FuseResult]]:
     """Pure form: returns new ``(x, P, results)``; ``results`` has the 12 rows of :data:`STATIC_ROWS`."""
-    x = np.array(x, dtype=np.float64)
-    P = np.array(P, dtype=np.float64)
-    if x.shape != (NX,) or P.shape != (NE, NE):
-        raise ValueError(f"fuse_static: x must be ({NX},), P ({NE}, {NE}); got {x.shape}, {P.shape}")
+    try:
+        state = filter_state_around(x, P, params, axis_b=axis_b, g0=float(g0))
+    except ValueError as e:
+        raise ValueError(f"fuse_static: {e}") from None
     res = np.zeros((STATIC_ROWS, 4))
     fuse_static_kernel(
-        x,
-        P,
-        float(g0),
-        params.to_record(),
+        state,
         np.asarray(f_mean_b, dtype=np.float64),
         np.asarray(w_mean_b, dtype=np.float64),
         float(window_s),
         bool(on_pad),
-        np.array([1.0, 0.0, 0.0]) if axis_b is None else np.asarray(axis_b, dtype=np.float64),
         math.nan if launch_azimuth_deg is None else math.radians(launch_azimuth_deg),
         res,
     )
-    return x, P, [FuseResult.from_row(r) for r in res]
+    return state.x, state.P, [FuseResult.from_row(r) for r in res]

@@ -85,7 +85,6 @@ def update_phase(
     g0: float,
 ) -> bool:
     """Advance the phase detector by one IMU sample; returns True when the phase changed."""
-    p = prm[0]
     m = mem[0]
     phase = m.phase
     vn, ve, vd = x[V_I], x[V_I + 1], x[V_I + 2]
@@ -106,124 +105,20 @@ def update_phase(
             m.max_alt_s = t
 
     if phase == PAD:
-        if axial_mps2 > p.liftoff_start_mps2:
-            if not math.isfinite(m.phase_start_t):
-                m.phase_start_t = t  # first rise above liftoff_start
-        else:
-            m.phase_start_t = math.nan
-        if axial_mps2 > p.liftoff_accel_mps2:
-            if not math.isfinite(m.phase_cand_t):
-                m.phase_cand_t = t
-            if t - m.phase_cand_t >= p.liftoff_confirm_s:
-                m.liftoff_s = m.phase_start_t if math.isfinite(m.phase_start_t) else m.phase_cand_t
-                m.phase = BOOST
-                m.phase_cand_t = math.nan
-                m.phase_start_t = math.nan
-                changed = True
-        else:
-            m.phase_cand_t = math.nan
+        changed = _pad_to_boost(mem, prm, t, axial_mps2)
     elif phase == BOOST:
-        if axial_mps2 < p.burnout_accel_mps2:
-            if not math.isfinite(m.phase_cand_t):
-                m.phase_cand_t = t
-            if t - m.phase_cand_t >= p.burnout_confirm_s:
-                if m.n_burnout < MAX_STAGES:
-                    m.burnout_s[m.n_burnout] = m.phase_cand_t
-                m.n_burnout += 1
-                m.phase = COAST
-                m.phase_cand_t = math.nan
-                changed = True
-        else:
-            m.phase_cand_t = math.nan
+        changed = _boost_to_coast(mem, prm, t, axial_mps2)
     elif phase == COAST:
-        if axial_mps2 > p.stage_accel_mps2:
-            if not math.isfinite(m.phase_cand_t):
-                m.phase_cand_t = t
-            if t - m.phase_cand_t >= p.stage_confirm_s:
-                m.phase = BOOST
-                m.phase_cand_t = math.nan
-                changed = True
-        else:
-            m.phase_cand_t = math.nan
-        if not changed and vd >= 0.0:
-            m.phase = APOGEE
-            m.apogee_s = m.max_alt_s
-            m.apogee_m = m.max_alt_m
-            m.phase_cand_t = math.nan
-            changed = True
+        changed = _coast_to_boost_or_apogee(mem, prm, t, axial_mps2, vd)
     elif phase == APOGEE:
-        # a parachute opening shows as |f| rising from its free-fall floor (the body's own drag)
-        if not math.isfinite(m.deploy_floor_mps2) or f_norm_mps2 < m.deploy_floor_mps2:
-            m.deploy_floor_mps2 = f_norm_mps2
-        if f_norm_mps2 > m.deploy_floor_mps2 + DEPLOY_START_MPS2:
-            if not math.isfinite(m.phase_start_t):
-                m.phase_start_t = t
-        else:
-            m.phase_start_t = math.nan
-        if f_norm_mps2 > m.deploy_floor_mps2 + DEPLOY_DROGUE_ACCEL_MPS2:
-            if not math.isfinite(m.phase_cand_t):
-                m.phase_cand_t = t
-            if t - m.phase_cand_t >= DEPLOY_DROGUE_CONFIRM_S:
-                m.drogue_s = m.phase_start_t if math.isfinite(m.phase_start_t) else m.phase_cand_t
-                m.phase = DROGUE
-                m.phase_cand_t = math.nan
-                m.phase_start_t = math.nan
-                changed = True
-        else:
-            m.phase_cand_t = math.nan
-    elif phase == DROGUE and t - m.drogue_s >= p.main_min_delay_s:
-        if f_norm_mps2 > g0 + 3.0 * DEPLOY_START_MPS2:
-            if not math.isfinite(m.phase_start_t):
-                m.phase_start_t = t
-        else:
-            m.phase_start_t = math.nan
-        if f_norm_mps2 > g0 + p.deploy_accel_mps2:
-            if not math.isfinite(m.phase_cand_t):
-                m.phase_cand_t = t
-            if t - m.phase_cand_t >= 0.05 and not math.isfinite(m.main_cand_s):
-                m.main_cand_s = m.phase_start_t if math.isfinite(m.phase_start_t) else m.phase_cand_t
-                m.main_cand_vd = m.vd_ema
-                m.main_slow_t = math.nan
-        else:
-            m.phase_cand_t = math.nan
-        if math.isfinite(m.main_cand_s):
-            # confirmed by the slower descent a main gives, held (or at once when already slow)
-            already_slow = m.main_cand_vd < 2.0 * p.landing_speed_mps
-            slower = t - m.main_cand_s >= 0.3 and m.vd_ema < p.main_slowdown_fraction * m.main_cand_vd
-            if not slower:
-                m.main_slow_t = math.nan
-            elif not math.isfinite(m.main_slow_t):
-                m.main_slow_t = t
-            if already_slow or (slower and t - m.main_slow_t >= p.main_confirm_hold_s):
-                m.main_s = m.main_cand_s
-                m.phase = MAIN
-                m.phase_cand_t = math.nan
-                m.phase_start_t = math.nan
-                m.main_cand_s = math.nan
-                m.main_slow_t = math.nan
-                changed = True
-            elif t - m.main_cand_s > p.main_confirm_window_s and not slower:
-                m.main_cand_s = math.nan  # a shock, not a main: keep looking
-                m.main_slow_t = math.nan
+        changed = _apogee_to_drogue(mem, t, f_norm_mps2)
+    elif phase == DROGUE and t - m.drogue_s >= prm[0].main_min_delay_s:
+        changed = _drogue_to_main(mem, prm, t, f_norm_mps2, g0)
 
     # landing, from any descent phase: still (a parachute swings, the ground does not) and not
     # contradicted by GPS (a recent fix moving faster than landing_speed)
     if m.phase in (APOGEE, DROGUE, MAIN) and not changed:
-        tol = m.static_accel_tol if math.isfinite(m.static_accel_tol) else p.static_accel_tol_mps2
-        w_max = m.landing_gyro_max if math.isfinite(m.landing_gyro_max) else p.landing_gyro_max_rps
-        still = abs(f_norm_mps2 - g0) < 0.5 * tol and w_norm_rps < w_max
-        if still:
-            if not math.isfinite(m.land_start_t):
-                m.land_start_t = t
-            # a fix valid after the stillness began that still moves contradicts it
-            if m.gps_speed_t >= m.land_start_t and m.gps_speed_mps > 1.5 * p.landing_speed_mps:
-                m.land_start_t = t
-            if t - m.land_start_t >= p.landing_confirm_s:
-                m.landing_s = m.land_start_t
-                m.phase = LANDED
-                changed = True
-        else:
-            m.land_start_t = math.nan
+        changed = _to_landed(mem, prm, t, f_norm_mps2, w_norm_rps, g0)
     if m.phase == LANDED and math.isfinite(m.landing_s) and t - m.landing_s < 5.0:
         # the position where it came to rest, as the static updates settle it
         m.landing_n_m = x[P_I]
@@ -233,23 +128,189 @@ def update_phase(
     # predictions, a few times a second
     if not (math.isfinite(m.pred_last_t) and t - m.pred_last_t < PREDICTION_PERIOD_S):
         m.pred_last_t = t
-        if m.phase == COAST and -vd > 0.0:
-            if speed > 5.0 and axial_mps2 < 0.0:
-                k_now = -axial_mps2 / (speed * speed)
-                m.drag_k_per_m = k_now if m.drag_k_per_m <= 0 else 0.7 * m.drag_k_per_m + 0.3 * k_now
-            gain, dt_apo = predict_apogee(alt, -vd, speed, m.drag_k_per_m, g0)
-            m.pred_apogee_m = alt + gain
-            m.pred_apogee_s = t + dt_apo
-        elif m.phase == BOOST:
-            m.pred_apogee_m = math.nan
-            m.pred_apogee_s = math.nan
-        elif m.phase in (APOGEE, DROGUE, MAIN):
-            m.pred_apogee_m = m.apogee_m
-            m.pred_apogee_s = m.apogee_s
-            ln, le = predict_landing(x[P_I], x[P_I + 1], alt, vn, ve, vd)
-            m.pred_land_n_m = ln
-            m.pred_land_e_m = le
-        elif m.phase == LANDED:
-            m.pred_land_n_m = m.landing_n_m
-            m.pred_land_e_m = m.landing_e_m
+        _predict_apogee_and_landing(mem, t, x, axial_mps2, speed, g0)
     return changed
+
+
+@njit(cache=True)
+def _pad_to_boost(mem: np.ndarray, prm: np.ndarray, t: float, axial_mps2: float) -> bool:
+    p = prm[0]
+    m = mem[0]
+    if axial_mps2 > p.liftoff_start_mps2:
+        if not math.isfinite(m.phase_start_t):
+            m.phase_start_t = t  # first rise above liftoff_start
+    else:
+        m.phase_start_t = math.nan
+    if axial_mps2 > p.liftoff_accel_mps2:
+        if not math.isfinite(m.phase_cand_t):
+            m.phase_cand_t = t
+        if t - m.phase_cand_t >= p.liftoff_confirm_s:
+            m.liftoff_s = m.phase_start_t if math.isfinite(m.phase_start_t) else m.phase_cand_t
+            m.phase = BOOST
+            m.phase_cand_t = math.nan
+            m.phase_start_t = math.nan
+            return True
+    else:
+        m.phase_cand_t = math.nan
+    return False
+
+
+@njit(cache=True)
+def _boost_to_coast(mem: np.ndarray, prm: np.ndarray, t: float, axial_mps2: float) -> bool:
+    p = prm[0]
+    m = mem[0]
+    if axial_mps2 < p.burnout_accel_mps2:
+        if not math.isfinite(m.phase_cand_t):
+            m.phase_cand_t = t
+        if t - m.phase_cand_t >= p.burnout_confirm_s:
+            if m.n_burnout < MAX_STAGES:
+                m.burnout_s[m.n_burnout] = m.phase_cand_t
+            m.n_burnout += 1
+            m.phase = COAST
+            m.phase_cand_t = math.nan
+            return True
+    else:
+        m.phase_cand_t = math.nan
+    return False
+
+
+@njit(cache=True)
+def _coast_to_boost_or_apogee(
+    mem: np.ndarray, prm: np.ndarray, t: float, axial_mps2: float, vd: float
+) -> bool:
+    p = prm[0]
+    m = mem[0]
+    if axial_mps2 > p.stage_accel_mps2:
+        if not math.isfinite(m.phase_cand_t):
+            m.phase_cand_t = t
+        if t - m.phase_cand_t >= p.stage_confirm_s:
+            m.phase = BOOST
+            m.phase_cand_t = math.nan
+            return True
+    else:
+        m.phase_cand_t = math.nan
+    if vd >= 0.0:
+        m.phase = APOGEE
+        m.apogee_s = m.max_alt_s
+        m.apogee_m = m.max_alt_m
+        m.phase_cand_t = math.nan
+        return True
+    return False
+
+
+@njit(cache=True)
+def _apogee_to_drogue(mem: np.ndarray, t: float, f_norm_mps2: float) -> bool:
+    """A parachute opening shows as |f| rising from its free-fall floor (the body's own drag)."""
+    m = mem[0]
+    if not math.isfinite(m.deploy_floor_mps2) or f_norm_mps2 < m.deploy_floor_mps2:
+        m.deploy_floor_mps2 = f_norm_mps2
+    if f_norm_mps2 > m.deploy_floor_mps2 + DEPLOY_START_MPS2:
+        if not math.isfinite(m.phase_start_t):
+            m.phase_start_t = t
+    else:
+        m.phase_start_t = math.nan
+    if f_norm_mps2 > m.deploy_floor_mps2 + DEPLOY_DROGUE_ACCEL_MPS2:
+        if not math.isfinite(m.phase_cand_t):
+            m.phase_cand_t = t
+        if t - m.phase_cand_t >= DEPLOY_DROGUE_CONFIRM_S:
+            m.drogue_s = m.phase_start_t if math.isfinite(m.phase_start_t) else m.phase_cand_t
+            m.phase = DROGUE
+            m.phase_cand_t = math.nan
+            m.phase_start_t = math.nan
+            return True
+    else:
+        m.phase_cand_t = math.nan
+    return False
+
+
+@njit(cache=True)
+def _drogue_to_main(mem: np.ndarray, prm: np.ndarray, t: float, f_norm_mps2: float, g0: float) -> bool:
+    p = prm[0]
+    m = mem[0]
+    if f_norm_mps2 > g0 + 3.0 * DEPLOY_START_MPS2:
+        if not math.isfinite(m.phase_start_t):
+            m.phase_start_t = t
+    else:
+        m.phase_start_t = math.nan
+    if f_norm_mps2 > g0 + p.deploy_accel_mps2:
+        if not math.isfinite(m.phase_cand_t):
+            m.phase_cand_t = t
+        if t - m.phase_cand_t >= 0.05 and not math.isfinite(m.main_cand_s):
+            m.main_cand_s = m.phase_start_t if math.isfinite(m.phase_start_t) else m.phase_cand_t
+            m.main_cand_vd = m.vd_ema
+            m.main_slow_t = math.nan
+    else:
+        m.phase_cand_t = math.nan
+    if not math.isfinite(m.main_cand_s):
+        return False
+    # confirmed by the slower descent a main gives, held (or at once when already slow)
+    already_slow = m.main_cand_vd < 2.0 * p.landing_speed_mps
+    slower = t - m.main_cand_s >= 0.3 and m.vd_ema < p.main_slowdown_fraction * m.main_cand_vd
+    if not slower:
+        m.main_slow_t = math.nan
+    elif not math.isfinite(m.main_slow_t):
+        m.main_slow_t = t
+    if already_slow or (slower and t - m.main_slow_t >= p.main_confirm_hold_s):
+        m.main_s = m.main_cand_s
+        m.phase = MAIN
+        m.phase_cand_t = math.nan
+        m.phase_start_t = math.nan
+        m.main_cand_s = math.nan
+        m.main_slow_t = math.nan
+        return True
+    if t - m.main_cand_s > p.main_confirm_window_s and not slower:
+        m.main_cand_s = math.nan  # a shock, not a main: keep looking
+        m.main_slow_t = math.nan
+    return False
+
+
+@njit(cache=True)
+def _to_landed(
+    mem: np.ndarray, prm: np.ndarray, t: float, f_norm_mps2: float, w_norm_rps: float, g0: float
+) -> bool:
+    p = prm[0]
+    m = mem[0]
+    tol = m.static_accel_tol if math.isfinite(m.static_accel_tol) else p.static_accel_tol_mps2
+    w_max = m.landing_gyro_max if math.isfinite(m.landing_gyro_max) else p.landing_gyro_max_rps
+    still = abs(f_norm_mps2 - g0) < 0.5 * tol and w_norm_rps < w_max
+    if not still:
+        m.land_start_t = math.nan
+        return False
+    if not math.isfinite(m.land_start_t):
+        m.land_start_t = t
+    # a fix valid after the stillness began that still moves contradicts it
+    if m.gps_speed_t >= m.land_start_t and m.gps_speed_mps > 1.5 * p.landing_speed_mps:
+        m.land_start_t = t
+    if t - m.land_start_t >= p.landing_confirm_s:
+        m.landing_s = m.land_start_t
+        m.phase = LANDED
+        return True
+    return False
+
+
+@njit(cache=True)
+def _predict_apogee_and_landing(
+    mem: np.ndarray, t: float, x: np.ndarray, axial_mps2: float, speed: float, g0: float
+) -> None:
+    m = mem[0]
+    vn, ve, vd = x[V_I], x[V_I + 1], x[V_I + 2]
+    alt = -x[P_I + 2]
+    if m.phase == COAST and -vd > 0.0:
+        if speed > 5.0 and axial_mps2 < 0.0:
+            k_now = -axial_mps2 / (speed * speed)
+            m.drag_k_per_m = k_now if m.drag_k_per_m <= 0 else 0.7 * m.drag_k_per_m + 0.3 * k_now
+        gain, dt_apo = predict_apogee(alt, -vd, speed, m.drag_k_per_m, g0)
+        m.pred_apogee_m = alt + gain
+        m.pred_apogee_s = t + dt_apo
+    elif m.phase == BOOST:
+        m.pred_apogee_m = math.nan
+        m.pred_apogee_s = math.nan
+    elif m.phase in (APOGEE, DROGUE, MAIN):
+        m.pred_apogee_m = m.apogee_m
+        m.pred_apogee_s = m.apogee_s
+        ln, le = predict_landing(x[P_I], x[P_I + 1], alt, vn, ve, vd)
+        m.pred_land_n_m = ln
+        m.pred_land_e_m = le
+    elif m.phase == LANDED:
+        m.pred_land_n_m = m.landing_n_m
+        m.pred_land_e_m = m.landing_e_m

@@ -32,6 +32,7 @@ import math
 import numpy as np
 from numba import njit
 
+from estimator.eskf.filter_state import FilterState, filter_state_around
 from estimator.eskf.params import ATTITUDE_CONING, ATTITUDE_FIRST_ORDER, FilterParams
 from estimator.eskf.state_layout import (
     BA_I,
@@ -44,7 +45,6 @@ from estimator.eskf.state_layout import (
     DTHETA_I,
     DV_I,
     NE,
-    NX,
     P_I,
     Q_I,
     SG_I,
@@ -56,13 +56,6 @@ from estimator.math.constants import EARTH_RADIUS_M, STANDARD_GRAVITY_MPS2
 NOISE_PAD = 0
 NOISE_FLIGHT = 1
 NOISE_BOOST = 2
-
-"""Mean Earth radius (m), for the free-air gravity gradient g(h) = g0 (1 − 2h/R)."""
-
-
-def workspace() -> tuple[np.ndarray, np.ndarray]:
-    """Scratch: four 3×3 matrices, 18 4-vectors (rows 0-11 for predict_kernel, 12-17 for imu_step)."""
-    return np.empty((4, 3, 3)), np.empty((18, 4))
 
 
 @njit(cache=True)
@@ -80,50 +73,58 @@ def corrected_gyro(x: np.ndarray, w_m: np.ndarray, axis_b: np.ndarray, out: np.n
 
 @njit(cache=True)
 def predict_kernel(
-    x: np.ndarray,
-    P: np.ndarray,
-    w_prev: np.ndarray,
-    w_now: np.ndarray,
+    state: FilterState,
     f_prev: np.ndarray,
     f_now: np.ndarray,
+    w_now: np.ndarray,
     dt: float,
-    axis_b: np.ndarray,
-    g0: float,
-    prm: np.ndarray,
     noise_mode: int,
-    extra_att_var: float,
-    extra_vel_var: float,
+    extra_var: tuple[float, float],
     f_ned_out: np.ndarray,
-    ws_m: np.ndarray,
-    ws_v: np.ndarray,
 ) -> None:
-    """Propagate ``x`` (NX,) and ``P`` (NE, NE) in place over one IMU interval ``dt`` (s).
+    """Propagate ``state.x`` (NX,) and ``state.P`` (NE, NE) in place over one IMU interval ``dt`` (s)
+    (PX4 ``predictState`` then ``predictCovariance``).
 
     Args:
-        w_prev, w_now: measured rates at the start and end of the interval (rad/s, body).
+        state: the filter; its memory gives the rate at the start of the interval (``w_prev``, rad/s,
+            body) and gravity at the pad (``g0``, m/s², positive down).
         f_prev, f_now: measured specific forces at the start and end (m/s², body).
-        axis_b: the rocket axis (unit, body), for the roll-axis scale factor.
-        g0: gravity at the pad (m/s², positive down).
-        prm: ``FilterParams.to_record()``.
+        w_now: measured rate at the end of the interval (rad/s, body).
         noise_mode: NOISE_PAD (the sensor's own densities), NOISE_FLIGHT (vibration, sculling) or
             NOISE_BOOST (a burning motor's buzz on the accelerometer).
-        extra_att_var, extra_vel_var: additional variance (rad², (m/s)²) for this step —
-            gaps and clipped samples.
+        extra_var: additional (attitude, velocity) variance (rad², (m/s)²) for this step — gaps and
+            clipped samples.
         f_ned_out: receives the mean specific force in NED over the step (m/s²).
-        ws_m, ws_v: scratch space, :func:`workspace` (no allocation per sample).
     """
-    p = prm[0]
+    predict_state(state, f_prev, f_now, w_now, dt, f_ned_out)
+    predict_covariance(state, w_now, f_ned_out, dt)
+    add_process_noise(state.P, state.prm, dt, noise_mode, extra_var)
+
+
+@njit(cache=True)
+def predict_state(
+    state: FilterState,
+    f_prev: np.ndarray,
+    f_now: np.ndarray,
+    w_now: np.ndarray,
+    dt: float,
+    f_ned_out: np.ndarray,
+) -> None:
+    """The nominal state over one step (module docstring: Δθ, q_k, a_n, p_k, v_k)."""
+    x = state.x
+    ws_v = state.ws_v
+    axis_b = state.axis_b
     w0 = ws_v[0, :3]
     w1 = ws_v[1, :3]
-    corrected_gyro(x, w_prev, axis_b, w0)
+    corrected_gyro(x, state.mem[0].w_prev, axis_b, w0)
     corrected_gyro(x, w_now, axis_b, w1)
     q0 = ws_v[2]
     for i in range(4):
         q0[i] = x[Q_I + i]
-    R0 = ws_m[0]
+    R0 = state.ws_m[0]
     nbmath.q_to_R(q0, R0)
 
-    model = int(p.attitude_model)
+    model = int(state.prm[0].attitude_model)
     q1 = ws_v[3]
     if model == ATTITUDE_FIRST_ORDER:
         # A = I + Δt/2 Ω(ω): q1 = q0 + Δt/2 · q0 ⊗ (0, ω)
@@ -146,7 +147,7 @@ def predict_kernel(
         nbmath.q_exp(rx, ry, rz, dq)
         nbmath.q_mul(q0, dq, q1)
     nbmath.q_normalize(q1)
-    R1 = ws_m[1]
+    R1 = state.ws_m[1]
     nbmath.q_to_R(q1, R1)
 
     # specific force, bias-corrected, rotated to NED at both ends (trapezoid)
@@ -159,7 +160,7 @@ def predict_kernel(
     fn1 = ws_v[8, :3]
     nbmath.mat_vec(R0, fb0, fn0)
     nbmath.mat_vec(R1, fb1, fn1)
-    g = g0 * (1.0 + 2.0 * x[P_I + 2] / EARTH_RADIUS_M)  # p_d = −h: g(h) = g0 (1 − 2h/R)
+    g = state.mem[0].g0 * (1.0 + 2.0 * x[P_I + 2] / EARTH_RADIUS_M)  # p_d = −h: g(h) = g0 (1 − 2h/R)
     an = ws_v[9, :3]
     for i in range(3):
         f_ned_out[i] = 0.5 * (fn0[i] + fn1[i])
@@ -171,22 +172,31 @@ def predict_kernel(
     for i in range(4):
         x[Q_I + i] = q1[i]
 
-    # --- covariance: M = Φ P, then P = M Φᵀ + Q --------------------------------------------------
-    # the blocks of F Δt that are not zero (R at the end of the step):
-    #   Φ[θ, bg] = −R Δt ;  Φ[θ, s] = −R a (aᵀ ω_m) Δt ;  Φ[v, θ] = −[f_n]× Δt ;
-    #   Φ[v, ba] = −R Δt ;  Φ[p, v] = I Δt
-    A_tb = ws_m[2]
+
+@njit(cache=True)
+def predict_covariance(state: FilterState, w_now: np.ndarray, f_ned: np.ndarray, dt: float) -> None:
+    """P ← Φ P Φᵀ in place (module docstring), with R the attitude at the end of the step
+    (``state.ws_m[1]``, left there by :func:`predict_state`).
+
+    The blocks of F Δt that are not zero: Φ[θ, bg] = −R Δt ;  Φ[θ, s] = −R a (aᵀ ω_m) Δt ;
+    Φ[v, θ] = −[f_n]× Δt ;  Φ[v, ba] = −R Δt ;  Φ[p, v] = I Δt
+    """
+    x = state.x
+    P = state.P
+    axis_b = state.axis_b
+    R1 = state.ws_m[1]
+    A_tb = state.ws_m[2]
     A_tb[:, :] = -R1 * dt
     along = axis_b[0] * (w_now[0] - x[BG_I]) + axis_b[1] * (w_now[1] - x[BG_I + 1])
     along += axis_b[2] * (w_now[2] - x[BG_I + 2])
-    a_n = ws_v[10, :3]
+    a_n = state.ws_v[10, :3]
     nbmath.mat_vec(R1, axis_b, a_n)
-    c_ts = ws_v[11, :3]
+    c_ts = state.ws_v[11, :3]
     for i in range(3):
         c_ts[i] = -a_n[i] * along * dt
-    fx, fy, fz = f_ned_out[0] * dt, f_ned_out[1] * dt, f_ned_out[2] * dt
+    fx, fy, fz = f_ned[0] * dt, f_ned[1] * dt, f_ned[2] * dt
     # −[f]× = [[0, fz, −fy], [−fz, 0, fx], [fy, −fx, 0]]
-    A_vt = ws_m[3]
+    A_vt = state.ws_m[3]
     A_vt[0, 0] = 0.0
     A_vt[0, 1] = fz
     A_vt[0, 2] = -fy
@@ -228,15 +238,22 @@ def predict_kernel(
                 acc += A_tb[i, k] * P[r, DBG_I + k]
             P[r, DTHETA_I + i] += acc
 
-    # process noise
+
+@njit(cache=True)
+def add_process_noise(
+    P: np.ndarray, prm: np.ndarray, dt: float, noise_mode: int, extra_var: tuple[float, float]
+) -> None:
+    """P ← P + Q (module docstring; the densities of ``noise_mode``, plus ``extra_var`` = (attitude,
+    velocity) variance for this step), then symmetrised against round-off."""
+    p = prm[0]
     if noise_mode == NOISE_PAD:
         sg = p.gyro_noise_rps_rthz
         sa = p.accel_noise_mps2_rthz
     else:
         sg = p.gyro_noise_flight_rps_rthz
         sa = p.accel_noise_boost_mps2_rthz if noise_mode == NOISE_BOOST else p.accel_noise_flight_mps2_rthz
-    q_att = sg * sg * dt + extra_att_var
-    q_vel = sa * sa * dt + extra_vel_var
+    q_att = sg * sg * dt + extra_var[0]
+    q_vel = sa * sa * dt + extra_var[1]
     q_bg = p.gyro_bias_walk_rps_rts**2 * dt
     q_ba = p.accel_bias_walk_mps2_rts**2 * dt
     for i in range(3):
@@ -247,7 +264,7 @@ def predict_kernel(
     if p.estimate_gyro_scale > 0.5:
         P[DSG_I, DSG_I] += p.gyro_scale_walk_rts**2 * dt
     P[DBB_I, DBB_I] += p.baro_bias_walk_m_rts**2 * dt
-    # keep P symmetric against round-off
+    n = P.shape[0]
     for i in range(n):
         for j in range(i + 1, n):
             s = 0.5 * (P[i, j] + P[j, i])
@@ -279,34 +296,16 @@ def predict(
         g0: gravity at the pad (m/s²).
         in_flight: use the flight noise densities.
     """
-    x = np.array(x, dtype=np.float64)
-    P = np.array(P, dtype=np.float64)
-    if x.shape != (NX,) or P.shape != (NE, NE):
-        raise ValueError(f"predict: x must be ({NX},) and P ({NE}, {NE}); got {x.shape} and {P.shape}")
+    try:
+        state = filter_state_around(x, P, params, axis_b=axis_b, g0=float(g0))
+    except ValueError as e:
+        raise ValueError(f"predict: {e}") from None
     if not (dt > 0 and math.isfinite(dt)):
         raise ValueError(f"predict: dt = {dt} s, must be finite and > 0")
-    axis = np.array([1.0, 0.0, 0.0]) if axis_b is None else np.asarray(axis_b, dtype=np.float64)
     f0, w0 = (np.asarray(a, dtype=np.float64) for a in imu_prev)
     f1, w1 = (np.asarray(a, dtype=np.float64) for a in imu)
+    state.mem[0]["w_prev"] = w0
     f_ned = np.empty(3)
-    rec = params.to_record()
-    ws_m, ws_v = workspace()
-    predict_kernel(
-        x,
-        P,
-        w0,
-        w1,
-        f0,
-        f1,
-        float(dt),
-        axis,
-        float(g0),
-        rec,
-        NOISE_FLIGHT if in_flight else NOISE_PAD,
-        0.0,
-        0.0,
-        f_ned,
-        ws_m,
-        ws_v,
-    )
-    return x, P
+    mode = NOISE_FLIGHT if in_flight else NOISE_PAD
+    predict_kernel(state, f0, f1, w1, float(dt), mode, (0.0, 0.0), f_ned)
+    return state.x, state.P

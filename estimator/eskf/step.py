@@ -1,8 +1,9 @@
 """One filter cycle per sample: decide what to do with it, then predict or fuse (PX4 ``control.cpp``).
 
-The three entry points, one per sensor, are numba kernels shared by the live
-:class:`~estimator.filter.Estimator` and the headless :func:`~estimator.run.run`, so both
-produce the same numbers:
+The three entry points, one per sensor, are numba kernels that take the filter's state
+(:class:`~estimator.eskf.filter_state.FilterState`) and one sample; the live
+:class:`~estimator.filter.Estimator` and the headless :func:`~estimator.run.run` call the same
+ones, so both produce the same numbers:
 
 - :func:`imu_step` — checks the sample (NaN, time going backwards, duplicates, gaps,
   saturation), aligns on the pad, predicts, runs the static updates while still, updates
@@ -11,6 +12,10 @@ produce the same numbers:
   to NED and fuses it (:mod:`estimator.eskf.fuse_gps`);
 - :func:`baro_step` — keeps the pad pressure, converts to altitude and fuses it
   (:mod:`estimator.eskf.fuse_baro`).
+
+:func:`imu_step` reads from the top as PX4's ``Ekf::update()`` does: check the sample, detect
+clipping, compensate the Earth rate, then align (before the first state) or predict (state and
+covariance), the static updates, the phase detector.
 
 The gyro is compensated for the Earth's rotation (ω_ie in NED at the pad latitude, rotated
 into the body frame) before anything else, so that the pad mean is the sensor's bias alone.
@@ -24,6 +29,7 @@ import numpy as np
 from numba import njit
 
 from estimator.eskf.alignment import detect_axis_kernel, initial_attitude_kernel
+from estimator.eskf.filter_state import FilterState
 from estimator.eskf.fuse_baro import (
     BARO_FUSED,
     BARO_REJECTED,
@@ -39,14 +45,14 @@ from estimator.eskf.fuse_gps import (
     GPS_PARTIAL,
     GPS_REJECTED,
     YAW_DECOUPLED,
+    GpsFix,
     decouple_horizontal,
     derived_velocity,
     fuse_gps_kernel,
     gps_fix_is_good,
-    history_push,
-    history_state,
 )
-from estimator.eskf.fuse_static import fuse_static_kernel
+from estimator.eskf.fuse_static import STATIC_ROWS, fuse_static_kernel
+from estimator.eskf.history import HIST_P, HIST_V, history_push, history_shift, history_state
 from estimator.eskf.memory import APOGEE, BOOST, COAST, DROGUE, LANDED, MAIN, PAD
 from estimator.eskf.phases import update_phase
 from estimator.eskf.predict import NOISE_BOOST, NOISE_FLIGHT, NOISE_PAD, predict_kernel
@@ -102,12 +108,7 @@ def _set_latitude(mem: np.ndarray, prm: np.ndarray, lat_rad: float, alt_m: float
 
 @njit(cache=True)
 def _initialise(
-    x: np.ndarray,
-    P: np.ndarray,
-    mem: np.ndarray,
-    prm: np.ndarray,
-    axis_b: np.ndarray,
-    azimuth_rad: float,
+    state: FilterState,
     f_mean: np.ndarray,
     w_mean: np.ndarray,
     still_s: float,
@@ -117,8 +118,9 @@ def _initialise(
     """First state from the pad means: tilt from gravity, heading from the azimuth, bias = mean rate.
 
     ``bias_sigma_rps`` < 0: the gyro bias 1σ of a full pad (the noise averaged over ``still_s``)."""
-    p = prm[0]
-    m = mem[0]
+    x, P, axis_b = state.x, state.P, state.axis_b
+    p = state.prm[0]
+    m = state.mem[0]
     if axis_b[0] == 0.0 and axis_b[1] == 0.0 and axis_b[2] == 0.0:
         detect_axis_kernel(f_mean, axis_b)
     f_true = np.empty(3)  # the pad specific force less the accelerometer bias we start from
@@ -126,7 +128,7 @@ def _initialise(
     f_true[1] = f_mean[1] - p.accel_bias_y0_mps2
     f_true[2] = f_mean[2] - p.accel_bias_z0_mps2
     q = np.empty(4)
-    known = initial_attitude_kernel(f_true, axis_b, azimuth_rad, q)
+    known = initial_attitude_kernel(f_true, axis_b, state.azimuth_rad, q)
     m.yaw_known = 1 if known else 0
     m.yaw_aligned = 0
     for i in range(x.shape[0]):
@@ -196,36 +198,18 @@ def _adapt_static_thresholds(
 
 
 @njit(cache=True)
-def _align_step(
-    x: np.ndarray,
-    P: np.ndarray,
+def _collect_pad(
     mem: np.ndarray,
-    hist: np.ndarray,
     prm: np.ndarray,
-    axis_b: np.ndarray,
-    azimuth_rad: float,
     t: float,
     f_m: np.ndarray,
     w_m: np.ndarray,
     dt: float,
     f_norm_raw: float,
     accel_clipped: bool,
-) -> int:
-    """One IMU sample before the alignment: collect the still pad, align when it is long enough.
-
-    Still = | |f| − g | < align_accel_tol and |ω| < align_gyro_max. Aligns (IMU_ALIGNED):
-
-    - after ``align_time_s`` of still samples (the full pad);
-    - when |f| leaves the still band upwards (thrust, > g + align_accel_tol) before that, on the
-      ``align_min_samples`` or more still samples there are (a real log starting just before
-      liftoff; the gyro bias 1σ is then the measured noise / √n, never below the full-pad value);
-    - with fewer, once |f| exceeds liftoff_accel (clear boost): the specific force is along the
-      rail, the tilt from it (or from the few still samples) with 5 × tilt_sigma0, the bias unknown;
-    - never still: after ``align_timeout_s``, from the mean of what there is.
-
-    The pad noise (σ of |f|, σ of ω) measured on the still samples sets the static thresholds
-    (:func:`_adapt_static_thresholds`).
-    """
+) -> bool:
+    """Add a still sample to the pad sums (exponential means of every sample for the fallback);
+    returns "rising": |f| left the still band upwards (thrust)."""
     p = prm[0]
     m = mem[0]
     # exponential means for the fallback alignment (time constant 0.5 s)
@@ -255,6 +239,37 @@ def _align_step(
             m.align_w_sq[i] += w_m[i] * w_m[i]
     elif not rising:
         m.align_n = 0  # moved (handled, tipped, a knock downwards): start again
+    return rising
+
+
+@njit(cache=True)
+def _align_step(
+    state: FilterState,
+    t: float,
+    f_m: np.ndarray,
+    w_m: np.ndarray,
+    dt: float,
+    f_norm_raw: float,
+    accel_clipped: bool,
+) -> int:
+    """One IMU sample before the alignment: collect the still pad, align when it is long enough.
+
+    Still = | |f| − g | < align_accel_tol and |ω| < align_gyro_max. Aligns (IMU_ALIGNED):
+
+    - after ``align_time_s`` of still samples (the full pad);
+    - when |f| leaves the still band upwards (thrust, > g + align_accel_tol) before that, on the
+      ``align_min_samples`` or more still samples there are (a real log starting just before
+      liftoff; the gyro bias 1σ is then the measured noise / √n, never below the full-pad value);
+    - with fewer, once |f| exceeds liftoff_accel (clear boost): the specific force is along the
+      rail, the tilt from it (or from the few still samples) with 5 × tilt_sigma0, the bias unknown;
+    - never still: after ``align_timeout_s``, from the mean of what there is.
+
+    The pad noise (σ of |f|, σ of ω) measured on the still samples sets the static thresholds
+    (:func:`_adapt_static_thresholds`).
+    """
+    p = state.prm[0]
+    m = state.mem[0]
+    rising = _collect_pad(state.mem, state.prm, t, f_m, w_m, dt, f_norm_raw, accel_clipped)
     n = m.align_n
     ready = n > 1 and t - m.align_t0 >= p.align_time_s
     cut_short = rising and n >= p.align_min_samples
@@ -303,30 +318,43 @@ def _align_step(
         f_mean[0] = 0.0
         f_mean[1] = 0.0
         f_mean[2] = m.g0  # free fall or garbage: assume level, heading unknown
-    _initialise(x, P, mem, prm, axis_b, azimuth_rad, f_mean, w_mean, still_s, tilt_sigma, bias_sigma)
-    _adapt_static_thresholds(mem, prm, n, sigma_f, sigma_w, cut_short or in_boost)
-    history_push(hist, mem, t, x)
+    _initialise(state, f_mean, w_mean, still_s, tilt_sigma, bias_sigma)
+    _adapt_static_thresholds(state.mem, state.prm, n, sigma_f, sigma_w, cut_short or in_boost)
+    history_push(state.hist, state.mem, t, state.x)
     return IMU_ALIGNED
 
 
 @njit(cache=True)
-def imu_step(
-    x: np.ndarray,
-    P: np.ndarray,
-    mem: np.ndarray,
-    hist: np.ndarray,
-    prm: np.ndarray,
-    axis_b: np.ndarray,
-    azimuth_rad: float,
-    t: float,
-    f_m: np.ndarray,
-    w_raw: np.ndarray,
-    static_res: np.ndarray,
-    ws_m: np.ndarray,
-    ws_v: np.ndarray,
-) -> int:
-    """Process one IMU sample (in place); returns an IMU_* code. ``static_res`` (12, 4) receives
-    the static update's results when one ran (its row 0 column 3 tells: accepted)."""
+def imu_step(state: FilterState, t: float, f_m: np.ndarray, w_raw: np.ndarray) -> int:
+    """Process one IMU sample (vehicle time ``t`` s, specific force ``f_m`` m/s², rate ``w_raw``
+    rad/s, body) in place; returns an IMU_* code."""
+    code = _check_imu_sample(state.mem, state.prm, t, f_m, w_raw)
+    if code != IMU_OK:
+        return code
+    accel_clipped, gyro_clipped = _detect_clipping(state.mem, state.prm, f_m, w_raw)
+    w_m = state.ws_v[12, :3]
+    _compensate_earth_rate(state, w_raw, w_m)
+    m = state.mem[0]
+    dt = t - m.t_last if m.have_prev == 1 else 0.0
+    f_norm_raw = math.sqrt(f_m[0] ** 2 + f_m[1] ** 2 + f_m[2] ** 2)
+    if m.aligned == 0:
+        code = _align_step(state, t, f_m, w_m, dt, f_norm_raw, accel_clipped)
+        m.have_prev = 1
+        _remember_sample(state.mem, t, f_m, w_m)
+        return code
+    _predict_step(state, t, f_m, w_m, dt, f_norm_raw, accel_clipped, gyro_clipped)
+    axial, f_norm, w_norm = _corrected_magnitudes(state, f_m, w_m)
+    _static_step(state, t, f_m, w_m, dt, f_norm, w_norm, accel_clipped)
+    update_phase(state.mem, state.prm, t, state.x, axial, f_norm, w_norm, m.g0)
+    _remember_sample(state.mem, t, f_m, w_m)
+    m.last_axial_mps2 = axial
+    return IMU_OK
+
+
+@njit(cache=True)
+def _check_imu_sample(mem: np.ndarray, prm: np.ndarray, t: float, f_m: np.ndarray, w_raw: np.ndarray) -> int:
+    """Count the sample; IMU_SKIP_* for NaN, repeated or backwards time, else IMU_OK (the first sample
+    sets the Earth rate and gravity at the configured latitude, 45° without one)."""
     p = prm[0]
     m = mem[0]
     m.n_imu += 1
@@ -352,10 +380,21 @@ def imu_step(
             m.g0 = p.gravity_mps2
         elif not math.isfinite(p.pad_latitude_deg):
             m.g0 = STANDARD_GRAVITY_MPS2
+    return IMU_OK
 
-    # saturation: configured full scale, or a flat top — clip_flat_samples equal large readings in a
-    # row at (nearly) the largest value seen so far (a quantised sensor repeats values; a clipped one
-    # sits at its extreme)
+
+@njit(cache=True)
+def _detect_clipping(
+    mem: np.ndarray, prm: np.ndarray, f_m: np.ndarray, w_raw: np.ndarray
+) -> tuple[bool, bool]:
+    """(accelerometer clipped, gyro clipped) for this sample; notes whether the gyro ever moved.
+
+    Saturation: the configured full scale, or a flat top — clip_flat_samples equal large readings in a
+    row at (nearly) the largest value seen so far (a quantised sensor repeats values; a clipped one
+    sits at its extreme).
+    """
+    p = prm[0]
+    m = mem[0]
     accel_clipped = False
     gyro_clipped = False
     flat_runs = p.clip_flat_samples - 1.0
@@ -390,13 +429,17 @@ def imu_step(
         m.n_accel_clipped += 1
     if gyro_clipped:
         m.n_gyro_clipped += 1
+    return accel_clipped, gyro_clipped
 
-    # Earth-rate compensation: ω_m − Rᵀ ω_ie (R of the last state; the pad attitude before alignment)
-    w_m = ws_v[12, :3]
+
+@njit(cache=True)
+def _compensate_earth_rate(state: FilterState, w_raw: np.ndarray, w_m: np.ndarray) -> None:
+    """w_m = ω_raw − Rᵀ ω_ie (R of the last state; ω_raw itself before the alignment)."""
+    m = state.mem[0]
     if m.aligned == 1:
-        R = ws_m[0]
-        nbmath.q_to_R(x[Q_I : Q_I + 4], R)
-        e_b = ws_v[13, :3]
+        R = state.ws_m[0]
+        nbmath.q_to_R(state.x[Q_I : Q_I + 4], R)
+        e_b = state.ws_v[13, :3]
         nbmath.mat_t_vec(R, m.earth_rate_n, e_b)
         for i in range(3):
             w_m[i] = w_raw[i] - e_b[i]
@@ -404,21 +447,36 @@ def imu_step(
         for i in range(3):
             w_m[i] = w_raw[i]
 
-    dt = t - m.t_last if m.have_prev == 1 else 0.0
-    f_norm_raw = math.sqrt(f_m[0] ** 2 + f_m[1] ** 2 + f_m[2] ** 2)
 
-    if m.aligned == 0:
-        code = _align_step(
-            x, P, mem, hist, prm, axis_b, azimuth_rad, t, f_m, w_m, dt, f_norm_raw, accel_clipped
-        )
-        m.have_prev = 1
-        m.t_last = t
-        for i in range(3):
-            m.w_prev[i] = w_m[i]
-            m.f_prev[i] = f_m[i]
-        return code
+@njit(cache=True)
+def _remember_sample(mem: np.ndarray, t: float, f_m: np.ndarray, w_m: np.ndarray) -> None:
+    m = mem[0]
+    m.t_last = t
+    for i in range(3):
+        m.w_prev[i] = w_m[i]
+        m.f_prev[i] = f_m[i]
 
-    # --- predict ---------------------------------------------------------------------------------
+
+@njit(cache=True)
+def _predict_step(
+    state: FilterState,
+    t: float,
+    f_m: np.ndarray,
+    w_m: np.ndarray,
+    dt: float,
+    f_norm_raw: float,
+    accel_clipped: bool,
+    gyro_clipped: bool,
+) -> None:
+    """Predict over the step with the phase's noise, inflated for a gap or a clipped sensor, and push
+    the result into the history ring.
+
+    Without a gyro after apogee, or under a parachute once the barometer has shown the accelerometer's
+    descent persistently wrong (:func:`watch_canopy_descent`), the step is at constant velocity:
+    f = Rᵀ(0, 0, −g) + b_a with a large acceleration noise, the barometer carrying the descent.
+    """
+    p = state.prm[0]
+    m = state.mem[0]
     if m.phase in (PAD, LANDED):
         noise_mode = NOISE_PAD
     elif m.phase == BOOST:
@@ -436,34 +494,33 @@ def imu_step(
         extra_vel += (p.clip_accel_sigma_mps2 * dt) ** 2
     if gyro_clipped:
         extra_att += (p.clip_gyro_sigma_rps * dt) ** 2
-    f_ned = ws_v[14, :3]
+    f_ned = state.ws_v[14, :3]
     no_gyro_descent = m.gyro_moved == 0 and m.phase >= APOGEE and m.phase != LANDED
     inertial_off = m.canopy_cv == 1 and (m.phase == DROGUE or m.phase == MAIN)
     if no_gyro_descent or inertial_off:
         # no gyro (axial-only IMU): after apogee the rocket turns over unseen, so the accelerometer
-        # cannot be resolved in NED — predict at constant velocity (f = Rᵀ(0, 0, −g) + b_a) and let
-        # the barometer carry the descent; the same under a parachute once the barometer has shown
-        # the accelerometer's descent persistently wrong (baro_step: a tumbling IMU, a lost attitude)
-        R = ws_m[0]
-        nbmath.q_to_R(x[Q_I : Q_I + 4], R)
-        f_const = ws_v[17, :3]
+        # cannot be resolved in NED
+        R = state.ws_m[0]
+        nbmath.q_to_R(state.x[Q_I : Q_I + 4], R)
+        f_const = state.ws_v[17, :3]
         for i in range(3):
-            f_const[i] = -m.g0 * R[2, i] + x[BA_I + i]
+            f_const[i] = -m.g0 * R[2, i] + state.x[BA_I + i]
         sigma_a = p.no_gyro_descent_accel_sigma_mps2 if no_gyro_descent else p.canopy_accel_sigma_mps2
         extra_vel += (sigma_a * dt) ** 2
-        predict_kernel(
-            x, P, m.w_prev, w_m, f_const, f_const, dt, axis_b, m.g0, prm, noise_mode, extra_att, extra_vel,
-            f_ned, ws_m, ws_v,
-        )  # fmt: skip
+        predict_kernel(state, f_const, f_const, w_m, dt, noise_mode, (extra_att, extra_vel), f_ned)
     else:
-        predict_kernel(
-            x, P, m.w_prev, w_m, m.f_prev, f_m, dt, axis_b, m.g0, prm, noise_mode, extra_att, extra_vel,
-            f_ned, ws_m, ws_v,
-        )  # fmt: skip
-    history_push(hist, mem, t, x)
+        predict_kernel(state, m.f_prev, f_m, w_m, dt, noise_mode, (extra_att, extra_vel), f_ned)
+    history_push(state.hist, state.mem, t, state.x)
 
-    fb = ws_v[15, :3]
-    wb = ws_v[16, :3]
+
+@njit(cache=True)
+def _corrected_magnitudes(state: FilterState, f_m: np.ndarray, w_m: np.ndarray) -> tuple[float, float, float]:
+    """(axial specific force (f_m − b_a)·a, |f_m − b_a|, |ω corrected|): what the static test and the
+    phase detector look at."""
+    x = state.x
+    axis_b = state.axis_b
+    fb = state.ws_v[15, :3]
+    wb = state.ws_v[16, :3]
     for i in range(3):
         fb[i] = f_m[i] - x[BA_I + i]
     along = (
@@ -476,129 +533,82 @@ def imu_step(
     axial = fb[0] * axis_b[0] + fb[1] * axis_b[1] + fb[2] * axis_b[2]
     f_norm = math.sqrt(fb[0] ** 2 + fb[1] ** 2 + fb[2] ** 2)
     w_norm = math.sqrt(wb[0] ** 2 + wb[1] ** 2 + wb[2] ** 2)
-
-    # --- static updates (pad, landed) ------------------------------------------------------------
-    static_res[0, 3] = -1.0
-    if m.phase == PAD or m.phase == LANDED:
-        still = abs(f_norm - m.g0) < m.static_accel_tol and w_norm < m.static_gyro_max
-        if still and not accel_clipped and dt <= p.imu_gap_s:
-            if m.st_n == 0:
-                m.st_t0 = m.t_last
-                for i in range(3):
-                    m.st_f_sum[i] = 0.0
-                    m.st_w_sum[i] = 0.0
-            m.st_n += 1
-            for i in range(3):
-                m.st_f_sum[i] += f_m[i]
-                m.st_w_sum[i] += w_m[i]
-            if t - m.st_t0 >= p.static_window_s:
-                f_mean = np.empty(3)
-                w_mean = np.empty(3)
-                for i in range(3):
-                    f_mean[i] = m.st_f_sum[i] / m.st_n
-                    w_mean[i] = m.st_w_sum[i] / m.st_n
-                az = azimuth_rad if m.yaw_known == 1 else math.nan
-                if m.yaw_aligned == YAW_DECOUPLED:
-                    # the horizontal track is GPS's, not the attitude's: a zero velocity on the
-                    # ground must not turn the attitude through it
-                    decouple_horizontal(P)
-                fuse_static_kernel(
-                    x, P, m.g0, prm, f_mean, w_mean, t - m.st_t0, m.phase == PAD, axis_b, az, static_res
-                )
-                m.n_static_fuse += 1
-                m.st_n = 0
-        else:
-            m.st_n = 0
-
-    # --- phases ------------------------------------------------------------------------------------
-    update_phase(mem, prm, t, x, axial, f_norm, w_norm, m.g0)
-
-    m.t_last = t
-    for i in range(3):
-        m.w_prev[i] = w_m[i]
-        m.f_prev[i] = f_m[i]
-    m.last_axial_mps2 = axial
-    return IMU_OK
+    return axial, f_norm, w_norm
 
 
 @njit(cache=True)
-def gps_step(
-    x: np.ndarray,
-    P: np.ndarray,
-    mem: np.ndarray,
-    hist: np.ndarray,
-    prm: np.ndarray,
+def _static_step(
+    state: FilterState,
     t: float,
-    lat_deg: float,
-    lon_deg: float,
-    alt_m: float,
-    vel_ned_mps: np.ndarray,
-    fix_type: float,
-    satellites: float,
-    h_acc_m: float,
-    v_acc_m: float,
-    vel_acc_mps: float,
-    res: np.ndarray,
-) -> int:
-    """Process one GNSS fix (in place); returns a GPS_* code of fuse_gps, or GPS_SKIPPED."""
-    p = prm[0]
-    m = mem[0]
+    f_m: np.ndarray,
+    w_m: np.ndarray,
+    dt: float,
+    f_norm: float,
+    w_norm: float,
+    accel_clipped: bool,
+) -> None:
+    """On the pad and after landing: sum the still samples, and fuse each static_window_s of them
+    (:func:`~estimator.eskf.fuse_static.fuse_static_kernel`)."""
+    p = state.prm[0]
+    m = state.mem[0]
+    if not (m.phase == PAD or m.phase == LANDED):
+        return
+    still = abs(f_norm - m.g0) < m.static_accel_tol and w_norm < m.static_gyro_max
+    if not (still and not accel_clipped and dt <= p.imu_gap_s):
+        m.st_n = 0
+        return
+    if m.st_n == 0:
+        m.st_t0 = m.t_last
+        for i in range(3):
+            m.st_f_sum[i] = 0.0
+            m.st_w_sum[i] = 0.0
+    m.st_n += 1
+    for i in range(3):
+        m.st_f_sum[i] += f_m[i]
+        m.st_w_sum[i] += w_m[i]
+    if t - m.st_t0 >= p.static_window_s:
+        f_mean = np.empty(3)
+        w_mean = np.empty(3)
+        for i in range(3):
+            f_mean[i] = m.st_f_sum[i] / m.st_n
+            w_mean[i] = m.st_w_sum[i] / m.st_n
+        az = state.azimuth_rad if m.yaw_known == 1 else math.nan
+        if m.yaw_aligned == YAW_DECOUPLED:
+            # the horizontal track is GPS's, not the attitude's: a zero velocity on the
+            # ground must not turn the attitude through it
+            decouple_horizontal(state.P)
+        res = np.empty((STATIC_ROWS, 4))
+        fuse_static_kernel(state, f_mean, w_mean, t - m.st_t0, m.phase == PAD, az, res)
+        m.n_static_fuse += 1
+        m.st_n = 0
+
+
+@njit(cache=True)
+def gps_step(state: FilterState, gps, j: int, res: np.ndarray) -> int:
+    """Process fix ``j`` of the GNSS columns ``gps`` (:class:`~estimator.eskf.columns.GpsColumns`) in
+    place; ``res`` (GPS_ROWS, 4) receives the fuse results. Returns a GPS_* code of fuse_gps, or
+    GPS_SKIPPED."""
+    p = state.prm[0]
+    m = state.mem[0]
+    x = state.x
     m.n_gps += 1
     for i in range(res.shape[0]):
         res[i, 0] = np.nan
         res[i, 1] = np.nan
         res[i, 2] = np.nan
         res[i, 3] = 0.0
-    two_d = fix_type >= p.gps_min_fix_type_2d and fix_type < p.gps_min_fix_type
-    if not (
-        math.isfinite(t)
-        and math.isfinite(lat_deg)
-        and math.isfinite(lon_deg)
-        and (two_d or math.isfinite(alt_m))
-    ):
-        m.n_gps_nan += 1
+    usable, two_d, alt_m = _check_fix(state, gps, j)
+    if not usable:
         return GPS_SKIPPED
-    if abs(lat_deg) > 90.0 or abs(lon_deg) > 360.0:
-        m.n_gps_nan += 1
-        return GPS_SKIPPED
-    if math.isfinite(m.gps_last_t) and t <= m.gps_last_t:
-        m.n_gps_backwards += 1
-        return GPS_SKIPPED
-    m.gps_last_t = t
-    speed = math.nan
-    if _finite3(vel_ned_mps):
-        speed = math.sqrt(vel_ned_mps[0] ** 2 + vel_ned_mps[1] ** 2 + vel_ned_mps[2] ** 2)
-    if not gps_fix_is_good(p.gps_min_fix_type if two_d else fix_type, satellites, speed, prm):
-        m.n_gps_bad_fix += 1
-        return GPS_SKIPPED
-    if two_d:
-        m.n_gps_2d += 1
-        if m.phase == PAD or m.aligned == 0:
-            return GPS_SKIPPED  # no altitude: not a pad origin
-        # the altitude the filter has (so the unused vertical innovation is 0)
-        alt_m = (m.origin_alt_m if m.origin_set == 1 else 0.0) - x[P_I + 2]
-    if math.isfinite(speed):
-        m.gps_speed_mps = speed
-        m.gps_speed_t = t - p.gps_delay_s  # the fix's valid time
+    t = gps.time_s[j]
+    lat_deg = gps.lat_deg[j]
+    lon_deg = gps.lon_deg[j]
     lat = math.radians(lat_deg)
     lon = math.radians(lon_deg)
     ecef = np.empty(3)
     geodetic_to_ecef(lat, lon, alt_m, ecef)
-
     if m.phase == PAD:
-        # the origin is the mean of the good pad fixes (one fix is metres off)
-        m.pad_gps_n += 1.0
-        m.pad_gps_sum[0] += lat_deg
-        m.pad_gps_sum[1] += lon_deg
-        m.pad_gps_sum[2] += alt_m
-        m.origin_lat_rad = math.radians(m.pad_gps_sum[0] / m.pad_gps_n)
-        m.origin_lon_rad = math.radians(m.pad_gps_sum[1] / m.pad_gps_n)
-        m.origin_alt_m = m.pad_gps_sum[2] / m.pad_gps_n
-        geodetic_to_ecef(m.origin_lat_rad, m.origin_lon_rad, m.origin_alt_m, m.origin_ecef)
-        ecef_to_ned_matrix(m.origin_lat_rad, m.origin_lon_rad, m.R_en)
-        m.origin_set = 1
-        m.origin_from_pad = 1
-        _set_latitude(mem, prm, m.origin_lat_rad, m.origin_alt_m)
+        _pad_origin(state, lat_deg, lon_deg, alt_m)
         return GPS_SKIPPED  # on the pad the static updates hold p = 0, v = 0
     if m.aligned == 0:
         return GPS_SKIPPED
@@ -618,51 +628,20 @@ def gps_step(
         d[i] = ecef[i] - m.origin_ecef[i]
     ned = np.empty(3)
     nbmath.mat_vec(m.R_en, d, ned)
-    sig_h = h_acc_m if (math.isfinite(h_acc_m) and h_acc_m > 0) else p.gps_pos_sigma_h_m
-    sig_v = v_acc_m if (math.isfinite(v_acc_m) and v_acc_m > 0) else p.gps_pos_sigma_v_m
-    sig_vel = vel_acc_mps if (math.isfinite(vel_acc_mps) and vel_acc_mps > 0) else p.gps_vel_sigma_mps
+    h_acc, v_acc, vel_acc = gps.h_acc_m[j], gps.v_acc_m[j], gps.vel_acc_mps[j]
+    sig_h = h_acc if (math.isfinite(h_acc) and h_acc > 0) else p.gps_pos_sigma_h_m
+    sig_v = v_acc if (math.isfinite(v_acc) and v_acc > 0) else p.gps_pos_sigma_v_m
+    sig_vel = vel_acc if (math.isfinite(vel_acc) and vel_acc > 0) else p.gps_vel_sigma_mps
     sig_h = max(sig_h, 0.1)
     sig_v = max(sig_v, 0.2)
     sig_vel = max(sig_vel, 0.05)
     if p.use_gps < 0.5:
         return GPS_SKIPPED
-    # no velocity from the receiver: one from this fix and an earlier one (for the heading reset)
+    vel = gps.vel_ned_mps[j]
     vel_derived = np.full(2, np.nan)
-    sig_derived = math.nan
-    age_derived = 0.0
-    if not _finite3(vel_ned_mps):
-        dt_ref = t - m.gps_ref_t
-        if not (math.isfinite(dt_ref) and dt_ref <= p.gps_derived_vel_max_dt_s):
-            m.gps_ref_t = t
-            m.gps_ref_ne[0] = ned[0]
-            m.gps_ref_ne[1] = ned[1]
-        elif dt_ref >= p.gps_derived_vel_min_dt_s:
-            vn, ve, sig_derived, age_derived = derived_velocity(
-                m.gps_ref_t, m.gps_ref_ne[0], m.gps_ref_ne[1], t, ned[0], ned[1], sig_h
-            )
-            vel_derived[0] = vn
-            vel_derived[1] = ve
-            m.gps_ref_t = t
-            m.gps_ref_ne[0] = ned[0]
-            m.gps_ref_ne[1] = ned[1]
-    code = fuse_gps_kernel(
-        x,
-        P,
-        mem,
-        hist,
-        prm,
-        t,
-        ned,
-        vel_ned_mps,
-        sig_h,
-        sig_v,
-        sig_vel,
-        res,
-        two_d,
-        vel_derived,
-        sig_derived,
-        age_derived,
-    )
+    sig_derived, age_derived = _velocity_from_fixes(state.mem, state.prm, t, ned, sig_h, vel, vel_derived)
+    fix = GpsFix(ned, vel, sig_h, sig_v, sig_vel, two_d, vel_derived, sig_derived, age_derived)
+    code = fuse_gps_kernel(state, t, fix, res)
     if code in (GPS_FUSED, GPS_PARTIAL):
         m.n_gps_fused += 1
     if code in (GPS_REJECTED, GPS_PARTIAL):
@@ -671,19 +650,117 @@ def gps_step(
 
 
 @njit(cache=True)
-def baro_step(
-    x: np.ndarray,
-    P: np.ndarray,
+def _check_fix(state: FilterState, gps, j: int) -> tuple[bool, bool, float]:
+    """(usable, 2-D, altitude m) of fix ``j``: counts and drops NaN, out-of-range, repeated or backwards
+    fixes and bad ones (:func:`~estimator.eskf.fuse_gps.gps_fix_is_good`); a 2-D fix takes the
+    filter's own altitude (its vertical innovation is then 0) and is no pad origin. Notes the fix's
+    speed for the landing detector."""
+    p = state.prm[0]
+    m = state.mem[0]
+    t = gps.time_s[j]
+    lat_deg = gps.lat_deg[j]
+    lon_deg = gps.lon_deg[j]
+    alt_m = gps.alt_m[j]
+    fix_type = gps.fix_type[j]
+    vel = gps.vel_ned_mps[j]
+    two_d = fix_type >= p.gps_min_fix_type_2d and fix_type < p.gps_min_fix_type
+    if not (
+        math.isfinite(t)
+        and math.isfinite(lat_deg)
+        and math.isfinite(lon_deg)
+        and (two_d or math.isfinite(alt_m))
+    ):
+        m.n_gps_nan += 1
+        return False, two_d, alt_m
+    if abs(lat_deg) > 90.0 or abs(lon_deg) > 360.0:
+        m.n_gps_nan += 1
+        return False, two_d, alt_m
+    if math.isfinite(m.gps_last_t) and t <= m.gps_last_t:
+        m.n_gps_backwards += 1
+        return False, two_d, alt_m
+    m.gps_last_t = t
+    speed = math.nan
+    if _finite3(vel):
+        speed = math.sqrt(vel[0] ** 2 + vel[1] ** 2 + vel[2] ** 2)
+    if not gps_fix_is_good(p.gps_min_fix_type if two_d else fix_type, gps.satellites[j], speed, state.prm):
+        m.n_gps_bad_fix += 1
+        return False, two_d, alt_m
+    if two_d:
+        m.n_gps_2d += 1
+        if m.phase == PAD or m.aligned == 0:
+            return False, two_d, alt_m  # no altitude: not a pad origin
+        # the altitude the filter has (so the unused vertical innovation is 0)
+        alt_m = (m.origin_alt_m if m.origin_set == 1 else 0.0) - state.x[P_I + 2]
+    if math.isfinite(speed):
+        m.gps_speed_mps = speed
+        m.gps_speed_t = t - p.gps_delay_s  # the fix's valid time
+    return True, two_d, alt_m
+
+
+@njit(cache=True)
+def _pad_origin(state: FilterState, lat_deg: float, lon_deg: float, alt_m: float) -> None:
+    """The origin is the mean of the good pad fixes (one fix is metres off); gravity and the Earth rate
+    at its latitude."""
+    m = state.mem[0]
+    m.pad_gps_n += 1.0
+    m.pad_gps_sum[0] += lat_deg
+    m.pad_gps_sum[1] += lon_deg
+    m.pad_gps_sum[2] += alt_m
+    m.origin_lat_rad = math.radians(m.pad_gps_sum[0] / m.pad_gps_n)
+    m.origin_lon_rad = math.radians(m.pad_gps_sum[1] / m.pad_gps_n)
+    m.origin_alt_m = m.pad_gps_sum[2] / m.pad_gps_n
+    geodetic_to_ecef(m.origin_lat_rad, m.origin_lon_rad, m.origin_alt_m, m.origin_ecef)
+    ecef_to_ned_matrix(m.origin_lat_rad, m.origin_lon_rad, m.R_en)
+    m.origin_set = 1
+    m.origin_from_pad = 1
+    _set_latitude(state.mem, state.prm, m.origin_lat_rad, m.origin_alt_m)
+
+
+@njit(cache=True)
+def _velocity_from_fixes(
     mem: np.ndarray,
-    hist: np.ndarray,
     prm: np.ndarray,
     t: float,
-    pressure_pa: float,
-    res: np.ndarray,
-) -> int:
-    """Process one static-pressure reading (in place); returns a BARO_* code or -1 (not used)."""
+    ned: np.ndarray,
+    sigma_h_m: float,
+    vel: np.ndarray,
+    out_ne: np.ndarray,
+) -> tuple[float, float]:
+    """No velocity from the receiver: one from this fix and an earlier one (for the heading reset).
+
+    Writes (v_N, v_E) into ``out_ne`` when a reference fix ``gps_derived_vel_min_dt_s`` … ``_max_dt_s``
+    old exists (:func:`~estimator.eskf.fuse_gps.derived_velocity`), and returns its (σ, age); NaN
+    and 0 otherwise. This fix becomes the reference.
+    """
     p = prm[0]
     m = mem[0]
+    sig_derived = math.nan
+    age_derived = 0.0
+    if not _finite3(vel):
+        dt_ref = t - m.gps_ref_t
+        if not (math.isfinite(dt_ref) and dt_ref <= p.gps_derived_vel_max_dt_s):
+            m.gps_ref_t = t
+            m.gps_ref_ne[0] = ned[0]
+            m.gps_ref_ne[1] = ned[1]
+        elif dt_ref >= p.gps_derived_vel_min_dt_s:
+            vn, ve, sig_derived, age_derived = derived_velocity(
+                m.gps_ref_t, m.gps_ref_ne[0], m.gps_ref_ne[1], t, ned[0], ned[1], sigma_h_m
+            )
+            out_ne[0] = vn
+            out_ne[1] = ve
+            m.gps_ref_t = t
+            m.gps_ref_ne[0] = ned[0]
+            m.gps_ref_ne[1] = ned[1]
+    return sig_derived, age_derived
+
+
+@njit(cache=True)
+def baro_step(state: FilterState, t: float, pressure_pa: float, res: np.ndarray) -> int:
+    """Process one static-pressure reading (in place); ``res`` (4,) receives the fuse result. Returns a
+    BARO_* code or -1 (not used)."""
+    x = state.x
+    p = state.prm[0]
+    m = state.mem[0]
     m.n_baro += 1
     res[0] = np.nan
     res[1] = np.nan
@@ -710,6 +787,40 @@ def baro_step(
         x[BB_I] = x[P_I + 2]
     h = altitude_above_pad_m(pressure_pa, m.p0_pa, m.t_pad_k)
     scatter = track_baro_scatter(m.baro_scatter, t, h, p.baro_scatter_time_s)
+    gated = _baro_speed_gate(state, t)
+    then = np.empty(6)
+    history_state(state.hist, state.mem, t - p.baro_delay_s, x, then)
+    descending = m.phase >= APOGEE and m.phase != LANDED
+    sigma = baro_sigma_m(state.prm, descending, scatter)
+    code = fuse_baro_kernel(state, h, -then[2], gated, sigma, res)
+    if (m.phase == DROGUE or m.phase == MAIN) and code in (BARO_FUSED, BARO_REJECTED):
+        watch_canopy_descent(state.mem, state.prm, t, res[0], res[1] - sigma**2 + p.baro_sigma_descent_m**2)
+    if code == BARO_FUSED:
+        m.n_baro_fused += 1
+        m.baro_bad_t0 = math.nan
+        m.baro_fused_t = t
+    elif code == BARO_REJECTED:
+        m.n_baro_rejected += 1
+        if not math.isfinite(m.baro_bad_t0):
+            m.baro_bad_t0 = t
+            m.baro_bad_h0 = h
+        elif t - m.baro_bad_t0 > p.baro_reset_timeout_s and m.phase != PAD and m.phase != LANDED:
+            rate = (h - m.baro_bad_h0) / (t - m.baro_bad_t0)  # the barometer's climb rate over the streak
+            _baro_reset(state, t, h - x[BB_I] - (-then[2]), rate, sigma)
+            m.baro_bad_t0 = math.nan
+    elif code == BARO_SPEED_GATED:
+        m.n_baro_speed_gated += 1
+        m.baro_bad_t0 = math.nan
+    return code
+
+
+@njit(cache=True)
+def _baro_speed_gate(state: FilterState, t: float) -> bool:
+    """Whether the speed gate holds this reading: faster than baro_max_speed_mps going up, and
+    baro_hold_after_speed_s after; never longer than baro_speed_gate_max_s in one go."""
+    x = state.x
+    p = state.prm[0]
+    m = state.mem[0]
     speed = math.sqrt(x[V_I] ** 2 + x[V_I + 1] ** 2 + x[V_I + 2] ** 2)
     if speed > p.baro_max_speed_mps and (m.phase == BOOST or m.phase == COAST):
         # (only going up: a fast descent is no transonic ascent, and a descent the filter thinks fast
@@ -722,30 +833,7 @@ def baro_step(
         m.baro_gate_t0 = math.nan
     elif t - m.baro_gate_t0 > p.baro_speed_gate_max_s:
         gated = False  # the filter's speed ran away, or a very long fast flight: trust the barometer again
-    then = np.empty(6)
-    history_state(hist, mem, t - p.baro_delay_s, x, then)
-    descending = m.phase >= APOGEE and m.phase != LANDED
-    sigma = baro_sigma_m(prm, descending, scatter)
-    code = fuse_baro_kernel(x, P, prm, h, -then[2], gated, res, sigma)
-    if (m.phase == DROGUE or m.phase == MAIN) and code in (BARO_FUSED, BARO_REJECTED):
-        _watch_canopy_descent(mem, prm, t, res[0], res[1] - sigma**2 + prm[0].baro_sigma_descent_m ** 2)
-    if code == BARO_FUSED:
-        m.n_baro_fused += 1
-        m.baro_bad_t0 = math.nan
-        m.baro_fused_t = t
-    elif code == BARO_REJECTED:
-        m.n_baro_rejected += 1
-        if not math.isfinite(m.baro_bad_t0):
-            m.baro_bad_t0 = t
-            m.baro_bad_h0 = h
-        elif t - m.baro_bad_t0 > p.baro_reset_timeout_s and m.phase != PAD and m.phase != LANDED:
-            rate = (h - m.baro_bad_h0) / (t - m.baro_bad_t0)  # the barometer's climb rate over the streak
-            _baro_reset(x, P, mem, hist, prm, t, h - x[BB_I] - (-then[2]), rate, sigma)
-            m.baro_bad_t0 = math.nan
-    elif code == BARO_SPEED_GATED:
-        m.n_baro_speed_gated += 1
-        m.baro_bad_t0 = math.nan
-    return code
+    return gated
 
 
 CANOPY_Z_TIME_S = 5.0
@@ -753,7 +841,7 @@ CANOPY_Z_TIME_S = 5.0
 
 
 @njit(cache=True)
-def _watch_canopy_descent(mem: np.ndarray, prm: np.ndarray, t: float, y: float, s: float) -> None:
+def watch_canopy_descent(mem: np.ndarray, prm: np.ndarray, t: float, y: float, s: float) -> None:
     """Latch ``canopy_cv`` when the barometer persistently disagrees with the inertial descent.
 
     Implements: z̄ ← z̄ + min(1, Δt/τ) (y/√S − z̄) over the readings under a parachute (τ =
@@ -781,17 +869,7 @@ BARO_RESET_VEL_SIGMA_MPS = 10.0
 
 
 @njit(cache=True)
-def _baro_reset(
-    x: np.ndarray,
-    P: np.ndarray,
-    mem: np.ndarray,
-    hist: np.ndarray,
-    prm: np.ndarray,
-    t: float,
-    dh_m: float,
-    climb_mps: float,
-    sigma_m: float,
-) -> None:
+def _baro_reset(state: FilterState, t: float, dh_m: float, climb_mps: float, sigma_m: float) -> None:
     """Height reset to the barometer after persistent rejection (PX4 ``resetHeightToBaro``).
 
     Implements: p_d ← p_d − Δh (Δh = h_baro − b_baro − h_state(then)); v_d ← −ḣ_baro, the barometer's
@@ -800,17 +878,15 @@ def _baro_reset(
     σ_vd ≥ BARO_RESET_VEL_SIGMA, their cross-covariances zeroed. Before apogee the running maximum
     restarts from the reset height (the pre-reset one was the drift's).
     """
-    m = mem[0]
+    x, P = state.x, state.P
+    m = state.mem[0]
     x[P_I + 2] -= dh_m
     dv = 0.0
     if math.isfinite(climb_mps) and abs(x[V_I + 2] + climb_mps) > BARO_RESET_VEL_SIGMA_MPS:
         dv = x[V_I + 2] + climb_mps
         x[V_I + 2] -= dv
-    size = hist.shape[0]
-    for back in range(m.hist_n):
-        j = (m.hist_i - 1 - back) % size
-        hist[j, 3] -= dh_m
-        hist[j, 6] -= dv
+    history_shift(state.hist, state.mem, HIST_P + 2, -dh_m)
+    history_shift(state.hist, state.mem, HIST_V + 2, -dv)
     for i in (DP_I + 2, DV_I + 2):
         keep = P[i, i]
         for j in range(NE):
@@ -823,31 +899,3 @@ def _baro_reset(
         m.max_alt_m = -x[P_I + 2]
         m.max_alt_s = t
     m.n_baro_reset += 1
-
-
-@njit(cache=True)
-def state_summary(x: np.ndarray, P: np.ndarray, axis_b: np.ndarray, out: np.ndarray) -> None:
-    """out = (tilt_rad, tilt_sigma_rad, σ_θN, σ_θE, σ_θD): the headline attitude numbers and their 1σ.
-
-    Implements: u = R a (the nose in NED); tilt = acos(−u_d); δtilt = (δθ_N u_E − δθ_E u_N)/sin(tilt),
-    so σ_tilt² = hᵀ P_θθ,NE h with h = (u_E, −u_N)/|u_h| (at tilt → 0 the mean horizontal variance).
-    """
-    R = np.empty((3, 3))
-    nbmath.q_to_R(x[Q_I : Q_I + 4], R)
-    u = np.empty(3)
-    nbmath.mat_vec(R, axis_b, u)
-    out[0] = nbmath.tilt_rad(R, axis_b)
-    uh = math.hypot(u[0], u[1])
-    pnn = P[DTHETA_I, DTHETA_I]
-    pee = P[DTHETA_I + 1, DTHETA_I + 1]
-    pne = P[DTHETA_I, DTHETA_I + 1]
-    if uh > 1e-3:
-        h0 = u[1] / uh
-        h1 = -u[0] / uh
-        var = h0 * h0 * pnn + 2.0 * h0 * h1 * pne + h1 * h1 * pee
-    else:
-        var = 0.5 * (pnn + pee)
-    out[1] = math.sqrt(max(var, 0.0))
-    out[2] = math.sqrt(max(pnn, 0.0))
-    out[3] = math.sqrt(max(pee, 0.0))
-    out[4] = math.sqrt(max(P[DTHETA_I + 2, DTHETA_I + 2], 0.0))

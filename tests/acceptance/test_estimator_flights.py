@@ -20,9 +20,10 @@ import numpy as np
 import pytest
 
 from estimator.config import EstimatorConfig
+from estimator.estimate import Estimate
 from estimator.filter import Estimator
 from estimator.math import quaternion as quat
-from estimator.run import Estimate, run
+from estimator.run import run
 from estimator.samples import SensorLog
 from replay.estimate import CSV_COLUMNS, estimator_config_from_rocket
 from replay.sim.rocket_config import load_preset

@@ -24,8 +24,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from estimator.estimate import Estimate
 from estimator.math import quaternion as quat
-from estimator.run import Estimate, run
+from estimator.run import run
 from replay.estimate import estimator_config_from_rocket
 from replay.importers import import_flight, write_imported_tlog
 from replay.mavio.decode import read_sensor_log

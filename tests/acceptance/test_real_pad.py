@@ -14,8 +14,9 @@ from functools import cache
 import numpy as np
 import pytest
 
+from estimator.estimate import Estimate
 from estimator.filter import Estimator
-from estimator.run import Estimate, run
+from estimator.run import run
 from estimator.samples import SensorLog
 from replay.sim.rocket_config import load_preset
 from replay.sim.simulate import SimulatedFlight, simulate

@@ -8,17 +8,19 @@ import math
 import numpy as np
 import pytest
 
+from estimator.eskf.filter_state import filter_state_around
 from estimator.eskf.fuse_baro import (
     altitude_above_pad_m,
     fuse_baro,
     isa_pad_temperature_k,
     track_baro_scatter,
 )
-from estimator.eskf.fuse_gps import GPS_RESET, GPS_ROWS, derived_velocity, fuse_gps, fuse_gps_kernel
+from estimator.eskf.fuse_gps import GPS_RESET, GPS_ROWS, GpsFix, derived_velocity, fuse_gps, fuse_gps_kernel
 from estimator.eskf.fuse_static import fuse_static
-from estimator.eskf.memory import DROGUE, HISTORY_COLS, HISTORY_LEN, new_memory
+from estimator.eskf.memory import DROGUE, new_memory
 from estimator.eskf.params import FilterParams
 from estimator.eskf.state_layout import BA, BB, DBA, DBB, DP, DTHETA, DV, NE, NX, POS, Q, V
+from estimator.eskf.step import watch_canopy_descent
 from estimator.math import quaternion as quat
 
 G = 9.80665
@@ -159,11 +161,19 @@ def _gps_reset(baro_fused_ago_s: float) -> np.ndarray:
     mem[0]["gps_last_accept_t"] = 5.0
     mem[0]["baro_fused_t"] = 10.0 - baro_fused_ago_s
     res = np.zeros((GPS_ROWS, 4))
-    code = fuse_gps_kernel(
-        x, P, mem, np.zeros((HISTORY_LEN, HISTORY_COLS)), FilterParams(gps_delay_s=0.0).to_record(), 10.0,
-        np.array([300.0, 0.0, -1000.0]), np.full(3, np.nan), 1.5, 3.0, 0.3, res, False, np.full(2, np.nan),
-        math.nan, 0.0,
-    )  # fmt: skip
+    filt = filter_state_around(x, P, FilterParams(gps_delay_s=0.0))._replace(x=x, P=P, mem=mem)
+    fix = GpsFix(
+        np.array([300.0, 0.0, -1000.0]),
+        np.full(3, np.nan),
+        1.5,
+        3.0,
+        0.3,
+        False,
+        np.full(2, np.nan),
+        math.nan,
+        0.0,
+    )
+    code = fuse_gps_kernel(filt, 10.0, fix, res)
     assert code == GPS_RESET
     return x
 
@@ -178,8 +188,6 @@ def test_gps_reset_leaves_the_height_to_a_working_barometer() -> None:
 
 
 def test_canopy_watch_turns_the_accelerometer_off_only_on_a_persistent_baro_bias() -> None:
-    from estimator.eskf.step import _watch_canopy_descent
-
     rng = np.random.default_rng(3)
     prm = FilterParams().to_record()
     s = 5.0**2 + 1.0  # the nominal descent σ² plus the state's height variance
@@ -187,14 +195,14 @@ def test_canopy_watch_turns_the_accelerometer_off_only_on_a_persistent_baro_bias
     mem = new_memory()
     mem[0]["phase"] = DROGUE
     for k in range(1200):
-        _watch_canopy_descent(mem, prm, 30.0 + k / 40.0, rng.normal(0.0, 2.5 * math.sqrt(s)), s)
+        watch_canopy_descent(mem, prm, 30.0 + k / 40.0, rng.normal(0.0, 2.5 * math.sqrt(s)), s)
     # THEN the accelerometer stays in use
     assert mem[0]["canopy_cv"] == 0, mem[0]["canopy_baro_z"]
     # GIVEN the same noise on a 25 m (4.9 σ) bias: the inertial descent runs away from the barometer
     mem = new_memory()
     mem[0]["phase"] = DROGUE
     for k in range(1200):
-        _watch_canopy_descent(mem, prm, 30.0 + k / 40.0, 25.0 + rng.normal(0.0, 2.5 * math.sqrt(s)), s)
+        watch_canopy_descent(mem, prm, 30.0 + k / 40.0, 25.0 + rng.normal(0.0, 2.5 * math.sqrt(s)), s)
     # THEN it is latched: the descent goes on at constant velocity, carried by the barometer
     assert mem[0]["canopy_cv"] == 1
 

@@ -14,6 +14,7 @@ import math
 import numpy as np
 import pytest
 
+from estimator.eskf.filter_state import filter_state_around
 from estimator.eskf.fuse_gps import (
     GPS_DECOUPLE_AFTER_LIFTOFF_S,
     GPS_DECOUPLED_ACCEL_NOISE_MPS2_RTHZ,
@@ -24,13 +25,14 @@ from estimator.eskf.fuse_gps import (
     GPS_RESET,
     GPS_ROWS,
     YAW_DECOUPLED,
+    GpsFix,
     add_white_acceleration,
     decouple_horizontal,
     fuse_gps,
     fuse_gps_kernel,
     heading_unavailable,
 )
-from estimator.eskf.memory import APOGEE, BOOST, COAST, DROGUE, HISTORY_COLS, HISTORY_LEN, PAD, new_memory
+from estimator.eskf.memory import APOGEE, BOOST, COAST, DROGUE, PAD, new_memory
 from estimator.eskf.params import FilterParams
 from estimator.eskf.state_layout import BA, BG, DP, DTHETA, DV, NE, NX, POS, Q, V
 from estimator.math import quaternion as quat
@@ -112,12 +114,20 @@ def test_white_acceleration_inflation_is_the_integral_of_the_continuous_model() 
 
 def _kernel(x, P, mem, t, pos, vel, params: FilterParams | None = None) -> tuple[int, np.ndarray]:
     res = np.zeros((GPS_ROWS, 4))
-    hist = np.zeros((HISTORY_LEN, HISTORY_COLS))
-    p = (params or FilterParams(gps_delay_s=0.0)).to_record()
-    code = fuse_gps_kernel(
-        x, P, mem, hist, p, t, np.asarray(pos, float), np.asarray(vel, float), 1.5, 3.0, 0.3, res, False,
-        np.full(2, np.nan), math.nan, 0.0,
-    )  # fmt: skip
+    # the kernel works on the test's own x, P and memory, in place
+    state = filter_state_around(x, P, params or FilterParams(gps_delay_s=0.0))._replace(x=x, P=P, mem=mem)
+    fix = GpsFix(
+        np.asarray(pos, float),
+        np.asarray(vel, float),
+        1.5,
+        3.0,
+        0.3,
+        False,
+        np.full(2, np.nan),
+        math.nan,
+        0.0,
+    )
+    code = fuse_gps_kernel(state, t, fix, res)
     return code, res
 
 

@@ -10,7 +10,9 @@ headless agree to the last bit.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
+import numba
 import numpy as np
 
 from estimator.config import EstimatorConfig
@@ -52,6 +54,7 @@ class Estimator:
         self._out = new_outputs(1, 1, 1)
         self._cursor = new_cursor()
         self._thrust = thrust_table(self.config)
+        self._kernels: tuple[Callable, Callable, Callable] | None = None
         self.last_gps: list[FuseResult] = []
         """The last fix's fuse results (p_N, p_E, p_D, v_N, v_E, v_D)."""
         self.last_baro: FuseResult | None = None
@@ -60,11 +63,30 @@ class Estimator:
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
         del state["_thrust"]  # rebuilt from the config
+        state["_kernels"] = None  # machine code: looked up again
         return state
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
         self._thrust = thrust_table(self.config)
+
+    def _compiled(self) -> tuple[Callable, Callable, Callable]:
+        """imu_row, gps_step and baro_step compiled for this estimator's argument types, to call without
+        numba's per-call type dispatch: for a named tuple holding record arrays (the memory, the params)
+        that dispatch falls back to Python and costs ~20 µs a call, more than the filter step itself.
+        The arguments keep their types (the estimator owns its arrays and passes floats as floats)."""
+        if self._kernels is None:
+            s, out = self._state, self._out
+
+            def compiled(kernel, *args) -> Callable:
+                return kernel.compile(tuple(numba.typeof(a) for a in args))
+
+            self._kernels = (
+                compiled(imu_row, s, self._imu, 0, self._thrust, out, self._cursor),
+                compiled(gps_step, s, self._gps, 0, out.gps_fuse[0]),
+                compiled(baro_step, s, 0.0, 0.0, out.baro_fuse[0]),
+            )
+        return self._kernels
 
     # --- the one entry point -------------------------------------------------------------------
     def step(self, sample: Sample) -> FlightState | None:
@@ -87,7 +109,7 @@ class Estimator:
         imu.time_s[0] = s.time_s
         imu.accel_mps2[0] = s.accel_mps2
         imu.gyro_rps[0] = s.gyro_rps
-        if imu_row(self._state, imu, 0, self._thrust, self._out, self._cursor) != ROW_STATE:
+        if self._compiled()[0](self._state, imu, 0, self._thrust, self._out, self._cursor) != ROW_STATE:
             return None
         return self._flight_state()
 
@@ -104,12 +126,12 @@ class Estimator:
         g.v_acc_m[0] = s.v_acc_m
         g.vel_acc_mps[0] = s.vel_acc_mps
         res = self._out.gps_fuse[0]
-        gps_step(self._state, g, 0, res)
+        self._compiled()[1](self._state, g, 0, res)
         self.last_gps = [FuseResult.from_row(r) for r in res]
 
     def _baro_sample(self, s: BaroSample) -> None:
         res = self._out.baro_fuse[0]
-        baro_step(self._state, float(s.time_s), float(s.pressure_pa), res)
+        self._compiled()[2](self._state, float(s.time_s), float(s.pressure_pa), res)
         self.last_baro = FuseResult.from_row(res)
 
     def _flight_state(self) -> FlightState:

@@ -328,7 +328,7 @@ def fuse_gps_kernel(state: FilterState, t: float, fix: GpsFix, res: np.ndarray) 
     return GPS_REJECTED
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _heading_reset(state: FilterState, t: float, fix: GpsFix, have_vel: bool, then: np.ndarray) -> bool:
     """Turn the whole solution onto the GPS heading once both horizontal speeds exceed
     gps_yaw_align_speed_mps (module docstring); returns True when it did (``then`` re-read after)."""
@@ -361,7 +361,7 @@ def _heading_reset(state: FilterState, t: float, fix: GpsFix, have_vel: bool, th
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _innovations(
     state: FilterState,
     t: float,
@@ -394,7 +394,7 @@ def _innovations(
         idx[3 + k] = DV_I + k
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _enter_decoupled(
     state: FilterState, t: float, y: np.ndarray, r: np.ndarray, idx: np.ndarray, vel_ne: bool
 ) -> int:
@@ -416,7 +416,7 @@ def _enter_decoupled(
     return GPS_RESET
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _fuse_groups(
     P: np.ndarray,
     dx: np.ndarray,

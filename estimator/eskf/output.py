@@ -62,7 +62,7 @@ def imu_row(
     return kind
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def write_row(
     state: FilterState,
     t: float,
@@ -100,7 +100,7 @@ def write_row(
     out.att_cov[i, 5] = P[DTHETA_I + 2, DTHETA_I + 2]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def state_summary(x: np.ndarray, P: np.ndarray, axis_b: np.ndarray) -> tuple[float, float]:
     """(tilt_rad, tilt_sigma_rad): the headline attitude number and its 1σ.
 
@@ -125,7 +125,7 @@ def state_summary(x: np.ndarray, P: np.ndarray, axis_b: np.ndarray) -> tuple[flo
     return tilt, math.sqrt(max(var, 0.0))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def axial_accel_row(
     state: FilterState, t: float, f_m: np.ndarray, w_m: np.ndarray, thrust: ThrustTable, out: np.ndarray
 ) -> None:

@@ -132,7 +132,7 @@ def update_phase(
     return changed
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _pad_to_boost(mem: np.ndarray, prm: np.ndarray, t: float, axial_mps2: float) -> bool:
     p = prm[0]
     m = mem[0]
@@ -155,7 +155,7 @@ def _pad_to_boost(mem: np.ndarray, prm: np.ndarray, t: float, axial_mps2: float)
     return False
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _boost_to_coast(mem: np.ndarray, prm: np.ndarray, t: float, axial_mps2: float) -> bool:
     p = prm[0]
     m = mem[0]
@@ -174,7 +174,7 @@ def _boost_to_coast(mem: np.ndarray, prm: np.ndarray, t: float, axial_mps2: floa
     return False
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _coast_to_boost_or_apogee(
     mem: np.ndarray, prm: np.ndarray, t: float, axial_mps2: float, vd: float
 ) -> bool:
@@ -198,7 +198,7 @@ def _coast_to_boost_or_apogee(
     return False
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _apogee_to_drogue(mem: np.ndarray, t: float, f_norm_mps2: float) -> bool:
     """A parachute opening shows as |f| rising from its free-fall floor (the body's own drag)."""
     m = mem[0]
@@ -223,7 +223,7 @@ def _apogee_to_drogue(mem: np.ndarray, t: float, f_norm_mps2: float) -> bool:
     return False
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _drogue_to_main(mem: np.ndarray, prm: np.ndarray, t: float, f_norm_mps2: float, g0: float) -> bool:
     p = prm[0]
     m = mem[0]
@@ -264,7 +264,7 @@ def _drogue_to_main(mem: np.ndarray, prm: np.ndarray, t: float, f_norm_mps2: flo
     return False
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _to_landed(
     mem: np.ndarray, prm: np.ndarray, t: float, f_norm_mps2: float, w_norm_rps: float, g0: float
 ) -> bool:
@@ -288,7 +288,7 @@ def _to_landed(
     return False
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _predict_apogee_and_landing(
     mem: np.ndarray, t: float, x: np.ndarray, axial_mps2: float, speed: float, g0: float
 ) -> None:

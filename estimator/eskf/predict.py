@@ -101,7 +101,7 @@ def predict_kernel(
     add_process_noise(state.P, state.prm, dt, noise_mode, extra_var)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def predict_state(
     state: FilterState,
     f_prev: np.ndarray,
@@ -173,7 +173,7 @@ def predict_state(
         x[Q_I + i] = q1[i]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def predict_covariance(state: FilterState, w_now: np.ndarray, f_ned: np.ndarray, dt: float) -> None:
     """P ← Φ P Φᵀ in place (module docstring), with R the attitude at the end of the step
     (``state.ws_m[1]``, left there by :func:`predict_state`).
@@ -239,7 +239,7 @@ def predict_covariance(state: FilterState, w_now: np.ndarray, f_ned: np.ndarray,
             P[r, DTHETA_I + i] += acc
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def add_process_noise(
     P: np.ndarray, prm: np.ndarray, dt: float, noise_mode: int, extra_var: tuple[float, float]
 ) -> None:

@@ -197,7 +197,7 @@ def _adapt_static_thresholds(
     )
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _collect_pad(
     mem: np.ndarray,
     prm: np.ndarray,
@@ -351,7 +351,7 @@ def imu_step(state: FilterState, t: float, f_m: np.ndarray, w_raw: np.ndarray) -
     return IMU_OK
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _check_imu_sample(mem: np.ndarray, prm: np.ndarray, t: float, f_m: np.ndarray, w_raw: np.ndarray) -> int:
     """Count the sample; IMU_SKIP_* for NaN, repeated or backwards time, else IMU_OK (the first sample
     sets the Earth rate and gravity at the configured latitude, 45° without one)."""
@@ -383,7 +383,7 @@ def _check_imu_sample(mem: np.ndarray, prm: np.ndarray, t: float, f_m: np.ndarra
     return IMU_OK
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _detect_clipping(
     mem: np.ndarray, prm: np.ndarray, f_m: np.ndarray, w_raw: np.ndarray
 ) -> tuple[bool, bool]:
@@ -432,7 +432,7 @@ def _detect_clipping(
     return accel_clipped, gyro_clipped
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _compensate_earth_rate(state: FilterState, w_raw: np.ndarray, w_m: np.ndarray) -> None:
     """w_m = ω_raw − Rᵀ ω_ie (R of the last state; ω_raw itself before the alignment)."""
     m = state.mem[0]
@@ -448,7 +448,7 @@ def _compensate_earth_rate(state: FilterState, w_raw: np.ndarray, w_m: np.ndarra
             w_m[i] = w_raw[i]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _remember_sample(mem: np.ndarray, t: float, f_m: np.ndarray, w_m: np.ndarray) -> None:
     m = mem[0]
     m.t_last = t
@@ -457,7 +457,7 @@ def _remember_sample(mem: np.ndarray, t: float, f_m: np.ndarray, w_m: np.ndarray
         m.f_prev[i] = f_m[i]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _predict_step(
     state: FilterState,
     t: float,
@@ -513,7 +513,7 @@ def _predict_step(
     history_push(state.hist, state.mem, t, state.x)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _corrected_magnitudes(state: FilterState, f_m: np.ndarray, w_m: np.ndarray) -> tuple[float, float, float]:
     """(axial specific force (f_m − b_a)·a, |f_m − b_a|, |ω corrected|): what the static test and the
     phase detector look at."""
@@ -536,7 +536,7 @@ def _corrected_magnitudes(state: FilterState, f_m: np.ndarray, w_m: np.ndarray) 
     return axial, f_norm, w_norm
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _static_step(
     state: FilterState,
     t: float,
@@ -649,7 +649,7 @@ def gps_step(state: FilterState, gps, j: int, res: np.ndarray) -> int:
     return code
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _check_fix(state: FilterState, gps, j: int) -> tuple[bool, bool, float]:
     """(usable, 2-D, altitude m) of fix ``j``: counts and drops NaN, out-of-range, repeated or backwards
     fixes and bad ones (:func:`~estimator.eskf.fuse_gps.gps_fix_is_good`); a 2-D fix takes the
@@ -697,7 +697,7 @@ def _check_fix(state: FilterState, gps, j: int) -> tuple[bool, bool, float]:
     return True, two_d, alt_m
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _pad_origin(state: FilterState, lat_deg: float, lon_deg: float, alt_m: float) -> None:
     """The origin is the mean of the good pad fixes (one fix is metres off); gravity and the Earth rate
     at its latitude."""
@@ -716,7 +716,7 @@ def _pad_origin(state: FilterState, lat_deg: float, lon_deg: float, alt_m: float
     _set_latitude(state.mem, state.prm, m.origin_lat_rad, m.origin_alt_m)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _velocity_from_fixes(
     mem: np.ndarray,
     prm: np.ndarray,
@@ -814,7 +814,7 @@ def baro_step(state: FilterState, t: float, pressure_pa: float, res: np.ndarray)
     return code
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _baro_speed_gate(state: FilterState, t: float) -> bool:
     """Whether the speed gate holds this reading: faster than baro_max_speed_mps going up, and
     baro_hold_after_speed_s after; never longer than baro_speed_gate_max_s in one go."""

@@ -41,6 +41,9 @@ class Publisher:
         self.replay = replay
         self.hub = None
         self.scene = None
+        self.outputs: list = []
+        """Further outputs of the frames beside the hub (``server.mqtt.MqttPublisher``): each has the
+        hub's ``publish``, ``publish_lazy``, ``clear``, and ``name`` and ``status()``."""
         self._configured_axis_b = rocket_axis_b
         self.axis_b: tuple[float, ...] | None = rocket_axis_b
         """The axis the frames use: the configured one, else the estimator's once it found it."""
@@ -75,7 +78,8 @@ class Publisher:
         else:
             max_alt = None
         vehicle_q = self.ingest.decoder.vehicle_q_nb
-        if self.hub is not None:
+        sinks = self._sinks()
+        if sinks:
             liftoff = self.events.get("liftoff_s")
             frame = functools.partial(  # built only if a client sends it (most are decimated away)
                 state_frame,
@@ -89,9 +93,18 @@ class Publisher:
                 vehicle_q_nb=vehicle_q,
                 onboard=self.ingest.onboard.at(state.time_s),
             )
-            self.hub.publish_lazy("state", frame)
+            for sink in sinks:
+                sink.publish_lazy("state", frame)
         if self.scene is not None:
             self._draw(state, vehicle_q)
+
+    def _sinks(self) -> list:
+        """Where frames go: the websocket hub (when attached), then the other outputs."""
+        return self.outputs if self.hub is None else [self.hub, *self.outputs]
+
+    def output_status(self, name: str) -> dict | None:
+        """The status of the output called ``name`` (``/api/status``'s ``mqtt``), None without one."""
+        return next((out.status() for out in self.outputs if out.name == name), None)
 
     def _draw(self, state, vehicle_q) -> None:
         try:
@@ -114,15 +127,18 @@ class Publisher:
         for k, v in events.items():
             if v not in (None, []) and self.known_events.get(k) in (None, []):
                 self.known_events[k] = v
-        if self.hub is not None:
-            self.hub.publish(events_frame(events))
+        sinks = self._sinks()
+        if sinks:
+            frame = events_frame(events)
+            for sink in sinks:
+                sink.publish(frame)
 
     def on_reset(self) -> None:
         """After a backwards seek or a worker restart: the newest state and events are stale."""
         self.latest = None
         self.events = {}
-        if self.hub is not None:
-            self.hub.clear("state")
+        for sink in self._sinks():
+            sink.clear("state")
         if self.scene is not None:
             try:
                 self.scene.reset()

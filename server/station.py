@@ -359,4 +359,5 @@ class Station:
             "samples": len(self.history),
             "gps": ingest.gps,
             "max_altitude_m": self.publisher.max_altitude_m,
+            "mqtt": self.publisher.output_status("mqtt"),
         }

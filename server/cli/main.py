@@ -10,10 +10,10 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from server.cli import calibrate, demo, estimate, import_, replay, serve, simulate
+from server.cli import calibrate, demo, estimate, import_, replay, serve, simulate, view
 from server.cli.errors import CliError
 
-COMMANDS = (demo, serve, replay, estimate, simulate, import_, calibrate)
+COMMANDS = (demo, serve, replay, view, estimate, simulate, import_, calibrate)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from estimator.rocket_axis import axis_name, parse_axis
+from server.mqtt import DEFAULT_PREFIX, DEFAULT_RATE_HZ, Broker, parse_broker, publish_station
 from server.station import StationConfig
 
 
@@ -47,6 +48,44 @@ def add_serving_arguments(parser: argparse.ArgumentParser) -> None:
         help="a host that sources added from the page (tcp:, udpout:) may connect to, besides "
         "the hosts of --source; repeatable",
     )
+    add_mqtt_arguments(parser)
+    parser.add_argument(
+        "--mqtt-rate",
+        type=float,
+        default=DEFAULT_RATE_HZ,
+        metavar="HZ",
+        help=f"state frames per second published to the broker (default {DEFAULT_RATE_HZ:g})",
+    )
+    parser.add_argument(
+        "--mqtt-station",
+        metavar="NAME",
+        help="this station's topic level (default: the host name)",
+    )
+
+
+def add_mqtt_arguments(parser: argparse.ArgumentParser, *, required: bool = False) -> None:
+    """The broker options (``apogee serve|replay|demo`` publish to it, ``apogee view`` follows it)."""
+    parser.add_argument(
+        "--mqtt",
+        metavar="mqtt://HOST:PORT[/PREFIX]",
+        required=required,
+        help="MQTT broker (mqtt:// or mqtts://, optionally USER:PASS@; topics under PREFIX, default "
+        f"{DEFAULT_PREFIX!r})" + ("" if required else "; without it nothing is published"),
+    )
+    parser.add_argument("--mqtt-username", metavar="USER", help="broker user name")
+    parser.add_argument("--mqtt-password-file", metavar="FILE", help="a file holding the broker password")
+    parser.add_argument("--mqtt-ca", metavar="FILE", help="CA certificate(s) for an mqtts:// broker")
+
+
+def mqtt_broker(args: argparse.Namespace) -> Broker | None:
+    """The broker the options name, None without ``--mqtt``; ValueError naming a bad option."""
+    if args.mqtt is None:
+        if args.mqtt_username or args.mqtt_password_file or args.mqtt_ca:
+            raise ValueError("--mqtt-username, --mqtt-password-file and --mqtt-ca need --mqtt URL")
+        return None
+    return parse_broker(
+        args.mqtt, username=args.mqtt_username, password_file=args.mqtt_password_file, ca_file=args.mqtt_ca
+    )
 
 
 def serve(config: StationConfig, args: argparse.Namespace) -> int:
@@ -55,6 +94,9 @@ def serve(config: StationConfig, args: argparse.Namespace) -> int:
 
     if not 0 <= args.port <= 65535:
         raise ValueError(f"--port {args.port} is out of range 0-65535")
+    broker = mqtt_broker(args)
+    if broker is not None and not 0 < args.mqtt_rate <= 1000:
+        raise ValueError(f"--mqtt-rate {args.mqtt_rate} must be in (0, 1000] frames/s")
     station = StationServer(
         config,
         host=args.host,
@@ -63,7 +105,13 @@ def serve(config: StationConfig, args: argparse.Namespace) -> int:
         allowed_hosts=tuple(args.allow_host),
         source_hosts=tuple(args.allow_source_host),
     )
-    return station.run()
+    if broker is None:
+        return station.run()
+    publisher = publish_station(station.station, broker, name=args.mqtt_station, rate_hz=args.mqtt_rate)
+    try:
+        return station.run()
+    finally:
+        publisher.stop()
 
 
 def common_config(args: argparse.Namespace, *, rocket: Any = None) -> dict:

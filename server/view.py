@@ -1,0 +1,253 @@
+"""``apogee view``: the dashboard and the 3D view of a flight another station publishes to MQTT.
+
+No radio, no estimator, read-only: a :class:`Follower` subscribes to the broker's topics
+(``server/mqtt.py``) and hands each state frame to the same websocket hub and viser scene a
+station uses, so the same page shows it. :class:`ViewStation` stands where the app expects a
+station: ``/api/status`` answers from the retained summary and link health; every control
+(``POST``/``DELETE``, the calibration, the replay cursor) answers 409.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import threading
+import time
+from typing import Any, TextIO
+
+import numpy as np
+from fastapi import Request
+from fastapi.responses import JSONResponse
+
+from estimator.state import FlightState, Phase
+from server.app import create_app
+from server.mqtt import Broker, Connection, topic_name
+from server.settings import Settings
+from server.station_server import StationServer, bind_http_socket
+
+READ_ONLY = "this is 'apogee view', a read-only view of a station's MQTT stream: control it at the station"
+READ_ONLY_PATHS = ("/api/calibration", "/api/replay")
+
+
+def _num(value: Any) -> float:
+    return math.nan if value is None else float(value)
+
+
+def flight_state(frame: dict) -> FlightState:
+    """The :class:`FlightState` a state frame describes (what the 3D scene draws; null → NaN)."""
+    landing = frame.get("predicted_landing_ne_m")
+    return FlightState(
+        time_s=float(frame["time_s"]),
+        q_nb=np.asarray(frame["q_nb"], dtype=np.float64),
+        pos_ned_m=np.asarray([_num(v) for v in frame["pos_ned_m"]]),
+        vel_ned_mps=np.asarray([_num(v) for v in frame["vel_ned_mps"]]),
+        phase=Phase(frame["phase"]),
+        tilt_deg=_num(frame.get("tilt_deg")),
+        tilt_sigma_deg=_num(frame.get("tilt_sigma_deg")),
+        predicted_apogee_m=_num(frame.get("predicted_apogee_m")),
+        predicted_apogee_s=_num(frame.get("predicted_apogee_s")),
+        predicted_landing_ne_m=None if landing is None else (float(landing[0]), float(landing[1])),
+        seed_accel_mps2=_num(frame.get("seed_accel_mps2")),
+    )
+
+
+class Follower(Connection):
+    """Subscribes to one station's vehicle; the first heard unless ``station``/``vehicle`` name one.
+
+    Args:
+        broker: where the station publishes.
+        station: the station's topic level, or None for the first station heard.
+        vehicle: ``SYSID-COMPID``, or None for the first vehicle heard.
+    """
+
+    def __init__(self, broker: Broker, *, station: str | None = None, vehicle: str | None = None) -> None:
+        super().__init__(broker, client_id=f"apogee-view-{int(time.time() * 1000) % 10**9}")
+        self.station = None if station is None else topic_name(station)
+        self.vehicle = vehicle
+        self.hub = None
+        self.scene = None
+        self.latest: dict[str, dict] = {}
+        """The newest payload of each kind (state, events, link, summary) of the followed vehicle."""
+        self.online: bool | None = None
+        self.received = 0
+        self.bad_messages = 0
+        self.other_streams: set[str] = set()
+        self.axis_b: tuple[float, ...] | None = None
+        self._lock = threading.Lock()
+        self.client.on_message = self._on_message
+
+    @property
+    def subscription(self) -> str:
+        return f"{self.broker.prefix}/{self.station or '+'}/#"
+
+    def connected_now(self) -> None:
+        self.client.subscribe(self.subscription, qos=1)
+
+    def _on_message(self, client, userdata, msg) -> None:
+        levels = msg.topic[len(self.broker.prefix) + 1 :].split("/")
+        try:
+            payload = msg.payload.decode()
+        except UnicodeDecodeError:
+            self.bad_messages += 1
+            return
+        if len(levels) == 2 and levels[1] == "online":
+            if self.station is None or levels[0] == self.station:
+                self.online = payload == "true"
+            return
+        if len(levels) != 3:
+            return
+        station, vehicle, kind = levels
+        with self._lock:
+            if self.station is None:
+                self.station = station
+            if self.vehicle is None and kind == "state":
+                self.vehicle = vehicle
+        if station != self.station or vehicle != self.vehicle:
+            self.other_streams.add(f"{station}/{vehicle}")
+            return
+        try:
+            body = json.loads(payload)
+        except ValueError:
+            self.bad_messages += 1
+            return
+        self.received += 1
+        self.latest[kind] = body
+        try:
+            self._hand_on(kind, body)
+        except (KeyError, TypeError, ValueError):
+            self.bad_messages += 1
+
+    def _hand_on(self, kind: str, body: dict) -> None:
+        hub, scene = self.hub, self.scene
+        if kind == "state":
+            if hub is not None:
+                hub.publish(body)
+            if scene is not None:
+                state = flight_state(body)
+                scene.update(state, vehicle_q_nb=body.get("vehicle_q_nb"))
+        elif kind == "events" and hub is not None:
+            hub.publish(body)
+        elif kind == "summary":
+            axis = body.get("rocket_axis_b")
+            if scene is not None and axis is not None and tuple(axis) != self.axis_b:
+                self.axis_b = tuple(axis)
+                scene.set_rocket_axis(self.axis_b)
+
+    def status(self) -> dict:
+        return self.connection_status() | {
+            "subscription": self.subscription,
+            "station": self.station,
+            "vehicle": self.vehicle,
+            "station_online": self.online,
+            "received": self.received,
+            "bad_messages": self.bad_messages,
+            "other_streams": sorted(self.other_streams),
+        }
+
+
+class ViewStation:
+    """What the app and its routers need of a station, answered from the broker's stream."""
+
+    mode = "view"
+    library = None
+    calibration_path = None
+    calibration_live = None
+    viser_port: int | None = None
+
+    def __init__(self, follower: Follower) -> None:
+        self.follower = follower
+
+    def attach_hub(self, hub) -> None:
+        self.follower.hub = hub
+
+    def attach_scene(self, scene) -> None:
+        self.follower.scene = scene
+
+    def start(self) -> ViewStation:
+        self.follower.open()
+        return self
+
+    def stop(self) -> None:
+        self.follower.close()
+
+    def replay_snapshot(self) -> None:
+        return None
+
+    def status(self) -> dict:
+        latest = self.follower.latest
+        summary = latest.get("summary") or {}
+        state = latest.get("state") or {}
+        system_id, component_id = (
+            (int(x) for x in self.follower.vehicle.split("-")) if self.follower.vehicle else (None, None)
+        )
+        return {
+            "mode": self.mode,
+            "sources": [],
+            "link": latest.get("link") or {},
+            "vehicle": {"system_id": system_id, "component_id": component_id, "others": []},
+            "phase": state.get("phase", summary.get("phase")),
+            "time_s": state.get("time_s", summary.get("time_s")),
+            "viser_port": self.viser_port,
+            "calibration": None,
+            "replay": None,
+            "events": (latest.get("events") or {}).get("events", summary.get("events", {})),
+            "recording": None,
+            "forward": None,
+            "worker": None,
+            "samples": 0,
+            "gps": state.get("gps", summary.get("gps")),
+            "max_altitude_m": summary.get("max_altitude_m"),
+            "followed": {"summary": summary or None},
+            "mqtt": self.follower.status(),
+        }
+
+
+class _AxisConfig:
+    rocket_axis_b = None
+
+
+class ViewServer(StationServer):
+    """The page, the API and the 3D view of a :class:`Follower`'s stream (``run``/``start_background``
+    as :class:`StationServer`)."""
+
+    def __init__(
+        self,
+        follower: Follower,
+        *,
+        host: str = "127.0.0.1",
+        port: int = 8000,
+        viser: bool = True,
+        out: TextIO | None = None,
+        **settings: Any,
+    ) -> None:
+        self.station = ViewStation(follower)
+        self._sock = bind_http_socket(host, port)
+        self.port = self._sock.getsockname()[1]
+        self.host = host
+        self._out = out or sys.stdout
+        self.viser_server = None
+        self.scene = None
+        self._server = None
+        self._thread = None
+        self._stopped = False
+        try:
+            viser_port = self._start_viser(_AxisConfig()) if viser else None
+            self.settings = Settings.for_bind(host, self.port, viser_port=viser_port, **settings)
+            self.station.viser_port = viser_port
+            self.station.start()
+        except BaseException:
+            self._cleanup()
+            raise
+        self.app = create_app(station=self.station, settings=self.settings, on_startup=self._announce)
+        self.app.middleware("http")(_read_only)
+        self._ready = threading.Event()
+
+
+async def _read_only(request: Request, call_next):
+    """Every control, the calibration and the replay cursor: 409 (this view cannot steer the station)."""
+    path = request.url.path
+    control = request.method not in ("GET", "HEAD") or path.startswith(READ_ONLY_PATHS)
+    if path.startswith("/api/") and control:
+        return JSONResponse({"detail": READ_ONLY}, status_code=409)
+    return await call_next(request)

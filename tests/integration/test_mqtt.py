@@ -1,0 +1,196 @@
+"""The flight through a real Mosquitto (tests/mqtt_broker.py): a replay fanned out to 200
+subscribers at the configured rate and in order; the retained events and summary; the broker
+killed and restarted mid-flight while the station's own frames and recording go on; credentials.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+
+import httpx
+import paho.mqtt.client as paho
+import pytest
+from mavtools import read_tlog_raw, write_tlog
+from mqtt_broker import Mosquitto, Subscribers, require_mosquitto
+from stationkit import FrameReader, running_station, send_tlog, wait_until, ws_url
+from test_station_live import boost_stream, live_config
+from test_station_replay import replay_config
+
+from server.mqtt import make_client, parse_broker, publish_station
+
+
+@pytest.fixture
+def broker(tmp_path):
+    require_mosquitto()
+    with Mosquitto(tmp_path / "broker") as b:
+        yield b
+
+
+def states_of(received) -> list[tuple[float, dict]]:
+    return [(t, json.loads(p)) for t, p in received]
+
+
+def test_a_replay_reaches_200_subscribers_at_the_configured_rate_in_order(tmp_path, broker) -> None:
+    tlog = tmp_path / "flight.tlog"
+    write_tlog(tlog, boost_stream(8.0))
+    subs = Subscribers(broker.url, "apogee/pad/+/state", 200)
+    subs.wait_connected()
+    with running_station(replay_config(tmp_path, tlog, start_paused=True)) as gs:
+        publisher = publish_station(gs.station, parse_broker(broker.url), name="pad", rate_hz=20.0)
+        try:
+            wait_until(publisher.connected.is_set, 10, "the publisher to connect")
+            reader = FrameReader(ws_url(gs))
+            httpx.post(gs.url + "api/replay/play")
+            wait_until(lambda: gs.station.replay.snapshot()["cursor_s"] >= 7.99, 30, "the replay's end")
+            time.sleep(0.5)
+            ws_states = reader.states()
+            reader.close()
+            status = httpx.get(gs.url + "api/status").json()["mqtt"]
+        finally:
+            publisher.stop()
+    subs.close()
+    assert status["connected"] and status["topic"] == "apogee/pad/1-1/" and status["rate_hz"] == 20.0
+    first = states_of(subs.received[0])
+    assert len(first) >= 100, f"an 8 s replay at 20 Hz: {len(first)} states"
+    for i, received in enumerate(subs.received):
+        states = states_of(received)
+        times = [f["time_s"] for _, f in states]
+        assert times == sorted(set(times)), f"subscriber {i}: out of order or repeated"
+        assert len(states) >= 0.98 * len(first), f"subscriber {i} got {len(states)} of {len(first)}"
+        playing = [t for (t, f) in states if 0.5 < f["time_s"] < 7.5]
+        rate = (len(playing) - 1) / (playing[-1] - playing[0])
+        assert 17.0 <= rate <= 21.0, f"subscriber {i}: {rate:.1f} states/s, configured 20"
+    # The same JSON as the websocket's: the last state published is one the station's page was sent.
+    last = first[-1][1]
+    assert set(last) == set(ws_states[-1]) and last["type"] == "state"
+    assert any(f == last for f in ws_states) or last["time_s"] > ws_states[-1]["time_s"] - 0.1
+
+
+def test_events_and_summary_are_retained_for_a_late_subscriber(tmp_path, broker) -> None:
+    tlog = tmp_path / "flight.tlog"
+    write_tlog(tlog, boost_stream(4.0))
+    with running_station(replay_config(tmp_path, tlog, speed="max")) as gs:
+        publisher = publish_station(gs.station, parse_broker(broker.url), name="pad", rate_hz=10.0)
+        try:
+            wait_until(lambda: gs.station.replay.snapshot()["cursor_s"] >= 3.99, 30, "the replay's end")
+            wait_until(lambda: publisher.published >= 3, 10, "a summary to be published")
+            time.sleep(1.2)  # one more status period: the summary holds the end
+            late = Subscribers(broker.url, "apogee/pad/#", 1)
+            late.wait_connected()
+            wait_until(lambda: late.counts[0] >= 3, 5, "the retained messages")
+            late.close()
+        finally:
+            publisher.stop()
+    got = {}
+    for _, payload in late.received[0]:
+        got.setdefault("x", []).append(payload)
+    topics_seen = {json.loads(p).get("type") for p in got["x"] if p.startswith(b"{")}
+    assert {"events", "summary"} <= topics_seen
+    summary = next(json.loads(p) for p in got["x"] if p.startswith(b'{"type":"summary"'))
+    assert summary["station"] == "pad" and summary["system_id"] == 1 and summary["mode"] == "replay"
+    assert summary["max_altitude_m"] > 10 and summary["time_s"] == pytest.approx(3.9975, abs=0.05)
+
+
+def test_broker_killed_and_restarted_mid_flight(tmp_path, broker) -> None:
+    """The station's websocket frames and recording never notice; publishing resumes within 5 s."""
+    tlog = tmp_path / "send.tlog"
+    n = write_tlog(tlog, boost_stream(9.0))
+    sent = [raw for _, raw in read_tlog_raw(tlog)]
+    arrivals: list[float] = []
+    sub = make_client(parse_broker(broker.url), "watcher")
+    sub.on_connect = lambda c, u, f, rc, p: c.subscribe("apogee/pad/+/state")
+    sub.on_message = lambda c, u, m: arrivals.append(time.monotonic())
+    sub.connect_async("127.0.0.1", broker.port)
+    sub.loop_start()
+    try:
+        with running_station(live_config(tmp_path)) as gs:
+            publisher = publish_station(gs.station, parse_broker(broker.url), name="pad", rate_hz=20.0)
+            try:
+                port = gs.station.sources[1].address[1]
+                reader = FrameReader(ws_url(gs))
+                sender = send_tlog(tlog, port, speed=1.0)
+                wait_until(lambda: len(arrivals) > 20, 15, "states through the broker")
+                broker.kill()
+                killed = time.monotonic()
+                time.sleep(1.5)
+                wait_until(lambda: not publisher.connected.is_set(), 5, "the publisher to notice")
+                broker.start()
+                restarted = time.monotonic()
+                wait_until(lambda: arrivals and arrivals[-1] > restarted, 5.0, "states again within 5 s")
+                resumed = arrivals[-1] - restarted
+                assert sender.wait(30) == 0
+                final = reader.wait_for(lambda f: f["type"] == "state" and f["time_s"] >= 8.99, timeout_s=30)
+                status = httpx.get(gs.url + "api/status").json()["mqtt"]
+                recording = gs.station.recorder.path
+                ws_times = reader.state_times()
+                reader.close()
+            finally:
+                publisher.stop()
+    finally:
+        sub.loop_stop()
+    assert resumed < 5.0
+    back = [raw for _, raw in read_tlog_raw(recording)]
+    assert len(back) == n and back == sent, "the recording is whole and byte-identical"
+    during = [t for t in ws_times if killed - 0.5 <= t <= restarted + 2.0]
+    gaps = [b - a for a, b in zip(during, during[1:], strict=False)]
+    assert len(during) > 100 and max(gaps) < 0.5, f"websocket frames stalled {max(gaps):.2f} s"
+    assert final["altitude_m"] > 3
+    assert status["disconnects"] >= 1 and status["connects"] >= 2 and status["connected"]
+    assert status["dropped"] > 0, "the states made while the broker was down were dropped, and counted"
+
+
+def test_credentials_are_required_and_used(tmp_path) -> None:
+    require_mosquitto()
+    passwords = tmp_path / "passwd"
+    subprocess.run(["mosquitto_passwd", "-b", "-c", str(passwords), "crew", "s3cret"], check=True)
+    with Mosquitto(tmp_path / "broker", password_file=passwords) as b:
+        secret = tmp_path / "secret"
+        secret.write_text("s3cret\n")
+        good = parse_broker(f"mqtt://127.0.0.1:{b.port}", username="crew", password_file=secret)
+        bad = parse_broker(f"mqtt://crew:wrong@127.0.0.1:{b.port}")
+        results = {}
+        for name, target in (("good", good), ("bad", bad)):
+            client = make_client(target, f"cred-{name}")
+            codes = []
+            client.on_connect = lambda c, u, f, rc, p, codes=codes: codes.append(rc)
+            client.connect(target.host, target.port)
+            deadline = time.monotonic() + 5
+            while not codes and time.monotonic() < deadline:
+                client.loop(0.1)
+            results[name] = codes[0] if codes else None
+            client.disconnect()
+    assert results["good"] is not None and not results["good"].is_failure
+    assert results["bad"] is not None and results["bad"].is_failure
+
+
+@pytest.mark.parametrize(
+    ("url", "message"),
+    [
+        ("http://host", "expected mqtt://HOST"),
+        ("mqtt://host:99999", "port"),
+        ("mqtt://host/a/+/b", "prefix"),
+    ],
+)
+def test_a_bad_broker_address_is_one_line(url, message) -> None:
+    apogee = [sys.executable, "-m", "server.cli.main"]
+    r = subprocess.run([*apogee, "view", "--mqtt", url], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 1 and message in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+
+
+def test_broker_address_parts() -> None:
+    b = parse_broker("mqtts://pad%40club:pa%3Ass@broker.example:8884/club/rockets")
+    assert (b.host, b.port, b.prefix, b.tls, b.username, b.password) == (
+        "broker.example",
+        8884,
+        "club/rockets",
+        True,
+        "pad@club",
+        "pa:ss",
+    )
+    assert b.url == "mqtts://pad@club@broker.example:8884/club/rockets", "the password is never shown"
+    plain = parse_broker("mqtt://10.0.0.5")
+    assert (plain.port, plain.prefix, plain.tls, plain.username) == (1883, "apogee", False, None)
+    assert paho.MQTT_ERR_SUCCESS == 0

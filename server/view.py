@@ -22,7 +22,7 @@ from fastapi.responses import JSONResponse
 
 from estimator.state import FlightState, Phase
 from server.app import create_app
-from server.mqtt import Broker, Connection, topic_name
+from server.mqtt import Broker, Connection, topic_name, vehicle_level
 from server.settings import Settings
 from server.station_server import StationServer, bind_http_socket
 
@@ -101,7 +101,7 @@ class Follower(Connection):
         with self._lock:
             if self.station is None:
                 self.station = station
-            if self.vehicle is None and kind == "state":
+            if self.vehicle is None and vehicle != vehicle_level(None):
                 self.vehicle = vehicle
         if station != self.station or vehicle != self.vehicle:
             self.other_streams.add(f"{station}/{vehicle}")

@@ -1,4 +1,4 @@
-"""The flight published through an MQTT broker: the broker's address, the client, the publisher.
+"""The flight through an MQTT broker: the broker's address, the client, the publisher, the follower.
 
 ``apogee serve|replay|demo --mqtt mqtt://HOST:PORT[/PREFIX]`` makes a :class:`MqttPublisher`, one
 more output of the station's :class:`~server.publish.Publisher` beside the websocket hub. Topics,
@@ -16,7 +16,7 @@ sent (counted in ``dropped``), a thread of its own sends. paho's outgoing queue 
 (``QUEUE_LIMIT``). A broker that is down or restarts is reconnected to by paho's network thread,
 with back-off from ``RECONNECT_MIN_S`` to ``RECONNECT_MAX_S``; the retained topics are sent again
 on each connection. Nothing here knows the station's parts: it is given a callable for the vehicle
-and one for the status.
+and one for the status. :class:`Follower` is the other end, ``apogee view`` (``server/view.py``).
 """
 
 from __future__ import annotations
@@ -373,6 +373,101 @@ def summary(status: dict, *, station: str) -> dict:
         "file": replay.get("file") or recording.get("path"),
         "updated_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }
+
+
+class Follower(Connection):
+    """Subscribes to one station's vehicle; the first heard unless ``station``/``vehicle`` name one.
+
+    Args:
+        broker: where the station publishes.
+        station: the station's topic level, or None for the first station heard.
+        vehicle: ``SYSID-COMPID``, or None for the first vehicle heard.
+    """
+
+    def __init__(self, broker: Broker, *, station: str | None = None, vehicle: str | None = None) -> None:
+        super().__init__(broker, client_id=f"apogee-view-{int(time.time() * 1000) % 10**9}")
+        self.station = None if station is None else topic_name(station)
+        self.vehicle = vehicle
+        self.hub = None
+        self.scene = None
+        self.to_state: Callable[[dict], Any] = lambda frame: frame
+        """A state frame → what the scene draws (``server.view.flight_state``)."""
+        self.latest: dict[str, dict] = {}
+        """The newest payload of each kind (state, events, link, summary) of the followed vehicle."""
+        self.online: bool | None = None
+        self.received = 0
+        self.bad_messages = 0
+        self.other_streams: set[str] = set()
+        self.axis_b: tuple[float, ...] | None = None
+        self._lock = threading.Lock()
+        self.client.on_message = self._on_message
+
+    @property
+    def subscription(self) -> str:
+        return f"{self.broker.prefix}/{self.station or '+'}/#"
+
+    def connected_now(self) -> None:
+        self.client.subscribe(self.subscription, qos=1)
+
+    def _on_message(self, client, userdata, msg) -> None:
+        levels = msg.topic[len(self.broker.prefix) + 1 :].split("/")
+        try:
+            payload = msg.payload.decode()
+        except UnicodeDecodeError:
+            self.bad_messages += 1
+            return
+        if len(levels) == 2 and levels[1] == "online":
+            if self.station is None or levels[0] == self.station:
+                self.online = payload == "true"
+            return
+        if len(levels) != 3:
+            return
+        station, vehicle, kind = levels
+        with self._lock:
+            if self.station is None:
+                self.station = station
+            if self.vehicle is None and vehicle != vehicle_level(None):
+                self.vehicle = vehicle
+        if station != self.station or vehicle != self.vehicle:
+            self.other_streams.add(f"{station}/{vehicle}")
+            return
+        try:
+            body = json.loads(payload)
+        except ValueError:
+            self.bad_messages += 1
+            return
+        self.received += 1
+        self.latest[kind] = body
+        try:
+            self._hand_on(kind, body)
+        except (KeyError, TypeError, ValueError):
+            self.bad_messages += 1
+
+    def _hand_on(self, kind: str, body: dict) -> None:
+        hub, scene = self.hub, self.scene
+        if kind == "state":
+            if hub is not None:
+                hub.publish(body)
+            if scene is not None:
+                scene.update(self.to_state(body), vehicle_q_nb=body.get("vehicle_q_nb"))
+        elif kind == "events" and hub is not None:
+            hub.publish(body)
+        elif kind == "summary":
+            axis = body.get("rocket_axis_b")
+            if scene is not None and axis is not None and tuple(axis) != self.axis_b:
+                self.axis_b = tuple(axis)
+                scene.set_rocket_axis(self.axis_b)
+
+    def status(self) -> dict:
+        return self.connection_status() | {
+            "subscription": self.subscription,
+            "station": self.station,
+            "vehicle": self.vehicle,
+            "station_online": self.online,
+            "received": self.received,
+            "bad_messages": self.bad_messages,
+            "other_streams": sorted(self.other_streams),
+        }
 
 
 def publish_station(

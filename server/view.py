@@ -1,7 +1,7 @@
 """``apogee view``: the dashboard and the 3D view of a flight another station publishes to MQTT.
 
-No radio, no estimator, read-only: a :class:`Follower` subscribes to the broker's topics
-(``server/mqtt.py``) and hands each state frame to the same websocket hub and viser scene a
+No radio, no estimator, read-only: a :class:`server.mqtt.Follower` subscribes to the broker's
+topics and hands each state frame to the same websocket hub and viser scene a
 station uses, so the same page shows it. :class:`ViewStation` stands where the app expects a
 station: ``/api/status`` answers from the retained summary and link health; every control
 (``POST``/``DELETE``, the calibration, the replay cursor) answers 409.
@@ -9,11 +9,9 @@ station: ``/api/status`` answers from the retained summary and link health; ever
 
 from __future__ import annotations
 
-import json
 import math
 import sys
 import threading
-import time
 from typing import Any, TextIO
 
 import numpy as np
@@ -22,7 +20,7 @@ from fastapi.responses import JSONResponse
 
 from estimator.state import FlightState, Phase
 from server.app import create_app
-from server.mqtt import Broker, Connection, topic_name, vehicle_level
+from server.mqtt import Follower
 from server.settings import Settings
 from server.station_server import StationServer, bind_http_socket
 
@@ -52,100 +50,6 @@ def flight_state(frame: dict) -> FlightState:
     )
 
 
-class Follower(Connection):
-    """Subscribes to one station's vehicle; the first heard unless ``station``/``vehicle`` name one.
-
-    Args:
-        broker: where the station publishes.
-        station: the station's topic level, or None for the first station heard.
-        vehicle: ``SYSID-COMPID``, or None for the first vehicle heard.
-    """
-
-    def __init__(self, broker: Broker, *, station: str | None = None, vehicle: str | None = None) -> None:
-        super().__init__(broker, client_id=f"apogee-view-{int(time.time() * 1000) % 10**9}")
-        self.station = None if station is None else topic_name(station)
-        self.vehicle = vehicle
-        self.hub = None
-        self.scene = None
-        self.latest: dict[str, dict] = {}
-        """The newest payload of each kind (state, events, link, summary) of the followed vehicle."""
-        self.online: bool | None = None
-        self.received = 0
-        self.bad_messages = 0
-        self.other_streams: set[str] = set()
-        self.axis_b: tuple[float, ...] | None = None
-        self._lock = threading.Lock()
-        self.client.on_message = self._on_message
-
-    @property
-    def subscription(self) -> str:
-        return f"{self.broker.prefix}/{self.station or '+'}/#"
-
-    def connected_now(self) -> None:
-        self.client.subscribe(self.subscription, qos=1)
-
-    def _on_message(self, client, userdata, msg) -> None:
-        levels = msg.topic[len(self.broker.prefix) + 1 :].split("/")
-        try:
-            payload = msg.payload.decode()
-        except UnicodeDecodeError:
-            self.bad_messages += 1
-            return
-        if len(levels) == 2 and levels[1] == "online":
-            if self.station is None or levels[0] == self.station:
-                self.online = payload == "true"
-            return
-        if len(levels) != 3:
-            return
-        station, vehicle, kind = levels
-        with self._lock:
-            if self.station is None:
-                self.station = station
-            if self.vehicle is None and vehicle != vehicle_level(None):
-                self.vehicle = vehicle
-        if station != self.station or vehicle != self.vehicle:
-            self.other_streams.add(f"{station}/{vehicle}")
-            return
-        try:
-            body = json.loads(payload)
-        except ValueError:
-            self.bad_messages += 1
-            return
-        self.received += 1
-        self.latest[kind] = body
-        try:
-            self._hand_on(kind, body)
-        except (KeyError, TypeError, ValueError):
-            self.bad_messages += 1
-
-    def _hand_on(self, kind: str, body: dict) -> None:
-        hub, scene = self.hub, self.scene
-        if kind == "state":
-            if hub is not None:
-                hub.publish(body)
-            if scene is not None:
-                state = flight_state(body)
-                scene.update(state, vehicle_q_nb=body.get("vehicle_q_nb"))
-        elif kind == "events" and hub is not None:
-            hub.publish(body)
-        elif kind == "summary":
-            axis = body.get("rocket_axis_b")
-            if scene is not None and axis is not None and tuple(axis) != self.axis_b:
-                self.axis_b = tuple(axis)
-                scene.set_rocket_axis(self.axis_b)
-
-    def status(self) -> dict:
-        return self.connection_status() | {
-            "subscription": self.subscription,
-            "station": self.station,
-            "vehicle": self.vehicle,
-            "station_online": self.online,
-            "received": self.received,
-            "bad_messages": self.bad_messages,
-            "other_streams": sorted(self.other_streams),
-        }
-
-
 class ViewStation:
     """What the app and its routers need of a station, answered from the broker's stream."""
 
@@ -162,6 +66,7 @@ class ViewStation:
         self.follower.hub = hub
 
     def attach_scene(self, scene) -> None:
+        self.follower.to_state = flight_state
         self.follower.scene = scene
 
     def start(self) -> ViewStation:

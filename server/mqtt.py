@@ -163,6 +163,7 @@ class Connection:
         self.last_error: str | None = None
         self.client.on_connect = self._on_connect
         self.client.on_disconnect = self._on_disconnect
+        self.client.on_connect_fail = self._on_connect_fail
 
     def _on_connect(self, client, userdata, flags, reason_code, properties) -> None:
         if reason_code.is_failure:
@@ -174,6 +175,9 @@ class Connection:
 
     def connected_now(self) -> None:
         """Called on paho's thread after each successful connection."""
+
+    def _on_connect_fail(self, client, userdata) -> None:
+        self.last_error = f"cannot connect to {self.broker.host}:{self.broker.port} (retrying)"
 
     def _on_disconnect(self, client, userdata, flags, reason_code, properties) -> None:
         if self.connected.is_set():

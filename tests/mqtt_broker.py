@@ -42,7 +42,15 @@ def free_port() -> int:
 class Mosquitto:
     """One broker process; ``kill()`` and ``start()`` again on the same port (a broker restart)."""
 
-    def __init__(self, folder: Path, *, port: int | None = None, password_file: Path | None = None) -> None:
+    def __init__(
+        self,
+        folder: Path,
+        *,
+        port: int | None = None,
+        password_file: Path | None = None,
+        tls: tuple[Path, Path] | None = None,
+    ) -> None:
+        """``tls``: (certificate, key) files: the listener speaks TLS only (``mqtts://``)."""
         self.folder = Path(folder)
         self.folder.mkdir(parents=True, exist_ok=True)
         self.port = port or free_port()
@@ -55,6 +63,7 @@ class Mosquitto:
             "log_dest stderr\n"
             "log_type error\n"
             + ("allow_anonymous true\n" if password_file is None else f"password_file {password_file}\n")
+            + ("" if tls is None else f"certfile {tls[0]}\nkeyfile {tls[1]}\n")
         )
         self.process: subprocess.Popen | None = None
 
@@ -109,10 +118,11 @@ class Subscribers:
     a thousand subscribers cost a thousand sockets, not a thousand threads.
     """
 
-    def __init__(self, url: str, topic: str, n: int, *, keep_payload: bool = True) -> None:
+    def __init__(self, url, topic: str, n: int, *, keep_payload: bool = True) -> None:
+        """``url``: ``mqtt://…`` or a :class:`server.mqtt.Broker` (credentials, TLS)."""
         from server.mqtt import make_client, parse_broker
 
-        broker = parse_broker(url)
+        broker = parse_broker(url) if isinstance(url, str) else url
         self.received: list[list[tuple[float, bytes]]] = [[] for _ in range(n)]
         self.counts = [0] * n
         self.clients = []

@@ -166,6 +166,41 @@ def test_credentials_are_required_and_used(tmp_path) -> None:
     assert results["bad"] is not None and results["bad"].is_failure
 
 
+def test_tls_with_the_brokers_ca(tmp_path) -> None:
+    """mqtts:// with --mqtt-ca: the publisher connects and a state arrives; without the CA it is refused."""
+    require_mosquitto()
+    cert, key = tmp_path / "cert.pem", tmp_path / "key.pem"
+    subprocess.run(
+        ["openssl", "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-days", "1", "-subj", "/CN=127.0.0.1"]
+        + ["-addext", "subjectAltName=IP:127.0.0.1", "-keyout", str(key), "-out", str(cert)],
+        check=True,
+        capture_output=True,
+    )
+    tlog = tmp_path / "flight.tlog"
+    write_tlog(tlog, boost_stream(3.0))
+    with Mosquitto(tmp_path / "broker", tls=(cert, key)) as b:
+        url = f"mqtts://127.0.0.1:{b.port}"
+        trusted, untrusted = parse_broker(url, ca_file=cert), parse_broker(url)
+        watcher = Subscribers(trusted, "apogee/pad/+/state", 1)
+        watcher.wait_connected()
+        with running_station(replay_config(tmp_path, tlog)) as gs:
+            good = publish_station(gs.station, trusted, name="pad")
+            bad = publish_station(gs.station, untrusted, name="pad")
+            try:
+                wait_until(lambda: watcher.counts[0] > 5, 15, "states over TLS")
+                good_status, bad_status = good.status(), bad.status()
+            finally:
+                good.stop()
+                bad.stop()
+        watcher.close()
+    assert good_status["connected"] and good_status["published"] > 5
+    assert (
+        not bad_status["connected"]
+        and bad_status["connects"] == 0
+        and "cannot connect" in bad_status["last_error"]
+    )
+
+
 @pytest.mark.parametrize(
     ("url", "message"),
     [

@@ -60,9 +60,12 @@ class StationServer:
         port: int = 8000,
         viser: bool = True,
         out: TextIO | None = None,
+        station: Any = None,
         **settings: Any,
     ) -> None:
-        self.station = Station(config)  # checks the configuration before anything is opened
+        # Checks the configuration before anything is opened. ``station``: another object that serves
+        # as one (``apogee view``'s, server/view.py).
+        self.station = Station(config) if station is None else station
         # Many short-lived threads (receive, dispatcher, recorder, feeder, websocket loop): a 1 ms GIL
         # switch interval instead of 5 ms keeps one busy thread from delaying the others' next frame.
         sys.setswitchinterval(SWITCH_INTERVAL_S)

@@ -10,19 +10,16 @@ station: ``/api/status`` answers from the retained summary and link health; ever
 from __future__ import annotations
 
 import math
-import sys
-import threading
-from typing import Any, TextIO
+from typing import Any
 
 import numpy as np
 from fastapi import Request
 from fastapi.responses import JSONResponse
 
 from estimator.state import FlightState, Phase
-from server.app import create_app
 from server.mqtt import Follower
-from server.settings import Settings
-from server.station_server import StationServer, bind_http_socket
+from server.station import StationConfig
+from server.station_server import StationServer
 
 READ_ONLY = "this is 'apogee view', a read-only view of a station's MQTT stream: control it at the station"
 READ_ONLY_PATHS = ("/api/calibration", "/api/replay")
@@ -108,45 +105,13 @@ class ViewStation:
         }
 
 
-class _AxisConfig:
-    rocket_axis_b = None
-
-
 class ViewServer(StationServer):
     """The page, the API and the 3D view of a :class:`Follower`'s stream (``run``/``start_background``
     as :class:`StationServer`)."""
 
-    def __init__(
-        self,
-        follower: Follower,
-        *,
-        host: str = "127.0.0.1",
-        port: int = 8000,
-        viser: bool = True,
-        out: TextIO | None = None,
-        **settings: Any,
-    ) -> None:
-        self.station = ViewStation(follower)
-        self._sock = bind_http_socket(host, port)
-        self.port = self._sock.getsockname()[1]
-        self.host = host
-        self._out = out or sys.stdout
-        self.viser_server = None
-        self.scene = None
-        self._server = None
-        self._thread = None
-        self._stopped = False
-        try:
-            viser_port = self._start_viser(_AxisConfig()) if viser else None
-            self.settings = Settings.for_bind(host, self.port, viser_port=viser_port, **settings)
-            self.station.viser_port = viser_port
-            self.station.start()
-        except BaseException:
-            self._cleanup()
-            raise
-        self.app = create_app(station=self.station, settings=self.settings, on_startup=self._announce)
+    def __init__(self, follower: Follower, **kwargs: Any) -> None:
+        super().__init__(StationConfig(), station=ViewStation(follower), **kwargs)
         self.app.middleware("http")(_read_only)
-        self._ready = threading.Event()
 
 
 async def _read_only(request: Request, call_next):

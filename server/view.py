@@ -58,6 +58,8 @@ class ViewStation:
 
     def __init__(self, follower: Follower) -> None:
         self.follower = follower
+        self.config = StationConfig()
+        """No sources of its own (the security policy reads the configured ones)."""
 
     def attach_hub(self, hub) -> None:
         self.follower.hub = hub

@@ -12,11 +12,12 @@ per vehicle (``server/README.md``, "MQTT")::
 
 Publishing never waits: each kind is one latest-value slot with its rate cap
 (:class:`web.latest.RateCap`, the station's one such helper); an offer replaces the value not yet
-sent (counted in ``dropped``), a thread of its own sends. paho's outgoing queue is bounded too
-(``QUEUE_LIMIT``). A broker that is down or restarts is reconnected to by paho's network thread,
-with back-off from ``RECONNECT_MIN_S`` to ``RECONNECT_MAX_S``; the retained topics are sent again
-on each connection. Nothing here knows the station's parts: it is given a callable for the vehicle
-and one for the status. :class:`Follower` is the other end, ``apogee view`` (``server/view.py``).
+sent (counted in ``replaced``), a thread of its own sends (what it cannot send is counted in
+``dropped``). paho's outgoing queue is bounded too (``QUEUE_LIMIT``). A broker that is down or
+restarts is reconnected to by paho's network thread, with back-off from ``RECONNECT_MIN_S`` to
+``RECONNECT_MAX_S``; the retained topics are sent again on each connection. Nothing here knows the
+station's parts: it is given a callable for the vehicle and one for the status. :class:`Follower`
+is the other end, ``apogee view`` (``server/view.py``).
 """
 
 from __future__ import annotations
@@ -45,6 +46,8 @@ QUEUE_LIMIT = 200
 RECONNECT_MIN_S = 0.5
 RECONNECT_MAX_S = 2.0
 KEEPALIVE_S = 10
+EVENTS_PERIOD_S = 0.25
+"""Events at most 4 times a second (the worker sends them with every batch: their sample count moves)."""
 STATUS_PERIOD_S = 1.0
 """How often link health and the summary are taken from the station and published."""
 KINDS = ("events", "summary", "link", "state")
@@ -234,7 +237,8 @@ class MqttPublisher(Connection):
         self.rate_hz = float(rate_hz)
         self._vehicle = vehicle
         self._status = status
-        self._slots: dict[str, RateCap] = {k: RateCap(1.0 / rate_hz if k == "state" else 0.0) for k in KINDS}
+        periods = {"state": 1.0 / rate_hz, "events": EVENTS_PERIOD_S}
+        self._slots: dict[str, RateCap] = {k: RateCap(periods.get(k, 0.0)) for k in KINDS}
         self._retained: dict[str, Any] = {}
         """The newest payload of each retained kind, offered again on each (re)connection."""
         self._lock = threading.Lock()
@@ -243,8 +247,10 @@ class MqttPublisher(Connection):
         self._thread: threading.Thread | None = None
         self.offered = 0
         self.published = 0
+        self.replaced = 0
+        """Values replaced by a newer one before their period was up (the rate cap: newest wins)."""
         self.dropped = 0
-        """States (and others) replaced before they were sent, or not sent: no connection, queue full."""
+        """Values not sent: no connection to the broker, or paho's queue full."""
         self.bad_frames = 0
         self.online_topic = f"{broker.prefix}/{self.station}/online"
         self.client.max_queued_messages_set(QUEUE_LIMIT)
@@ -272,13 +278,15 @@ class MqttPublisher(Connection):
     def _offer(self, kind: str, value: Any) -> None:
         with self._lock:
             slot = self._slots[kind]
-            if slot.pending:
-                self.dropped += 1
+            replaced = slot.pending  # the sender already waits for this slot's period
+            if replaced:
+                self.replaced += 1
             slot.offer(value)
             self.offered += 1
             if kind in RETAINED:
                 self._retained[kind] = value
-        self._wake.set()
+        if not replaced:
+            self._wake.set()
 
     # -- lifecycle -----------------------------------------------------------------------------------
     def start(self) -> MqttPublisher:
@@ -352,6 +360,7 @@ class MqttPublisher(Connection):
             "rate_hz": self.rate_hz,
             "offered": self.offered,
             "published": self.published,
+            "replaced": self.replaced,
             "dropped": self.dropped,
             "bad_frames": self.bad_frames,
         }

@@ -8,12 +8,14 @@ browser tests do with Chromium (``.ci/system-deps`` installs it).
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import pwd
 import select
 import signal
 import socket
 import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
@@ -177,3 +179,31 @@ class Subscribers:
             with contextlib.suppress(Exception):
                 c.disconnect()
                 c.socket() and c.socket().close()
+
+
+def subscriber_process(url: str, topic: str, n: int) -> subprocess.Popen:
+    """:class:`Subscribers` in another process (as other machines would be: not sharing the GIL of the
+    station under test). It prints ``ready`` once all are connected; close its stdin and it prints,
+    as one JSON line, each subscriber's ``[[arrival_s, payload], ...]`` (payloads as text)."""
+    return subprocess.Popen(
+        [sys.executable, __file__, url, topic, str(n)],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+        cwd=Path(__file__).resolve().parents[1],
+    )
+
+
+def read_subscribers(proc: subprocess.Popen) -> list[list[tuple[float, str]]]:
+    """Close a :func:`subscriber_process`'s stdin and read what each subscriber received."""
+    out, _ = proc.communicate(timeout=60)
+    return [[(t, p) for t, p in received] for received in json.loads(out.strip().splitlines()[-1])]
+
+
+if __name__ == "__main__":
+    subs = Subscribers(sys.argv[1], sys.argv[2], int(sys.argv[3]))
+    subs.wait_connected(60)
+    print("ready", flush=True)
+    sys.stdin.read()
+    subs.close()
+    print(json.dumps([[(t, p.decode()) for t, p in r] for r in subs.received]), flush=True)

@@ -14,7 +14,7 @@ import httpx
 import paho.mqtt.client as paho
 import pytest
 from mavtools import read_tlog_raw, write_tlog
-from mqtt_broker import Mosquitto, Subscribers, require_mosquitto
+from mqtt_broker import Mosquitto, Subscribers, read_subscribers, require_mosquitto, subscriber_process
 from stationkit import FrameReader, running_station, send_tlog, wait_until, ws_url
 from test_station_live import boost_stream, live_config
 from test_station_replay import replay_config
@@ -36,8 +36,8 @@ def states_of(received) -> list[tuple[float, dict]]:
 def test_a_replay_reaches_200_subscribers_at_the_configured_rate_in_order(tmp_path, broker) -> None:
     tlog = tmp_path / "flight.tlog"
     write_tlog(tlog, boost_stream(8.0))
-    subs = Subscribers(broker.url, "apogee/pad/+/state", 200)
-    subs.wait_connected()
+    subs = subscriber_process(broker.url, "apogee/pad/+/state", 200)
+    assert subs.stdout.readline().strip() == "ready"
     with running_station(replay_config(tmp_path, tlog, start_paused=True)) as gs:
         publisher = publish_station(gs.station, parse_broker(broker.url), name="pad", rate_hz=20.0)
         try:
@@ -51,12 +51,12 @@ def test_a_replay_reaches_200_subscribers_at_the_configured_rate_in_order(tmp_pa
             status = httpx.get(gs.url + "api/status").json()["mqtt"]
         finally:
             publisher.stop()
-    subs.close()
+    received = read_subscribers(subs)
     assert status["connected"] and status["topic"] == "apogee/pad/1-1/" and status["rate_hz"] == 20.0
-    first = states_of(subs.received[0])
+    first = states_of(received[0])
     assert len(first) >= 100, f"an 8 s replay at 20 Hz: {len(first)} states"
-    for i, received in enumerate(subs.received):
-        states = states_of(received)
+    for i, one in enumerate(received):
+        states = states_of(one)
         times = [f["time_s"] for _, f in states]
         assert times == sorted(set(times)), f"subscriber {i}: out of order or repeated"
         assert len(states) >= 0.98 * len(first), f"subscriber {i} got {len(states)} of {len(first)}"

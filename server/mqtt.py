@@ -278,15 +278,16 @@ class MqttPublisher(Connection):
     def _offer(self, kind: str, value: Any) -> None:
         with self._lock:
             slot = self._slots[kind]
-            replaced = slot.pending  # the sender already waits for this slot's period
-            if replaced:
+            if slot.pending:
                 self.replaced += 1
             slot.offer(value)
             self.offered += 1
             if kind in RETAINED:
                 self._retained[kind] = value
-        if not replaced:
-            self._wake.set()
+        # Every offer wakes the sender, not only the first of a period: a thread's timed wait is
+        # often tens of ms late on a loaded machine (a 50 ms wait measured 130 ms), which at 20/s
+        # cost a third of the states; the offers (hundreds a second) wake it in time.
+        self._wake.set()
 
     # -- lifecycle -----------------------------------------------------------------------------------
     def start(self) -> MqttPublisher:

@@ -23,6 +23,7 @@ is the other end, ``apogee view`` (``server/view.py``).
 from __future__ import annotations
 
 import json
+import math
 import re
 import socket
 import ssl
@@ -239,6 +240,8 @@ class MqttPublisher(Connection):
         self._status = status
         periods = {"state": 1.0 / rate_hz, "events": EVENTS_PERIOD_S}
         self._slots: dict[str, RateCap] = {k: RateCap(periods.get(k, 0.0)) for k in KINDS}
+        self._next_s = dict.fromkeys(KINDS, -math.inf)
+        """Each kind's next release on its grid (see :meth:`_period`)."""
         self._retained: dict[str, Any] = {}
         """The newest payload of each retained kind, offered again on each (re)connection."""
         self._lock = threading.Lock()
@@ -278,16 +281,18 @@ class MqttPublisher(Connection):
     def _offer(self, kind: str, value: Any) -> None:
         with self._lock:
             slot = self._slots[kind]
-            if slot.pending:
+            replaced = slot.pending
+            if replaced:
                 self.replaced += 1
             slot.offer(value)
             self.offered += 1
             if kind in RETAINED:
                 self._retained[kind] = value
-        # Every offer wakes the sender, not only the first of a period: a thread's timed wait is
-        # often tens of ms late on a loaded machine (a 50 ms wait measured 130 ms), which at 20/s
-        # cost a third of the states; the offers (hundreds a second) wake it in time.
-        self._wake.set()
+            # Wake the sender for a new value, or when this one may go now: its own timed wait can
+            # end tens of ms late on a loaded machine (a 50 ms wait measured 130 ms here).
+            wake = not replaced or slot.wait_s(time.monotonic(), self._period(kind)) == 0
+        if wake:
+            self._wake.set()
 
     # -- lifecycle -----------------------------------------------------------------------------------
     def start(self) -> MqttPublisher:
@@ -321,8 +326,15 @@ class MqttPublisher(Connection):
                 next_status = now + STATUS_PERIOD_S
                 self._offer_status()
             with self._lock:
-                waits = [w for s in self._slots.values() if (w := s.wait_s(now)) is not None]
-                due = [(k, v) for k, s in self._slots.items() if (v := s.take(now)) is not None]
+                waits = [
+                    w for k, s in self._slots.items() if (w := s.wait_s(now, self._period(k))) is not None
+                ]
+                due = [
+                    (k, v) for k, s in self._slots.items() if (v := s.take(now, self._period(k))) is not None
+                ]
+                for kind, _ in due:
+                    period = self._slots[kind].period_s
+                    self._next_s[kind] = max(self._next_s[kind] + period, now + period / 2)
             for kind, value in due:
                 self._send(kind, value)
             if self._stop.is_set():
@@ -331,6 +343,17 @@ class MqttPublisher(Connection):
             if wait > 0:
                 self._wake.wait(wait)
                 self._wake.clear()
+
+    def _period(self, kind: str) -> float:
+        """The wait after the last release: to the next point of a fixed grid, one period apart.
+
+        A thread's timed wait ends late on a loaded machine (a 50 ms wait measured 130 ms here);
+        counting each period from the late release would add that lateness to every period (20/s
+        became 11-14/s). On the grid a late release is followed by a shorter wait (at least half a
+        period), so the rate holds.
+        """
+        last = self._slots[kind].last_s
+        return 0.0 if last == -math.inf else max(0.0, self._next_s[kind] - last)
 
     def _offer_status(self) -> None:
         try:

@@ -90,7 +90,7 @@ def test_view_shows_the_stations_state_and_its_3d_view(browser, station_and_view
             what="the rocket in the view's 3D scene",
         )
         assert count > 150 and frame.locator("canvas").count() >= 1
-        assert status(station)["mqtt"]["dropped"] >= 0 and status(station)["mqtt"]["published"] > 0
+        assert status(station)["mqtt"]["published"] > 0
     finally:
         station_page.close()
         view_page.close()

@@ -11,7 +11,6 @@ import sys
 import time
 
 import httpx
-import paho.mqtt.client as paho
 import pytest
 from mavtools import read_tlog_raw, write_tlog
 from mqtt_broker import Mosquitto, Subscribers, read_subscribers, require_mosquitto, subscriber_process
@@ -228,4 +227,3 @@ def test_broker_address_parts() -> None:
     assert b.url == "mqtts://pad@club@broker.example:8884/club/rockets", "the password is never shown"
     plain = parse_broker("mqtt://10.0.0.5")
     assert (plain.port, plain.prefix, plain.tls, plain.username) == (1883, "apogee", False, None)
-    assert paho.MQTT_ERR_SUCCESS == 0

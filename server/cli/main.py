@@ -38,6 +38,11 @@ COMMANDS = (
     Command("serve", "server.cli.serve", "run the ground station on live MAVLink sources"),
     Command("replay", "server.cli.replay", "run the ground station over a recorded flight"),
     Command(
+        "view",
+        "server.cli.view",
+        "follow a flight another station publishes to an MQTT broker: the same page, read-only",
+    ),
+    Command(
         "estimate",
         "server.cli.estimate",
         "estimate attitude, trajectory and flight phases of a recording, headless",

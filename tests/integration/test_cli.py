@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 APOGEE = Path(sys.executable).with_name("apogee")
-COMMANDS = ["demo", "serve", "replay", "estimate", "simulate", "import", "calibrate"]
+COMMANDS = ["demo", "serve", "replay", "view", "estimate", "simulate", "import", "calibrate"]
 
 
 def run_cli(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:

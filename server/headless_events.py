@@ -26,8 +26,10 @@ def headless_events_main(path: str, conn: Connection) -> None:
     try:
         from estimator.run import run
         from replay.mavio.decode import read_sensor_log
+        from replay.mavio.sanity import screen_log
 
-        events = run(read_sensor_log(Path(path))).events
+        log, _ = screen_log(read_sensor_log(Path(path)))
+        events = run(log).events
         conn.send(("events", events.to_dict() if hasattr(events, "to_dict") else dict(events)))
     except Exception as exc:  # the live events still work; say why these are missing
         conn.send(("error", f"{type(exc).__name__}: {exc}"))

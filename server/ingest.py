@@ -4,7 +4,9 @@ The station's receive side, threads of the main process each with one job:
 
 * one receive thread per live source: read, parse, queue (``server.sources``);
 * the dispatcher thread (:class:`Ingest`): duplicate suppression, link counters, recording (a
-  queue to the recorder thread), forwarding, decoding into samples appended to the
+  queue to the recorder thread), forwarding, decoding into samples, screened
+  (:class:`replay.mavio.sanity.SampleScreen`: a time far ahead of the vehicle's clock, a value no
+  sensor gives — counted, never passed on) and appended to the
   :class:`~server.worker.SampleHistory` the estimator worker is fed from. It also keeps what the
   publishers show beside the estimate: the newest GPS fix, the vehicle's own attitude
   (``decoder.vehicle_q_nb``), the flight computer's own estimate (:class:`~server.onboard.OnboardTrack`),
@@ -23,6 +25,7 @@ import time
 from estimator.samples import GpsSample, ImuSample
 from replay.importers import decode_reference_message
 from replay.mavio.decode import Decoder
+from replay.mavio.sanity import SampleScreen
 from server.calibration_live import LiveCalibration
 from server.framing import Packet
 from server.link import DuplicateFilter, LinkQuality
@@ -59,6 +62,7 @@ class Ingest:
         self.link = LinkQuality()
         self.dedup = DuplicateFilter()
         self.decoder = Decoder()
+        self.screen = SampleScreen()
         self.onboard = OnboardTrack()
         self.calibration_live = LiveCalibration()
         self.sources: dict[int, Source] = {}
@@ -141,6 +145,7 @@ class Ingest:
     def restart_decoding(self) -> None:
         """After a replay seek: the decoder's per-stream time order and the onboard track start over."""
         self.decoder = Decoder()
+        self.screen.restart()
         self.onboard.reset()
 
     # -- dispatcher --------------------------------------------------------------------------------
@@ -182,6 +187,11 @@ class Ingest:
         sample = self.decoder.decode(msg, recv_time_s=now)
         if sample is None:
             return
+        for s in self.screen.admit(sample):
+            self._use(s)
+
+    def _use(self, sample) -> None:
+        """A decoded sample the screen let through: the GPS shown, the history, the calibration."""
         if isinstance(sample, GpsSample):
             self.gps = {
                 "fix_type": sample.fix_type,

@@ -23,6 +23,7 @@ from typing import Any
 from estimator.samples import ImuSample
 from replay.clock import ReplayClock
 from replay.mavio.decode import Decoder
+from replay.mavio.sanity import SampleScreen
 from replay.mavio.tlog import TlogStats, read_tlog
 from server.framing import Packet, PacketParser
 from server.headless_events import HeadlessEvents
@@ -38,8 +39,10 @@ class ReplayData:
     packet_time_s: list[float]
     """Vehicle time of each packet: the latest IMU time at or before it (non-decreasing)."""
     samples: list[Any]
+    """The vehicle's samples the screen let through (:class:`~replay.mavio.sanity.SampleScreen`)."""
     sample_time_s: list[float]
     stats: TlogStats
+    screen: SampleScreen
 
     @staticmethod
     def load(path: Path) -> ReplayData:
@@ -48,6 +51,7 @@ class ReplayData:
             raise ValueError(f"replay file {path}: no such file")
         stats = TlogStats()
         decoder = Decoder()
+        screen = SampleScreen()
         raws: list[bytes] = []
         ptimes: list[float] = []
         samples: list[Any] = []
@@ -55,13 +59,13 @@ class ReplayData:
         t_imu = -math.inf
         for record in read_tlog(path, stats=stats):
             sample = decoder.decode(record.msg)
-            if isinstance(sample, ImuSample):
-                t_imu = max(t_imu, sample.time_s)
             raws.append(record.raw)
-            ptimes.append(t_imu)
-            if sample is not None:
-                samples.append(sample)
+            for s in () if sample is None else screen.admit(sample):
+                if isinstance(s, ImuSample):  # (a forged time is never the replay clock's)
+                    t_imu = max(t_imu, s.time_s)
+                samples.append(s)
                 stimes.append(t_imu)
+            ptimes.append(t_imu)
         if not math.isfinite(t_imu):
             raise ValueError(
                 f"replay file {path}: no IMU messages of a vehicle ({stats.messages} messages read)"
@@ -69,7 +73,7 @@ class ReplayData:
         first = next(t for t in ptimes if math.isfinite(t))
         ptimes = [first if not math.isfinite(t) else t for t in ptimes]
         stimes = [first if not math.isfinite(t) else t for t in stimes]
-        return ReplayData(path, raws, ptimes, samples, stimes, stats)
+        return ReplayData(path, raws, ptimes, samples, stimes, stats, screen)
 
 
 class ReplayFeeder:
@@ -79,7 +83,7 @@ class ReplayFeeder:
         self.data = data
         self.clock = clock
         self._sink = sink
-        self.parser = PacketParser(source_id=0)
+        self.parser = PacketParser(source_id=0, datagrams=True)  # each tlog record is one packet
         self.released = 0
         self._pos = 0
         self._gen = clock.generation

@@ -332,19 +332,24 @@ class Station:
         ingest = self.ingest
         vehicle = ingest.decoder.vehicle
         state = self.publisher.latest_state
-        others = dict(ingest.decoder.stats.others)  # copied at once: the dispatcher may add to it
         statuses = self._source_statuses()
+        link = ingest.link.snapshot(vehicle=vehicle)
         return {
             "mode": self.mode,
             "sources": statuses,
-            "link": ingest.link.snapshot(vehicle=vehicle) | ingest.link_summary(statuses),
+            "link": link | ingest.link_summary(statuses),
             "vehicle": {
                 "system_id": None if vehicle is None else vehicle[0],
                 "component_id": None if vehicle is None else vehicle[1],
+                # from the link's capped table (32 senders, the rest in one total), not the decoder's
                 "others": [
-                    {"system_id": s, "component_id": c, "messages": n} for (s, c), n in sorted(others.items())
+                    {"system_id": sys_id, "component_id": comp_id, "messages": s["received"]}
+                    for s in link["senders"]
+                    if (sys_id := s["system_id"], comp_id := s["component_id"]) != vehicle
                 ],
+                "others_total": link["others"],
             },
+            "sanity": ingest.screen.counts.to_dict() | {"held": ingest.screen.held()},
             "phase": None if state is None else str(state.phase),
             "time_s": None if state is None else state.time_s,
             "viser_port": self.viser_port,

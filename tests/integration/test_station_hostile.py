@@ -1,0 +1,86 @@
+"""Hostile packets from the vehicle's own sender into a live station (issue 14, items 1 and 2).
+
+A simulated flight over UDP at 10×, with the real estimator, and forged packets mixed in that a
+parser cannot refuse (valid CRC, the vehicle's ids): one HIGHRES_IMU stamped 1000 s ahead, and
+100 HIGHRES_IMU with xacc = 1e38. The screen before the estimator (replay/mavio/sanity.py) drops
+them and counts them in /api/status; the estimate reaches the end of the flight and lands.
+"""
+
+from __future__ import annotations
+
+import httpx
+import pytest
+from mavtools import read_tlog_raw, write_tlog
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+from stationkit import FrameReader, running_station, send_tlog, ws_url
+
+from server.station import StationConfig
+
+
+@pytest.fixture(scope="module")
+def simulated(tmp_path_factory):
+    from replay.mavio.encode import write_sensor_log
+    from replay.sim.simulate import simulate
+
+    flight = simulate("model", seed=3, pad_time_s=5.0, imu_rate_hz=400.0)
+    path = tmp_path_factory.mktemp("flight") / "model.tlog"
+    write_sensor_log(flight.log, path)
+    return flight, path
+
+
+def forged_imu(time_usec: int, xacc: float = 0.0) -> bytes:
+    """The issue's packet: a HIGHRES_IMU of the vehicle (1, 1), all fields marked updated."""
+    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    msg = mav.highres_imu_encode(time_usec, xacc, 0, -9.8, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0x1FFF, 0)
+    return bytes(msg.pack(mav))
+
+
+def with_forgeries(src, dst, flight, *, at_s: float, ahead_s: float = 0.0, huge: int = 0) -> None:
+    """``src``'s records, with forged packets after the first record past vehicle time ``at_s``:
+    one stamped ``ahead_s`` ahead (if > 0) and ``huge`` with xacc = 1e38, one every 10th record."""
+    records = read_tlog_raw(src)
+    t0 = records[0][0]
+    start = int(round(flight.log.imu_time_s[0] * 1e6))
+    out, forged = [], 0
+    for ts, raw in records:
+        out.append(((ts - t0) * 1e-6, raw))
+        vehicle_us = start + (ts - t0)
+        if vehicle_us < at_s * 1e6:
+            continue
+        if ahead_s > 0 and forged == 0:
+            out.append(((ts - t0) * 1e-6, forged_imu(vehicle_us + int(ahead_s * 1e6))))
+            forged = 1
+        if huge and len(out) % 10 == 0:
+            out.append(((ts - t0) * 1e-6, forged_imu(vehicle_us + 1, xacc=1e38)))
+            huge -= 1
+    write_tlog(dst, out)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("attack", ["future", "huge"])
+def test_forged_vehicle_packets_do_not_steer_the_live_estimate(tmp_path, simulated, attack) -> None:
+    flight, clean = simulated
+    truth = flight.truth.events
+    tlog = tmp_path / "forged.tlog"
+    if attack == "future":  # mid-boost: the state froze at 'apogee' on main
+        with_forgeries(clean, tlog, flight, at_s=truth["liftoff_s"] + 1.0, ahead_s=1000.0)
+    else:
+        with_forgeries(clean, tlog, flight, at_s=truth["liftoff_s"] + 1.0, huge=100)
+    last_t = float(flight.log.imu_time_s[-1])
+    config = StationConfig(sources=("udpin:127.0.0.1:0",), flights_dir=tmp_path / "flights")
+    with running_station(config) as gs:
+        reader = FrameReader(ws_url(gs))
+        sender = send_tlog(tlog, gs.station.sources[1].address[1], speed=10.0)
+        assert sender.wait(60) == 0
+        final = reader.wait_for(
+            lambda f: f["type"] == "state" and abs(f["time_s"] - last_t) < 1e-6, timeout_s=60
+        )
+        status = httpx.get(gs.url + "api/status").json()
+        reader.close()
+    sanity = status["sanity"]
+    if attack == "future":
+        assert sanity["ahead"] == {"imu": 1, "gps": 0, "baro": 0} and sanity["dropped"] == 1, sanity
+    else:
+        assert sanity["out_of_range"] == {"imu": 100, "gps": 0, "baro": 0} and sanity["dropped"] == 100
+    assert final["phase"] == "landed" and status["phase"] == "landed"
+    assert final["max_altitude_m"] == pytest.approx(truth["apogee_m"], rel=0.05)

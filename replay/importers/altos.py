@@ -145,6 +145,8 @@ def import_altos(inputs: Sequence[str | Path]) -> ImportedFlight:
     if len(inputs) != 1:
         raise ValueError(f"altos: expected one AltosUI CSV file, got {len(inputs)} inputs")
     path = Path(inputs[0])
+    if path.is_dir():
+        raise ValueError(f"altos: {path} is a directory; give the AltosUI CSV export file")
     if not path.is_file():
         raise ValueError(f"altos: {path} is not a file (give the AltosUI CSV export)")
     table = read_csv(

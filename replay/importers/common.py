@@ -141,8 +141,54 @@ class ImportedFlight:
 # --------------------------------------------------------------------------- CSV reading
 
 
+_MAGIC = (
+    (b"\x1f\x8b", "gzip data (name it .gz)"),
+    (b"PK\x03\x04", "a zip archive"),
+    (b"\x7fELF", "an executable (ELF)"),
+    (b"%PDF", "a PDF document"),
+    (b"\x89PNG", "a PNG image"),
+    (b"SQLite format 3\x00", "an SQLite database"),
+)
+_SNIFF_BYTES = 8192
+
+
+def binary_kind(head: bytes) -> str | None:
+    """What ``head`` (a file's first bytes) is when it is not text, else None.
+
+    Text is what a CSV export is: UTF-8 (a multi-byte character cut at the end of ``head`` is
+    allowed) with no NUL and under 1 % other control bytes than tab, CR, LF and form feed. Known
+    formats by their magic bytes; a tlog by its first record (8-byte timestamp, then a MAVLink
+    start byte 0xFD or 0xFE).
+    """
+    for magic, name in _MAGIC:
+        if head.startswith(magic):
+            return name
+    if len(head) > 9 and head[8] in (0xFD, 0xFE) and b"\x00" in head[:8]:
+        return "a MAVLink telemetry log (.tlog: replay it, do not import it)"
+    control = sum(1 for b in head if b < 32 and b not in (9, 10, 12, 13))
+    try:
+        head.decode("utf-8")
+        utf8 = True
+    except UnicodeDecodeError as exc:
+        utf8 = exc.start >= len(head) - 3  # a character cut by the sniff
+    if b"\x00" in head or not utf8 or control > len(head) // 100:
+        return f"binary data (first bytes {head[:8].hex(' ')})"
+    return None
+
+
 def open_text(path: Path) -> io.TextIOBase:
-    """Open a CSV as text; ``.gz`` files are decompressed on the fly."""
+    """Open a CSV as text; ``.gz`` files are decompressed on the fly.
+
+    Raises:
+        ValueError: ``path`` is a directory, or holds binary data (named, never echoed).
+    """
+    if path.is_dir():
+        raise ValueError(f"{path} is a directory; give the exported CSV file inside it")
+    opener = gzip.open if path.suffix == ".gz" else open
+    with opener(path, "rb") as raw:
+        kind = binary_kind(raw.read(_SNIFF_BYTES))
+    if kind is not None:
+        raise ValueError(f"{path}: {kind}, not a CSV export")
     if path.suffix == ".gz":
         return io.TextIOWrapper(gzip.open(path, "rb"), encoding="utf-8", errors="replace")
     return open(path, encoding="utf-8", errors="replace")  # noqa: SIM115 - returned to the caller

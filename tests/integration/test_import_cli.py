@@ -62,3 +62,25 @@ def test_missing_input_is_one_line(tmp_path: Path) -> None:
     assert result.returncode == 1
     assert len(result.stderr.strip().splitlines()) == 1
     assert "does not exist" in result.stderr
+
+
+@pytest.mark.parametrize("fmt", ["altos", "cats", "tars"])
+def test_binary_input_is_named_never_echoed(tmp_path: Path, fmt: str) -> None:
+    blob = tmp_path / ("flight.csv" if fmt == "altos" else "x_lowg_imu.csv" if fmt == "tars" else "imu.csv")
+    blob.write_bytes(b"\x7fELF\x02\x01\x01" + bytes(range(256)) * 4)
+    tlog = tmp_path / "flight-tlog.csv"
+    tlog.write_bytes(b"\x00\x05\xf0\x00\x00\x00\x00\x01\xfd\x1c\x00\x00\x07\x01\x01" + bytes(range(200)))
+    for path, kind in ((blob, "an executable (ELF)"), (tlog, "a MAVLink telemetry log")):
+        if fmt != "altos" and path is tlog:
+            continue
+        result = run_cli("import", fmt, str(path), "--out", str(tmp_path / "o.tlog"))
+        lines = result.stderr.strip().splitlines()
+        assert result.returncode == 1 and len(lines) == 1, result.stderr
+        assert kind in lines[0] and "not a CSV export" in lines[0], lines[0]
+        assert "\ufffd" not in lines[0] and "ELF\x02" not in lines[0], "the bytes are not echoed"
+
+
+def test_a_directory_given_to_altos_is_named_a_directory(tmp_path: Path) -> None:
+    result = run_cli("import", "altos", str(tmp_path), "--out", str(tmp_path / "o.tlog"))
+    assert result.returncode == 1 and "is a directory" in result.stderr, result.stderr
+    assert "no such file" not in result.stderr

@@ -12,7 +12,10 @@ each tagged with its first index and a *generation*), the worker returns
   is every state, each sent the moment it is made: nothing is held back for a timer (the hub
   decimates per client, and builds a frame only for the states it sends),
 * ``events``: the estimator's flight events whenever they change,
-* ``checkpoint``: the pickled estimator every ``checkpoint_every`` samples.
+* ``checkpoint``: the pickled estimator every ``checkpoint_every`` samples,
+* ``alive``: the index of the last sample processed, when no other message said so for
+  ``_ALIVE_S`` (while working) or on going idle — the station's heartbeat: no message for
+  ``stall_s`` while samples wait → the worker is hung (``kill -STOP``, a deadlock) and is restarted.
 
 Checkpoints make two things cheap and exact: a *seek* in a replay (load the latest checkpoint at or
 before the target, re-run the samples from there to the target without emitting, then go on —
@@ -48,6 +51,8 @@ if TYPE_CHECKING:
 
 DEFAULT_FACTORY = "estimator.filter:Estimator"
 _PARENT_CHECK_S = 0.5
+_ALIVE_S = 0.5
+"""The worker says how far it got at least this often while it has samples (and on going idle)."""
 
 
 @runtime_checkable
@@ -225,6 +230,8 @@ def worker_main(
     out_q.put(("ready", os.getpid()))
     gen = 0
     processed = -1
+    acked = -1  # the newest sample index a message to the station carried
+    acked_s = time.monotonic()
     max_altitude_m = -math.inf
     latest: RateCap[tuple] = RateCap(min_emit_period_s)  # (idx, state, recv_time_s, extras) not yet sent
     last_phase = None
@@ -247,6 +254,9 @@ def worker_main(
             pending = latest.take(time.monotonic()) if may_emit else None
             if pending is not None:
                 out_q.put(("state", gen, *pending))
+            if processed > acked:  # idle: say how far it got (the station's heartbeat)
+                out_q.put(("alive", gen, processed))
+                acked, acked_s = processed, time.monotonic()
             continue
         kind = msg[0]
         if kind == "stop":
@@ -303,6 +313,9 @@ def worker_main(
             last_events = events
             out_q.put(("events", gen, events))
         if not may_emit or not latest.pending:
+            if time.monotonic() - acked_s > _ALIVE_S:  # a catch-up without states: still heard
+                out_q.put(("alive", gen, processed))
+                acked, acked_s = processed, time.monotonic()
             continue
         # Behind (more input waiting): one state per emit_period_s; caught up: at once, capped at
         # min_emit_period_s; a phase change: at once.
@@ -311,6 +324,10 @@ def worker_main(
         pending = latest.take_now(now) if phase_changed else latest.take(now, min(period_s, emit_period_s))
         if pending is not None:
             out_q.put(("state", gen, *pending))
+            acked, acked_s = pending[0], now
+        elif now - acked_s > _ALIVE_S:
+            out_q.put(("alive", gen, processed))
+            acked, acked_s = processed, now
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -386,6 +403,8 @@ class WorkerStats:
     checkpoints: int = 0
     checkpoint_note: str | None = None
     gaps: int = 0
+    stalls: int = 0
+    """Workers killed by the heartbeat (silent with samples waiting), then restarted."""
 
 
 class EstimatorWorker:
@@ -402,6 +421,9 @@ class EstimatorWorker:
         emit_period_s: while the worker is behind its input, one state per this period.
         min_emit_period_s: once caught up, each new state is sent at once, at most one per this.
         keep_history: False (live) lets the history be trimmed below the older kept checkpoint.
+        stall_s: the heartbeat: once the worker has answered a first batch, no message from it for
+            this long while samples it was sent wait for an answer means it is hung (stopped,
+            deadlocked): it is killed and restarted from the newest checkpoint (``stalls``).
     """
 
     def __init__(
@@ -422,6 +444,7 @@ class EstimatorWorker:
         checkpoint_every: int = 2000,
         batch: int = 256,
         start_method: str = "spawn",
+        stall_s: float = 5.0,
     ) -> None:
         self.history = history
         self._on_state = on_state
@@ -458,6 +481,12 @@ class EstimatorWorker:
         self.last_state_index = -1
         self._spawned_at = 0.0
         self._backoff_s = 0.0
+        self._stall_s = stall_s
+        self._heard_s = 0.0
+        """When the current process last sent anything (monotonic s); 0 = no answer to a batch yet
+        (its start-up — imports, numba's compile — is not watched)."""
+        self._heard_index = -1
+        """The newest sample index the current process said it processed."""
 
     # -- public ----------------------------------------------------------------------------------
     def start(self) -> EstimatorWorker:
@@ -519,6 +548,7 @@ class EstimatorWorker:
             "last_error": s.last_error,
             "checkpoints": len(self._checkpoint_idx),
             "checkpoint_note": s.checkpoint_note,
+            "stalls": s.stalls,
         }
 
     # -- process management ----------------------------------------------------------------------
@@ -546,6 +576,8 @@ class EstimatorWorker:
         in_read.close()  # the worker's ends: closed here, so each side sees EOF when the other goes
         out_write.close()
         self._spawned_at = time.monotonic()
+        self._heard_s = 0.0
+        self._heard_index = -1
         self.stats.started += 1
         self._receiver = threading.Thread(
             target=self._receive_loop, args=(self._out_q, self._proc), name="estimator-receiver", daemon=True
@@ -585,6 +617,7 @@ class EstimatorWorker:
             blob = None
         self._put(("load", self._gen, idx, blob))
         self._next = idx + 1
+        self._heard_index = idx
         self._catchup_until = target
         self._on_reset()
 
@@ -592,9 +625,29 @@ class EstimatorWorker:
         with self._gen_lock:  # after this, no state of the old generation is delivered
             self._gen += 1
 
+    def _check_stall(self) -> bool:
+        """The heartbeat: kill a worker that is silent for ``stall_s`` with samples unanswered
+        (the feeder then restarts it from the newest checkpoint). True when it did."""
+        heard = self._heard_s
+        if not heard or self._heard_index >= self._next - 1:
+            return False
+        if time.monotonic() - heard < self._stall_s:
+            return False
+        proc = self._proc
+        if proc is None or not proc.is_alive():
+            return False
+        self.stats.stalls += 1
+        self.stats.last_error = (
+            f"the estimator worker (pid {proc.pid}) was silent for {self._stall_s:g} s with "
+            f"{self._next - 1 - self._heard_index} samples waiting: restarted"
+        )
+        proc.kill()
+        proc.join(1.0)
+        return True
+
     def _put(self, msg: tuple) -> bool:
         while not self._stopping.is_set():
-            if not self.alive:
+            if not self.alive or self._check_stall():
                 return False
             try:
                 self._in_q.put(msg, timeout=0.2)
@@ -608,7 +661,7 @@ class EstimatorWorker:
     # -- feeder thread -----------------------------------------------------------------------------
     def _feed_loop(self) -> None:
         while not self._stopping.is_set():
-            if not self.alive:
+            if not self.alive or self._check_stall():
                 self._restart()
                 continue
             with self._lock:
@@ -648,6 +701,10 @@ class EstimatorWorker:
             except (OSError, ValueError, EOFError):
                 return
             kind = msg[0]
+            if proc is self._proc and kind != "ready":
+                self._heard_s = time.monotonic()
+                if kind in ("state", "alive") and msg[1] == self._gen or kind == "checkpoint":
+                    self._heard_index = max(self._heard_index, msg[2] if kind != "checkpoint" else msg[1])
             if kind == "state":
                 _, gen, idx, state, recv_time_s, extras = msg
                 with self._gen_lock:

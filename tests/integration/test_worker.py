@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
+import os
+import signal
 import threading
 import time
 
@@ -172,6 +175,40 @@ def test_killed_worker_is_restarted_and_catches_up(tmp_path) -> None:
         np.testing.assert_allclose(state.pos_ned_m, expected.pos_ned_m, rtol=1e-12)
         assert history.base > 0, "a live history is trimmed below the older kept checkpoint"
     finally:
+        worker.stop()
+
+
+def test_a_hung_worker_is_restarted_from_its_checkpoint() -> None:
+    """kill -STOP on the worker: alive, but no state while input waits → after stall_s it is
+    killed and restarted from the newest checkpoint, and the state is a straight run's (main: alive,
+    no restart, ever further behind)."""
+    samples = flight_samples(4000)
+    history = SampleHistory()
+    got = States()
+    worker = EstimatorWorker(
+        history, on_state=got.on_state, factory=TOY, checkpoint_every=500, stall_s=1.0
+    ).start()
+    try:
+        for s in samples[:2500]:
+            history.append(s)
+        got.wait_for_time(samples[2499].time_s)
+        time.sleep(1.5)  # caught up and idle for longer than stall_s: no input waiting, no restart
+        assert worker.status()["restarts"] == 0
+        pid = worker.pid
+        os.kill(pid, signal.SIGSTOP)
+        t0 = time.monotonic()
+        for s in samples[2500:]:
+            history.append(s)
+        _, state, _ = got.wait_for_time(samples[-1].time_s, timeout_s=30)
+        recovered_s = time.monotonic() - t0
+        status = worker.status()
+        assert worker.pid != pid and status["restarts"] == 1 and status["stalls"] == 1, status
+        assert recovered_s < 1.0 + 5.0, f"recovered after {recovered_s:.1f} s"
+        expected = straight_run(samples, len(samples))
+        np.testing.assert_allclose(state.pos_ned_m, expected.pos_ned_m, rtol=1e-12)
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(pid, signal.SIGKILL)
         worker.stop()
 
 

@@ -27,11 +27,20 @@ class _Terminated(BaseException):
     """SIGTERM, turned into an exception so that the clean-up below runs."""
 
 
+SEND_BUFFER_BYTES = 64 * 1024
+"""The kernel send buffer of each connection (accepted sockets inherit the listener's). Linux's
+autotuning grows it to megabytes, which a websocket client that stopped reading fills for ~44 s at
+the state frames' rate before a send waits — so the hub's 2 s send timeout never fired. With 64 KiB
+(+ uvicorn's 64 KiB write buffer) a send waits after ~1.5 s of unread frames; downloads still move
+64 KiB per round trip (64 MB/s on a LAN)."""
+
+
 def bind_http_socket(host: str, port: int) -> socket.socket:
     """A listening TCP socket on ``host:port`` (0 = any free port); OSError names the address."""
     family = socket.AF_INET6 if ":" in host else socket.AF_INET
     sock = socket.socket(family, socket.SOCK_STREAM)
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, SEND_BUFFER_BYTES)
     try:
         sock.bind((host, port))
     except OSError as exc:
@@ -49,6 +58,8 @@ class StationServer:
         config: what to ingest or replay.
         host, port: where to serve (port 0 = any free port; the real one is :attr:`port`).
         viser: start the viser server and the 3D scene (port = HTTP port + 1 unless busy).
+        viser_host: where viser listens: loopback unless asked otherwise — viser has no token, so
+            ``host="0.0.0.0"`` alone does not open the 3D scene (and its controls) to the network.
         settings: extra :class:`Settings` fields (upload limit, websocket rate, ...).
     """
 
@@ -59,6 +70,7 @@ class StationServer:
         host: str = "127.0.0.1",
         port: int = 8000,
         viser: bool = True,
+        viser_host: str = "127.0.0.1",
         out: TextIO | None = None,
         **settings: Any,
     ) -> None:
@@ -69,6 +81,7 @@ class StationServer:
         self._sock = bind_http_socket(host, port)
         self.port = self._sock.getsockname()[1]
         self.host = host
+        self.viser_host = viser_host
         self._out = out or sys.stdout
         self.viser_server = None
         self.scene = None
@@ -104,7 +117,7 @@ class StationServer:
 
         port = self.port + 1 if self.port < 65535 else 0
         with contextlib.redirect_stdout(sys.stderr):  # viser's banner would come before our URL line
-            self.viser_server = viser.ViserServer(host=self.host, port=port, verbose=False)
+            self.viser_server = viser.ViserServer(host=self.viser_host, port=port, verbose=False)
         from web.scene import RocketScene
 
         try:
@@ -119,7 +132,9 @@ class StationServer:
         print(self.url, file=self._out, flush=True)
         if self.settings.viser_port is not None:
             print(
-                f"3D view (viser): http://{self.host}:{self.settings.viser_port}/", file=self._out, flush=True
+                f"3D view (viser): http://{self.viser_host}:{self.settings.viser_port}/",
+                file=self._out,
+                flush=True,
             )
         if self.settings.token:
             print(

@@ -32,6 +32,12 @@ def add_serving_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--no-viser", action="store_true", help="do not start the viser 3D scene")
     parser.add_argument(
+        "--viser-host",
+        default="127.0.0.1",
+        metavar="ADDR",
+        help="address the viser 3D scene binds (default 127.0.0.1 whatever --host is: viser has no token)",
+    )
+    parser.add_argument(
         "--allow-host",
         action="append",
         default=[],
@@ -60,6 +66,7 @@ def serve(config: StationConfig, args: argparse.Namespace) -> int:
         host=args.host,
         port=args.port,
         viser=not args.no_viser,
+        viser_host=args.viser_host,
         allowed_hosts=tuple(args.allow_host),
         source_hosts=tuple(args.allow_source_host),
     )

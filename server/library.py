@@ -58,6 +58,22 @@ def inside(folder: Path, path: Path) -> bool:
     return True
 
 
+def count_records(path: Path) -> tuple[int, float | None]:
+    """(intact records, duration in s from the first record's timestamp to the last) of a tlog;
+    (0, None) when it is missing or outside a regular file."""
+    from replay.mavio.tlog import iter_frames
+
+    if not path.is_file():
+        return 0, None
+    first = last = None
+    count = 0
+    for ts, *_ in iter_frames(path.read_bytes()):
+        first = ts if first is None else first
+        last = ts
+        count += 1
+    return count, None if first is None else max(0.0, (last - first) / 1e6)
+
+
 def utc_now() -> dt.datetime:
     return dt.datetime.now(dt.UTC).replace(microsecond=0)
 
@@ -73,8 +89,16 @@ class FlightLibrary:
         self._db = sqlite3.connect(self.flights_dir / DB_NAME, check_same_thread=False, isolation_level=None)
         self._db.execute("PRAGMA journal_mode=WAL")
         self._db.execute(_SCHEMA)
-        # A session still "recording" belongs to a server that died: its file is complete to the last flush.
-        self._db.execute("UPDATE flights SET status = 'interrupted' WHERE status = 'recording'")
+        # A session still "recording" belongs to a server that died: its file is complete to the last
+        # flush, and its packets and duration are the file's (the row was last updated at the start).
+        dead = self._db.execute("SELECT id, file FROM flights WHERE status = 'recording'").fetchall()
+        for flight_id, rel in dead:
+            packets, duration_s = count_records(self.flights_dir / rel)
+            self._db.execute(
+                "UPDATE flights SET status = 'interrupted', packets = ?, "
+                "duration_s = COALESCE(?, duration_s) WHERE id = ?",
+                (packets, duration_s, flight_id),
+            )
 
     def close(self) -> None:
         with self._lock:

@@ -11,7 +11,7 @@ from fastapi.responses import FileResponse
 from starlette.concurrency import run_in_threadpool
 from starlette.datastructures import UploadFile
 
-from server.api.deps import Control, SettingsDep, StationDep
+from server.api.deps import SettingsDep, StationDep
 from server.exports import write_estimates_csv, write_kml
 from server.frames import json_safe
 from server.library import FlightLibrary
@@ -34,7 +34,7 @@ def _with_urls(row: dict) -> dict:
 
 def _flight(station, flight_id: int) -> tuple[dict, Path]:
     lib = _library(station)
-    row = lib.get(flight_id)
+    row = lib.get(flight_id) if 0 < flight_id < 1 << 63 else None  # (SQLite's ids are 64-bit)
     if row is None:
         raise HTTPException(404, f"no flight with id {flight_id}")
     try:
@@ -100,7 +100,7 @@ async def download_csv(flight_id: int, station: StationDep, settings: SettingsDe
     return FileResponse(out, media_type="text/csv", filename=f"{Path(row['file']).stem}.est.csv")
 
 
-@router.post("", status_code=201, dependencies=[Control])
+@router.post("", status_code=201)
 async def upload_flight(
     request: Request, station: StationDep, settings: SettingsDep, name: str | None = None
 ):

@@ -125,6 +125,19 @@ def test_library_rows_survive_a_restart_and_interrupted_sessions_are_marked(tmp_
         lib.add(file=tmp_path.parent / "elsewhere.tlog", source="x", status="uploaded")
 
 
+def test_an_interrupted_session_gets_its_packets_and_duration_from_its_file(tmp_path: Path) -> None:
+    lib = FlightLibrary(tmp_path)
+    f = tmp_path / "killed.tlog"
+    n = write_tlog(f, pad_stream(2.0))
+    fid = lib.add(file=f, source="udpin:0.0.0.0:14550", status="recording")
+    lib.update(fid, packets=17)  # what the row said when the server was killed
+    lib.close()
+    row = FlightLibrary(tmp_path).get(fid)
+    times = [ts for ts, _ in read_tlog_raw(f)]
+    assert row["status"] == "interrupted" and row["packets"] == n > 17
+    assert row["duration_s"] == pytest.approx((times[-1] - times[0]) / 1e6)
+
+
 @pytest.mark.parametrize(
     ("name", "safe"),
     [

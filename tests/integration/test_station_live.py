@@ -292,6 +292,7 @@ def test_uploads_are_limited_sanitised_and_checked(tmp_path) -> None:
         kml = c.get(row["urls"]["kml"])
         assert kml.status_code == 200 and "<LineString>" in kml.text
         assert c.get("/api/flights/999/tlog").status_code == 404
+        assert c.get("/api/flights/99999999999999999999/tlog").status_code == 404  # past SQLite's 64 bits
 
 
 def test_concurrent_status_requests_do_not_disturb_ingest(tmp_path) -> None:

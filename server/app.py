@@ -18,7 +18,7 @@ from server.api import calibration, flights, replay, sources, status
 from server.api.deps import TOKEN_COOKIE
 from server.hub import TelemetryHub
 from server.security import install_security
-from server.settings import Settings, origin_allowed, token_ok
+from server.settings import Settings, token_ok
 from server.station import Station
 
 PLACEHOLDER_PAGE = """<!doctype html>
@@ -66,11 +66,7 @@ def create_app(
 
     @app.websocket("/ws/telemetry")
     async def telemetry(websocket: WebSocket, rate_hz: float | None = None) -> None:
-        origin = websocket.headers.get("origin")
-        if not origin_allowed(origin, websocket.headers.get("host"), settings.allowed_origins):
-            await websocket.close(code=1008, reason="origin not allowed")
-            return
-        await websocket.accept()
+        await websocket.accept()  # Host and Origin were checked by the guard (server/security.py)
         await hub.serve(websocket, rate_hz=rate_hz)
 
     index = settings.static_dir / "index.html"

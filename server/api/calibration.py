@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from fastapi import APIRouter, HTTPException
 
-from server.api.deps import Control, StationDep
+from server.api.deps import StationDep
 from server.frames import json_safe
 
 router = APIRouter(prefix="/calibration", tags=["calibration"])
@@ -34,18 +34,18 @@ def live(station: StationDep) -> dict:
     return json_safe(body)
 
 
-@router.post("/reset", dependencies=[Control])
+@router.post("/reset")
 def reset(station: StationDep) -> dict:
     station.calibration_live.reset()
     return {"reset": True, "active": _active(station)}
 
 
-@router.post("/solve", dependencies=[Control])
+@router.post("/solve")
 def solve(station: StationDep) -> dict:
     return json_safe(station.calibration_live.solve())
 
 
-@router.post("/save", dependencies=[Control])
+@router.post("/save")
 def save(station: StationDep) -> dict:
     folder = station.flights_dir / "calibrations"
     try:

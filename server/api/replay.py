@@ -7,7 +7,7 @@ from collections.abc import Callable
 from fastapi import APIRouter, HTTPException
 from pydantic import BaseModel
 
-from server.api.deps import Control, StationDep
+from server.api.deps import StationDep
 from server.frames import json_safe
 
 router = APIRouter(prefix="/replay", tags=["replay"])
@@ -45,26 +45,26 @@ def replay_state(station: StationDep) -> dict:
     return json_safe(snap | {"events": station.jump_events()})
 
 
-@router.post("/play", dependencies=[Control])
+@router.post("/play")
 def play(station: StationDep) -> dict:
     return _control(station.play)
 
 
-@router.post("/pause", dependencies=[Control])
+@router.post("/pause")
 def pause(station: StationDep) -> dict:
     return _control(station.pause)
 
 
-@router.post("/seek", dependencies=[Control])
+@router.post("/seek")
 def seek(body: SeekBody, station: StationDep) -> dict:
     return _control(lambda: station.seek(body.time_s))
 
 
-@router.post("/speed", dependencies=[Control])
+@router.post("/speed")
 def speed(body: SpeedBody, station: StationDep) -> dict:
     return _control(lambda: station.set_speed(body.speed))
 
 
-@router.post("/jump", dependencies=[Control])
+@router.post("/jump")
 def jump(body: JumpBody, station: StationDep) -> dict:
     return _control(lambda: station.jump(body.event, lead_s=body.lead_s))

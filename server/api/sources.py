@@ -10,7 +10,7 @@ from __future__ import annotations
 from fastapi import APIRouter, HTTPException, Request, Response
 from pydantic import BaseModel
 
-from server.api.deps import Control, StationDep
+from server.api.deps import StationDep
 from server.security import SourcePolicy, SourceRefused
 
 router = APIRouter(prefix="/sources", tags=["sources"])
@@ -25,7 +25,7 @@ def list_sources(station: StationDep) -> dict:
     return {"sources": station.status()["sources"]}
 
 
-@router.post("", status_code=201, dependencies=[Control])
+@router.post("", status_code=201)
 def add_source(body: SourceBody, station: StationDep, request: Request) -> dict:
     if station.mode == "replay":
         raise HTTPException(409, "this station is replaying a recording; live sources cannot be added")
@@ -40,7 +40,7 @@ def add_source(body: SourceBody, station: StationDep, request: Request) -> dict:
             raise HTTPException(400, str(exc)) from None
 
 
-@router.delete("/{source_id}", status_code=204, dependencies=[Control])
+@router.delete("/{source_id}", status_code=204)
 def remove_source(source_id: int, station: StationDep) -> Response:
     if not station.remove_source(source_id):
         raise HTTPException(404, f"no source with id {source_id}")

@@ -16,6 +16,7 @@ from fastapi.staticfiles import StaticFiles
 
 from server.api import calibration, flights, replay, sources, status
 from server.api.deps import TOKEN_COOKIE
+from server.export_jobs import ExportJobs
 from server.hub import TelemetryHub
 from server.security import install_security
 from server.settings import Settings, token_ok
@@ -48,7 +49,10 @@ def create_app(
         hub.bind_loop(asyncio.get_running_loop())
         if on_startup is not None:
             on_startup()
-        yield
+        try:
+            yield
+        finally:
+            app.state.exports.close()
 
     app = FastAPI(
         title="Apogee ground station",
@@ -60,6 +64,7 @@ def create_app(
     app.state.station = station
     app.state.settings = settings
     app.state.hub = hub
+    app.state.exports = ExportJobs()
     install_security(app, settings, station.config.sources)
     for module in (status, sources, replay, flights, calibration):
         app.include_router(module.router, prefix="/api")

@@ -46,10 +46,8 @@ def _flight(station, flight_id: int) -> tuple[dict, Path]:
     return row, path
 
 
-def _export_path(station, settings, row: dict, suffix: str) -> Path:
-    folder = settings.exports_dir or (_library(station).flights_dir / "exports")
-    folder.mkdir(parents=True, exist_ok=True)
-    return folder / f"flight-{row['id']}{suffix}"
+def _exports_folder(station, settings) -> Path:
+    return settings.exports_dir or (_library(station).flights_dir / "exports")
 
 
 @router.get("")
@@ -69,34 +67,34 @@ def download_tlog(flight_id: int, station: StationDep) -> FileResponse:
     return FileResponse(path, media_type="application/octet-stream", filename=Path(row["file"]).name)
 
 
-def _fresh(export: Path, source: Path, row: dict) -> bool:
-    return (
-        row["status"] != "recording" and export.is_file() and export.stat().st_mtime >= source.stat().st_mtime
-    )
-
-
 @router.get("/{flight_id}/kml")
-async def download_kml(flight_id: int, station: StationDep, settings: SettingsDep) -> FileResponse:
+async def download_kml(
+    flight_id: int, request: Request, station: StationDep, settings: SettingsDep
+) -> FileResponse:
     row, path = _flight(station, flight_id)
-    out = _export_path(station, settings, row, ".kml")
-    if not _fresh(out, path, row):
-        await run_in_threadpool(write_kml, path, out, name=Path(row["file"]).stem)
+    jobs = request.app.state.exports
+    out = await jobs.get(
+        write_kml, path, _exports_folder(station, settings), row["id"], ".kml", name=Path(row["file"]).stem
+    )
     return FileResponse(
         out, media_type="application/vnd.google-earth.kml+xml", filename=f"{Path(row['file']).stem}.kml"
     )
 
 
 @router.get("/{flight_id}/csv")
-async def download_csv(flight_id: int, station: StationDep, settings: SettingsDep) -> FileResponse:
+async def download_csv(
+    flight_id: int, request: Request, station: StationDep, settings: SettingsDep
+) -> FileResponse:
+    """The headless estimate of the flight as est.csv: computed once per revision of its tlog, in
+    the export process (server/export_jobs.py), off the live path."""
     row, path = _flight(station, flight_id)
-    out = _export_path(station, settings, row, ".csv")
-    if not _fresh(out, path, row):
-        try:
-            await run_in_threadpool(write_estimates_csv, path, out)
-        except ImportError as exc:
-            raise HTTPException(503, f"estimates are not available in this build: {exc}") from None
-        except ValueError as exc:
-            raise HTTPException(422, f"flight {flight_id}: cannot estimate: {exc}") from None
+    jobs = request.app.state.exports
+    try:
+        out = await jobs.get(write_estimates_csv, path, _exports_folder(station, settings), row["id"], ".csv")
+    except ImportError as exc:
+        raise HTTPException(503, f"estimates are not available in this build: {exc}") from None
+    except ValueError as exc:
+        raise HTTPException(422, f"flight {flight_id}: cannot estimate: {exc}") from None
     return FileResponse(out, media_type="text/csv", filename=f"{Path(row['file']).stem}.est.csv")
 
 

@@ -3,6 +3,7 @@ a hung estimator worker."""
 
 from __future__ import annotations
 
+import os
 import socket
 import time
 
@@ -64,3 +65,36 @@ def test_a_stalled_websocket_client_is_dropped_after_the_send_timeout(tmp_path) 
         sender.wait()
     print(f"stalled client dropped after {dropped_after_s:.1f} s")
     assert dropped_after_s < 10.0, f"dropped after {dropped_after_s:.1f} s"  # measured 5.8 s; main: ~44 s
+
+
+def test_a_csv_export_is_computed_once_per_revision_off_the_live_path(tmp_path) -> None:
+    """4 parallel downloads of one flight's CSV: one computation, in the export process, the
+    others wait for it; a 5th is served from disk; the file growing is a new revision."""
+    import concurrent.futures as cf
+
+    import httpx
+
+    tlog = tmp_path / "pad.tlog"
+    write_tlog(tlog, boost_stream(6.0))
+    config = StationConfig(
+        sources=("udpin:127.0.0.1:0",), flights_dir=tmp_path / "flights", estimator_factory=TOY
+    )
+    with running_station(config) as gs:
+        c = httpx.Client(base_url=gs.url, timeout=120)
+        row = c.post("/api/flights?name=pad.tlog", content=tlog.read_bytes()).json()
+        jobs = gs.app.state.exports
+        with cf.ThreadPoolExecutor(4) as pool:
+            answers = list(pool.map(lambda _: c.get(row["urls"]["csv"]), range(4)))
+        assert [a.status_code for a in answers] == [200] * 4, answers[0].text
+        assert len({a.content for a in answers}) == 1 and answers[0].text.startswith("time_s,")
+        assert jobs.computed == 1, "concurrent requests wait for the one computation"
+        assert c.get(row["urls"]["csv"]).content == answers[0].content and jobs.computed == 1
+        stored = tmp_path / "flights" / row["file"]
+        with open(stored, "ab") as f:  # the flight grew (a recording): a new revision
+            f.write(tlog.read_bytes()[:2000])
+        assert c.get(row["urls"]["csv"]).status_code == 200 and jobs.computed == 2
+        exports = sorted(p.name for p in (tmp_path / "flights" / "exports").iterdir())
+        assert len([n for n in exports if n.endswith(".csv")]) == 1, exports
+        assert c.get(row["urls"]["kml"]).status_code == 200 and jobs.computed == 3
+        pids = {p.pid for p in jobs._executor()._processes.values()}
+        assert pids and os.getpid() not in pids, "computed in the export process"

@@ -12,7 +12,7 @@ import httpx
 import pytest
 from mavtools import read_tlog_raw, write_tlog
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
-from stationkit import FrameReader, running_station, send_tlog, ws_url
+from stationkit import FrameReader, running_station, send_tlog, wait_until, ws_url
 
 from server.station import StationConfig
 
@@ -35,23 +35,25 @@ def forged_imu(time_usec: int, xacc: float = 0.0) -> bytes:
     return bytes(msg.pack(mav))
 
 
-def with_forgeries(src, dst, flight, *, at_s: float, ahead_s: float = 0.0, huge: int = 0) -> None:
-    """``src``'s records, with forged packets after the first record past vehicle time ``at_s``:
-    one stamped ``ahead_s`` ahead (if > 0) and ``huge`` with xacc = 1e38, one every 10th record."""
+def with_forgeries(src, dst, *, at_s: float, ahead_s: float = 0.0, huge: int = 0) -> None:
+    """``src``'s records, with forged packets after the vehicle's IMU time passed ``at_s``: one
+    stamped ``ahead_s`` past it (if > 0), and ``huge`` with xacc = 1e38 (1 µs after a real IMU
+    sample, after every 10th one)."""
     records = read_tlog_raw(src)
     t0 = records[0][0]
-    start = int(round(flight.log.imu_time_s[0] * 1e6))
-    out, forged = [], 0
+    mav = mavlink.MAVLink(None)
+    out, forged, imu_seen = [], 0, 0
     for ts, raw in records:
         out.append(((ts - t0) * 1e-6, raw))
-        vehicle_us = start + (ts - t0)
-        if vehicle_us < at_s * 1e6:
+        msg = mav.parse_char(raw)
+        if msg is None or msg.get_type() != "HIGHRES_IMU" or msg.time_usec < at_s * 1e6:
             continue
+        imu_seen += 1
         if ahead_s > 0 and forged == 0:
-            out.append(((ts - t0) * 1e-6, forged_imu(vehicle_us + int(ahead_s * 1e6))))
+            out.append(((ts - t0) * 1e-6, forged_imu(msg.time_usec + int(ahead_s * 1e6))))
             forged = 1
-        if huge and len(out) % 10 == 0:
-            out.append(((ts - t0) * 1e-6, forged_imu(vehicle_us + 1, xacc=1e38)))
+        if huge and imu_seen % 10 == 0:
+            out.append(((ts - t0) * 1e-6, forged_imu(msg.time_usec + 1, xacc=1e38)))
             huge -= 1
     write_tlog(dst, out)
 
@@ -63,24 +65,25 @@ def test_forged_vehicle_packets_do_not_steer_the_live_estimate(tmp_path, simulat
     truth = flight.truth.events
     tlog = tmp_path / "forged.tlog"
     if attack == "future":  # mid-boost: the state froze at 'apogee' on main
-        with_forgeries(clean, tlog, flight, at_s=truth["liftoff_s"] + 1.0, ahead_s=1000.0)
+        with_forgeries(clean, tlog, at_s=truth["liftoff_s"] + 1.0, ahead_s=1000.0)
     else:
-        with_forgeries(clean, tlog, flight, at_s=truth["liftoff_s"] + 1.0, huge=100)
+        with_forgeries(clean, tlog, at_s=truth["liftoff_s"] + 1.0, huge=100)
     last_t = float(flight.log.imu_time_s[-1])
     config = StationConfig(sources=("udpin:127.0.0.1:0",), flights_dir=tmp_path / "flights")
     with running_station(config) as gs:
         reader = FrameReader(ws_url(gs))
-        sender = send_tlog(tlog, gs.station.sources[1].address[1], speed=10.0)
+        sender = send_tlog(tlog, gs.station.sources[1].address[1], speed=4.0)
         assert sender.wait(60) == 0
-        final = reader.wait_for(
-            lambda f: f["type"] == "state" and abs(f["time_s"] - last_t) < 1e-6, timeout_s=60
-        )
+        # the worker has answered every sample received (UDP may lose a few on a loaded machine)
+        wait_until(lambda: gs.station.worker.last_state_index >= len(gs.station.history) - 1, timeout_s=60)
         status = httpx.get(gs.url + "api/status").json()
+        final = reader.wait_for(lambda f: f["type"] == "state" and f["time_s"] >= status["time_s"] - 1e-3)
         reader.close()
     sanity = status["sanity"]
     if attack == "future":
         assert sanity["ahead"] == {"imu": 1, "gps": 0, "baro": 0} and sanity["dropped"] == 1, sanity
     else:
         assert sanity["out_of_range"] == {"imu": 100, "gps": 0, "baro": 0} and sanity["dropped"] == 100
+    assert final["time_s"] > last_t - 5.0, "the state follows the vehicle's clock to the end"
     assert final["phase"] == "landed" and status["phase"] == "landed"
     assert final["max_altitude_m"] == pytest.approx(truth["apogee_m"], rel=0.05)

@@ -8,6 +8,8 @@ them and counts them in /api/status; the estimate reaches the end of the flight 
 
 from __future__ import annotations
 
+import time
+
 import httpx
 import pytest
 from mavtools import read_tlog_raw, write_tlog
@@ -58,6 +60,15 @@ def with_forgeries(src, dst, *, at_s: float, ahead_s: float = 0.0, huge: int = 0
     write_tlog(dst, out)
 
 
+def settled(gs, quiet_s: float = 1.0) -> bool:
+    """No new packet for ``quiet_s`` and the worker has answered the last sample."""
+    before = gs.station.dispatched
+    time.sleep(quiet_s)
+    return (
+        gs.station.dispatched == before and gs.station.worker.last_state_index >= len(gs.station.history) - 1
+    )
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("attack", ["future", "huge"])
 def test_forged_vehicle_packets_do_not_steer_the_live_estimate(tmp_path, simulated, attack) -> None:
@@ -74,8 +85,9 @@ def test_forged_vehicle_packets_do_not_steer_the_live_estimate(tmp_path, simulat
         reader = FrameReader(ws_url(gs))
         sender = send_tlog(tlog, gs.station.sources[1].address[1], speed=4.0)
         assert sender.wait(60) == 0
-        # the worker has answered every sample received (UDP may lose a few on a loaded machine)
-        wait_until(lambda: gs.station.worker.last_state_index >= len(gs.station.history) - 1, timeout_s=60)
+        # every packet received is dispatched and every sample answered by the worker (on a loaded
+        # machine UDP may lose a few, and the dispatcher may still be working through its queue)
+        wait_until(lambda: settled(gs), timeout_s=60, what="the station settled")
         status = httpx.get(gs.url + "api/status").json()
         final = reader.wait_for(lambda f: f["type"] == "state" and f["time_s"] >= status["time_s"] - 1e-3)
         reader.close()

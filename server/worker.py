@@ -13,9 +13,11 @@ each tagged with its first index and a *generation*), the worker returns
   decimates per client, and builds a frame only for the states it sends),
 * ``events``: the estimator's flight events whenever they change,
 * ``checkpoint``: the pickled estimator every ``checkpoint_every`` samples,
-* ``alive``: the index of the last sample processed, when no other message said so for
-  ``_ALIVE_S`` (while working) or on going idle — the station's heartbeat: no message for
-  ``stall_s`` while samples wait → the worker is hung (``kill -STOP``, a deadlock) and is restarted.
+* ``alive``: every ``_ALIVE_S`` from a thread of its own — the station's heartbeat. It goes on
+  while the estimator computes, numba's compile included (llvmlite releases the GIL), so a long
+  first compile is never taken for a hang; a stopped process (``kill -STOP``) or one whose GIL is
+  held for good sends nothing, and after ``stall_s`` of silence it is killed and restarted from
+  the newest checkpoint.
 
 Checkpoints make two things cheap and exact: a *seek* in a replay (load the latest checkpoint at or
 before the target, re-run the samples from there to the target without emitting, then go on —
@@ -52,7 +54,7 @@ if TYPE_CHECKING:
 DEFAULT_FACTORY = "estimator.filter:Estimator"
 _PARENT_CHECK_S = 0.5
 _ALIVE_S = 0.5
-"""The worker says how far it got at least this often while it has samples (and on going idle)."""
+"""The worker's heartbeat period (s)."""
 
 
 @runtime_checkable
@@ -196,6 +198,18 @@ def _axis(est: WorkerEstimator) -> list[float] | None:
         return None
 
 
+def _heartbeat(out_q: PipeQueue) -> None:
+    """The worker's heartbeat thread: ``("alive",)`` every ``_ALIVE_S`` until the pipe closes."""
+    while True:
+        time.sleep(_ALIVE_S)
+        try:
+            out_q.put(("alive",), timeout=_ALIVE_S)
+        except queue.Full:
+            continue  # the pipe is full (the station is slow to read): it hears the states anyway
+        except (OSError, ValueError, EOFError):
+            return
+
+
 def worker_main(
     in_q: Connection | PipeQueue,
     out_q: Connection | PipeQueue,
@@ -228,10 +242,9 @@ def worker_main(
     gc.freeze()  # imports and the estimator live as long as the process: out of the collector's passes
     gc.callbacks.append(_freeze_after_full_collection)
     out_q.put(("ready", os.getpid()))
+    threading.Thread(target=_heartbeat, args=(out_q,), name="heartbeat", daemon=True).start()
     gen = 0
     processed = -1
-    acked = -1  # the newest sample index a message to the station carried
-    acked_s = time.monotonic()
     max_altitude_m = -math.inf
     latest: RateCap[tuple] = RateCap(min_emit_period_s)  # (idx, state, recv_time_s, extras) not yet sent
     last_phase = None
@@ -254,9 +267,6 @@ def worker_main(
             pending = latest.take(time.monotonic()) if may_emit else None
             if pending is not None:
                 out_q.put(("state", gen, *pending))
-            if processed > acked:  # idle: say how far it got (the station's heartbeat)
-                out_q.put(("alive", gen, processed))
-                acked, acked_s = processed, time.monotonic()
             continue
         kind = msg[0]
         if kind == "stop":
@@ -313,9 +323,6 @@ def worker_main(
             last_events = events
             out_q.put(("events", gen, events))
         if not may_emit or not latest.pending:
-            if time.monotonic() - acked_s > _ALIVE_S:  # a catch-up without states: still heard
-                out_q.put(("alive", gen, processed))
-                acked, acked_s = processed, time.monotonic()
             continue
         # Behind (more input waiting): one state per emit_period_s; caught up: at once, capped at
         # min_emit_period_s; a phase change: at once.
@@ -324,10 +331,6 @@ def worker_main(
         pending = latest.take_now(now) if phase_changed else latest.take(now, min(period_s, emit_period_s))
         if pending is not None:
             out_q.put(("state", gen, *pending))
-            acked, acked_s = pending[0], now
-        elif now - acked_s > _ALIVE_S:
-            out_q.put(("alive", gen, processed))
-            acked, acked_s = processed, now
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -421,9 +424,9 @@ class EstimatorWorker:
         emit_period_s: while the worker is behind its input, one state per this period.
         min_emit_period_s: once caught up, each new state is sent at once, at most one per this.
         keep_history: False (live) lets the history be trimmed below the older kept checkpoint.
-        stall_s: the heartbeat: once the worker has answered a first batch, no message from it for
-            this long while samples it was sent wait for an answer means it is hung (stopped,
-            deadlocked): it is killed and restarted from the newest checkpoint (``stalls``).
+        stall_s: no message from the worker (its heartbeat comes every 0.5 s) for this long means
+            it is hung (stopped, its GIL held for good): it is killed and restarted from the newest
+            checkpoint (``stalls``). Its start-up, until its first message, is not watched.
     """
 
     def __init__(
@@ -483,10 +486,8 @@ class EstimatorWorker:
         self._backoff_s = 0.0
         self._stall_s = stall_s
         self._heard_s = 0.0
-        """When the current process last sent anything (monotonic s); 0 = no answer to a batch yet
-        (its start-up — imports, numba's compile — is not watched)."""
-        self._heard_index = -1
-        """The newest sample index the current process said it processed."""
+        """When the current process last sent anything (monotonic s); 0 = nothing yet (its
+        start-up, the imports, is not watched)."""
 
     # -- public ----------------------------------------------------------------------------------
     def start(self) -> EstimatorWorker:
@@ -577,7 +578,6 @@ class EstimatorWorker:
         out_write.close()
         self._spawned_at = time.monotonic()
         self._heard_s = 0.0
-        self._heard_index = -1
         self.stats.started += 1
         self._receiver = threading.Thread(
             target=self._receive_loop, args=(self._out_q, self._proc), name="estimator-receiver", daemon=True
@@ -617,7 +617,6 @@ class EstimatorWorker:
             blob = None
         self._put(("load", self._gen, idx, blob))
         self._next = idx + 1
-        self._heard_index = idx
         self._catchup_until = target
         self._on_reset()
 
@@ -626,20 +625,18 @@ class EstimatorWorker:
             self._gen += 1
 
     def _check_stall(self) -> bool:
-        """The heartbeat: kill a worker that is silent for ``stall_s`` with samples unanswered
-        (the feeder then restarts it from the newest checkpoint). True when it did."""
+        """The heartbeat (on the receiver thread): kill a worker silent for ``stall_s``; the feeder's
+        blocked write then fails and it restarts the worker from the newest checkpoint."""
         heard = self._heard_s
-        if not heard or self._heard_index >= self._next - 1:
-            return False
-        if time.monotonic() - heard < self._stall_s:
+        if not heard or time.monotonic() - heard < self._stall_s:
             return False
         proc = self._proc
         if proc is None or not proc.is_alive():
             return False
         self.stats.stalls += 1
         self.stats.last_error = (
-            f"the estimator worker (pid {proc.pid}) was silent for {self._stall_s:g} s with "
-            f"{self._next - 1 - self._heard_index} samples waiting: restarted"
+            f"the estimator worker (pid {proc.pid}) was silent for {self._stall_s:g} s "
+            f"({max(0, self._limit() - self._next)} samples not yet sent to it): restarted"
         )
         proc.kill()
         proc.join(1.0)
@@ -647,7 +644,7 @@ class EstimatorWorker:
 
     def _put(self, msg: tuple) -> bool:
         while not self._stopping.is_set():
-            if not self.alive or self._check_stall():
+            if not self.alive:
                 return False
             try:
                 self._in_q.put(msg, timeout=0.2)
@@ -661,7 +658,7 @@ class EstimatorWorker:
     # -- feeder thread -----------------------------------------------------------------------------
     def _feed_loop(self) -> None:
         while not self._stopping.is_set():
-            if not self.alive or self._check_stall():
+            if not self.alive:
                 self._restart()
                 continue
             with self._lock:
@@ -697,14 +694,14 @@ class EstimatorWorker:
             except queue.Empty:
                 if not proc.is_alive():
                     return
+                if proc is self._proc:
+                    self._check_stall()  # here, not on the feeder: its write to a full pipe blocks
                 continue
             except (OSError, ValueError, EOFError):
                 return
             kind = msg[0]
-            if proc is self._proc and kind != "ready":
+            if proc is self._proc:
                 self._heard_s = time.monotonic()
-                if kind in ("state", "alive") and msg[1] == self._gen or kind == "checkpoint":
-                    self._heard_index = max(self._heard_index, msg[2] if kind != "checkpoint" else msg[1])
             if kind == "state":
                 _, gen, idx, state, recv_time_s, extras = msg
                 with self._gen_lock:

@@ -179,9 +179,9 @@ def test_killed_worker_is_restarted_and_catches_up(tmp_path) -> None:
 
 
 def test_a_hung_worker_is_restarted_from_its_checkpoint() -> None:
-    """kill -STOP on the worker: alive, but no state while input waits → after stall_s it is
-    killed and restarted from the newest checkpoint, and the state is a straight run's (main: alive,
-    no restart, ever further behind)."""
+    """kill -STOP on the worker: its heartbeat stops → after stall_s it is killed and restarted
+    from the newest checkpoint, and the state is a straight run's (main: alive, no restart, ever
+    further behind)."""
     samples = flight_samples(4000)
     history = SampleHistory()
     got = States()
@@ -192,7 +192,7 @@ def test_a_hung_worker_is_restarted_from_its_checkpoint() -> None:
         for s in samples[:2500]:
             history.append(s)
         got.wait_for_time(samples[2499].time_s)
-        time.sleep(1.5)  # caught up and idle for longer than stall_s: no input waiting, no restart
+        time.sleep(1.5)  # caught up and idle for longer than stall_s: the heartbeat goes on, no restart
         assert worker.status()["restarts"] == 0
         pid = worker.pid
         os.kill(pid, signal.SIGSTOP)

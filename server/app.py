@@ -16,9 +16,10 @@ from fastapi.staticfiles import StaticFiles
 
 from server.api import calibration, flights, replay, sources, status
 from server.api.deps import TOKEN_COOKIE
+from server.export_jobs import ExportJobs
 from server.hub import TelemetryHub
 from server.security import install_security
-from server.settings import Settings, origin_allowed, token_ok
+from server.settings import Settings, token_ok
 from server.station import Station
 
 PLACEHOLDER_PAGE = """<!doctype html>
@@ -48,7 +49,10 @@ def create_app(
         hub.bind_loop(asyncio.get_running_loop())
         if on_startup is not None:
             on_startup()
-        yield
+        try:
+            yield
+        finally:
+            app.state.exports.close()
 
     app = FastAPI(
         title="Apogee ground station",
@@ -60,17 +64,14 @@ def create_app(
     app.state.station = station
     app.state.settings = settings
     app.state.hub = hub
+    app.state.exports = ExportJobs()
     install_security(app, settings, station.config.sources)
     for module in (status, sources, replay, flights, calibration):
         app.include_router(module.router, prefix="/api")
 
     @app.websocket("/ws/telemetry")
     async def telemetry(websocket: WebSocket, rate_hz: float | None = None) -> None:
-        origin = websocket.headers.get("origin")
-        if not origin_allowed(origin, websocket.headers.get("host"), settings.allowed_origins):
-            await websocket.close(code=1008, reason="origin not allowed")
-            return
-        await websocket.accept()
+        await websocket.accept()  # Host and Origin were checked by the guard (server/security.py)
         await hub.serve(websocket, rate_hz=rate_hz)
 
     index = settings.static_dir / "index.html"

@@ -12,7 +12,12 @@ each tagged with its first index and a *generation*), the worker returns
   is every state, each sent the moment it is made: nothing is held back for a timer (the hub
   decimates per client, and builds a frame only for the states it sends),
 * ``events``: the estimator's flight events whenever they change,
-* ``checkpoint``: the pickled estimator every ``checkpoint_every`` samples.
+* ``checkpoint``: the pickled estimator every ``checkpoint_every`` samples,
+* ``alive``: every ``_ALIVE_S`` from a thread of its own — the station's heartbeat. It goes on
+  while the estimator computes, numba's compile included (llvmlite releases the GIL), so a long
+  first compile is never taken for a hang; a stopped process (``kill -STOP``) or one whose GIL is
+  held for good sends nothing, and after ``stall_s`` of silence it is killed and restarted from
+  the newest checkpoint.
 
 Checkpoints make two things cheap and exact: a *seek* in a replay (load the latest checkpoint at or
 before the target, re-run the samples from there to the target without emitting, then go on —
@@ -48,6 +53,8 @@ if TYPE_CHECKING:
 
 DEFAULT_FACTORY = "estimator.filter:Estimator"
 _PARENT_CHECK_S = 0.5
+_ALIVE_S = 0.5
+"""The worker's heartbeat period (s)."""
 
 
 @runtime_checkable
@@ -191,6 +198,18 @@ def _axis(est: WorkerEstimator) -> list[float] | None:
         return None
 
 
+def _heartbeat(out_q: PipeQueue) -> None:
+    """The worker's heartbeat thread: ``("alive",)`` every ``_ALIVE_S`` until the pipe closes."""
+    while True:
+        time.sleep(_ALIVE_S)
+        try:
+            out_q.put(("alive",), timeout=_ALIVE_S)
+        except queue.Full:
+            continue  # the pipe is full (the station is slow to read): it hears the states anyway
+        except (OSError, ValueError, EOFError):
+            return
+
+
 def worker_main(
     in_q: Connection | PipeQueue,
     out_q: Connection | PipeQueue,
@@ -223,6 +242,7 @@ def worker_main(
     gc.freeze()  # imports and the estimator live as long as the process: out of the collector's passes
     gc.callbacks.append(_freeze_after_full_collection)
     out_q.put(("ready", os.getpid()))
+    threading.Thread(target=_heartbeat, args=(out_q,), name="heartbeat", daemon=True).start()
     gen = 0
     processed = -1
     max_altitude_m = -math.inf
@@ -386,6 +406,8 @@ class WorkerStats:
     checkpoints: int = 0
     checkpoint_note: str | None = None
     gaps: int = 0
+    stalls: int = 0
+    """Workers killed by the heartbeat (silent with samples waiting), then restarted."""
 
 
 class EstimatorWorker:
@@ -402,6 +424,9 @@ class EstimatorWorker:
         emit_period_s: while the worker is behind its input, one state per this period.
         min_emit_period_s: once caught up, each new state is sent at once, at most one per this.
         keep_history: False (live) lets the history be trimmed below the older kept checkpoint.
+        stall_s: no message from the worker (its heartbeat comes every 0.5 s) for this long means
+            it is hung (stopped, its GIL held for good): it is killed and restarted from the newest
+            checkpoint (``stalls``). Its start-up, until its first message, is not watched.
     """
 
     def __init__(
@@ -422,6 +447,7 @@ class EstimatorWorker:
         checkpoint_every: int = 2000,
         batch: int = 256,
         start_method: str = "spawn",
+        stall_s: float = 5.0,
     ) -> None:
         self.history = history
         self._on_state = on_state
@@ -458,6 +484,10 @@ class EstimatorWorker:
         self.last_state_index = -1
         self._spawned_at = 0.0
         self._backoff_s = 0.0
+        self._stall_s = stall_s
+        self._heard_s = 0.0
+        """When the current process last sent anything (monotonic s); 0 = nothing yet (its
+        start-up, the imports, is not watched)."""
 
     # -- public ----------------------------------------------------------------------------------
     def start(self) -> EstimatorWorker:
@@ -519,6 +549,7 @@ class EstimatorWorker:
             "last_error": s.last_error,
             "checkpoints": len(self._checkpoint_idx),
             "checkpoint_note": s.checkpoint_note,
+            "stalls": s.stalls,
         }
 
     # -- process management ----------------------------------------------------------------------
@@ -546,6 +577,7 @@ class EstimatorWorker:
         in_read.close()  # the worker's ends: closed here, so each side sees EOF when the other goes
         out_write.close()
         self._spawned_at = time.monotonic()
+        self._heard_s = 0.0
         self.stats.started += 1
         self._receiver = threading.Thread(
             target=self._receive_loop, args=(self._out_q, self._proc), name="estimator-receiver", daemon=True
@@ -591,6 +623,24 @@ class EstimatorWorker:
     def _new_generation(self) -> None:
         with self._gen_lock:  # after this, no state of the old generation is delivered
             self._gen += 1
+
+    def _check_stall(self) -> bool:
+        """The heartbeat (on the receiver thread): kill a worker silent for ``stall_s``; the feeder's
+        blocked write then fails and it restarts the worker from the newest checkpoint."""
+        heard = self._heard_s
+        if not heard or time.monotonic() - heard < self._stall_s:
+            return False
+        proc = self._proc
+        if proc is None or not proc.is_alive():
+            return False
+        self.stats.stalls += 1
+        self.stats.last_error = (
+            f"the estimator worker (pid {proc.pid}) was silent for {self._stall_s:g} s "
+            f"({max(0, self._limit() - self._next)} samples not yet sent to it): restarted"
+        )
+        proc.kill()
+        proc.join(1.0)
+        return True
 
     def _put(self, msg: tuple) -> bool:
         while not self._stopping.is_set():
@@ -644,10 +694,14 @@ class EstimatorWorker:
             except queue.Empty:
                 if not proc.is_alive():
                     return
+                if proc is self._proc:
+                    self._check_stall()  # here, not on the feeder: its write to a full pipe blocks
                 continue
             except (OSError, ValueError, EOFError):
                 return
             kind = msg[0]
+            if proc is self._proc:
+                self._heard_s = time.monotonic()
             if kind == "state":
                 _, gen, idx, state, recv_time_s, extras = msg
                 with self._gen_lock:

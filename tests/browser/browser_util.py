@@ -15,6 +15,14 @@ from pathlib import Path
 
 import numpy as np
 
+try:
+    from playwright.sync_api import Error as PlaywrightError
+except ImportError:  # the browser tests skip (conftest) where Playwright is missing
+
+    class PlaywrightError(Exception):
+        """Stands in for Playwright's error where it is not installed."""
+
+
 CHROMIUM = Path(os.environ.get("APOGEE_CHROMIUM", "/usr/bin/chromium"))
 """Debian's Chromium (``APOGEE_CHROMIUM`` overrides the path, e.g. to check the skip/fail logic)."""
 BROWSER_ARGS = [

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from browser_util import nose_mask, rocket_mask, rocket_pixel_count, viser_frame, wait_for
+from browser_util import PlaywrightError, nose_mask, rocket_mask, rocket_pixel_count, viser_frame, wait_for
 
 pytestmark = pytest.mark.browser
 
@@ -287,3 +287,54 @@ def test_upload_lists_the_flight_and_its_tlog_downloads_intact(page, station):
         f"downloaded {len(got)} bytes, recorded {station.tlog.stat().st_size}"
     )
     assert {a.inner_text() for a in row.locator("a.download").all()} == {"tlog", "csv", "kml"}
+
+
+def press(page, locator, hold_ms: int = 100) -> None:
+    """A human's click: the pointer down on the element, held ``hold_ms``, then up."""
+    locator.scroll_into_view_if_needed()
+    box = wait_for(locator.bounding_box, timeout_s=5, what=f"{locator} on screen")
+    page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+    page.mouse.down()
+    page.wait_for_timeout(hold_ms)
+    page.mouse.up()
+
+
+def test_every_jump_button_and_event_takes_a_100ms_press(page, station):
+    """The replay's 5 frames/s must not rebuild what is under the pointer: every press seeks."""
+    post(station, "/api/replay/pause")
+    events = wait_for(
+        lambda: (e := page.evaluate("window.apogee.replayEvents")) and e.get("landing_s") and e,
+        timeout_s=60,
+        what="the recording's events up to landing",
+    )
+    start_s = status(station)["replay"]["start_s"]
+    jumps = page.locator("#jump button")
+    wait_for(lambda: jumps.count() >= 5, what="the jump buttons")
+    targets = [
+        (jumps.nth(i), events[jumps.nth(i).get_attribute("data-event") + "_s"]) for i in range(jumps.count())
+    ]
+    items = page.locator("#event-list li")
+    targets += [(items.nth(i), None) for i in range(items.count())]
+    missed = []
+    for locator, target in targets:
+        name = locator.inner_text()
+        if target is None:  # an event-list item: its time, first of a list (burnout 1)
+            target = events[locator.get_attribute("data-event") + "_s"]
+            if isinstance(target, list):
+                target = target[int(name.split()[1]) - 1 if name.split()[1].isdigit() else 0]
+        if isinstance(target, list):
+            target = target[0]
+        post(station, "/api/replay/seek", {"time_s": start_s})
+        wait_for(
+            lambda: abs(page.evaluate("window.apogee.lastReplay.cursor_s") - start_s) < 0.05, what="reset"
+        )
+        try:
+            press(page, locator)  # an element rebuilt under the pointer fails here or misses the seek
+            wait_for(
+                lambda target=target: abs(page.evaluate("window.apogee.lastReplay.cursor_s") - target) < 0.05,
+                timeout_s=2.0,
+                what=f"{name}",
+            )
+        except (AssertionError, PlaywrightError):
+            missed.append(name)
+    assert not missed, f"{len(missed)} of {len(targets)} 100 ms presses did not seek: {missed}"

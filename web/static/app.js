@@ -328,18 +328,50 @@
     drawTimeline();
   }
 
+  // The flight's own clock: T+ seconds since liftoff (vehicle time while liftoff is unknown), the
+  // same in every browser, however late it was opened.
+  function liftoffTime() {
+    const v = (replayEvents && replayEvents.liftoff_s) ?? events.liftoff_s;
+    return Number.isFinite(v) ? v : null;
+  }
+
+  function flightClock(t) {
+    const t0 = liftoffTime();
+    if (t0 === null) return `${fmt(t, 1)} s`;
+    const d = t - t0;
+    return `T${d < 0 ? "−" : "+"}${Math.abs(d).toFixed(1)} s`;
+  }
+
   function seekTo(t) {
     if (replay) replayCall("/api/replay/seek", { time_s: t });
+  }
+
+  // Keep one element per key between messages: made once, updated in place, removed when gone.
+  // A button rebuilt under a press loses the click (mousedown and mouseup on different elements).
+  function keyed(parent, items, keyOf, make, update) {
+    const old = new Map();
+    for (const n of parent.querySelectorAll(":scope > [data-key]")) old.set(n.dataset.key, n);
+    const els = items.map((item) => {
+      const k = keyOf(item);
+      let el = old.get(k);
+      if (el) old.delete(k);
+      else { el = make(item); el.dataset.key = k; }
+      el.item = item;
+      update(el, item);
+      return el;
+    });
+    old.forEach((n) => n.remove());
+    const now = [...parent.querySelectorAll(":scope > [data-key]")];
+    if (now.length !== els.length || now.some((n, i) => n !== els[i])) els.forEach((el) => parent.appendChild(el));
+  }
+
+  function setElText(el, text) {
+    if (el.textContent !== text) el.textContent = text;
   }
 
   function drawTimeline() {
     const bar = $("timeline");
     const range = timeRange();
-    bar.querySelectorAll(".tl-event").forEach((n) => n.remove());
-    const ul = $("event-list");
-    ul.textContent = "";
-    const jump = $("jump");
-    jump.textContent = "";
     const list = eventList();
     // Two label rows; a label that would overlap both rows' last labels is left off (the list names it).
     const width = bar.clientWidth || 300;
@@ -349,39 +381,40 @@
       ev.row = rowEnds[0] <= px ? 0 : rowEnds[1] <= px ? 1 : -1;
       if (ev.row >= 0) rowEnds[ev.row] = px + 7 * ev.label.length + 10;
     }
-    for (const ev of list) {
+    keyed($("event-list"), list, (ev) => ev.label, (ev) => {
       const li = document.createElement("li");
       li.dataset.event = ev.name;
-      li.textContent = `${ev.label} ${fmt(ev.t - (range ? range[0] : 0), 1)} s`;
-      li.onclick = () => seekTo(ev.t);
-      ul.appendChild(li);
-      if (range) {
-        const mark = document.createElement("div");
-        mark.className = "tl-event";
-        mark.dataset.event = ev.name;
-        const x = (100 * (ev.t - range[0])) / (range[1] - range[0]);
-        mark.style.left = `${x}%`;
-        const label = document.createElement("span");
-        label.textContent = ev.label;
-        label.style.top = ev.row ? "17px" : "2px";
-        if (ev.row < 0) label.hidden = true;
-        if (x > 75) { label.style.left = "auto"; label.style.right = "5px"; }
-        mark.appendChild(label);
-        mark.onclick = (e) => { e.stopPropagation(); seekTo(ev.t); };
-        bar.appendChild(mark);
-      }
-    }
+      li.onclick = () => seekTo(li.item.t);
+      return li;
+    }, (li, ev) => setElText(li, `${ev.label} ${flightClock(ev.t)}`));
+    keyed(bar, range ? list : [], (ev) => ev.label, (ev) => {
+      const mark = document.createElement("div");
+      mark.className = "tl-event";
+      mark.dataset.event = ev.name;
+      mark.appendChild(document.createElement("span"));
+      mark.onclick = (e) => { e.stopPropagation(); seekTo(mark.item.t); };
+      return mark;
+    }, (mark, ev) => {
+      const x = (100 * (ev.t - range[0])) / (range[1] - range[0]);
+      const left = `${x}%`;
+      if (mark.style.left !== left) mark.style.left = left;
+      const label = mark.firstChild;
+      setElText(label, ev.label);
+      label.style.top = ev.row ? "17px" : "2px";
+      label.hidden = ev.row < 0;
+      label.style.left = x > 75 ? "auto" : "";
+      label.style.right = x > 75 ? "5px" : "";
+    });
     const seen = new Set();
-    for (const ev of list) {
-      if (seen.has(ev.name)) continue;
-      seen.add(ev.name);
+    const names = list.filter((ev) => !seen.has(ev.name) && seen.add(ev.name)).map((ev) => ev.name);
+    keyed($("jump"), names, (name) => name, (name) => {
       const b = document.createElement("button");
       b.type = "button";
-      b.dataset.event = ev.name;
-      b.textContent = `⇥ ${ev.name}`;
-      b.onclick = () => replayCall("/api/replay/jump", { event: ev.name });
-      jump.appendChild(b);
-    }
+      b.dataset.event = name;
+      b.textContent = `⇥ ${name}`;
+      b.onclick = () => replayCall("/api/replay/jump", { event: name });
+      return b;
+    }, () => {});
   }
 
   function drawTimelineCursor() {
@@ -411,24 +444,25 @@
   }
 
   function drawSources(list) {
-    const ul = $("source-list");
-    ul.textContent = "";
-    for (const src of list || []) {
+    const sources = (list || []).map((src) => (typeof src === "string" ? { conn: src } : src));
+    keyed($("source-list"), sources, (src) => String(src.id ?? src.conn), (src) => {
       const li = document.createElement("li");
-      const conn = typeof src === "string" ? src : src.conn || src.name || JSON.stringify(src);
-      li.textContent = conn + (src.packets !== undefined ? ` · ${src.packets} packets` : "");
+      li.appendChild(document.createElement("span"));
       if (src.id !== undefined) {
         const b = document.createElement("button");
         b.type = "button";
         b.textContent = "disconnect";
         b.onclick = async () => {
-          try { await api(`/api/sources/${encodeURIComponent(src.id)}`, undefined, "DELETE"); } catch (e) { showSourceError(e); }
+          try { await api(`/api/sources/${encodeURIComponent(li.item.id)}`, undefined, "DELETE"); } catch (e) { showSourceError(e); }
           pollStatus();
         };
         li.append(" ", b);
       }
-      ul.appendChild(li);
-    }
+      return li;
+    }, (li, src) => {
+      const conn = src.conn || src.name || JSON.stringify(src);
+      setElText(li.firstChild, conn + (src.packets !== undefined ? ` · ${src.packets} packets` : ""));
+    });
   }
 
   function showError(id, e) {
@@ -502,22 +536,10 @@
     let data;
     try { data = await api("/api/flights"); } catch (e) { console.warn(e); return; }
     const flights = Array.isArray(data) ? data : (data && data.flights) || [];
-    const tbody = $("flight-table").querySelector("tbody");
-    tbody.textContent = "";
-    for (const f of flights) {
+    keyed($("flight-table").querySelector("tbody"), flights, (f) => String(f.id), (f) => {
       const tr = document.createElement("tr");
       const id = encodeURIComponent(f.id);
-      const when = f.started_utc ? f.started_utc.replace("T", " ").replace(/\.\d+/, "") : "";
-      const name = [when, f.source || f.file || f.name].filter(Boolean).join(" · ") || `flight ${f.id}`;
-      const td1 = document.createElement("td");
-      td1.textContent = name + (f.status && f.status !== "done" ? ` (${f.status})` : "");
-      const td2 = document.createElement("td");
-      const facts = [];
-      if (Number.isFinite(f.duration_s)) facts.push(`${f.duration_s.toFixed(0)} s`);
-      if (Number.isFinite(f.max_altitude_m)) facts.push(`${f.max_altitude_m.toFixed(0)} m`);
-      if (Number.isFinite(f.size_bytes)) facts.push(humanSize(f.size_bytes));
-      if (Number.isFinite(f.packets)) facts.push(`${f.packets} packets`);
-      td2.textContent = facts.join(" · ");
+      tr.append(document.createElement("td"), document.createElement("td"));
       const td3 = document.createElement("td");
       for (const kind of ["tlog", "csv", "kml"]) {
         const a = document.createElement("a");
@@ -527,9 +549,19 @@
         a.className = "download";
         td3.appendChild(a);
       }
-      tr.append(td1, td2, td3);
-      tbody.appendChild(tr);
-    }
+      tr.appendChild(td3);
+      return tr;
+    }, (tr, f) => {
+      const when = f.started_utc ? f.started_utc.replace("T", " ").replace(/\.\d+/, "") : "";
+      const name = [when, f.source || f.file || f.name].filter(Boolean).join(" · ") || `flight ${f.id}`;
+      setElText(tr.cells[0], name + (f.status && f.status !== "done" ? ` (${f.status})` : ""));
+      const facts = [];
+      if (Number.isFinite(f.duration_s)) facts.push(`${f.duration_s.toFixed(0)} s`);
+      if (Number.isFinite(f.max_altitude_m)) facts.push(`${f.max_altitude_m.toFixed(0)} m`);
+      if (Number.isFinite(f.size_bytes)) facts.push(humanSize(f.size_bytes));
+      if (Number.isFinite(f.packets)) facts.push(`${f.packets} packets`);
+      setElText(tr.cells[1], facts.join(" · "));
+    });
   }
 
   function initForms() {

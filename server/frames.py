@@ -182,3 +182,8 @@ def events_frame(events: Mapping[str, Any]) -> dict:
 def replay_frame(snapshot: Mapping[str, Any]) -> dict:
     """The ``{"type": "replay"}`` frame from :meth:`replay.clock.ReplayClock.snapshot`."""
     return {"type": "replay", **json_safe(dict(snapshot))}
+
+
+def history_frame(snapshot: Mapping[str, Any]) -> dict:
+    """The ``{"type": "history"}`` frame from :meth:`server.flight_history.FlightHistory.snapshot`."""
+    return {"type": "history", **json_safe(dict(snapshot))}

@@ -4,9 +4,10 @@ A replay can jump to an event the live estimator has not reached yet: the headle
 the whole file (:func:`estimator.run.run`, with its hindsight pass) knows them all. It runs in
 its own process for the reason the estimator worker does (``server.worker``): its numba kernels
 hold the GIL for long stretches, and on a thread of the station they would delay the receive
-threads, the dispatcher and the websocket. The process is spawned (no fork of a threaded
-process), dies with the station (``PR_SET_PDEATHSIG``), and sends one message back: the events
-dict, or the one-line reason there are none.
+threads, the dispatcher and the websocket. The same pass gives the page's plots the whole flight
+(:func:`server.flight_history.plot_columns_of_estimate`, decimated in the child). The process is
+spawned (no fork of a threaded process), dies with the station (``PR_SET_PDEATHSIG``), and sends
+one message back: the events dict and the plot columns, or the one-line reason there are none.
 """
 
 from __future__ import annotations
@@ -19,16 +20,20 @@ from pathlib import Path
 
 
 def headless_events_main(path: str, conn: Connection) -> None:
-    """The child: estimate ``path`` headless, send ``("events", dict)`` or ``("error", reason)``."""
+    """The child: estimate ``path`` headless, send ``("events", (events, plot columns))`` or
+    ``("error", reason)``."""
     from server.worker import die_with_parent
 
     die_with_parent()
     try:
         from estimator.run import run
         from replay.mavio.decode import read_sensor_log
+        from server.flight_history import plot_columns_of_estimate
 
-        events = run(read_sensor_log(Path(path))).events
-        conn.send(("events", events.to_dict() if hasattr(events, "to_dict") else dict(events)))
+        estimate = run(read_sensor_log(Path(path)))
+        events = estimate.events
+        events = events.to_dict() if hasattr(events, "to_dict") else dict(events)
+        conn.send(("events", (events, plot_columns_of_estimate(estimate))))
     except Exception as exc:  # the live events still work; say why these are missing
         conn.send(("error", f"{type(exc).__name__}: {exc}"))
     finally:
@@ -38,12 +43,15 @@ def headless_events_main(path: str, conn: Connection) -> None:
 class HeadlessEvents:
     """Starts the child, waits for its answer on a thread (a pipe read: no GIL held), ends it on stop.
 
-    :attr:`events` is None until the answer came (or for ever, with :attr:`note` saying why).
+    :attr:`events` and :attr:`plot_columns` are None until the answer came (or for ever, with
+    :attr:`note` saying why); ``on_ready()`` is called on this thread once they are set.
     """
 
-    def __init__(self, path: Path, *, start_method: str = "spawn") -> None:
+    def __init__(self, path: Path, *, start_method: str = "spawn", on_ready=None) -> None:
         self.path = Path(path)
         self.events: dict | None = None
+        self.plot_columns: dict | None = None
+        self._on_ready = on_ready
         self.note: str | None = None
         self._ctx = mp.get_context(start_method)
         self._proc: mp.process.BaseProcess | None = None
@@ -74,7 +82,9 @@ class HeadlessEvents:
                 self.note = f"the headless estimate's process ended without an answer (exit code {code})"
             return
         if kind == "events":
-            self.events = value
+            self.events, self.plot_columns = value
+            if self._on_ready is not None:
+                self._on_ready()
         else:
             self.note = value
 

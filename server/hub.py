@@ -28,7 +28,7 @@ from starlette.websockets import WebSocket, WebSocketDisconnect
 
 from web.latest import LatestByKey
 
-KINDS = ("events", "replay", "state")  # events and replay first: they are rare and small
+KINDS = ("events", "replay", "history", "state")  # rare ones first; history before the states it precedes
 
 
 class _Frame:
@@ -79,6 +79,7 @@ class TelemetryHub:
         self._latest: dict[str, _Frame] = {}
         self._lock = threading.Lock()
         self._next_id = 1
+        self._greetings: dict[str, Callable[[], dict]] = {}
         self.published = 0
         self.dropped_clients = 0
         self.bad_frames = 0
@@ -123,6 +124,11 @@ class TelemetryHub:
         except (ValueError, TypeError):
             return None
 
+    def greet(self, kind: str, build: Callable[[], dict]) -> None:
+        """Send each client, as it connects, a frame of ``kind`` made for it by ``build()`` (on the
+        event loop): what changes too often to publish, such as the flight's history so far."""
+        self._greetings[kind] = build
+
     def clear(self, kind: str) -> None:
         """Forget the newest frame of a kind (after a seek its state is stale)."""
         with self._lock:
@@ -156,7 +162,9 @@ class TelemetryHub:
             latest = dict(self._latest)
         for kind, frame in latest.items():
             slots.offer(kind, frame)
-        if latest:
+        for kind, build in self._greetings.items():
+            slots.offer(kind, _Frame(build=build))
+        if latest or self._greetings:
             client.wake.set()
         self._clients[client.id] = client
         reader = asyncio.create_task(self._read(client))

@@ -7,6 +7,8 @@ at most 60 a second (:meth:`web.scene.RocketScene.update`) — each rate capped 
 :mod:`web.latest`. A state frame carries, beside the state, what ingest knows at that moment (the
 GPS fix, the link summary, the vehicle's own attitude, the flight computer's estimate at the
 state's time) and the rocket axis: the configured one, else the estimator's once it found it.
+The flight's history for the plots (:class:`server.flight_history.FlightHistory`) is kept here
+too, and sent as a ``history`` frame to each client as it connects and to all after a seek.
 """
 
 from __future__ import annotations
@@ -16,7 +18,10 @@ import math
 import time
 from typing import Any
 
-from server.frames import events_frame, state_frame
+import numpy as np
+
+from server.flight_history import FlightHistory
+from server.frames import events_frame, history_frame, state_frame
 from server.ingest import Ingest
 from server.replay_control import ReplayControl
 
@@ -55,6 +60,8 @@ class Publisher:
         self.link_brief: dict = {}
         """The link summary the state frames carry (refreshed by the station's housekeeping)."""
         self.scene_errors = 0
+        self.history = FlightHistory()
+        """The flight so far (live) or the whole file's headless estimate (replay, once ready)."""
 
     @property
     def latest_state(self):
@@ -75,6 +82,8 @@ class Publisher:
         else:
             max_alt = None
         vehicle_q = self.ingest.decoder.vehicle_q_nb
+        if self.history.wants(state.time_s):
+            self.history.add(state.time_s, self._plot_row(state))
         if self.hub is not None:
             liftoff = self.events.get("liftoff_s")
             frame = functools.partial(  # built only if a client sends it (most are decimated away)
@@ -92,6 +101,44 @@ class Publisher:
             self.hub.publish_lazy("state", frame)
         if self.scene is not None:
             self._draw(state, vehicle_q)
+
+    def _plot_row(self, state) -> tuple:
+        """The plotted values of one state (:data:`server.flight_history.PLOT_COLUMNS`)."""
+        axis = np.asarray(self.axis_b or (1.0, 0.0, 0.0), dtype=float)
+        accel = None if state.accel_body_mps2 is None else float(np.dot(state.accel_body_mps2, axis))
+        ob = self.ingest.onboard.at(state.time_s) or {}
+        return (
+            -float(state.pos_ned_m[2]),
+            -float(state.vel_ned_mps[2]),
+            accel,
+            state.seed_accel_mps2,
+            state.tilt_deg,
+            state.tilt_sigma_deg,
+            ob.get("altitude_m"),
+            ob.get("vertical_speed_mps"),
+        )
+
+    def attach_hub(self, hub) -> None:
+        """Publish to ``hub``; each client that connects gets the flight's history first."""
+        self.hub = hub
+        hub.greet("history", self._history_frame)
+
+    def _history_frame(self) -> dict:
+        return history_frame(self.history.snapshot())
+
+    def publish_history(self) -> None:
+        """Send every client the history again (after a seek; once the headless estimate is in)."""
+        if self.hub is not None:
+            self.hub.publish_lazy("history", self._history_frame)
+
+    def on_headless(self, plot_columns: dict) -> None:
+        """The whole file's headless estimate replaces the history; the onboard columns come from
+        the flight computer's track as far as it is known."""
+        self.history.replace(plot_columns["time_s"], plot_columns, source="headless")
+        onboard = self.ingest.onboard
+        for name in ("altitude_m", "vertical_speed_mps"):
+            self.history.fill_column(f"onboard_{name}", lambda t, n=name: (onboard.at(t) or {}).get(n))
+        self.publish_history()
 
     def _draw(self, state, vehicle_q) -> None:
         try:

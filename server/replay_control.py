@@ -151,7 +151,10 @@ class ReplayControl:
         sink: where the feeder releases raw packets (the dispatcher's blocking sink).
         on_seek: called with the number of samples before the new cursor after a seek (or a play
             from the end): derived state is rebuilt there (decoder, onboard track, estimator).
-        headless_events: estimate the whole file headless in a spawned process (jump targets).
+        headless_events: estimate the whole file headless in a spawned process (jump targets,
+            the plots' whole flight).
+        on_headless: called (on the headless estimate's thread) once its events and plot columns
+            are there.
     """
 
     def __init__(
@@ -163,13 +166,14 @@ class ReplayControl:
         sink: Callable[[list[Packet]], None],
         on_seek: Callable[[int], None],
         headless_events: bool = True,
+        on_headless: Callable[[], None] | None = None,
     ) -> None:
         self.data = data
         self.history = SampleHistory(data.samples, data.sample_time_s)
         times = data.packet_time_s
         self.clock = ReplayClock(times[0], times[-1], speed=speed, paused=paused)
         self.feeder = ReplayFeeder(data, self.clock, sink)
-        self.headless = HeadlessEvents(data.path) if headless_events else None
+        self.headless = HeadlessEvents(data.path, on_ready=on_headless) if headless_events else None
         self._on_seek = on_seek
         self._generation = self.clock.generation
         self._lock = threading.Lock()

@@ -122,7 +122,7 @@ class Station:
 
     # -- wiring ----------------------------------------------------------------------------------
     def attach_hub(self, hub) -> None:
-        self.publisher.hub = hub
+        self.publisher.attach_hub(hub)
 
     def attach_scene(self, scene) -> None:
         self.publisher.scene = scene
@@ -167,6 +167,7 @@ class Station:
                 sink=self.ingest.sink_blocking,
                 on_seek=self._after_seek,
                 headless_events=config.hindsight_events,
+                on_headless=self._headless_ready,
             )
             self.publisher.replay = self.replay
         elif config.record:
@@ -290,6 +291,12 @@ class Station:
         self.ingest.restart_decoding()
         if self.worker is not None:
             self.worker.seek(samples_before_cursor)
+        self.publisher.publish_history()
+
+    def _headless_ready(self) -> None:
+        columns = self.replay.headless.plot_columns
+        if columns:
+            self.publisher.on_headless(columns)
 
     def _after_control(self) -> dict:
         self.replay.check_clock()

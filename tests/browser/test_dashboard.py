@@ -338,3 +338,62 @@ def test_every_jump_button_and_event_takes_a_100ms_press(page, station):
         except (AssertionError, PlaywrightError):
             missed.append(name)
     assert not missed, f"{len(missed)} of {len(targets)} 100 ms presses did not seek: {missed}"
+
+
+def truth_events(station) -> dict:
+    """The simulator's own events of the replayed flight (independent of any estimate)."""
+    return json.loads((station.tlog.parent / "truth.events.json").read_text())
+
+
+def plotted(page, plot: str = "alt") -> dict:
+    """What a plot draws now: x range (s since liftoff) and the highest value of its first series."""
+    return page.evaluate(
+        """(key) => { const d = window.apogee.plots[key].data, n = d[0].length;
+           const y = d[1].filter(Number.isFinite);
+           return {n, x0: d[0][0], x1: d[0][n - 1], max: y.length ? Math.max(...y) : null}; }""",
+        plot,
+    )
+
+
+def test_altitude_plot_holds_the_whole_flight_after_two_seeks(page, station):
+    truth = truth_events(station)
+    wait_for(
+        lambda: page.evaluate("window.apogee.history && window.apogee.history.source") == "headless",
+        timeout_s=90,
+        what="the headless estimate's history",
+    )
+    start_s = status(station)["replay"]["start_s"]
+    for target in (start_s + 70.0, start_s + 20.0):  # past landing, then back onto the pad
+        post(station, "/api/replay/pause")
+        post(station, "/api/replay/seek", {"time_s": target})
+        wait_for(
+            lambda t=target: abs(page.evaluate("window.apogee.lastReplay.cursor_s") - t) < 0.05, what="seek"
+        )
+    time.sleep(1.0)  # the history re-sent after the seek, the plots redrawn (10/s)
+    got = plotted(page)
+    assert got["max"] == pytest.approx(truth["apogee_m"], rel=0.03), (
+        f"altitude plot's highest point {got['max']} m, the flight's apogee {truth['apogee_m']:.1f} m"
+    )
+    flight_s = truth["landing_s"] - truth["liftoff_s"]
+    assert got["x0"] < 0 and got["x1"] > flight_s - 1, (
+        f"plot spans T{got['x0']:+.1f} .. T{got['x1']:+.1f} s; the flight lasts {flight_s:.1f} s"
+    )
+
+
+def test_a_page_opened_at_landing_shows_the_full_flight(browser, station):
+    truth = truth_events(station)
+    post(station, "/api/replay/pause")
+    post(station, "/api/replay/seek", {"time_s": truth["landing_s"] + 1.0})
+    late = browser.new_page()
+    try:
+        late.goto(station.url)
+        wait_for(lambda: late.evaluate("window.apogee && window.apogee.history"), what="a history frame")
+        got = wait_for(lambda: (p := plotted(late))["n"] > 100 and p, what="plotted points")
+        assert got["max"] == pytest.approx(truth["apogee_m"], rel=0.03), (
+            f"a page opened at landing plots up to {got['max']} m, apogee {truth['apogee_m']:.1f} m"
+        )
+        liftoff = late.locator('#event-list li[data-event="liftoff"]')
+        liftoff.wait_for(timeout=10_000)
+        assert liftoff.inner_text().endswith("T+0.0 s"), liftoff.inner_text()
+    finally:
+        late.close()

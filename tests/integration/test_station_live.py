@@ -392,3 +392,26 @@ def test_a_tcp_source_added_through_the_api_is_recorded(tmp_path) -> None:
         recording = gs.station.recorder.path
     assert [raw for _, raw in read_tlog_raw(recording)] == packets
     assert {s["kind"] for s in sources} == {"udpin", "tcpin"}
+
+
+def test_a_client_connecting_late_gets_the_flight_so_far_first(tmp_path) -> None:
+    """Live: a page opened (or reloaded) after the boost is sent the whole flight, not one dot."""
+    tlog = tmp_path / "send.tlog"
+    write_tlog(tlog, boost_stream(4.0))
+    with running_station(live_config(tmp_path)) as gs:
+        port = gs.station.sources[1].address[1]
+        early = FrameReader(ws_url(gs))
+        assert send_tlog(tlog, port, speed=1.0).wait(30) == 0
+        early.wait_for(lambda f: f["type"] == "state" and f["time_s"] > 3.99)
+        late = FrameReader(ws_url(gs))
+        history = late.wait_for(lambda f: f["type"] == "history", timeout_s=5)
+        kinds = [f["type"] for _, f in late.frames]
+        early.close()
+        late.close()
+    assert history["source"] == "live" and "state" not in kinds[: kinds.index("history")]
+    t, alt = history["time_s"], history["altitude_m"]
+    assert t[0] < 0.1 and t[-1] > 3.9, f"history spans {t[0]} .. {t[-1]} s of a 4 s flight"
+    assert 60 < len(t) <= 81, f"{len(t)} points: the states decimated to 20 a second"
+    seen = {f["time_s"]: f["altitude_m"] for f in early.states()}
+    same = [(ti, a) for ti, a in zip(t, alt, strict=True) if ti in seen]
+    assert len(same) > 3 and all(a == pytest.approx(seen[ti], abs=1e-3) for ti, a in same), same[:5]

@@ -60,7 +60,37 @@
     tilt: makeSeries(["tilt", "tilt 2σ"]),
   };
 
+  // The station's history of the flight (a "history" frame: on connect and after each seek) is
+  // the plots' base; "headless" = the replayed file's whole estimate, which live states leave as
+  // it is; "live" = the flight so far, which the states then extend.
+  let historySource = null;
+  const HISTORY_COLUMNS = {
+    alt: ["altitude_m", "onboard_altitude_m"],
+    vs: ["vertical_speed_mps", "onboard_vertical_speed_mps"],
+    acc: ["accel_mps2", "seed_accel_mps2"],
+  };
+
+  function onHistory(m) {
+    stats.historyFrames = (stats.historyFrames || 0) + 1;
+    stats.history = { source: m.source, points: m.time_s.length };
+    historySource = m.source;
+    const t = m.time_s;
+    for (const [key, names] of Object.entries(HISTORY_COLUMNS)) loadSeries(series[key], t, names.map((n) => m[n]));
+    const tilt = m.tilt_deg, sigma = m.tilt_sigma_deg;
+    loadSeries(series.tilt, t, [tilt, tilt.map((v, i) => (v === null || sigma[i] === null ? null : v + 2 * sigma[i]))]);
+    if (!onboardShown && m.onboard_altitude_m.some((v) => v !== null) && plots.alt) showOnboard();
+    lastPlotDraw = 0;
+  }
+
+  function loadSeries(s, t, cols) {
+    s.t = t.slice();
+    s.cols = cols.map((c) => c.slice());
+    s.lastT = t.length ? t[t.length - 1] : -Infinity;
+    s.dt = t.length > 1 ? Math.max(PLOT_MIN_DT_S, (t[t.length - 1] - t[0]) / (t.length - 1)) : PLOT_MIN_DT_S;
+  }
+
   function pushPoint(s, t, values) {
+    if (historySource === "headless") return; // the whole flight is there already
     if (t < s.lastT - 1e-6) truncate(s, t); // replay seek backwards
     if (t - s.lastT < s.dt) return;
     s.t.push(t);
@@ -83,14 +113,44 @@
   }
 
   const plots = {};
+  stats.plots = plots;
+
+  // A vertical line at the replay cursor (live: the newest state) on every plot.
+  function cursorLine() {
+    return {
+      hooks: {
+        draw: [(u) => {
+          const t = cursorTime();
+          if (t === null) return;
+          const x = Math.round(u.valToPos(t - (liftoffTime() ?? 0), "x", true));
+          if (x < u.bbox.left || x > u.bbox.left + u.bbox.width) return;
+          const ctx = u.ctx;
+          ctx.save();
+          ctx.strokeStyle = "#d64545";
+          ctx.lineWidth = 1.5 * devicePixelRatio;
+          ctx.beginPath();
+          ctx.moveTo(x, u.bbox.top);
+          ctx.lineTo(x, u.bbox.top + u.bbox.height);
+          ctx.stroke();
+          ctx.restore();
+        }],
+      },
+    };
+  }
+
+  function cursorTime() {
+    if (replay && Number.isFinite(replay.cursor_s)) return replay.cursor_s;
+    return latest && Number.isFinite(latest.time_s) ? latest.time_s : null;
+  }
   function makePlot(key, el, title, unit, colors) {
     const width = Math.max(240, el.clientWidth || 300);
     const opts = {
       title, width, height: 170,
       scales: { x: { time: false } },
       legend: { show: series[key].cols.length > 1 },
-      axes: [{ label: "s", size: 32 }, { label: unit, size: 50 }],
-      series: [{ label: "t" }].concat(
+      axes: [{ label: "s since liftoff", size: 32 }, { label: unit, size: 50 }],
+      plugins: [cursorLine()],
+      series: [{ label: "T+ s" }].concat(
         series[key].cols.map((_, i) => ({ stroke: colors[i], width: 1.5, spanGaps: false })),
       ),
     };
@@ -109,6 +169,12 @@
   function showOnboardLegend(plot, show) {
     const row = plot.root.querySelectorAll(".u-legend .u-series")[2];
     if (row) row.style.display = show ? "" : "none";
+  }
+
+  function showOnboard() {
+    onboardShown = true;
+    showOnboardLegend(plots.alt, true);
+    showOnboardLegend(plots.vs, true);
   }
 
   function initPlots() {
@@ -130,9 +196,10 @@
   function drawPlots(now) {
     if (now - lastPlotDraw < 100) return; // 10 Hz is plenty for a plot
     lastPlotDraw = now;
+    const t0 = liftoffTime() ?? 0; // x: the flight's clock, seconds since liftoff
     for (const [key, p] of Object.entries(plots)) {
       const s = series[key];
-      p.setData([s.t, ...s.cols]);
+      p.setData([t0 ? s.t.map((t) => t - t0) : s.t, ...s.cols]);
     }
   }
 
@@ -215,11 +282,7 @@
     const t = stateFrame.time_s;
     if (!Number.isFinite(t)) return;
     const ob = stateFrame.onboard || {};
-    if (!onboardShown && stateFrame.onboard && plots.alt) {
-      onboardShown = true;
-      showOnboardLegend(plots.alt, true);
-      showOnboardLegend(plots.vs, true);
-    }
+    if (!onboardShown && stateFrame.onboard && plots.alt) showOnboard();
     pushPoint(series.alt, t, [stateFrame.altitude_m, ob.altitude_m]);
     pushPoint(series.vs, t, [stateFrame.vertical_speed_mps, ob.vertical_speed_mps]);
     pushPoint(series.acc, t, [stateFrame.accel_mps2, stateFrame.seed_accel_mps2]);
@@ -250,6 +313,7 @@
       try { m = JSON.parse(ev.data); } catch (_) { return; }
       if (m.type === "state") onState(m); // m: a StateFrame (server/frames.py)
       else if (m.type === "replay") onReplay(m);
+      else if (m.type === "history") onHistory(m);
       else if (m.type === "events") onEvents(m.events || {});
     };
   }

@@ -10,7 +10,9 @@ plays at 1× and measures over a window of flight:
 - viser websocket: messages/s and bytes/s received by the iframe (Playwright's websocket events);
 - viser's rendered frames/s in the iframe (requestAnimationFrame count) — software WebGL here;
 - time from page open to the first telemetry state, and to the first screenshot with the rocket's
-  orange in the 3D view (screenshots are ~0.2–2 s apart on this machine: a bracket is printed).
+  orange in the 3D view (screenshots are ~0.2–2 s apart on this machine: a bracket is printed);
+- seek to state: paused, the page POSTs a seek to each of five points of the flight and times,
+  in the page, until "seeking…" is gone with the state at the new cursor (goal ≤ 1 s).
 
 Usage: ``python -m bench.browser [--file FLIGHT.tlog] [--window-s 15] [--screenshot docs/screenshot.png]``
 """
@@ -24,6 +26,8 @@ import tempfile
 import time
 import urllib.request
 from pathlib import Path
+
+import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests" / "browser"))
@@ -151,6 +155,7 @@ def main(argv: list[str] | None = None) -> int:
             a1 = page.evaluate("({f: window.apogee.stateFrames, b: window.apogee.wsBytes})")
             v1 = dict(viser_ws)
             status1 = _get(base + "/api/status")
+            seek_s = measure_seeks(page, _get(base + "/api/status")["replay"])
             if args.screenshot:
                 _post(base + "/api/replay/pause")
                 time.sleep(2.0)  # let the paused frame reach the page and the plots redraw
@@ -183,7 +188,39 @@ def main(argv: list[str] | None = None) -> int:
         print("page open -> rocket        not seen within 120 s")
     else:
         print(f"page open -> rocket shown  {rocket_at[0]:8.2f} .. {rocket_at[1]:.2f} s (two screenshots)")
+    print(
+        f"seek -> state (paused)     median {np.median(seek_s):5.2f} s, max {max(seek_s):.2f} s "
+        f"= {max(seek_s):.2f} x the 1 s goal; each: {' '.join(f'{s:.2f}' for s in seek_s)}"
+    )
     return 0
+
+
+SEEK_JS = """async (t) => {
+  const t0 = performance.now();
+  await fetch("/api/replay/seek", {method: "POST", headers: {"Content-Type": "application/json"},
+                                   body: JSON.stringify({time_s: t})});
+  return await new Promise((done) => {
+    const check = () => {
+      const s = window.apogee.lastState;
+      if (!window.apogee.seeking && s && Math.abs(s.time_s - t) < 0.3) done((performance.now() - t0) / 1000);
+      else if (performance.now() - t0 > 30000) done(Infinity);
+      else setTimeout(check, 5);
+    };
+    check();
+  });
+}"""
+
+
+def measure_seeks(page, replay: dict) -> list[float]:
+    """Seconds from a seek's POST to the page showing the state at the new cursor, paused."""
+    page.evaluate("fetch('/api/replay/pause', {method: 'POST'})")
+    start, end = replay["start_s"], replay["end_s"]
+    out = []
+    for frac in (0.5, 0.1, 0.9, 0.3, 0.7):
+        target = start + frac * (end - start)
+        out.append(page.evaluate(SEEK_JS, target))
+        log(f"seek to {target:.1f} s: {out[-1]:.2f} s to its state")
+    return out
 
 
 if __name__ == "__main__":

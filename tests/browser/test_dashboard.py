@@ -397,3 +397,38 @@ def test_a_page_opened_at_landing_shows_the_full_flight(browser, station):
         assert liftoff.inner_text().endswith("T+0.0 s"), liftoff.inner_text()
     finally:
         late.close()
+
+
+def test_a_seek_says_seeking_until_the_state_at_the_new_cursor(page, station):
+    """No old state passed off as the new one: "seeking…" from the seek to the first state there."""
+    truth = truth_events(station)
+    post(station, "/api/replay/pause")
+    first = truth["liftoff_s"] + 2.0
+    post(station, "/api/replay/seek", {"time_s": first})
+    wait_for(
+        lambda: (
+            abs(page.evaluate("window.apogee.lastState.time_s") - first) < 0.3
+            and not page.evaluate("window.apogee.seeking")
+        ),
+        timeout_s=20,
+        what="the first seek done",
+    )
+    target = truth["apogee_s"] + 20.0
+    page.evaluate(  # every change of the badge, with the state on screen at that moment
+        """() => { window.seen = []; new MutationObserver(() => window.seen.push({
+             hidden: document.getElementById("seeking").hidden, t: window.apogee.lastState.time_s,
+             stale: document.getElementById("numbers").classList.contains("stale")}))
+           .observe(document.getElementById("seeking"), {attributes: true}); }"""
+    )
+    post(station, "/api/replay/seek", {"time_s": target})
+    seen = wait_for(
+        lambda: (s := page.evaluate("window.seen")) and s[-1]["hidden"] and s, timeout_s=20, what="seek"
+    )
+    assert seen[0]["hidden"] is False and seen[0]["stale"], f'"seeking…" and stale numbers first: {seen}'
+    assert abs(seen[0]["t"] - target) > 10, "while seeking, the old state was on screen"
+    shown = page.evaluate("window.apogee.lastState.time_s")
+    assert abs(shown - target) < 0.3, (
+        f'"seeking…" gone with the state of {shown} s on screen, cursor {target} s'
+    )
+    assert "stale" not in page.locator("#numbers").get_attribute("class")
+    assert 0 < page.evaluate("window.apogee.lastSeekToStateMs") < 20_000

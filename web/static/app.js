@@ -273,7 +273,44 @@
   }
 
   // ------------------------------------------------------------------ telemetry websocket
+  // ------------------------------------------------------------------ seeking
+  // From a seek (this page's or another's: a new replay generation) until the first state at the
+  // new cursor, the page says "seeking…" and the numbers are marked stale.
+  let seekStartedMs = null;
+  function startSeeking() {
+    if (seekStartedMs === null) seekStartedMs = performance.now();
+    stats.seeking = true;
+    drawSeeking();
+  }
+
+  function stateAtCursor(stateFrame) {
+    if (!replay || !Number.isFinite(replay.cursor_s)) return true;
+    const speed = Number.isFinite(replay.speed) && !replay.paused ? replay.speed : 0;
+    return Math.abs(stateFrame.time_s - replay.cursor_s) <= 0.25 + 0.5 * speed;
+  }
+
+  const SEEK_GIVE_UP_MS = 15000; // a cursor before the estimator's first state (on the pad, aligning) has none
+  setInterval(() => {
+    if (stats.seeking && performance.now() - seekStartedMs > SEEK_GIVE_UP_MS) {
+      stats.seeking = false;
+      seekStartedMs = null;
+      drawSeeking();
+    }
+  }, 1000);
+
+  function drawSeeking() {
+    const badge = $("seeking");
+    if (badge.hidden === !!stats.seeking) badge.hidden = !stats.seeking;
+    $("numbers").classList.toggle("stale", !!(stats.seeking || stats.stale));
+  }
+
   function onState(stateFrame) {
+    if (stats.seeking && stateAtCursor(stateFrame)) {
+      stats.seeking = false;
+      stats.lastSeekToStateMs = performance.now() - seekStartedMs;
+      seekStartedMs = null;
+      drawSeeking();
+    }
     stats.stateFrames++;
     if (stats.firstStateAtMs === null) stats.firstStateAtMs = performance.now();
     stats.lastState = stateFrame;
@@ -322,6 +359,7 @@
   function onReplay(m) {
     stats.replayFrames++;
     stats.lastReplay = m;
+    if (replay && m.generation !== replay.generation) startSeeking();
     replay = m;
     $("replay-panel").hidden = false;
     const seek = $("seek");
@@ -359,6 +397,7 @@
     const seek = $("seek");
     seek.addEventListener("input", () => { seeking = true; });
     seek.addEventListener("change", async () => {
+      startSeeking();
       await replayCall("/api/replay/seek", { time_s: parseFloat(seek.value) });
       seeking = false;
     });
@@ -407,7 +446,9 @@
   }
 
   function seekTo(t) {
-    if (replay) replayCall("/api/replay/seek", { time_s: t });
+    if (!replay) return;
+    startSeeking();
+    replayCall("/api/replay/seek", { time_s: t });
   }
 
   // Keep one element per key between messages: made once, updated in place, removed when gone.
@@ -476,7 +517,7 @@
       b.type = "button";
       b.dataset.event = name;
       b.textContent = `⇥ ${name}`;
-      b.onclick = () => replayCall("/api/replay/jump", { event: name });
+      b.onclick = () => { startSeeking(); replayCall("/api/replay/jump", { event: name }); };
       return b;
     }, () => {});
   }

@@ -94,7 +94,7 @@ class StateFrame:
     predicted_landing_ne_m: Vector | None
     """Predicted landing point north, east of the pad (m), during descent."""
     gps: dict[str, Any] | None
-    """The newest GPS fix: fix_type, satellites, lat_deg, lon_deg, alt_m."""
+    """The newest GPS fix: fix_type, satellites, lat_deg, lon_deg, alt_m, time_s (its vehicle time)."""
     link: dict[str, Any] | None
     """Link summary: packets, loss_pct, lost, bad_bytes, bad_crc, drops, duplicates, rssi,
     remrssi, last_packet_age_s."""

@@ -189,6 +189,7 @@ class Ingest:
                 "lat_deg": sample.lat_deg,
                 "lon_deg": sample.lon_deg,
                 "alt_m": sample.alt_m,
+                "time_s": sample.time_s,
             }
         if self.history is not None:
             self.history.append(sample)

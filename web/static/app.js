@@ -222,7 +222,8 @@
     setText("v-time", fmt(stateFrame.time_s, 2));
     setText("v-age", fmt(stateFrame.sample_age_s, 2));
     const gps = stateFrame.gps;
-    setText("v-gps", gps ? `fix ${gps.fix_type ?? "?"}` : "none");
+    const fixed = gps && Number.isFinite(gps.fix_type) && gps.fix_type >= 2;
+    setText("v-gps", fixed ? `fix ${gps.fix_type}` : "no GPS fix");
     setText("v-sats", gps && gps.satellites !== undefined ? `${gps.satellites} sats` : "");
     const link = stateFrame.link;
     if (link) {
@@ -304,7 +305,67 @@
     $("numbers").classList.toggle("stale", !!(stats.seeking || stats.stale));
   }
 
+  // ------------------------------------------------------------------ link health
+  // Live, the page's own clock says when packets, IMU samples or GPS fixes stop: a stopped sender
+  // sends no frame to say so. The newest packet age heard (a state's link, /api/status) grows
+  // with the time since it was heard.
+  const LINK_LOST_S = 2, LINK_RED_S = 10, NO_IMU_S = 2, GPS_OLD_S = 3;
+  let packetAge = null; // {age_s, atMs}
+  let lastStateMs = null;
+  function heardPacketAge(age) {
+    if (Number.isFinite(age)) packetAge = { age_s: age, atMs: performance.now() };
+  }
+
+  function health(now) {
+    const live = !!(stats.status && stats.status.mode === "live");
+    const since = (ms) => (ms === null ? Infinity : (now - ms) / 1000);
+    const pkt = packetAge ? packetAge.age_s + since(packetAge.atMs) : null;
+    const s = latest;
+    const gps = s && s.gps;
+    const fix = gps && Number.isFinite(gps.fix_type) && gps.fix_type >= 2;
+    const gpsAge = fix && s && Number.isFinite(gps.time_s) ? s.time_s - gps.time_s : null;
+    const linkLost = live && pkt !== null && pkt > LINK_LOST_S ? pkt : null;
+    const worker = stats.status && stats.status.worker;
+    let noImu = null; // packets arrive, but no IMU: "never" (none fed yet) or seconds since the last state
+    if (live && pkt !== null && linkLost === null) {
+      if (worker && worker.fed === 0) noImu = "never";
+      else if (lastStateMs !== null && since(lastStateMs) > NO_IMU_S) noImu = since(lastStateMs);
+    }
+    const noGps = s ? !fix || (gpsAge !== null && gpsAge > GPS_OLD_S) : false;
+    return { live, linkLost, noImu, noGps };
+  }
+
+  function setBadge(el, text, cls, title) {
+    if (el.textContent !== text) el.textContent = text;
+    if (el.className !== cls) el.className = cls;
+    if (title !== undefined && el.title !== title) el.title = title;
+  }
+
+  function drawHealth() {
+    const h = health(performance.now());
+    stats.health = h;
+    const el = $("conn-status");
+    if (!stats.connected) setBadge(el, "disconnected", "badge bad", "telemetry websocket");
+    else if (h.linkLost !== null) {
+      setBadge(el, `link lost ${Math.floor(h.linkLost)} s`, h.linkLost > LINK_RED_S ? "badge bad" : "badge warn",
+        "no packet from any source since then");
+    } else if (h.noImu !== null) {
+      setBadge(el, h.noImu === "never" ? "no IMU" : `no IMU ${Math.floor(h.noImu)} s`, "badge warn",
+        "packets arrive, but no IMU sample (no state) since then");
+    } else setBadge(el, "connected", "badge ok", "telemetry websocket");
+    const gpsTile = $("v-gps").parentElement;
+    gpsTile.classList.toggle("warn", h.noGps);
+    const stale = !stats.connected || h.linkLost !== null || h.noImu !== null;
+    if (stale !== !!stats.stale) {
+      stats.stale = stale;
+      drawSeeking();
+    }
+  }
+  setInterval(drawHealth, 250);
+
   function onState(stateFrame) {
+    lastStateMs = performance.now();
+    if (stateFrame.link) heardPacketAge(stateFrame.link.last_packet_age_s);
     if (stats.seeking && stateAtCursor(stateFrame)) {
       stats.seeking = false;
       stats.lastSeekToStateMs = performance.now() - seekStartedMs;
@@ -332,15 +393,11 @@
     const ws = new WebSocket(`${proto}://${location.host}/ws/telemetry`);
     ws.onopen = () => {
       stats.connected = true;
-      const el = $("conn-status");
-      el.textContent = "connected";
-      el.className = "badge ok";
+      drawHealth();
     };
     ws.onclose = () => {
       stats.connected = false;
-      const el = $("conn-status");
-      el.textContent = "disconnected";
-      el.className = "badge bad";
+      drawHealth();
       setTimeout(connect, 1000);
     };
     ws.onmessage = (ev) => {
@@ -595,6 +652,7 @@
       const v = s.vehicle;
       setText("vehicle", v && v.system_id !== undefined && v.system_id !== null ? `vehicle ${v.system_id}/${v.component_id}` : "");
       const link = s.link;
+      if (link) heardPacketAge(link.last_packet_age_s);
       const scalar = (v) => v === null || ["number", "string", "boolean"].includes(typeof v);
       const scalars = link ? Object.entries(link).filter(([, v]) => scalar(v) && v !== null)
         .map(([k, v]) => `${k}=${typeof v === "number" ? +v.toFixed(2) : v}`) : [];

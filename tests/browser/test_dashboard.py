@@ -432,3 +432,20 @@ def test_a_seek_says_seeking_until_the_state_at_the_new_cursor(page, station):
     )
     assert "stale" not in page.locator("#numbers").get_attribute("class")
     assert 0 < page.evaluate("window.apogee.lastSeekToStateMs") < 20_000
+
+
+def test_speed_list_offers_a_tenth_twenty_times_and_max(page, station):
+    values = page.locator("#speed option").evaluate_all("options => options.map((o) => o.value)")
+    assert {"0.1", "20", "max"} <= set(values), values
+    try:
+        page.locator("#speed").select_option("max")
+        wait_for(
+            lambda: page.evaluate("window.apogee.lastReplay.as_fast_as_possible"), what="as fast as possible"
+        )
+        for speed in (0.1, 20.0):
+            page.locator("#speed").select_option(str(speed).removesuffix(".0"))
+            wait_for(
+                lambda s=speed: page.evaluate("window.apogee.lastReplay.speed") == s, what=f"speed {speed}"
+            )
+    finally:
+        post(station, "/api/replay/speed", {"speed": 1.0})

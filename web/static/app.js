@@ -428,8 +428,8 @@
     $("btn-pause").classList.toggle("active", !!m.paused);
     const sp = $("speed");
     if (m.speed === null || m.as_fast_as_possible) setText("cursor", $("cursor").textContent + " · max speed");
-    if (document.activeElement !== sp && Number.isFinite(m.speed)) {
-      const v = String(m.speed);
+    if (document.activeElement !== sp && (Number.isFinite(m.speed) || m.as_fast_as_possible)) {
+      const v = m.as_fast_as_possible ? "max" : String(m.speed);
       if (![...sp.options].some((o) => o.value === v)) sp.add(new Option(`${m.speed}×`, v));
       sp.value = v;
     }
@@ -450,7 +450,10 @@
   function initReplayControls() {
     $("btn-play").onclick = () => replayCall("/api/replay/play", {});
     $("btn-pause").onclick = () => replayCall("/api/replay/pause", {});
-    $("speed").onchange = (e) => replayCall("/api/replay/speed", { speed: parseFloat(e.target.value) });
+    $("speed").onchange = (e) => {
+      const v = e.target.value; // "max": as fast as the estimator goes
+      replayCall("/api/replay/speed", { speed: v === "max" ? "max" : parseFloat(v) });
+    };
     const seek = $("seek");
     seek.addEventListener("input", () => { seeking = true; });
     seek.addEventListener("change", async () => {

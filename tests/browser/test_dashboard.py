@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from browser_util import nose_mask, rocket_mask, rocket_pixel_count, viser_frame, wait_for
+from browser_util import PlaywrightError, nose_mask, rocket_mask, rocket_pixel_count, viser_frame, wait_for
 
 pytestmark = pytest.mark.browser
 
@@ -287,3 +287,165 @@ def test_upload_lists_the_flight_and_its_tlog_downloads_intact(page, station):
         f"downloaded {len(got)} bytes, recorded {station.tlog.stat().st_size}"
     )
     assert {a.inner_text() for a in row.locator("a.download").all()} == {"tlog", "csv", "kml"}
+
+
+def press(page, locator, hold_ms: int = 100) -> None:
+    """A human's click: the pointer down on the element, held ``hold_ms``, then up."""
+    locator.scroll_into_view_if_needed()
+    box = wait_for(locator.bounding_box, timeout_s=5, what=f"{locator} on screen")
+    page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+    page.mouse.down()
+    page.wait_for_timeout(hold_ms)
+    page.mouse.up()
+
+
+def test_every_jump_button_and_event_takes_a_100ms_press(page, station):
+    """The replay's 5 frames/s must not rebuild what is under the pointer: every press seeks."""
+    post(station, "/api/replay/pause")
+    events = wait_for(
+        lambda: (e := page.evaluate("window.apogee.replayEvents")) and e.get("landing_s") and e,
+        timeout_s=60,
+        what="the recording's events up to landing",
+    )
+    start_s = status(station)["replay"]["start_s"]
+    jumps = page.locator("#jump button")
+    wait_for(lambda: jumps.count() >= 5, what="the jump buttons")
+    targets = [
+        (jumps.nth(i), events[jumps.nth(i).get_attribute("data-event") + "_s"]) for i in range(jumps.count())
+    ]
+    items = page.locator("#event-list li")
+    targets += [(items.nth(i), None) for i in range(items.count())]
+    missed = []
+    for locator, target in targets:
+        name = locator.inner_text()
+        if target is None:  # an event-list item: its time, first of a list (burnout 1)
+            target = events[locator.get_attribute("data-event") + "_s"]
+            if isinstance(target, list):
+                target = target[int(name.split()[1]) - 1 if name.split()[1].isdigit() else 0]
+        if isinstance(target, list):
+            target = target[0]
+        post(station, "/api/replay/seek", {"time_s": start_s})
+        wait_for(
+            lambda: abs(page.evaluate("window.apogee.lastReplay.cursor_s") - start_s) < 0.05, what="reset"
+        )
+        try:
+            press(page, locator)  # an element rebuilt under the pointer fails here or misses the seek
+            wait_for(
+                lambda target=target: abs(page.evaluate("window.apogee.lastReplay.cursor_s") - target) < 0.05,
+                timeout_s=2.0,
+                what=f"{name}",
+            )
+        except (AssertionError, PlaywrightError):
+            missed.append(name)
+    assert not missed, f"{len(missed)} of {len(targets)} 100 ms presses did not seek: {missed}"
+
+
+def truth_events(station) -> dict:
+    """The simulator's own events of the replayed flight (independent of any estimate)."""
+    return json.loads((station.tlog.parent / "truth.events.json").read_text())
+
+
+def plotted(page, plot: str = "alt") -> dict:
+    """What a plot draws now: x range (s since liftoff) and the highest value of its first series."""
+    return page.evaluate(
+        """(key) => { const d = window.apogee.plots[key].data, n = d[0].length;
+           const y = d[1].filter(Number.isFinite);
+           return {n, x0: d[0][0], x1: d[0][n - 1], max: y.length ? Math.max(...y) : null}; }""",
+        plot,
+    )
+
+
+def test_altitude_plot_holds_the_whole_flight_after_two_seeks(page, station):
+    truth = truth_events(station)
+    wait_for(
+        lambda: page.evaluate("window.apogee.history && window.apogee.history.source") == "headless",
+        timeout_s=90,
+        what="the headless estimate's history",
+    )
+    start_s = status(station)["replay"]["start_s"]
+    for target in (start_s + 70.0, start_s + 20.0):  # past landing, then back onto the pad
+        post(station, "/api/replay/pause")
+        post(station, "/api/replay/seek", {"time_s": target})
+        wait_for(
+            lambda t=target: abs(page.evaluate("window.apogee.lastReplay.cursor_s") - t) < 0.05, what="seek"
+        )
+    time.sleep(1.0)  # the history re-sent after the seek, the plots redrawn (10/s)
+    got = plotted(page)
+    assert got["max"] == pytest.approx(truth["apogee_m"], rel=0.03), (
+        f"altitude plot's highest point {got['max']} m, the flight's apogee {truth['apogee_m']:.1f} m"
+    )
+    flight_s = truth["landing_s"] - truth["liftoff_s"]
+    assert got["x0"] < 0 and got["x1"] > flight_s - 1, (
+        f"plot spans T{got['x0']:+.1f} .. T{got['x1']:+.1f} s; the flight lasts {flight_s:.1f} s"
+    )
+
+
+def test_a_page_opened_at_landing_shows_the_full_flight(browser, station):
+    truth = truth_events(station)
+    post(station, "/api/replay/pause")
+    post(station, "/api/replay/seek", {"time_s": truth["landing_s"] + 1.0})
+    late = browser.new_page()
+    try:
+        late.goto(station.url)
+        wait_for(lambda: late.evaluate("window.apogee && window.apogee.history"), what="a history frame")
+        got = wait_for(lambda: (p := plotted(late))["n"] > 100 and p, what="plotted points")
+        assert got["max"] == pytest.approx(truth["apogee_m"], rel=0.03), (
+            f"a page opened at landing plots up to {got['max']} m, apogee {truth['apogee_m']:.1f} m"
+        )
+        liftoff = late.locator('#event-list li[data-event="liftoff"]')
+        liftoff.wait_for(timeout=10_000)
+        assert liftoff.inner_text().endswith("T+0.0 s"), liftoff.inner_text()
+    finally:
+        late.close()
+
+
+def test_a_seek_says_seeking_until_the_state_at_the_new_cursor(page, station):
+    """No old state passed off as the new one: "seeking…" from the seek to the first state there."""
+    truth = truth_events(station)
+    post(station, "/api/replay/pause")
+    first = truth["liftoff_s"] + 2.0
+    post(station, "/api/replay/seek", {"time_s": first})
+    wait_for(
+        lambda: (
+            abs(page.evaluate("window.apogee.lastState.time_s") - first) < 0.3
+            and not page.evaluate("window.apogee.seeking")
+        ),
+        timeout_s=20,
+        what="the first seek done",
+    )
+    target = truth["apogee_s"] + 20.0
+    page.evaluate(  # every change of the badge, with the state on screen at that moment
+        """() => { window.seen = []; new MutationObserver(() => window.seen.push({
+             hidden: document.getElementById("seeking").hidden, t: window.apogee.lastState.time_s,
+             stale: document.getElementById("numbers").classList.contains("stale")}))
+           .observe(document.getElementById("seeking"), {attributes: true}); }"""
+    )
+    post(station, "/api/replay/seek", {"time_s": target})
+    seen = wait_for(
+        lambda: (s := page.evaluate("window.seen")) and s[-1]["hidden"] and s, timeout_s=20, what="seek"
+    )
+    assert seen[0]["hidden"] is False and seen[0]["stale"], f'"seeking…" and stale numbers first: {seen}'
+    assert abs(seen[0]["t"] - target) > 10, "while seeking, the old state was on screen"
+    shown = page.evaluate("window.apogee.lastState.time_s")
+    assert abs(shown - target) < 0.3, (
+        f'"seeking…" gone with the state of {shown} s on screen, cursor {target} s'
+    )
+    assert "stale" not in page.locator("#numbers").get_attribute("class")
+    assert 0 < page.evaluate("window.apogee.lastSeekToStateMs") < 20_000
+
+
+def test_speed_list_offers_a_tenth_twenty_times_and_max(page, station):
+    values = page.locator("#speed option").evaluate_all("options => options.map((o) => o.value)")
+    assert {"0.1", "20", "max"} <= set(values), values
+    try:
+        page.locator("#speed").select_option("max")
+        wait_for(
+            lambda: page.evaluate("window.apogee.lastReplay.as_fast_as_possible"), what="as fast as possible"
+        )
+        for speed in (0.1, 20.0):
+            page.locator("#speed").select_option(str(speed).removesuffix(".0"))
+            wait_for(
+                lambda s=speed: page.evaluate("window.apogee.lastReplay.speed") == s, what=f"speed {speed}"
+            )
+    finally:
+        post(station, "/api/replay/speed", {"speed": 1.0})

@@ -60,7 +60,37 @@
     tilt: makeSeries(["tilt", "tilt 2σ"]),
   };
 
+  // The station's history of the flight (a "history" frame: on connect and after each seek) is
+  // the plots' base; "headless" = the replayed file's whole estimate, which live states leave as
+  // it is; "live" = the flight so far, which the states then extend.
+  let historySource = null;
+  const HISTORY_COLUMNS = {
+    alt: ["altitude_m", "onboard_altitude_m"],
+    vs: ["vertical_speed_mps", "onboard_vertical_speed_mps"],
+    acc: ["accel_mps2", "seed_accel_mps2"],
+  };
+
+  function onHistory(m) {
+    stats.historyFrames = (stats.historyFrames || 0) + 1;
+    stats.history = { source: m.source, points: m.time_s.length };
+    historySource = m.source;
+    const t = m.time_s;
+    for (const [key, names] of Object.entries(HISTORY_COLUMNS)) loadSeries(series[key], t, names.map((n) => m[n]));
+    const tilt = m.tilt_deg, sigma = m.tilt_sigma_deg;
+    loadSeries(series.tilt, t, [tilt, tilt.map((v, i) => (v === null || sigma[i] === null ? null : v + 2 * sigma[i]))]);
+    if (!onboardShown && m.onboard_altitude_m.some((v) => v !== null) && plots.alt) showOnboard();
+    lastPlotDraw = 0;
+  }
+
+  function loadSeries(s, t, cols) {
+    s.t = t.slice();
+    s.cols = cols.map((c) => c.slice());
+    s.lastT = t.length ? t[t.length - 1] : -Infinity;
+    s.dt = t.length > 1 ? Math.max(PLOT_MIN_DT_S, (t[t.length - 1] - t[0]) / (t.length - 1)) : PLOT_MIN_DT_S;
+  }
+
   function pushPoint(s, t, values) {
+    if (historySource === "headless") return; // the whole flight is there already
     if (t < s.lastT - 1e-6) truncate(s, t); // replay seek backwards
     if (t - s.lastT < s.dt) return;
     s.t.push(t);
@@ -83,14 +113,44 @@
   }
 
   const plots = {};
+  stats.plots = plots;
+
+  // A vertical line at the replay cursor (live: the newest state) on every plot.
+  function cursorLine() {
+    return {
+      hooks: {
+        draw: [(u) => {
+          const t = cursorTime();
+          if (t === null) return;
+          const x = Math.round(u.valToPos(t - (liftoffTime() ?? 0), "x", true));
+          if (x < u.bbox.left || x > u.bbox.left + u.bbox.width) return;
+          const ctx = u.ctx;
+          ctx.save();
+          ctx.strokeStyle = "#d64545";
+          ctx.lineWidth = 1.5 * devicePixelRatio;
+          ctx.beginPath();
+          ctx.moveTo(x, u.bbox.top);
+          ctx.lineTo(x, u.bbox.top + u.bbox.height);
+          ctx.stroke();
+          ctx.restore();
+        }],
+      },
+    };
+  }
+
+  function cursorTime() {
+    if (replay && Number.isFinite(replay.cursor_s)) return replay.cursor_s;
+    return latest && Number.isFinite(latest.time_s) ? latest.time_s : null;
+  }
   function makePlot(key, el, title, unit, colors) {
     const width = Math.max(240, el.clientWidth || 300);
     const opts = {
       title, width, height: 170,
       scales: { x: { time: false } },
       legend: { show: series[key].cols.length > 1 },
-      axes: [{ label: "s", size: 32 }, { label: unit, size: 50 }],
-      series: [{ label: "t" }].concat(
+      axes: [{ label: "s since liftoff", size: 32 }, { label: unit, size: 50 }],
+      plugins: [cursorLine()],
+      series: [{ label: "T+ s" }].concat(
         series[key].cols.map((_, i) => ({ stroke: colors[i], width: 1.5, spanGaps: false })),
       ),
     };
@@ -109,6 +169,12 @@
   function showOnboardLegend(plot, show) {
     const row = plot.root.querySelectorAll(".u-legend .u-series")[2];
     if (row) row.style.display = show ? "" : "none";
+  }
+
+  function showOnboard() {
+    onboardShown = true;
+    showOnboardLegend(plots.alt, true);
+    showOnboardLegend(plots.vs, true);
   }
 
   function initPlots() {
@@ -130,9 +196,10 @@
   function drawPlots(now) {
     if (now - lastPlotDraw < 100) return; // 10 Hz is plenty for a plot
     lastPlotDraw = now;
+    const t0 = liftoffTime() ?? 0; // x: the flight's clock, seconds since liftoff
     for (const [key, p] of Object.entries(plots)) {
       const s = series[key];
-      p.setData([s.t, ...s.cols]);
+      p.setData([t0 ? s.t.map((t) => t - t0) : s.t, ...s.cols]);
     }
   }
 
@@ -155,7 +222,8 @@
     setText("v-time", fmt(stateFrame.time_s, 2));
     setText("v-age", fmt(stateFrame.sample_age_s, 2));
     const gps = stateFrame.gps;
-    setText("v-gps", gps ? `fix ${gps.fix_type ?? "?"}` : "none");
+    const fixed = gps && Number.isFinite(gps.fix_type) && gps.fix_type >= 2;
+    setText("v-gps", fixed ? `fix ${gps.fix_type}` : "no GPS fix");
     setText("v-sats", gps && gps.satellites !== undefined ? `${gps.satellites} sats` : "");
     const link = stateFrame.link;
     if (link) {
@@ -206,7 +274,104 @@
   }
 
   // ------------------------------------------------------------------ telemetry websocket
+  // ------------------------------------------------------------------ seeking
+  // From a seek (this page's or another's: a new replay generation) until the first state at the
+  // new cursor, the page says "seeking…" and the numbers are marked stale.
+  let seekStartedMs = null;
+  function startSeeking() {
+    if (seekStartedMs === null) seekStartedMs = performance.now();
+    stats.seeking = true;
+    drawSeeking();
+  }
+
+  function stateAtCursor(stateFrame) {
+    if (!replay || !Number.isFinite(replay.cursor_s)) return true;
+    const speed = Number.isFinite(replay.speed) && !replay.paused ? replay.speed : 0;
+    return Math.abs(stateFrame.time_s - replay.cursor_s) <= 0.25 + 0.5 * speed;
+  }
+
+  const SEEK_GIVE_UP_MS = 15000; // a cursor before the estimator's first state (on the pad, aligning) has none
+  setInterval(() => {
+    if (stats.seeking && performance.now() - seekStartedMs > SEEK_GIVE_UP_MS) {
+      stats.seeking = false;
+      seekStartedMs = null;
+      drawSeeking();
+    }
+  }, 1000);
+
+  function drawSeeking() {
+    const badge = $("seeking");
+    if (badge.hidden === !!stats.seeking) badge.hidden = !stats.seeking;
+    $("numbers").classList.toggle("stale", !!(stats.seeking || stats.stale));
+  }
+
+  // ------------------------------------------------------------------ link health
+  // Live, the page's own clock says when packets, IMU samples or GPS fixes stop: a stopped sender
+  // sends no frame to say so. The newest packet age heard (a state's link, /api/status) grows
+  // with the time since it was heard.
+  const LINK_LOST_S = 2, LINK_RED_S = 10, NO_IMU_S = 2, GPS_OLD_S = 3;
+  let packetAge = null; // {age_s, atMs}
+  let lastStateMs = null;
+  function heardPacketAge(age) {
+    if (Number.isFinite(age)) packetAge = { age_s: age, atMs: performance.now() };
+  }
+
+  function health(now) {
+    const live = !!(stats.status && stats.status.mode === "live");
+    const since = (ms) => (ms === null ? Infinity : (now - ms) / 1000);
+    const pkt = packetAge ? packetAge.age_s + since(packetAge.atMs) : null;
+    const s = latest;
+    const gps = s && s.gps;
+    const fix = gps && Number.isFinite(gps.fix_type) && gps.fix_type >= 2;
+    const gpsAge = fix && s && Number.isFinite(gps.time_s) ? s.time_s - gps.time_s : null;
+    const linkLost = live && pkt !== null && pkt > LINK_LOST_S ? pkt : null;
+    const worker = stats.status && stats.status.worker;
+    let noImu = null; // packets arrive, but no IMU: "never" (none fed yet) or seconds since the last state
+    if (live && pkt !== null && linkLost === null) {
+      if (worker && worker.fed === 0) noImu = "never";
+      else if (lastStateMs !== null && since(lastStateMs) > NO_IMU_S) noImu = since(lastStateMs);
+    }
+    const noGps = s ? !fix || (gpsAge !== null && gpsAge > GPS_OLD_S) : false;
+    return { live, linkLost, noImu, noGps };
+  }
+
+  function setBadge(el, text, cls, title) {
+    if (el.textContent !== text) el.textContent = text;
+    if (el.className !== cls) el.className = cls;
+    if (title !== undefined && el.title !== title) el.title = title;
+  }
+
+  function drawHealth() {
+    const h = health(performance.now());
+    stats.health = h;
+    const el = $("conn-status");
+    if (!stats.connected) setBadge(el, "disconnected", "badge bad", "telemetry websocket");
+    else if (h.linkLost !== null) {
+      setBadge(el, `link lost ${Math.floor(h.linkLost)} s`, h.linkLost > LINK_RED_S ? "badge bad" : "badge warn",
+        "no packet from any source since then");
+    } else if (h.noImu !== null) {
+      setBadge(el, h.noImu === "never" ? "no IMU" : `no IMU ${Math.floor(h.noImu)} s`, "badge warn",
+        "packets arrive, but no IMU sample (no state) since then");
+    } else setBadge(el, "connected", "badge ok", "telemetry websocket");
+    const gpsTile = $("v-gps").parentElement;
+    gpsTile.classList.toggle("warn", h.noGps);
+    const stale = !stats.connected || h.linkLost !== null || h.noImu !== null;
+    if (stale !== !!stats.stale) {
+      stats.stale = stale;
+      drawSeeking();
+    }
+  }
+  setInterval(drawHealth, 250);
+
   function onState(stateFrame) {
+    lastStateMs = performance.now();
+    if (stateFrame.link) heardPacketAge(stateFrame.link.last_packet_age_s);
+    if (stats.seeking && stateAtCursor(stateFrame)) {
+      stats.seeking = false;
+      stats.lastSeekToStateMs = performance.now() - seekStartedMs;
+      seekStartedMs = null;
+      drawSeeking();
+    }
     stats.stateFrames++;
     if (stats.firstStateAtMs === null) stats.firstStateAtMs = performance.now();
     stats.lastState = stateFrame;
@@ -215,11 +380,7 @@
     const t = stateFrame.time_s;
     if (!Number.isFinite(t)) return;
     const ob = stateFrame.onboard || {};
-    if (!onboardShown && stateFrame.onboard && plots.alt) {
-      onboardShown = true;
-      showOnboardLegend(plots.alt, true);
-      showOnboardLegend(plots.vs, true);
-    }
+    if (!onboardShown && stateFrame.onboard && plots.alt) showOnboard();
     pushPoint(series.alt, t, [stateFrame.altitude_m, ob.altitude_m]);
     pushPoint(series.vs, t, [stateFrame.vertical_speed_mps, ob.vertical_speed_mps]);
     pushPoint(series.acc, t, [stateFrame.accel_mps2, stateFrame.seed_accel_mps2]);
@@ -232,15 +393,11 @@
     const ws = new WebSocket(`${proto}://${location.host}/ws/telemetry`);
     ws.onopen = () => {
       stats.connected = true;
-      const el = $("conn-status");
-      el.textContent = "connected";
-      el.className = "badge ok";
+      drawHealth();
     };
     ws.onclose = () => {
       stats.connected = false;
-      const el = $("conn-status");
-      el.textContent = "disconnected";
-      el.className = "badge bad";
+      drawHealth();
       setTimeout(connect, 1000);
     };
     ws.onmessage = (ev) => {
@@ -250,6 +407,7 @@
       try { m = JSON.parse(ev.data); } catch (_) { return; }
       if (m.type === "state") onState(m); // m: a StateFrame (server/frames.py)
       else if (m.type === "replay") onReplay(m);
+      else if (m.type === "history") onHistory(m);
       else if (m.type === "events") onEvents(m.events || {});
     };
   }
@@ -258,6 +416,7 @@
   function onReplay(m) {
     stats.replayFrames++;
     stats.lastReplay = m;
+    if (replay && m.generation !== replay.generation) startSeeking();
     replay = m;
     $("replay-panel").hidden = false;
     const seek = $("seek");
@@ -269,8 +428,8 @@
     $("btn-pause").classList.toggle("active", !!m.paused);
     const sp = $("speed");
     if (m.speed === null || m.as_fast_as_possible) setText("cursor", $("cursor").textContent + " · max speed");
-    if (document.activeElement !== sp && Number.isFinite(m.speed)) {
-      const v = String(m.speed);
+    if (document.activeElement !== sp && (Number.isFinite(m.speed) || m.as_fast_as_possible)) {
+      const v = m.as_fast_as_possible ? "max" : String(m.speed);
       if (![...sp.options].some((o) => o.value === v)) sp.add(new Option(`${m.speed}×`, v));
       sp.value = v;
     }
@@ -291,10 +450,14 @@
   function initReplayControls() {
     $("btn-play").onclick = () => replayCall("/api/replay/play", {});
     $("btn-pause").onclick = () => replayCall("/api/replay/pause", {});
-    $("speed").onchange = (e) => replayCall("/api/replay/speed", { speed: parseFloat(e.target.value) });
+    $("speed").onchange = (e) => {
+      const v = e.target.value; // "max": as fast as the estimator goes
+      replayCall("/api/replay/speed", { speed: v === "max" ? "max" : parseFloat(v) });
+    };
     const seek = $("seek");
     seek.addEventListener("input", () => { seeking = true; });
     seek.addEventListener("change", async () => {
+      startSeeking();
       await replayCall("/api/replay/seek", { time_s: parseFloat(seek.value) });
       seeking = false;
     });
@@ -328,18 +491,52 @@
     drawTimeline();
   }
 
+  // The flight's own clock: T+ seconds since liftoff (vehicle time while liftoff is unknown), the
+  // same in every browser, however late it was opened.
+  function liftoffTime() {
+    const v = (replayEvents && replayEvents.liftoff_s) ?? events.liftoff_s;
+    return Number.isFinite(v) ? v : null;
+  }
+
+  function flightClock(t) {
+    const t0 = liftoffTime();
+    if (t0 === null) return `${fmt(t, 1)} s`;
+    const d = t - t0;
+    return `T${d < 0 ? "−" : "+"}${Math.abs(d).toFixed(1)} s`;
+  }
+
   function seekTo(t) {
-    if (replay) replayCall("/api/replay/seek", { time_s: t });
+    if (!replay) return;
+    startSeeking();
+    replayCall("/api/replay/seek", { time_s: t });
+  }
+
+  // Keep one element per key between messages: made once, updated in place, removed when gone.
+  // A button rebuilt under a press loses the click (mousedown and mouseup on different elements).
+  function keyed(parent, items, keyOf, make, update) {
+    const old = new Map();
+    for (const n of parent.querySelectorAll(":scope > [data-key]")) old.set(n.dataset.key, n);
+    const els = items.map((item) => {
+      const k = keyOf(item);
+      let el = old.get(k);
+      if (el) old.delete(k);
+      else { el = make(item); el.dataset.key = k; }
+      el.item = item;
+      update(el, item);
+      return el;
+    });
+    old.forEach((n) => n.remove());
+    const now = [...parent.querySelectorAll(":scope > [data-key]")];
+    if (now.length !== els.length || now.some((n, i) => n !== els[i])) els.forEach((el) => parent.appendChild(el));
+  }
+
+  function setElText(el, text) {
+    if (el.textContent !== text) el.textContent = text;
   }
 
   function drawTimeline() {
     const bar = $("timeline");
     const range = timeRange();
-    bar.querySelectorAll(".tl-event").forEach((n) => n.remove());
-    const ul = $("event-list");
-    ul.textContent = "";
-    const jump = $("jump");
-    jump.textContent = "";
     const list = eventList();
     // Two label rows; a label that would overlap both rows' last labels is left off (the list names it).
     const width = bar.clientWidth || 300;
@@ -349,39 +546,40 @@
       ev.row = rowEnds[0] <= px ? 0 : rowEnds[1] <= px ? 1 : -1;
       if (ev.row >= 0) rowEnds[ev.row] = px + 7 * ev.label.length + 10;
     }
-    for (const ev of list) {
+    keyed($("event-list"), list, (ev) => ev.label, (ev) => {
       const li = document.createElement("li");
       li.dataset.event = ev.name;
-      li.textContent = `${ev.label} ${fmt(ev.t - (range ? range[0] : 0), 1)} s`;
-      li.onclick = () => seekTo(ev.t);
-      ul.appendChild(li);
-      if (range) {
-        const mark = document.createElement("div");
-        mark.className = "tl-event";
-        mark.dataset.event = ev.name;
-        const x = (100 * (ev.t - range[0])) / (range[1] - range[0]);
-        mark.style.left = `${x}%`;
-        const label = document.createElement("span");
-        label.textContent = ev.label;
-        label.style.top = ev.row ? "17px" : "2px";
-        if (ev.row < 0) label.hidden = true;
-        if (x > 75) { label.style.left = "auto"; label.style.right = "5px"; }
-        mark.appendChild(label);
-        mark.onclick = (e) => { e.stopPropagation(); seekTo(ev.t); };
-        bar.appendChild(mark);
-      }
-    }
+      li.onclick = () => seekTo(li.item.t);
+      return li;
+    }, (li, ev) => setElText(li, `${ev.label} ${flightClock(ev.t)}`));
+    keyed(bar, range ? list : [], (ev) => ev.label, (ev) => {
+      const mark = document.createElement("div");
+      mark.className = "tl-event";
+      mark.dataset.event = ev.name;
+      mark.appendChild(document.createElement("span"));
+      mark.onclick = (e) => { e.stopPropagation(); seekTo(mark.item.t); };
+      return mark;
+    }, (mark, ev) => {
+      const x = (100 * (ev.t - range[0])) / (range[1] - range[0]);
+      const left = `${x}%`;
+      if (mark.style.left !== left) mark.style.left = left;
+      const label = mark.firstChild;
+      setElText(label, ev.label);
+      label.style.top = ev.row ? "17px" : "2px";
+      label.hidden = ev.row < 0;
+      label.style.left = x > 75 ? "auto" : "";
+      label.style.right = x > 75 ? "5px" : "";
+    });
     const seen = new Set();
-    for (const ev of list) {
-      if (seen.has(ev.name)) continue;
-      seen.add(ev.name);
+    const names = list.filter((ev) => !seen.has(ev.name) && seen.add(ev.name)).map((ev) => ev.name);
+    keyed($("jump"), names, (name) => name, (name) => {
       const b = document.createElement("button");
       b.type = "button";
-      b.dataset.event = ev.name;
-      b.textContent = `⇥ ${ev.name}`;
-      b.onclick = () => replayCall("/api/replay/jump", { event: ev.name });
-      jump.appendChild(b);
-    }
+      b.dataset.event = name;
+      b.textContent = `⇥ ${name}`;
+      b.onclick = () => { startSeeking(); replayCall("/api/replay/jump", { event: name }); };
+      return b;
+    }, () => {});
   }
 
   function drawTimelineCursor() {
@@ -411,24 +609,25 @@
   }
 
   function drawSources(list) {
-    const ul = $("source-list");
-    ul.textContent = "";
-    for (const src of list || []) {
+    const sources = (list || []).map((src) => (typeof src === "string" ? { conn: src } : src));
+    keyed($("source-list"), sources, (src) => String(src.id ?? src.conn), (src) => {
       const li = document.createElement("li");
-      const conn = typeof src === "string" ? src : src.conn || src.name || JSON.stringify(src);
-      li.textContent = conn + (src.packets !== undefined ? ` · ${src.packets} packets` : "");
+      li.appendChild(document.createElement("span"));
       if (src.id !== undefined) {
         const b = document.createElement("button");
         b.type = "button";
         b.textContent = "disconnect";
         b.onclick = async () => {
-          try { await api(`/api/sources/${encodeURIComponent(src.id)}`, undefined, "DELETE"); } catch (e) { showSourceError(e); }
+          try { await api(`/api/sources/${encodeURIComponent(li.item.id)}`, undefined, "DELETE"); } catch (e) { showSourceError(e); }
           pollStatus();
         };
         li.append(" ", b);
       }
-      ul.appendChild(li);
-    }
+      return li;
+    }, (li, src) => {
+      const conn = src.conn || src.name || JSON.stringify(src);
+      setElText(li.firstChild, conn + (src.packets !== undefined ? ` · ${src.packets} packets` : ""));
+    });
   }
 
   function showError(id, e) {
@@ -456,6 +655,7 @@
       const v = s.vehicle;
       setText("vehicle", v && v.system_id !== undefined && v.system_id !== null ? `vehicle ${v.system_id}/${v.component_id}` : "");
       const link = s.link;
+      if (link) heardPacketAge(link.last_packet_age_s);
       const scalar = (v) => v === null || ["number", "string", "boolean"].includes(typeof v);
       const scalars = link ? Object.entries(link).filter(([, v]) => scalar(v) && v !== null)
         .map(([k, v]) => `${k}=${typeof v === "number" ? +v.toFixed(2) : v}`) : [];
@@ -502,22 +702,10 @@
     let data;
     try { data = await api("/api/flights"); } catch (e) { console.warn(e); return; }
     const flights = Array.isArray(data) ? data : (data && data.flights) || [];
-    const tbody = $("flight-table").querySelector("tbody");
-    tbody.textContent = "";
-    for (const f of flights) {
+    keyed($("flight-table").querySelector("tbody"), flights, (f) => String(f.id), (f) => {
       const tr = document.createElement("tr");
       const id = encodeURIComponent(f.id);
-      const when = f.started_utc ? f.started_utc.replace("T", " ").replace(/\.\d+/, "") : "";
-      const name = [when, f.source || f.file || f.name].filter(Boolean).join(" · ") || `flight ${f.id}`;
-      const td1 = document.createElement("td");
-      td1.textContent = name + (f.status && f.status !== "done" ? ` (${f.status})` : "");
-      const td2 = document.createElement("td");
-      const facts = [];
-      if (Number.isFinite(f.duration_s)) facts.push(`${f.duration_s.toFixed(0)} s`);
-      if (Number.isFinite(f.max_altitude_m)) facts.push(`${f.max_altitude_m.toFixed(0)} m`);
-      if (Number.isFinite(f.size_bytes)) facts.push(humanSize(f.size_bytes));
-      if (Number.isFinite(f.packets)) facts.push(`${f.packets} packets`);
-      td2.textContent = facts.join(" · ");
+      tr.append(document.createElement("td"), document.createElement("td"));
       const td3 = document.createElement("td");
       for (const kind of ["tlog", "csv", "kml"]) {
         const a = document.createElement("a");
@@ -527,9 +715,19 @@
         a.className = "download";
         td3.appendChild(a);
       }
-      tr.append(td1, td2, td3);
-      tbody.appendChild(tr);
-    }
+      tr.appendChild(td3);
+      return tr;
+    }, (tr, f) => {
+      const when = f.started_utc ? f.started_utc.replace("T", " ").replace(/\.\d+/, "") : "";
+      const name = [when, f.source || f.file || f.name].filter(Boolean).join(" · ") || `flight ${f.id}`;
+      setElText(tr.cells[0], name + (f.status && f.status !== "done" ? ` (${f.status})` : ""));
+      const facts = [];
+      if (Number.isFinite(f.duration_s)) facts.push(`${f.duration_s.toFixed(0)} s`);
+      if (Number.isFinite(f.max_altitude_m)) facts.push(`${f.max_altitude_m.toFixed(0)} m`);
+      if (Number.isFinite(f.size_bytes)) facts.push(humanSize(f.size_bytes));
+      if (Number.isFinite(f.packets)) facts.push(`${f.packets} packets`);
+      setElText(tr.cells[1], facts.join(" · "));
+    });
   }
 
   function initForms() {

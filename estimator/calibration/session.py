@@ -250,7 +250,27 @@ def solve_session(
             [f"no still interval of >= {min_still_s:g} s found: hold each pose still longer"],
         )
     warnings: list[str] = []
-    # Same pose, short gap: one pose interrupted by motion.
+    poses = _pose_reports(_group_interrupted(intervals, lim), a, w, lim, problems, warnings)
+    _flag_duplicates(poses, lim, problems)
+    on_axis, clean_six = _coverage(poses, lim, problems)
+    if problems:
+        for p in poses:
+            p.verdict = p.verdict or "ok"
+        return SessionResult(poses, None, "none", problems, warnings)
+    try:
+        accel_cal, method, unused = _fit_accel(poses, on_axis, clean_six, gravity_mps2, warnings)
+    except ValueError as exc:
+        return SessionResult(poses, None, "none", [str(exc)], warnings)
+    _check_residuals(poses, unused, lim, problems)
+    gyro_bias = _gyro_bias(poses, warnings)
+    if problems:
+        return SessionResult(poses, None, method, problems, warnings)
+    cal = Calibration(accel=accel_cal, gyro_bias_rps=gyro_bias)
+    return SessionResult(poses, cal, method, [], warnings)
+
+
+def _group_interrupted(intervals: list[StillInterval], lim: SessionLimits) -> list[list[StillInterval]]:
+    """Still intervals of the same pose with a short gap between them: one pose interrupted by motion."""
     groups: list[list[StillInterval]] = [[intervals[0]]]
     for iv in intervals[1:]:
         last = groups[-1][-1]
@@ -259,6 +279,18 @@ def solve_session(
             groups[-1].append(iv)
         else:
             groups.append([iv])
+    return groups
+
+
+def _pose_reports(
+    groups: list[list[StillInterval]],
+    a: FloatArray,
+    w: FloatArray,
+    lim: SessionLimits,
+    problems: list[str],
+    warnings: list[str],
+) -> list[PoseReport]:
+    """One report per pose; motion between its still parts, or drift within one, is a problem."""
     poses: list[PoseReport] = []
     for group in groups:
         report = _report(group, a, w)
@@ -287,7 +319,11 @@ def solve_session(
                 )
                 report.verdict = "moved"
         poses.append(report)
-    # Duplicates: the same orientation held twice.
+    return poses
+
+
+def _flag_duplicates(poses: list[PoseReport], lim: SessionLimits, problems: list[str]) -> None:
+    """The same orientation held twice is a problem."""
     for i, p in enumerate(poses):
         for q in poses[i + 1 :]:
             if _angle_deg(p.accel_mean_mps2, q.accel_mean_mps2) < lim.same_pose_deg:
@@ -296,6 +332,13 @@ def solve_session(
                     f"{q.start_s:.1f}–{q.stop_s:.1f} s are the same orientation; hold each pose once"
                 )
                 p.verdict = q.verdict = p.verdict or "duplicate"
+
+
+def _coverage(
+    poses: list[PoseReport], lim: SessionLimits, problems: list[str]
+) -> tuple[dict[str, list[PoseReport]], bool]:
+    """The poses cleanly on each axis, and whether the six-position formulas apply (each axis pose
+    held once, cleanly, and too few others for least squares); missing poses are a problem."""
     held = {p.pose for p in poses}
     missing = [name for name in AXIS_POSES if name not in held]
     n = len(poses)
@@ -303,7 +346,6 @@ def solve_session(
     for p in poses:
         if p.off_axis_deg <= lim.clean_off_axis_deg:
             on_axis.setdefault(p.pose, []).append(p)
-    # The seed's formulas: each axis pose held once, cleanly, and too few others for least squares.
     clean_six = n < FULL_FIT_MIN_POSES and all(len(on_axis.get(name, [])) == 1 for name in AXIS_POSES)
     if missing and n < FULL_FIT_MIN_POSES:
         problems.append(
@@ -313,19 +355,27 @@ def solve_session(
         )
     if n < MIN_POSES and not missing:
         problems.append(f"only {n} poses found; at least {MIN_POSES} are needed")
-    if problems:
-        for p in poses:
-            p.verdict = p.verdict or "ok"
-        return SessionResult(poses, None, "none", problems, warnings)
+    return on_axis, clean_six
+
+
+def _fit_accel(
+    poses: list[PoseReport],
+    on_axis: dict[str, list[PoseReport]],
+    clean_six: bool,
+    gravity_mps2: float,
+    warnings: list[str],
+) -> tuple[AccelCalibration, str, list[PoseReport]]:
+    """The accelerometer fit: the six-position formulas or least squares; sets each pose's residual.
+
+    Returns (calibration, method, the poses the formulas did not use). Raises ValueError when the
+    least-squares fit cannot be made."""
     means = np.stack([p.accel_mean_mps2 for p in poses])
-    accel_cal: AccelCalibration
     unused: list[PoseReport] = []
     if clean_six:
         six = {name: on_axis[name][0] for name in AXIS_POSES}
         accel_cal = six_position_calibration(
             {name: p.accel_mean_mps2 for name, p in six.items()}, gravity_mps2=gravity_mps2
         )
-        method = "six-position"
         warnings.append(
             "six-position formulas: they assume each pose is exactly on its axis (a cube on a level "
             "table); 1° of placement error biases b by up to 0.09 m/s²"
@@ -336,25 +386,25 @@ def solve_session(
                 f"{len(unused)} pose(s) off the axes not used by the six-position formulas, only checked "
                 f"against their result; hold {FULL_FIT_MIN_POSES}+ orientations for least squares"
             )
-        for p, r in zip(
-            poses,
-            pose_residuals_mg(means, accel_cal.g_matrix, accel_cal.bias_mps2, gravity_mps2),
-            strict=True,
-        ):
+        residuals = pose_residuals_mg(means, accel_cal.g_matrix, accel_cal.bias_mps2, gravity_mps2)
+        for p, r in zip(poses, residuals, strict=True):
             p.residual_mg = float(r)
-    else:
-        try:
-            accel_cal = fit_accel_calibration(means, gravity_mps2=gravity_mps2)
-        except ValueError as exc:
-            return SessionResult(poses, None, "none", [str(exc)], warnings)
-        method = "least-squares"
-        if accel_cal.gauge == "diagonal":
-            warnings.append(
-                f"{n} poses, not all on their axes: fitted scale factors and bias only (no misalignment); "
-                f"hold {FULL_FIT_MIN_POSES}+ orientations for the full G"
-            )
-        for p, r in zip(poses, accel_cal.residuals_mg, strict=True):
-            p.residual_mg = float(r)
+        return accel_cal, "six-position", unused
+    accel_cal = fit_accel_calibration(means, gravity_mps2=gravity_mps2)
+    if accel_cal.gauge == "diagonal":
+        warnings.append(
+            f"{len(poses)} poses, not all on their axes: fitted scale factors and bias only (no "
+            f"misalignment); hold {FULL_FIT_MIN_POSES}+ orientations for the full G"
+        )
+    for p, r in zip(poses, accel_cal.residuals_mg, strict=True):
+        p.residual_mg = float(r)
+    return accel_cal, "least-squares", unused
+
+
+def _check_residuals(
+    poses: list[PoseReport], unused: list[PoseReport], lim: SessionLimits, problems: list[str]
+) -> None:
+    """A pose whose residual exceeds the limit moved, or is not the orientation it looks like."""
     for p in poses:
         if abs(p.residual_mg) > lim.max_residual_mg:
             p.verdict = "residual"
@@ -364,11 +414,12 @@ def solve_session(
             )
         else:
             p.verdict = "unused" if any(p is q for q in unused) else "ok"
+
+
+def _gyro_bias(poses: list[PoseReport], warnings: list[str]) -> FloatArray:
+    """The gyro bias: the poses' mean rates weighted by their sample counts (rad/s)."""
     weights = np.array([p.samples for p in poses], dtype=float)
     gyro_bias = (np.stack([p.gyro_mean_rps for p in poses]) * weights[:, None]).sum(0) / weights.sum()
     if np.degrees(np.linalg.norm(gyro_bias)) > 5.0:
         warnings.append(f"gyro bias {np.degrees(np.linalg.norm(gyro_bias)):.1f} °/s is large for a MEMS gyro")
-    if problems:
-        return SessionResult(poses, None, method, problems, warnings)
-    cal = Calibration(accel=accel_cal, gyro_bias_rps=gyro_bias)
-    return SessionResult(poses, cal, method, [], warnings)
+    return gyro_bias

@@ -59,11 +59,15 @@ def test_view_shows_the_stations_state_and_its_3d_view(browser, station_and_view
     try:
         post(station, "/api/replay/seek", {"time_s": PAD_S + 2.0})  # 2 s after liftoff
         post(station, "/api/replay/play")
-        wait_for(
-            lambda: text(view_page, "#phase") in ("boost", "coast", "apogee"),
-            timeout_s=60,
-            what="the view in flight",
-        )
+
+        def in_flight() -> bool:  # the first states after a seek can be the pad's or the boost's first metres
+            try:
+                altitude = float(text(view_page, SHOWN[0]))
+            except ValueError:
+                return False
+            return text(view_page, "#phase") in ("boost", "coast", "apogee") and altitude > 10
+
+        wait_for(in_flight, timeout_s=60, what="the view in flight, above 10 m")
         post(station, "/api/replay/pause")
 
         def same() -> bool:

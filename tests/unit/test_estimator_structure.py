@@ -10,8 +10,6 @@ REPO = Path(__file__).resolve().parents[2]
 ESTIMATOR = REPO / "estimator"
 MAX_KERNEL_PARAMETERS = 8
 MAX_FUNCTION_LINES = 120
-NOT_YET = {"estimator/calibration/session.py"}
-"""Files another change owns (issue 12 lists them): their functions are not held to the length yet."""
 
 
 def _module(path: Path) -> str:
@@ -103,8 +101,6 @@ def test_kernels_take_at_most_eight_parameters() -> None:
 def test_functions_are_at_most_120_lines() -> None:
     bad = []
     for path in sorted(ESTIMATOR.rglob("*.py")):
-        if path.relative_to(REPO).as_posix() in NOT_YET:
-            continue
         for fn in _functions(path):
             lines = fn.end_lineno - fn.lineno + 1
             if lines > MAX_FUNCTION_LINES:

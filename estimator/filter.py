@@ -24,8 +24,9 @@ from estimator.eskf.output import imu_row
 from estimator.eskf.state_layout import BA_I, BG_I, SG_I
 from estimator.eskf.step import baro_step, gps_step
 from estimator.estimate import ROW_STATE, FlightEvents
-from estimator.samples import BaroSample, GpsSample, ImuSample, Sample
+from estimator.samples import BaroSample, GpsSample, ImuSample, Sample, SensorLog
 from estimator.state import FlightState, Phase
+from estimator.synthetic import synthetic_flight
 
 
 class Estimator:
@@ -87,6 +88,19 @@ class Estimator:
                 compiled(baro_step, s, 0.0, 0.0, out.baro_fuse[0]),
             )
         return self._kernels
+
+    @classmethod
+    def warm_up(cls, config: EstimatorConfig | None = None, log: SensorLog | None = None) -> None:
+        """Run a throwaway estimator over a short synthetic flight (every phase), so that every
+        numba kernel is loaded from its cache (or compiled) before the first real sample: the
+        station's worker does this before it reports ready, and a replay's clock waits for it.
+
+        Only ``config.filter`` is taken from ``config``: the synthetic flight's nose is +x.
+        """
+        warm_config = EstimatorConfig(axis="+x", filter=(config or EstimatorConfig()).filter)
+        est = cls(warm_config)
+        for sample in (log or synthetic_flight(pad_s=1.0, burn_s=1.0)).samples():
+            est.step(sample)
 
     # --- the one entry point -------------------------------------------------------------------
     def step(self, sample: Sample) -> FlightState | None:

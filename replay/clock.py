@@ -76,6 +76,7 @@ class ReplayClock:
         *,
         speed: float | str = 1.0,
         paused: bool = False,
+        held: bool = False,
         wall_clock: Callable[[], float] = time.monotonic,
     ) -> None:
         if not (math.isfinite(start_s) and math.isfinite(end_s)) or end_s < start_s:
@@ -86,6 +87,7 @@ class ReplayClock:
         self._lock = threading.Lock()
         self._speed = check_speed(speed)
         self._paused = paused
+        self._held = held
         self._anchor_cursor_s = self.start_s
         self._anchor_wall_s = self._now()
         self._generation = 0
@@ -98,7 +100,7 @@ class ReplayClock:
             return self._cursor_locked()
 
     def _cursor_locked(self) -> float:
-        if self._paused or math.isinf(self._speed):
+        if self._paused or self._held or math.isinf(self._speed):
             return self._anchor_cursor_s
         t = self._anchor_cursor_s + self._speed * (self._now() - self._anchor_wall_s)
         return min(max(t, self.start_s), self.end_s)
@@ -116,6 +118,12 @@ class ReplayClock:
         return self._paused
 
     @property
+    def held(self) -> bool:
+        """Held at its start until :meth:`release` (the estimator is warming up): not a pause
+        the user asked for, and not undone by :meth:`play`."""
+        return self._held
+
+    @property
     def generation(self) -> int:
         """Incremented at every seek: state derived before it is stale."""
         return self._generation
@@ -130,7 +138,7 @@ class ReplayClock:
             now_cursor = self._cursor_locked()
             if time_s <= now_cursor:
                 return 0.0
-            if self._paused or math.isinf(self._speed):
+            if self._paused or self._held or math.isinf(self._speed):
                 return math.inf
             return (time_s - now_cursor) / self._speed
 
@@ -144,6 +152,7 @@ class ReplayClock:
                 "speed": None if math.isinf(self._speed) else self._speed,
                 "as_fast_as_possible": math.isinf(self._speed),
                 "paused": self._paused,
+                "waiting_for_estimator": self._held,
                 "generation": self._generation,
             }
 
@@ -159,6 +168,15 @@ class ReplayClock:
                 self._anchor_cursor_s = self.start_s
                 self._generation += 1
             self._paused = False
+            self._changed.notify_all()
+
+    def release(self) -> None:
+        """End the hold: the cursor runs from where it is (once; later calls do nothing)."""
+        with self._lock:
+            if not self._held:
+                return
+            self._reanchor_locked()
+            self._held = False
             self._changed.notify_all()
 
     def pause(self) -> None:
@@ -194,7 +212,7 @@ class ReplayClock:
     def advance_to(self, time_s: float) -> None:
         """As fast as possible: the consumer reports how far it got (never moves backwards)."""
         with self._lock:
-            if math.isinf(self._speed) and not self._paused:
+            if math.isinf(self._speed) and not (self._paused or self._held):
                 self._anchor_cursor_s = min(max(self._anchor_cursor_s, float(time_s)), self.end_s)
                 self._anchor_wall_s = self._now()
 

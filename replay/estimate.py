@@ -30,6 +30,8 @@ from replay.sim.rocket_config import RocketConfig
 
 if TYPE_CHECKING:
     from estimator.calibration.fit import Calibration
+    from replay.mavio.decode import DecodeStats
+    from replay.mavio.sanity import ScreenCounts
 
 CSV_COLUMNS = EST_CSV_COLUMNS
 """The est.csv columns of docs/contracts.md, in order."""
@@ -133,17 +135,24 @@ def estimate_file(
     config: EstimatorConfig | None = None,
     progress: bool = False,
     calibration: Calibration | None = None,
+    stats: DecodeStats | None = None,
+    screened: ScreenCounts | None = None,
 ) -> Estimate:
-    """Read a tlog (:func:`replay.mavio.decode.read_sensor_log`) and run the estimator over it, its IMU
-    samples corrected by ``calibration`` first when one is given (as the ground station does).
+    """Read a tlog (:func:`replay.mavio.decode.read_sensor_log`), screen its samples as the ground
+    station does (:func:`replay.mavio.sanity.screen_log`: a forged time, a value no sensor gives),
+    and run the estimator over it, its IMU samples corrected by ``calibration`` first when one is
+    given. ``stats`` and ``screened``, when given, are filled in with what the reader and the
+    screen counted (``apogee estimate`` prints them).
 
     Raises:
         ValueError: the file holds no IMU data.
         OSError: the file cannot be read.
     """
     from replay.mavio.decode import read_sensor_log
+    from replay.mavio.sanity import screen_log
 
-    log = read_sensor_log(path, progress=progress)
+    log = read_sensor_log(path, progress=progress, stats=stats)
+    log, _ = screen_log(log, screened)
     if len(log.imu_time_s) == 0:
         raise ValueError(f"{path}: no IMU samples (HIGHRES_IMU, SCALED_IMU*, RAW_IMU) in the file")
     if calibration is not None:
@@ -253,6 +262,17 @@ def write_estimate_csv(est: Estimate, path: str | os.PathLike[str]) -> tuple[Pat
         json.dump(est.events.to_dict(), fh, indent=2)
         fh.write("\n")
     return path, events_path
+
+
+def screened_line(stats: DecodeStats, screened: ScreenCounts) -> str:
+    """What `apogee estimate` left out of the file before estimating, in one line."""
+    forged = stats.ahead_of_clock + sum(screened.ahead.values())
+    return (
+        f"screened      {forged + sum(screened.out_of_range.values())} samples dropped "
+        f"(time far ahead of the clock: {forged}; out of range: "
+        + (", ".join(f"{k} {v}" for k, v in screened.out_of_range.items() if v) or "none")
+        + f"); {stats.out_of_order} out of order, {stats.non_finite} not finite"
+    )
 
 
 def summary_lines(est: Estimate) -> list[str]:

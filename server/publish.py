@@ -85,8 +85,6 @@ class Publisher:
         else:
             max_alt = None
         vehicle_q = self.ingest.decoder.vehicle_q_nb
-        if self.history.wants(state.time_s):
-            self.history.add(state.time_s, self._plot_row(state))
         sinks = self._sinks()
         if sinks:
             liftoff = self.events.get("liftoff_s")
@@ -106,6 +104,12 @@ class Publisher:
                 sink.publish_lazy("state", frame)
         if self.scene is not None:
             self._draw(state, vehicle_q)
+
+    def on_plot(self, states) -> None:
+        """The worker's plot points (a batch's states ``MIN_DT_S`` apart): into the history."""
+        for state in states:
+            if self.history.wants(state.time_s):
+                self.history.add(state.time_s, self._plot_row(state))
 
     def _sinks(self) -> list:
         """Where frames go: the websocket hub (when attached), then the other outputs."""

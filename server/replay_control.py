@@ -175,7 +175,9 @@ class ReplayControl:
         self.data = data
         self.history = SampleHistory(data.samples, data.sample_time_s)
         times = data.packet_time_s
-        self.clock = ReplayClock(times[0], times[-1], speed=speed, paused=paused)
+        # Held at the start until the estimator worker is ready (its kernels loaded): the flight
+        # is not played to a page that would see only a catch-up blur of its first seconds.
+        self.clock = ReplayClock(times[0], times[-1], speed=speed, paused=paused, held=True)
         self.feeder = ReplayFeeder(data, self.clock, sink)
         self.headless = HeadlessEvents(data.path, on_ready=on_headless) if headless_events else None
         self._on_seek = on_seek

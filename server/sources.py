@@ -17,6 +17,7 @@ import contextlib
 import os
 import selectors
 import socket
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -32,26 +33,47 @@ PacketSink = Callable[[list[Packet]], bool]
 KINDS = ("udpin", "udpout", "tcp", "tcpin", "serial", "tlog")
 _DEFAULT_BAUD = 57600
 _POLL_S = 0.2
-RCVBUF_WANTED_BYTES = 8 * 1024 * 1024
-"""Socket receive buffer asked for a UDP source: ~1.5 s of 5k datagrams/s of 1 kB. Linux's default
-(212,992 bytes) overflowed near 5k mixed datagrams/s (kernel RcvbufErrors) while the receive
-thread was busy (issue 14)."""
+_CMSG_DROPS = socket.CMSG_SPACE(4)
+RCVBUF_WANTED_BYTES = 32 * 1024 * 1024
+"""Socket receive buffer asked for a UDP source. Linux charges each datagram its whole buffer
+(about 1.3 kB for a 60-byte MAVLink packet on loopback), so 32 MB hold ~25,000 datagrams: five
+seconds of a 10× replay of a 400 Hz flight. Linux's default (212,992 bytes) overflowed near 5k
+datagrams/s while the receive thread was busy (issue 14); 8 MB overflowed when the virtual
+machine was paused by its host for a second and the sender then caught up in one burst."""
 _SO_RCVBUFFORCE = getattr(socket, "SO_RCVBUFFORCE", 33 if os.uname().sysname == "Linux" else None)
+_SO_RXQ_OVFL = getattr(socket, "SO_RXQ_OVFL", 40 if os.uname().sysname == "Linux" else None)
+"""Linux: each datagram read carries the socket's count of datagrams the kernel dropped."""
 
 
 def big_receive_buffer(sock: socket.socket, wanted: int = RCVBUF_WANTED_BYTES) -> int:
     """Ask for a ``wanted``-byte receive buffer; return what the kernel gave (bytes).
 
-    Linux caps SO_RCVBUF at ``net.core.rmem_max`` (and reports twice the size, its bookkeeping
-    included); with CAP_NET_ADMIN, SO_RCVBUFFORCE passes the cap. Whatever is granted is reported
-    in the source's status as ``rcvbuf_bytes``.
+    Linux caps SO_RCVBUF at ``net.core.rmem_max`` (and reports twice the size asked, its
+    bookkeeping included); with CAP_NET_ADMIN, SO_RCVBUFFORCE passes the cap, so it is tried
+    first. Whatever is granted is reported in the source's status as ``rcvbuf_bytes``.
     """
-    with contextlib.suppress(OSError):
-        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, wanted)
-    if sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF) < wanted and _SO_RCVBUFFORCE is not None:
-        with contextlib.suppress(OSError):
+    forced = False
+    if _SO_RCVBUFFORCE is not None:
+        try:
             sock.setsockopt(socket.SOL_SOCKET, _SO_RCVBUFFORCE, wanted)
+            forced = True
+        except OSError:
+            pass  # no CAP_NET_ADMIN: capped at rmem_max
+    if not forced:
+        with contextlib.suppress(OSError):
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, wanted)
     return sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
+
+
+def count_kernel_drops(sock: socket.socket) -> bool:
+    """Ask Linux to report the datagrams it drops for ``sock`` (SO_RXQ_OVFL); False if it cannot."""
+    if _SO_RXQ_OVFL is None:
+        return False
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, _SO_RXQ_OVFL, 1)
+    except OSError:
+        return False
+    return True
 
 
 @dataclass(frozen=True, slots=True)
@@ -130,6 +152,10 @@ class Source:
         self._sink = sink
         self.parser = PacketParser(source_id=source_id, datagrams=self.datagrams)
         self.drops = 0
+        self.kernel_drops: int | None = None
+        """Datagrams the kernel dropped before they were read — the socket's buffer was full
+        (UDP sources on Linux, as of the last datagram read: the kernel stamps its count on the
+        datagrams queued after a drop; None where it is not known)."""
         self.rcvbuf_bytes: int | None = None
         """The socket receive buffer the kernel granted (UDP sources; None for the others)."""
         self.connected = False
@@ -203,6 +229,7 @@ class Source:
             "unknown_refused": c.unknown_refused,
             "rcvbuf_bytes": self.rcvbuf_bytes,
             "drops": self.drops,
+            "kernel_drops": self.kernel_drops,
             "last_error": self.last_error,
         }
 
@@ -217,6 +244,7 @@ class UdpInSource(Source):
         sock = socket.socket(family, socket.SOCK_DGRAM)
         sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         self.rcvbuf_bytes = big_receive_buffer(sock)
+        self.kernel_drops = 0 if count_kernel_drops(sock) else None
         try:
             sock.bind((self.spec.host, self.spec.port))
         except OSError as exc:
@@ -233,10 +261,20 @@ class UdpInSource(Source):
         sock = self.sock
         while not self._stop.is_set():
             try:
-                data, _ = sock.recvfrom(65535)
+                data = self._receive(sock)
             except TimeoutError:
                 continue
             self._deliver(data)
+
+    def _receive(self, sock: socket.socket) -> bytes:
+        """One datagram; the kernel's drop count with it when it gives one (SO_RXQ_OVFL)."""
+        if self.kernel_drops is None:
+            return sock.recvfrom(65535)[0]
+        data, ancdata, _, _ = sock.recvmsg(65535, _CMSG_DROPS)
+        for level, kind, value in ancdata:
+            if level == socket.SOL_SOCKET and kind == _SO_RXQ_OVFL and len(value) >= 4:
+                self.kernel_drops = int.from_bytes(value[:4], sys.byteorder)
+        return data
 
     def close(self) -> None:
         with contextlib.suppress(OSError, AttributeError):
@@ -252,6 +290,7 @@ class UdpOutSource(UdpInSource):
         family = socket.AF_INET6 if ":" in self.spec.host else socket.AF_INET
         sock = socket.socket(family, socket.SOCK_DGRAM)
         self.rcvbuf_bytes = big_receive_buffer(sock)
+        self.kernel_drops = 0 if count_kernel_drops(sock) else None
         sock.settimeout(_POLL_S)
         self.sock = sock
         self.remote = (self.spec.host, self.spec.port)
@@ -262,7 +301,7 @@ class UdpOutSource(UdpInSource):
         while not self._stop.is_set():
             self._maybe_heartbeat(lambda b: sock.sendto(b, self.remote))
             try:
-                data, _ = sock.recvfrom(65535)
+                data = self._receive(sock)
             except TimeoutError:
                 continue
             self._deliver(data)

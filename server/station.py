@@ -196,6 +196,8 @@ class Station:
             on_state=self.publisher.on_state,
             on_events=self.publisher.on_events,
             on_reset=self.publisher.on_reset,
+            on_ready=(lambda: None) if replay is None else replay.clock.release,
+            on_plot=self.publisher.on_plot,
             factory=config.estimator_factory,
             config=config.estimator_config,
             calibration=self.calibration,

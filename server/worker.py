@@ -11,6 +11,9 @@ each tagged with its first index and a *generation*), the worker returns
   states in between are decimated away; always sent when the phase changes. Live at 400 Hz that
   is every state, each sent the moment it is made: nothing is held back for a timer (the hub
   decimates per client, and builds a frame only for the states it sends),
+* ``plot``: after each batch, its states at least ``flight_history.MIN_DT_S`` of flight time
+  apart — the whole-flight plots' points, complete however many live states were decimated away
+  (a catch-up, a slow machine),
 * ``events``: the estimator's flight events whenever they change,
 * ``checkpoint``: the pickled estimator every ``checkpoint_every`` samples,
 * ``alive``: every ``_ALIVE_S`` from a thread of its own — the station's heartbeat. It goes on
@@ -46,6 +49,7 @@ from collections.abc import Callable, Sequence
 from multiprocessing.connection import Connection
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
+from server.flight_history import MIN_DT_S as PLOT_DT_S
 from web.latest import RateCap
 
 if TYPE_CHECKING:
@@ -235,6 +239,9 @@ def worker_main(
         factory = _load_factory(factory_spec)
         est = make_estimator(factory, config)
         correct = imu_corrector(calibration)
+        warm_up = getattr(factory, "warm_up", None)
+        if callable(warm_up):  # every kernel loaded (or compiled) before the first real sample
+            warm_up(config)
     except Exception:
         out_q.put(("fatal", traceback.format_exc()))
         return
@@ -250,6 +257,8 @@ def worker_main(
     last_phase = None
     last_events: dict | None = None
     may_emit = True
+    plot_states: list = []  # this batch's states at least PLOT_DT_S of flight time apart
+    plot_last_s = -math.inf
     can_checkpoint = checkpoint_every > 0
     errors = 0
     parent = os.getppid()
@@ -277,6 +286,7 @@ def worker_main(
                 pickle.loads(blob) if blob is not None else (make_estimator(factory, config), -math.inf)
             )
             processed = idx
+            plot_last_s = -math.inf
             latest.clear()
             last_phase = None
             last_events = None
@@ -300,6 +310,9 @@ def worker_main(
                     out_q.put(("error", gen, processed, traceback.format_exc()))
                 state = None
             if state is not None:
+                if not 0.0 <= state.time_s - plot_last_s < PLOT_DT_S:  # a time backwards is kept too
+                    plot_states.append(state)
+                    plot_last_s = state.time_s
                 altitude_m = -float(state.pos_ned_m[2])
                 if altitude_m > max_altitude_m:
                     max_altitude_m = altitude_m
@@ -315,6 +328,9 @@ def worker_main(
                 except Exception as exc:
                     can_checkpoint = False
                     out_q.put(("no_checkpoint", f"{type(exc).__name__}: {exc}"))
+        if plot_states:  # the plots' points, whatever the live states' decimation dropped
+            out_q.put(("plot", gen, plot_states))
+            plot_states = []
         try:
             events = _events_dict(est.events)
         except Exception:
@@ -419,6 +435,11 @@ class EstimatorWorker:
             holds ``max_altitude_m`` (since the start, through seeks) and ``rocket_axis_b``.
         on_events: called with the events dict when it changes.
         on_reset: called after a backwards seek or a restart (derived state must be rebuilt).
+        on_ready: called (on the receiver thread) each time a worker process is ready, and when one
+            fails to start.
+        on_plot: called with the states of each batch at least ``flight_history.MIN_DT_S`` of
+            flight time apart — every one, however many live states were decimated away — for
+            the whole-flight plots.
         limit: how many samples may be fed now (default: all of the history; a replay passes the
             clock's position); ``wait(next_index)`` sleeps until more may be fed.
         emit_period_s: while the worker is behind its input, one state per this period.
@@ -426,7 +447,8 @@ class EstimatorWorker:
         keep_history: False (live) lets the history be trimmed below the older kept checkpoint.
         stall_s: no message from the worker (its heartbeat comes every 0.5 s) for this long means
             it is hung (stopped, its GIL held for good): it is killed and restarted from the newest
-            checkpoint (``stalls``). Its start-up, until its first message, is not watched.
+            checkpoint (``stalls``). Its start-up, until its first message (``ready``: imports and
+            the estimator's ``warm_up``, which loads or compiles its kernels), is not watched.
     """
 
     def __init__(
@@ -436,6 +458,8 @@ class EstimatorWorker:
         on_state: Callable[[Any, float, dict], None],
         on_events: Callable[[dict], None] = lambda events: None,
         on_reset: Callable[[], None] = lambda: None,
+        on_ready: Callable[[], None] = lambda: None,
+        on_plot: Callable[[list], None] = lambda states: None,
         factory: str = DEFAULT_FACTORY,
         config: Any = None,
         calibration: dict | None = None,
@@ -453,6 +477,11 @@ class EstimatorWorker:
         self._on_state = on_state
         self._on_events = on_events
         self._on_reset = on_reset
+        self._on_ready = on_ready
+        self._on_plot = on_plot
+        self.ready = threading.Event()
+        """Set once a worker process has warmed its estimator up (``ready``) or failed to start
+        (``fatal``): a replay's clock waits for it (server.replay_control)."""
         self._factory = factory
         self._config = config
         self._calibration = calibration
@@ -709,6 +738,10 @@ class EstimatorWorker:
                         self.stats.states += 1
                         self.last_state_index = idx
                         self._on_state(state, recv_time_s, extras)
+            elif kind == "plot":
+                with self._gen_lock:
+                    if msg[1] == self._gen:
+                        self._on_plot(msg[2])
             elif kind == "events":
                 with self._gen_lock:
                     if msg[1] == self._gen:
@@ -717,11 +750,16 @@ class EstimatorWorker:
                 self._store_checkpoint(msg[1], msg[2])
             elif kind == "no_checkpoint":
                 self.stats.checkpoint_note = msg[1]
+            elif kind == "ready":
+                self.ready.set()
+                self._on_ready()
             elif kind in ("error", "fatal"):
                 self.stats.errors += 1
                 self.stats.last_error = msg[-1].strip().splitlines()[-1]
                 if kind == "fatal":
                     self.stats.checkpoint_note = msg[-1]
+                    self.ready.set()  # it will not get readier: a replay goes on without states
+                    self._on_ready()
             elif kind == "gap":
                 self.stats.gaps += 1
 

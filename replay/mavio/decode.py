@@ -55,6 +55,7 @@ from estimator.samples import BaroSample, GpsSample, ImuSample, Sample, SensorLo
 from replay.mavio.columns import message_dtype, payloads_by_sender
 from replay.mavio.encode import HIGHRES_IMU_MAG
 from replay.mavio.frames import index_frames
+from replay.mavio.sanity import AHEAD_S, ahead_of_clock
 from replay.mavio.tlog import TlogStats, map_file
 
 __all__ = [
@@ -105,6 +106,11 @@ class DecodeStats:
     """Messages rejected for NaN/inf or impossible values (lat beyond ±90°, pressure <= 0)."""
     out_of_order: int = 0
     """Samples dropped because their vehicle time did not increase (duplicates, reordering)."""
+    ahead_of_clock: int = 0
+    """Samples whose vehicle time lay far ahead of their stream's clock, never confirmed by the
+    samples after them — one forged or corrupt time stamp (:func:`replay.mavio.sanity.ahead_of_clock`),
+    dropped before the time-order rules so that it cannot make the real samples after it look
+    out of order or like a reboot (read_sensor_log; live: ``Decoder`` does not move its clock to it)."""
     reboots: int = 0
     """Vehicle time jumped back more than 5 s and was accepted (streaming decoder only)."""
     imu_switches: int = 0
@@ -153,6 +159,10 @@ class Decoder:
             self._vehicle_has_imu = True
         self._imu_rank: tuple[int, int] | None = None
         self._last_t = {"imu": -math.inf, "gps": -math.inf, "baro": -math.inf}
+        self._jump: dict[str, float | None] = dict.fromkeys(self._last_t)
+        """Per stream: a time far ahead of it, not yet confirmed by a second sample near it."""
+        self.ahead = False
+        """The last sample's time was such a jump (passed on; the stream's time did not move)."""
         self._now_s: float | None = None
         self._gpi: tuple[float, np.ndarray] | None = None
         self._gpi_count = 0
@@ -235,16 +245,32 @@ class Decoder:
 
     def _reset_streams(self) -> None:
         self._last_t = {"imu": -math.inf, "gps": -math.inf, "baro": -math.inf}
+        self._jump = dict.fromkeys(self._last_t)
         self._now_s = None
         self._gpi = None
         self._gpi_count = 0
         self._has_gps_raw = False
 
     def _accept_time(self, stream: str, t: float) -> bool:
-        """Strictly increasing vehicle time per stream; a > 5 s step back is a reboot."""
+        """Strictly increasing vehicle time per stream; a > 5 s step back is a reboot.
+
+        A step more than ``AHEAD_S`` ahead passes the sample on (the screen after the decoder,
+        :class:`replay.mavio.sanity.SampleScreen`, holds it until the clock confirms it or drops
+        it) but moves the stream's time only when a second sample lands within ``AHEAD_S`` of it
+        — a real gap in the link. One forged time stamp a few seconds ahead therefore neither
+        makes the real samples after it "out of order" nor, far ahead, a reboot.
+        """
         last = self._last_t[stream]
+        self.ahead = False
         if t > last:
+            if t > last + AHEAD_S and math.isfinite(last):
+                jump = self._jump[stream]
+                if jump is None or abs(t - jump) > AHEAD_S:
+                    self._jump[stream] = t
+                    self.ahead = True
+                    return True
             self._last_t[stream] = t
+            self._jump[stream] = None
             return True
         if t < last - _REBOOT_BACK_S:
             self.stats.reboots += 1
@@ -291,7 +317,8 @@ class Decoder:
             return None
         if not self._accept_time("imu", t):
             return None
-        self._now_s = t
+        if not self.ahead:  # (a time not yet confirmed does not stamp the GPS fixes)
+            self._now_s = t
         st.imu += 1
         return ImuSample(t, accel, gyro, recv_time_s, instance, mag)
 
@@ -534,6 +561,15 @@ def _boot_window(t: np.ndarray, order: np.ndarray, boot: int | None, st: DecodeS
     return first, end
 
 
+def _not_forged(t: np.ndarray, st: DecodeStats) -> np.ndarray:
+    """Mask keeping the samples of one stream (file order) whose time the clock does not reject
+    (:func:`replay.mavio.sanity.ahead_of_clock`: far ahead of the median of the times before it,
+    and not confirmed by those after it); the rejected ones are counted in ``st.ahead_of_clock``."""
+    drop, _ = ahead_of_clock(t)
+    st.ahead_of_clock += int(np.count_nonzero(drop))
+    return ~drop
+
+
 def _increasing(t: np.ndarray) -> np.ndarray:
     """Mask keeping each sample whose time exceeds every earlier one (the streaming rule)."""
     if len(t) == 0:
@@ -599,6 +635,8 @@ def read_sensor_log(
     st.not_sensor += counts.get(vehicle, 0) - sum(len(p) for (s, _), (p, _) in groups.items() if s == vehicle)
 
     imu_t, accel, gyro, mag, imu_order = _bulk_imu(groups, vehicle, imu, st)
+    keep = _not_forged(imu_t, st)
+    imu_t, accel, gyro, mag, imu_order = (a[keep] for a in (imu_t, accel, gyro, mag, imu_order))
     window = _boot_window(imu_t, imu_order, boot, st)
     inside = (imu_order >= window[0]) & (imu_order < window[1])
     st.other_boot += int(np.count_nonzero(~inside))
@@ -615,6 +653,8 @@ def read_sensor_log(
     good = np.isfinite(baro_p) & (baro_p > 0)
     st.non_finite += int(np.count_nonzero(~good))
     baro_t, baro_p, baro_c = baro_t[good], baro_p[good], baro_c[good]
+    keep = _not_forged(baro_t, st)
+    baro_t, baro_p, baro_c = baro_t[keep], baro_p[keep], baro_c[keep]
     keep = _increasing(baro_t)
     st.out_of_order += int(np.count_nonzero(~keep))
     st.baro = int(np.count_nonzero(keep))
@@ -738,6 +778,7 @@ def _bulk_gps(groups, vehicle, imu_t, imu_order, window, st: DecodeStats) -> dic
         fix = sats = np.zeros(0, dtype=np.int64)
     valid = np.isfinite(t) & (np.abs(lat) <= 90.0) & (np.abs(lon) <= 180.0)
     st.non_finite += int(np.count_nonzero(np.isfinite(t) & ~valid))
+    valid[valid] = _not_forged(t[valid], st)
     keep = np.zeros(len(t), dtype=bool)
     keep[valid] = _increasing(t[valid])
     st.out_of_order += int(np.count_nonzero(valid & ~keep))

@@ -6,9 +6,12 @@ headless path (:func:`screen_log`, on a whole :class:`~estimator.samples.SensorL
 
 * **Ahead of the clock.** Each stream (IMU, GPS, barometer) has its own clock: the median of the
   times of its previous ``window`` samples. A sample more than ``ahead_s`` past that clock is
-  *held back*; it is kept only when the clock confirms it — at least ``confirm`` of the stream's
-  next ``window`` samples lie within ``ahead_s`` of it (a real gap in the link: the samples after
-  it come from the same new time) — and otherwise counted and dropped (one forged time stamp).
+  *held back*; it is kept only when the stream confirms it — its next ``confirm`` samples are all
+  past that same clock + ``ahead_s`` too (a real gap in the link: the samples after it come from
+  the new time) — and otherwise counted and dropped as soon as one of them is not (one forged
+  time stamp: the real stream goes on at the old time). The rule does not depend on the stream's
+  rate: a look-ahead measured in seconds would confirm a 2.5 s forgery on a 50 Hz barometer,
+  whose next samples drift towards it.
   Live, the held sample waits for those next samples; headless, they are in the log already: both
   paths keep and drop exactly the same samples.
 * **Out of the sensor's range.** Limits wider than any flight sensor, narrower than nonsense:
@@ -47,9 +50,9 @@ __all__ = [
 AHEAD_S = 2.0
 """How far past a stream's clock (s) a sample may be before it needs confirming."""
 WINDOW = 31
-"""Samples in a stream's clock (the median of their times) and in the look-ahead that confirms."""
+"""Samples in a stream's clock (the median of their times)."""
 CONFIRM = 5
-"""Samples of the look-ahead within ``AHEAD_S`` of a held sample that confirm it."""
+"""The samples after a held one that must all be past the same clock + ``AHEAD_S`` to confirm it."""
 
 ACCEL_LIMIT_MPS2 = 2000.0
 GYRO_LIMIT_RPS = 35.0
@@ -140,9 +143,10 @@ def ahead_of_clock(
 ) -> tuple[np.ndarray, int]:
     """The samples of one stream (times ``t`` in arrival order) the clock never confirms.
 
-    Sample i is *ahead* when ``t[i] > median(t[i-window : i]) + ahead_s`` (the first sample has no
-    clock: never ahead), and *confirmed* when at least ``confirm`` of ``t[i+1 : i+1+window]`` lie
-    within ``ahead_s`` of ``t[i]``.
+    Sample i is *ahead* when ``t[i] > c_i + ahead_s`` with the clock ``c_i = median(t[i-window : i])``
+    (the first sample has no clock: never ahead), and *confirmed* when each of the ``confirm``
+    samples after it, ``t[i+1 : i+1+confirm]``, is past ``c_i + ahead_s`` too (fewer than
+    ``confirm`` after it: not confirmed).
 
     Returns:
         (mask of ahead & ~confirmed: the samples to drop, how many ahead samples were confirmed).
@@ -167,8 +171,8 @@ def ahead_of_clock(
             clock[window + start : window + stop] = np.median(past[start:stop], axis=1)
     ahead = np.flatnonzero(t > clock + ahead_s)
     for i in ahead.tolist():  # few: each is a gap or a forgery
-        nxt = t[i + 1 : i + 1 + window]
-        if np.count_nonzero(np.abs(nxt - t[i]) <= ahead_s) < confirm:
+        nxt = t[i + 1 : i + 1 + confirm]
+        if len(nxt) < confirm or not np.all(nxt > clock[i] + ahead_s):
             out[i] = True
     return out, len(ahead) - int(np.count_nonzero(out))
 
@@ -249,31 +253,33 @@ def _in_range(sample: Sample) -> bool:
 class _Clock:
     """One stream's clock and its held samples (the live form of :func:`ahead_of_clock`).
 
-    A held sample waits for its look-ahead; a later sample newer than a sample still held waits
-    behind it (so that what is passed on stays in time order after a real gap), one older than
-    every held sample — the real stream behind a forged time — is passed on at once.
+    A held sample waits for the ``confirm`` samples after it: all past its clock + ``ahead_s``, it
+    is confirmed; the first that is not drops it. A later sample newer than a sample still held
+    waits behind it (so that what is passed on stays in time order after a real gap), one older
+    than every held sample — the real stream behind a forged time — is passed on at once.
     """
 
     def __init__(self, ahead_s: float, window: int, confirm: int) -> None:
         self.ahead_s, self.window, self.confirm = ahead_s, window, confirm
         self.times: deque[float] = deque(maxlen=window)
-        self.queue: list[list] = []  # [sample, held, samples seen since, of them within ahead_s]
+        self.queue: list[list] = []  # [sample, held, its clock + ahead_s, samples after it past that]
 
     def admit(self, sample: Sample, counts: ScreenCounts, stream: str) -> list[Sample]:
         t = sample.time_s
-        for entry in self.queue:  # this sample is in each held sample's look-ahead
+        for entry in self.queue:  # this sample is one of those after each held sample
             if entry[1]:
-                entry[2] += 1
-                entry[3] += abs(t - entry[0].time_s) <= self.ahead_s
-                if entry[3] >= self.confirm:
-                    counts.confirmed += 1
-                    entry[1] = False
-                elif entry[2] >= self.window:
+                if t > entry[2]:
+                    entry[3] += 1
+                    if entry[3] >= self.confirm:
+                        counts.confirmed += 1
+                        entry[1] = False
+                else:
                     counts.ahead[stream] += 1
                     entry[0] = None
-        ahead = bool(self.times) and t > float(np.median(np.fromiter(self.times, float))) + self.ahead_s
+                    entry[1] = False
+        limit = float(np.median(np.fromiter(self.times, float))) + self.ahead_s if self.times else math.inf
         self.times.append(t)
-        self.queue.append([sample, ahead, 0, 0])
+        self.queue.append([sample, t > limit, limit, 0])
         out: list[Sample] = []
         still: list[list] = []
         oldest_held = math.inf

@@ -40,7 +40,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from estimator.config import EstimatorConfig
     from estimator.rocket_axis import parse_axis
-    from replay.estimate import estimate_file, estimator_config_from_rocket, summary_lines, write_estimate_csv
+    from replay.estimate import (
+        estimate_file,
+        estimator_config_from_rocket,
+        screened_line,
+        summary_lines,
+        write_estimate_csv,
+    )
+    from replay.mavio.decode import DecodeStats
+    from replay.mavio.sanity import ScreenCounts
 
     path = Path(args.file)
     if not path.is_file():
@@ -69,10 +77,14 @@ def run(args: argparse.Namespace) -> int:
         except ValueError as exc:
             raise CliError(str(exc)) from None
     progress = path.stat().st_size > LONG_FILE_BYTES
-    est = estimate_file(path, config=config, progress=progress, calibration=calibration)
+    stats, screened = DecodeStats(), ScreenCounts()
+    est = estimate_file(
+        path, config=config, progress=progress, calibration=calibration, stats=stats, screened=screened
+    )
     out_csv, out_events = write_estimate_csv(est, args.out)
     for line in summary_lines(est):
         print(line)
+    print(screened_line(stats, screened))
     if calibration is not None:
         print(f"calibration   {args.calibration} (IMU corrected: a = G⁻¹ (a_m − b), ω = ω_m − b_g)")
     print(f"wrote         {out_csv} and {out_events}")

@@ -116,6 +116,20 @@ def stuck_websocket(host: str, port: int, path: str = "/ws/telemetry") -> socket
     return s
 
 
+def typical_rate_hz(times_s) -> float:
+    """1 / the median interval between arrivals: the rate a client sees while the machine runs.
+
+    Why not (n − 1) / span: the virtual machines these tests run on are paused by their host now
+    and then (vmstat's ``st``: 50–66 % steal for a couple of seconds every ten or so, measured
+    here) — everything stops, the station and the test alike, and a span containing a pause says
+    nothing about the rate. A pause stretches a few intervals, not the median.
+    """
+    gaps = sorted(b - a for a, b in zip(times_s, times_s[1:], strict=False))
+    if not gaps:
+        raise AssertionError(f"{len(times_s)} arrivals: no rate")
+    return 1.0 / max(gaps[len(gaps) // 2], 1e-9)
+
+
 def wait_until(predicate, timeout_s: float = 10.0, what: str = "condition") -> None:
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:

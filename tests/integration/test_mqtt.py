@@ -14,7 +14,7 @@ import httpx
 import pytest
 from mavtools import read_tlog_raw, write_tlog
 from mqtt_broker import Mosquitto, Subscribers, read_subscribers, require_mosquitto, subscriber_process
-from stationkit import FrameReader, running_station, send_tlog, wait_until, ws_url
+from stationkit import FrameReader, running_station, send_tlog, typical_rate_hz, wait_until, ws_url
 from test_station_live import boost_stream, live_config
 from test_station_replay import replay_config
 
@@ -32,11 +32,6 @@ def states_of(received) -> list[tuple[float, dict]]:
     return [(t, json.loads(p)) for t, p in received]
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="open (session 3 closing note): failed once in a fresh-clone CI try, detail not read; "
-    "passed in the working checkout's last two whole-suite runs",
-)
 def test_a_replay_reaches_200_subscribers_at_the_configured_rate_in_order(tmp_path, broker) -> None:
     tlog = tmp_path / "flight.tlog"
     write_tlog(tlog, boost_stream(8.0))
@@ -65,7 +60,7 @@ def test_a_replay_reaches_200_subscribers_at_the_configured_rate_in_order(tmp_pa
         assert times == sorted(set(times)), f"subscriber {i}: out of order or repeated"
         assert len(states) >= 0.98 * len(first), f"subscriber {i} got {len(states)} of {len(first)}"
         playing = [t for (t, f) in states if 0.5 < f["time_s"] < 7.5]
-        rate = (len(playing) - 1) / (playing[-1] - playing[0])
+        rate = typical_rate_hz(playing)
         assert 17.0 <= rate <= 21.0, f"subscriber {i}: {rate:.1f} states/s, configured 20"
     # The same JSON as the websocket's: the last state published is one the station's page was sent.
     last = first[-1][1]

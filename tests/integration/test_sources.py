@@ -166,6 +166,40 @@ def test_udpin_counts_drops_when_the_sink_is_full() -> None:
         src.stop()
 
 
+def test_udpin_counts_the_datagrams_the_kernel_dropped() -> None:
+    """A receive thread held up (its sink blocks) while a burst overflows the socket's buffer
+    (shrunk to 4 kB for the test): every datagram is either read or counted as a kernel drop."""
+    release = threading.Event()
+    got: list = []
+
+    def slow_sink(packets) -> bool:
+        release.wait(10)
+        got.extend(packets)
+        return True
+
+    src = open_source(parse_conn("udpin:127.0.0.1:0"), source_id=0, sink=slow_sink)
+    try:
+        assert src.status()["rcvbuf_bytes"] >= 8 * 1024 * 1024, "the big buffer was granted (root)"
+        src.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+        maker = PacketMaker()
+        tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        for i in range(300):
+            tx.sendto(maker.highres_imu(i * 0.01), src.address)
+        release.set()
+        time.sleep(0.5)
+        for i in range(5):  # the count comes with the datagrams queued after the drops
+            tx.sendto(maker.highres_imu(3.0 + i * 0.01), src.address)
+        deadline = time.monotonic() + 5
+        while src.parser.counts.packets + (src.kernel_drops or 0) < 305 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        status = src.status()
+        assert status["kernel_drops"] > 100, status
+        assert status["packets"] + status["kernel_drops"] == 305 == len(got) + status["kernel_drops"], status
+    finally:
+        release.set()
+        src.stop()
+
+
 def test_udpout_sends_heartbeats_and_receives_replies() -> None:
     vehicle = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     vehicle.bind(("127.0.0.1", 0))

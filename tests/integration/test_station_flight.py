@@ -56,12 +56,6 @@ def live(tmp_path) -> StationConfig:
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=False,
-    reason="open (session 3 closing note): in the whole suite the recording misses the same 5,787 packets "
-    "from index 19,423 (the worker is killed under the drogue at that time); alone it passes. Suspect: the "
-    "dispatcher waiting on the sample feeder while the killed worker's pipe is full",
-)
 def test_simulated_flight_over_udp_at_10x(tmp_path, simulated) -> None:
     flight, tlog = simulated
     truth = flight.truth.events
@@ -82,7 +76,14 @@ def test_simulated_flight_over_udp_at_10x(tmp_path, simulated) -> None:
         viser_port, http_port = gs.settings.viser_port, gs.port
         flight_id = gs.station.flight_id
         reader.close()
-    assert [raw for _, raw in read_tlog_raw(recording)] == sent, "every packet recorded byte-identical"
+    back = [raw for _, raw in read_tlog_raw(recording)]
+    first_bad = next(
+        (i for i, (a, b) in enumerate(zip(back, sent, strict=False)) if a != b), min(len(back), len(sent))
+    )
+    assert back == sent, (
+        f"every packet recorded byte-identical: {len(back)} recorded of {len(sent)}, the first difference at "
+        f"{first_bad}; recording {status['recording']}; link {status['link']}; sources {status['sources']}"
+    )
     phases = phases_in_order(reader.states())
     assert phases[0] == "pad" and phases[-1] == "landed", phases
     assert [p for p in ORDER if p in phases] == phases, f"phases out of flight order: {phases}"

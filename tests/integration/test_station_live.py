@@ -22,6 +22,7 @@ from stationkit import (
     running_station,
     send_tlog,
     stuck_websocket,
+    typical_rate_hz,
     wait_until,
     ws_url,
 )
@@ -52,6 +53,20 @@ def boost_stream(duration_s: float, *, imu_hz: float = 400.0):
             yield t, maker.gps_raw_int(t)
         if i % 400 == 0:
             yield t, maker.radio_status(rssi=180)
+
+
+def toy_altitudes(tlog) -> dict[float, float]:
+    """The toy estimator's altitude at each IMU time of ``tlog``, run straight through it."""
+    from toy_estimator import ToyEstimator
+
+    from replay.mavio.decode import read_sensor_log
+
+    est, out = ToyEstimator(), {}
+    for sample in read_sensor_log(tlog).samples():
+        state = est.step(sample)
+        if state is not None:
+            out[state.time_s] = -float(state.pos_ned_m[2])
+    return out
 
 
 @pytest.mark.parametrize("speed", [10.0, 1.0])
@@ -94,7 +109,7 @@ def test_garbage_and_loss_are_counted_and_the_estimate_goes_on(tmp_path) -> None
         reader.wait_for(lambda f: f["type"] == "state" and f["time_s"] > 9.9)
         slow.close()
         times = slow.state_times()
-        slow_rate = (len(times) - 1) / (times[-1] - times[0])
+        slow_rate = typical_rate_hz(times)
         assert 4 <= slow_rate <= 11, f"rate_hz=10 client got {slow_rate:.1f} state frames/s"
         wait_until(lambda: gs.station.status()["link"]["packets"] >= int(stats["sent"]), what="all packets")
         status = httpx.get(gs.url + "api/status").json()
@@ -163,7 +178,7 @@ def test_twenty_clients_one_never_reading_the_others_keep_their_rate(tmp_path) -
         ingest = gs.station.status()
         hub_status = hub.status()
         stuck.close()
-    rates = sorted((len(t) - 1) / (t[-1] - t[0]) for t in json.loads(out))
+    rates = sorted(typical_rate_hz(t) for t in json.loads(out))
     expected = min(60.0, publish_rate)
     assert len(rates) == 19 and rates[0] >= 0.7 * expected, (
         f"slowest clients {rates[:3]} frames/s; station published {publish_rate:.0f}/s (cap 60 per client)"
@@ -374,7 +389,8 @@ def test_state_frames_are_built_only_for_what_a_client_is_sent(tmp_path) -> None
     assert received == sorted(received) and len(set(received)) == len(received), "newest wins, in order"
     assert sorted(built) == received, "a frame is built once, and only when it is sent"
     assert n_built <= 20 * span + 3, f"{n_built} frames built in {span:.2f} s for a 20 Hz client"
-    assert n_built >= 10 * span, f"only {n_built} frames in {span:.2f} s at 20 Hz"
+    rate = typical_rate_hz(reader.state_times())
+    assert rate >= 10, f"{n_built} frames in {span:.2f} s, typically {rate:.1f} a second, for a 20 Hz client"
     assert status["bad_frames"] == 1, "the NaN frame was counted and skipped; the next one was sent"
 
 
@@ -413,6 +429,10 @@ def test_a_client_connecting_late_gets_the_flight_so_far_first(tmp_path) -> None
     t, alt = history["time_s"], history["altitude_m"]
     assert t[0] < 0.1 and t[-1] > 3.9, f"history spans {t[0]} .. {t[-1]} s of a 4 s flight"
     assert 60 < len(t) <= 81, f"{len(t)} points: the states decimated to 20 a second"
-    seen = {f["time_s"]: f["altitude_m"] for f in early.states()}
-    same = [(ti, a) for ti, a in zip(t, alt, strict=True) if ti in seen]
-    assert len(same) > 3 and all(a == pytest.approx(seen[ti], abs=1e-3) for ti, a in same), same[:5]
+    truth = toy_altitudes(tlog)  # the toy estimator run straight through the file sent
+    wrong = [
+        (ti, a, truth.get(ti))
+        for ti, a in zip(t, alt, strict=True)
+        if truth.get(ti) != pytest.approx(a, abs=1e-3)
+    ]
+    assert not wrong, f"history points that are not the estimator's state at their time: {wrong[:5]}"

@@ -79,6 +79,9 @@ def test_play_pause_speed_and_as_fast_as_possible(tmp_path, flight) -> None:
     with running_station(replay_config(tmp_path, flight, start_paused=True)) as gs:
         c = httpx.Client(base_url=gs.url)
         reader = FrameReader(ws_url(gs))
+        wait_until(
+            lambda: not c.get("/api/replay").json()["waiting_for_estimator"], what="the estimator ready"
+        )
         assert c.post("/api/replay/speed", json={"speed": 10}).json()["speed"] == 10
         t0 = time.monotonic()
         c.post("/api/replay/play")
@@ -174,3 +177,22 @@ def test_headless_events_run_in_a_spawned_process_and_say_why_they_failed(tmp_pa
         headless.stop()
     assert headless.events is None
     assert "missing.tlog" in headless.note and "\n" not in headless.note, headless.note
+
+
+def test_the_replay_clock_waits_for_the_estimator_to_warm_up(tmp_path, flight) -> None:
+    """An estimator that takes 3 s to load its kernels: the replay is held at its start meanwhile
+    (the page says so), then plays from the start with states from the first seconds on."""
+    config = replay_config(tmp_path, flight, estimator_config={"warm_up_s": 3.0})
+    with running_station(config) as gs:
+        reader = FrameReader(ws_url(gs))
+        c = httpx.Client(base_url=gs.url)
+        time.sleep(1.5)
+        held = c.get("/api/status").json()["replay"]
+        wait_until(lambda: reader.states(), timeout_s=30, what="a state once the estimator is ready")
+        time.sleep(0.5)
+        running = c.get("/api/status").json()["replay"]
+        reader.close()
+    assert held["waiting_for_estimator"] is True and held["cursor_s"] == held["start_s"], held
+    assert running["waiting_for_estimator"] is False and running["cursor_s"] > running["start_s"]
+    first = reader.states()[0]["time_s"]
+    assert first < 1.0, f"the first state is at {first} s: the start was played before the estimator"

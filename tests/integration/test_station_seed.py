@@ -51,16 +51,23 @@ def test_frames_carry_the_seed_acceleration_in_boost_with_a_rocket_config(tmp_pa
                 timeout_s=40,
                 what="state frames past burnout",
             )
+            late = FrameReader(ws_url(gs))  # greeted with the flight so far: the plots' history
+            history = late.wait_for(lambda f: f["type"] == "history", timeout_s=10)
+            late.close()
         finally:
             reader.close()
-    boost = [
-        f
-        for f in reader.states()
-        if truth["liftoff_s"] + 0.1 < f["time_s"] < burnout_s - 0.1 and f["phase"] == "boost"
-    ]
-    assert len(boost) >= 5, f"{len(boost)} boost frames"
-    seed = np.array([math.nan if f["seed_accel_mps2"] is None else f["seed_accel_mps2"] for f in boost])
-    measured = np.array([f["accel_mps2"] for f in boost], dtype=float)
+    live = [f for f in reader.states() if truth["liftoff_s"] + 0.1 < f["time_s"] < burnout_s - 0.1]
+    assert live and all(f["seed_accel_mps2"] is not None for f in live), (
+        "state frames in boost carry the seed"
+    )
+    # The live frames are as many as the machine had time to send; the history has every 50 ms.
+    t = np.array(history["time_s"])
+    boost = (t > truth["liftoff_s"] + 0.1) & (t < burnout_s - 0.1)
+    assert boost.sum() >= 0.8 * 20 * (burnout_s - truth["liftoff_s"] - 0.2), f"{boost.sum()} boost points"
+    seed = np.array(
+        [math.nan if v is None else v for v in np.array(history["seed_accel_mps2"], dtype=object)[boost]]
+    )
+    measured = np.array(history["accel_mps2"], dtype=object)[boost].astype(float)
     assert np.all(np.isfinite(seed)), f"seed_accel_mps2 null in boost: {seed}"
     rel = np.median(np.abs(seed - measured) / np.abs(measured))
     assert rel < 0.25, f"seed vs measured axial acceleration in boost: median relative difference {rel:.2f}"

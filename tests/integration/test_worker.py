@@ -10,6 +10,7 @@ import time
 
 import numpy as np
 import pytest
+from stationkit import typical_rate_hz
 
 from estimator.samples import BaroSample, ImuSample
 from server.worker import EstimatorWorker, SampleHistory
@@ -82,8 +83,7 @@ def test_a_caught_up_worker_sends_each_state_at_once_up_to_its_rate_cap() -> Non
         np.testing.assert_allclose(last.pos_ned_m, expected.pos_ned_m, rtol=1e-12)
         assert extras["max_altitude_m"] == pytest.approx(-expected.pos_ned_m[2])
         assert extras["rocket_axis_b"] == [0.0, 0.0, -1.0]
-        span = got.items[-1][0] - got.items[0][0]
-        rate = (len(got.items) - 1) / span
+        rate = typical_rate_hz([item[0] for item in got.items])
         assert 150 <= rate <= 520, f"states at {rate:.0f} Hz from 1600 Hz of IMU; want the 500 Hz cap"
     finally:
         worker.stop()

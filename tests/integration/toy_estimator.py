@@ -8,6 +8,7 @@ restart visible. The real estimator (estimator.filter.Estimator) is tested throu
 from __future__ import annotations
 
 import os
+import time
 
 import numpy as np
 
@@ -25,6 +26,11 @@ class ToyEstimator:
         config = config or {}
         self.die_at = config.get("die_at")
         self.die_once_file = config.get("die_once_file")
+
+    @classmethod
+    def warm_up(cls, config=None) -> None:
+        """The worker's warm-up hook (the real estimator loads its kernels here): ``warm_up_s``."""
+        time.sleep((config or {}).get("warm_up_s", 0.0))
 
     def step(self, sample):
         if not isinstance(sample, ImuSample):

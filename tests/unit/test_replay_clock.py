@@ -93,3 +93,29 @@ def test_jump_to_events() -> None:
 def test_rejects_a_backwards_span() -> None:
     with pytest.raises(ValueError, match="must be finite"):
         ReplayClock(10.0, 5.0)
+
+
+def test_a_held_clock_stays_at_its_start_until_released_and_play_does_not_release_it() -> None:
+    wall = Wall()
+    clock = ReplayClock(10.0, 70.0, speed=1.0, held=True, wall_clock=wall)
+    wall.t += 30.0
+    clock.play()
+    assert clock.cursor_s == 10.0 and clock.held and clock.snapshot()["waiting_for_estimator"]
+    assert math.isinf(clock.wall_time_until(11.0))
+    clock.seek(40.0)  # a seek while held moves the cursor, which still waits
+    wall.t += 5.0
+    assert clock.cursor_s == 40.0
+    clock.release()
+    wall.t += 2.0
+    assert clock.cursor_s == pytest.approx(42.0), "runs from where it was, not from when it was made"
+    clock.release()  # once only
+    assert clock.cursor_s == pytest.approx(42.0) and not clock.snapshot()["waiting_for_estimator"]
+
+
+def test_a_held_clock_as_fast_as_possible_does_not_advance() -> None:
+    clock = ReplayClock(0.0, 70.0, speed="max", held=True)
+    clock.advance_to(30.0)
+    assert clock.cursor_s == 0.0
+    clock.release()
+    clock.advance_to(30.0)
+    assert clock.cursor_s == 30.0

@@ -423,7 +423,7 @@
     seek.min = String(m.start_s);
     seek.max = String(m.end_s);
     if (!seeking) seek.value = String(m.cursor_s);
-    setText("cursor", `${fmt(m.cursor_s - m.start_s, 1)} / ${fmt(m.end_s - m.start_s, 1)} s${m.paused ? " · paused" : ""}`);
+    setText("cursor", `${fmt(m.cursor_s - m.start_s, 1)} / ${fmt(m.end_s - m.start_s, 1)} s${m.paused ? " · paused" : ""}${m.waiting_for_estimator ? " · estimator warming up" : ""}`);
     $("btn-play").classList.toggle("active", !m.paused);
     $("btn-pause").classList.toggle("active", !!m.paused);
     const sp = $("speed");

@@ -5,13 +5,14 @@ the live path (:class:`SampleScreen`, one sample at a time, in ``server/ingest.p
 headless path (:func:`screen_log`, on a whole :class:`~estimator.samples.SensorLog`):
 
 * **Ahead of the clock.** Each stream (IMU, GPS, barometer) has its own clock: the median of the
-  times of its previous ``window`` samples. A sample more than ``ahead_s`` past that clock is
-  *held back*; it is kept only when the stream confirms it — its next ``confirm`` samples are all
-  past that same clock + ``ahead_s`` too (a real gap in the link: the samples after it come from
-  the new time) — and otherwise counted and dropped as soon as one of them is not (one forged
-  time stamp: the real stream goes on at the old time). The rule does not depend on the stream's
-  rate: a look-ahead measured in seconds would confirm a 2.5 s forgery on a 50 Hz barometer,
-  whose next samples drift towards it.
+  times of its previous ``window`` samples, moved on by the half-window it lags
+  (:func:`clock_limit`). A sample more than ``ahead_s`` (plus ten of the stream's own intervals,
+  for a slow stream) past that clock is *held back*; it is kept only when the stream confirms it
+  — its next ``confirm`` samples are all past the same limit too (a real gap in the link: the
+  samples after it come from the new time) — and otherwise counted and dropped as soon as one
+  of them is not (one forged time stamp: the real stream goes on at the old time). A look-ahead
+  measured in seconds instead would confirm a 2.5 s forgery on a 50 Hz barometer, whose next
+  samples drift towards it.
   Live, the held sample waits for those next samples; headless, they are in the log already: both
   paths keep and drop exactly the same samples.
 * **Out of the sensor's range.** Limits wider than any flight sensor, narrower than nonsense:
@@ -41,6 +42,7 @@ __all__ = [
     "ScreenCounts",
     "SampleScreen",
     "ahead_of_clock",
+    "clock_limit",
     "baro_in_range",
     "gps_in_range",
     "imu_in_range",
@@ -52,7 +54,9 @@ AHEAD_S = 2.0
 WINDOW = 31
 """Samples in a stream's clock (the median of their times)."""
 CONFIRM = 5
-"""The samples after a held one that must all be past the same clock + ``AHEAD_S`` to confirm it."""
+"""The samples after a held one that must all be past the same limit to confirm it."""
+SLACK_INTERVALS = 10.0
+"""The stream's own intervals added to ``AHEAD_S``: jitter, and a slow stream's spacing."""
 
 ACCEL_LIMIT_MPS2 = 2000.0
 GYRO_LIMIT_RPS = 35.0
@@ -138,15 +142,31 @@ def baro_in_range(pressure_pa) -> np.ndarray:
 
 
 # -- the clock ------------------------------------------------------------------------------------------
+def clock_limit(past: np.ndarray, ahead_s: float = AHEAD_S) -> float:
+    """The latest time a stream's next sample may carry without being held: its clock + ``ahead_s``.
+
+    Implements: c = median(past) + ½(n − 1)·Δ, the median of the previous n sample times moved
+    on by the half-window it lags behind (Δ = median of their intervals, ≥ 0); the limit is
+    c + ahead_s + SLACK_INTERVALS·Δ, so that a slow stream (a 1 Hz radio IMU, 10 Hz GPS) is not
+    "ahead" at every sample. No previous sample: no limit.
+    """
+    n = len(past)
+    if n == 0:
+        return math.inf
+    med = float(np.median(past))
+    dt = max(float(np.median(np.diff(past))), 0.0) if n > 1 else 0.0
+    return med + 0.5 * (n - 1) * dt + ahead_s + SLACK_INTERVALS * dt
+
+
 def ahead_of_clock(
     t: np.ndarray, *, ahead_s: float = AHEAD_S, window: int = WINDOW, confirm: int = CONFIRM
 ) -> tuple[np.ndarray, int]:
     """The samples of one stream (times ``t`` in arrival order) the clock never confirms.
 
-    Sample i is *ahead* when ``t[i] > c_i + ahead_s`` with the clock ``c_i = median(t[i-window : i])``
-    (the first sample has no clock: never ahead), and *confirmed* when each of the ``confirm``
-    samples after it, ``t[i+1 : i+1+confirm]``, is past ``c_i + ahead_s`` too (fewer than
-    ``confirm`` after it: not confirmed).
+    Sample i is *ahead* when ``t[i] > L_i``, the :func:`clock_limit` of ``t[i-window : i]`` (the
+    first sample has none: never ahead), and *confirmed* when each of the ``confirm`` samples
+    after it, ``t[i+1 : i+1+confirm]``, is past ``L_i`` too (fewer than ``confirm`` after it: not
+    confirmed).
 
     Returns:
         (mask of ahead & ~confirmed: the samples to drop, how many ahead samples were confirmed).
@@ -156,23 +176,26 @@ def ahead_of_clock(
     out = np.zeros(n, dtype=bool)
     if n < 2:
         return out, 0
-    # the clock: a running median over the previous `window` samples (fewer at the start)
-    clock = np.empty(n)
-    clock[0] = np.inf
-    head = min(window, n)
-    for i in range(1, head):
-        clock[i] = np.median(t[:i])
+    limit = np.empty(n)
+    limit[0] = np.inf
+    for i in range(1, min(window, n)):  # the start: fewer than `window` samples before
+        limit[i] = clock_limit(t[:i], ahead_s)
     if n > window:
         from numpy.lib.stride_tricks import sliding_window_view
 
-        past = sliding_window_view(t[:-1], window)  # past[j] = t[j : j+window], the clock of j+window
+        past = sliding_window_view(t[:-1], window)  # past[j] = t[j : j+window], before sample j+window
+        steps = sliding_window_view(np.diff(t)[:-1], window - 1)  # their intervals
         for start in range(0, len(past), 65_536):  # in chunks: a median over a view copies
             stop = min(start + 65_536, len(past))
-            clock[window + start : window + stop] = np.median(past[start:stop], axis=1)
-    ahead = np.flatnonzero(t > clock + ahead_s)
+            med = np.median(past[start:stop], axis=1)
+            dt = np.maximum(np.median(steps[start:stop], axis=1), 0.0)
+            limit[window + start : window + stop] = (
+                med + 0.5 * (window - 1) * dt + ahead_s + SLACK_INTERVALS * dt
+            )
+    ahead = np.flatnonzero(t > limit)
     for i in ahead.tolist():  # few: each is a gap or a forgery
         nxt = t[i + 1 : i + 1 + confirm]
-        if len(nxt) < confirm or not np.all(nxt > clock[i] + ahead_s):
+        if len(nxt) < confirm or not np.all(nxt > limit[i]):
             out[i] = True
     return out, len(ahead) - int(np.count_nonzero(out))
 
@@ -277,7 +300,7 @@ class _Clock:
                     counts.ahead[stream] += 1
                     entry[0] = None
                     entry[1] = False
-        limit = float(np.median(np.fromiter(self.times, float))) + self.ahead_s if self.times else math.inf
+        limit = clock_limit(np.fromiter(self.times, float, len(self.times)), self.ahead_s)
         self.times.append(t)
         self.queue.append([sample, t > limit, limit, 0])
         out: list[Sample] = []

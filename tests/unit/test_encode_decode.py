@@ -344,7 +344,8 @@ def test_highres_partial_updates_nan_and_duplicates_are_skipped_and_counted():
     rebooted = feed(enc.highres_imu(ImuSample(0.5 - 0.4, np.zeros(3), np.zeros(3))))
     assert decoder.stats.out_of_order == 2 and rebooted is None, "0.9 s back is reordering, not a reboot"
     after_reboot = ImuSample(0.0, np.zeros(3), np.zeros(3))
-    decoder.decode(mav.decode(bytearray(enc.highres_imu(ImuSample(10.0, np.zeros(3), np.zeros(3))))))
+    for t in (10.0, 10.01):  # a jump 9 s ahead moves the clock once a second sample confirms it
+        feed(enc.highres_imu(ImuSample(t, np.zeros(3), np.zeros(3))))
     assert isinstance(feed(enc.highres_imu(after_reboot)), ImuSample) and decoder.stats.reboots == 1
 
 

@@ -170,17 +170,17 @@ def _assemble(
     rows before the alignment back-filled from the first aligned one (hindsight), ROW_NONE dropped."""
     kind = out.kind
     first = int(cursor[0]["first_aligned_row"])
-    # NaN samples hold the previous row's state
+    # NaN samples hold the previous state row's state
     held = np.flatnonzero(kind == ROW_HELD)
-    state_columns = (out.q, out.pos, out.vel, out.phase, out.tilt, out.axial, out.predicted)
-    state_columns += (out.att_cov, out.sigma, out.seed)
-    for i in held:
-        prev = i - 1
-        while prev >= 0 and kind[prev] not in (ROW_STATE,):
-            prev -= 1
-        if prev >= 0:
-            for arr in state_columns:
-                arr[i] = arr[prev]
+    if len(held):
+        state_rows = np.flatnonzero(kind == ROW_STATE)
+        j = np.searchsorted(state_rows, held) - 1  # the last state row before each held one
+        has = j >= 0
+        dst, src = held[has], state_rows[j[has]]
+        for arr in (out.q, out.pos, out.vel, out.phase, out.tilt, out.axial, out.predicted):
+            arr[dst] = arr[src]
+        for arr in (out.att_cov, out.sigma, out.seed):
+            arr[dst] = arr[src]
     if first >= 0:
         pre = np.flatnonzero(kind[:first] == ROW_PRE_ALIGN)
         for arr in (out.q, out.phase, out.tilt, out.att_cov, out.sigma):
@@ -190,6 +190,8 @@ def _assemble(
     keep = kind != ROW_NONE
     if first < 0:
         keep &= False  # never aligned: no state to report
+    elif keep.all():
+        keep = slice(None)  # every row: views, not copies
     q = out.q[keep]
     euler = np.degrees(euler_from_quat(q)) if len(q) else np.zeros((0, 3))
     patt = out.att_cov[keep]

@@ -83,11 +83,13 @@ def write_row(
         out.sigma[i, c] = math.sqrt(max(P[DP_I + c, DP_I + c], 0.0))
         out.sigma[i, 3 + c] = math.sqrt(max(P[DV_I + c, DV_I + c], 0.0))
     out.phase[i] = m.phase
-    tilt, tilt_sigma = state_summary(x, P, state.axis_b)
+    R = state.ws_m[0]  # the scratch is free once the step is done: no allocation per row
+    nbmath.q_to_R(x[Q_I : Q_I + 4], R)
+    tilt, tilt_sigma = state_summary(R, P, state.axis_b, state.ws_v[0, :3])
     out.tilt[i, 0] = tilt
     out.tilt[i, 1] = tilt_sigma
     out.axial[i] = m.last_axial_mps2
-    axial_accel_row(state, t, f_m, w_m, thrust, out.seed[i])
+    axial_accel_row(state, t, f_m, w_m, thrust, R, out.seed[i])
     out.predicted[i, 0] = m.pred_apogee_m
     out.predicted[i, 1] = m.pred_apogee_s
     out.predicted[i, 2] = m.pred_land_n_m
@@ -101,15 +103,13 @@ def write_row(
 
 
 @njit(cache=True, inline="always")
-def state_summary(x: np.ndarray, P: np.ndarray, axis_b: np.ndarray) -> tuple[float, float]:
-    """(tilt_rad, tilt_sigma_rad): the headline attitude number and its 1σ.
+def state_summary(R: np.ndarray, P: np.ndarray, axis_b: np.ndarray, u: np.ndarray) -> tuple[float, float]:
+    """(tilt_rad, tilt_sigma_rad): the headline attitude number and its 1σ, from the attitude
+    ``R`` = R(q_nb) and the covariance ``P`` (``u``: a 3-vector of scratch, overwritten).
 
     Implements: u = R a (the nose in NED); tilt = acos(−u_d); δtilt = (δθ_N u_E − δθ_E u_N)/sin(tilt),
     so σ_tilt² = hᵀ P_θθ,NE h with h = (u_E, −u_N)/|u_h| (at tilt → 0 the mean horizontal variance).
     """
-    R = np.empty((3, 3))
-    nbmath.q_to_R(x[Q_I : Q_I + 4], R)
-    u = np.empty(3)
     nbmath.mat_vec(R, axis_b, u)
     tilt = nbmath.tilt_rad(R, axis_b)
     uh = math.hypot(u[0], u[1])
@@ -127,21 +127,26 @@ def state_summary(x: np.ndarray, P: np.ndarray, axis_b: np.ndarray) -> tuple[flo
 
 @njit(cache=True, inline="always")
 def axial_accel_row(
-    state: FilterState, t: float, f_m: np.ndarray, w_m: np.ndarray, thrust: ThrustTable, out: np.ndarray
+    state: FilterState,
+    t: float,
+    f_m: np.ndarray,
+    w_m: np.ndarray,
+    thrust: ThrustTable,
+    R: np.ndarray,
+    out: np.ndarray,
 ) -> None:
-    """out = (seed axial acceleration, measured axial acceleration) (m/s²), one row of the diagnostic.
+    """out = (seed axial acceleration, measured axial acceleration) (m/s²), one row of the diagnostic
+    (``R`` = R(q_nb) of the state; rows 1–2 of the state's vector scratch are overwritten).
 
     Implements: a_seed = [T/m a − ω×v_b + g_b]·a (the seed's (thrust + Coriolis + gravity)/m) and
     a_meas = [f − b_a − ω×v_b + g_b]·a, with v_b = Rᵀ v, g_b = Rᵀ (0, 0, g), ω = ω_m − b_g.
     """
     x = state.x
     axis_b = state.axis_b
-    R = np.empty((3, 3))
-    nbmath.q_to_R(x[Q_I : Q_I + 4], R)
-    v_b = np.empty(3)
+    v_b = state.ws_v[1, :3]
     nbmath.mat_t_vec(R, x[V_I : V_I + 3], v_b)
     g0 = state.mem[0].g0
-    w = np.empty(3)
+    w = state.ws_v[2, :3]
     for c in range(3):
         w[c] = w_m[c] - x[BG_I + c]
     wxv0 = w[1] * v_b[2] - w[2] * v_b[1]

@@ -7,10 +7,11 @@ Implements the ISA troposphere (ICAO Doc 7488) relative to the pad:
 
 and fuses it as ``z = h_baro``, ``h(x) = −p_d + b_baro``, ``H = [0 … −1 (p_d) … 1 (b_baro)]``,
 gated at ``baro_gate_sigma``, with the measurement 1σ of the flight phase (:func:`baro_sigma_m`:
-``baro_sigma_m`` on the pad and going up, ``baro_sigma_descent_m`` from apogee on). Not fused
-while the speed exceeds ``baro_max_speed_mps`` (and for ``baro_hold_after_speed_s`` after):
-dynamic pressure and transonic shocks at the static port make the reading wrong by hundreds of
-metres of "altitude".
+``baro_sigma_m`` on the pad and going up, ``baro_sigma_descent_m`` from apogee on, widened by
+the static port's dynamic-pressure error at speed). Not fused going up while the estimated Mach
+number (:func:`mach_number`) exceeds ``baro_max_mach`` (and for ``baro_hold_after_speed_s``
+after): dynamic pressure and transonic shocks at the static port make the reading wrong by
+hundreds of metres of "altitude".
 """
 
 from __future__ import annotations
@@ -24,7 +25,14 @@ from estimator.eskf.filter_state import FilterState, filter_state_around
 from estimator.eskf.fuse_common import FuseResult, fuse_scalar, inject
 from estimator.eskf.params import FilterParams
 from estimator.eskf.state_layout import BB_I, DBB_I, DP_I, NE, P_I, V_I
-from estimator.math.constants import ISA_LAPSE_K_PER_M, ISA_P0_PA, ISA_T0_K
+from estimator.math.constants import (
+    HEAT_CAPACITY_RATIO_AIR,
+    ISA_LAPSE_K_PER_M,
+    ISA_P0_PA,
+    ISA_T0_K,
+    R_AIR_J_PER_KG_K,
+    STANDARD_GRAVITY_MPS2,
+)
 
 ISA_EXPONENT = 0.190263
 """R·L/(g·M) of the ICAO standard troposphere."""
@@ -47,6 +55,29 @@ def isa_pad_temperature_k(p_pad_pa: float) -> float:
 def altitude_above_pad_m(pressure_pa: float, p_pad_pa: float, t_pad_k: float) -> float:
     """ISA altitude of ``pressure_pa`` above the pad (m)."""
     return (t_pad_k / ISA_LAPSE_K_PER_M) * (1.0 - (pressure_pa / p_pad_pa) ** ISA_EXPONENT)
+
+
+MIN_AIR_TEMPERATURE_K = 150.0
+"""A floor for the air temperature at height (a runaway height must not make the sound speed NaN)."""
+
+
+@njit(cache=True)
+def mach_number(speed_mps: float, t_pad_k: float, height_m: float) -> float:
+    """The Mach number of ``speed_mps`` at ``height_m`` above the pad.
+
+    Implements: T = T_pad − L·h (the troposphere's lapse from the pad's air temperature, floored at
+    MIN_AIR_TEMPERATURE_K), a = √(γ R T), M = v / a.
+    """
+    t0 = t_pad_k if math.isfinite(t_pad_k) else ISA_T0_K
+    t_k = max(t0 - ISA_LAPSE_K_PER_M * height_m, MIN_AIR_TEMPERATURE_K) if math.isfinite(height_m) else t0
+    return speed_mps / math.sqrt(HEAT_CAPACITY_RATIO_AIR * R_AIR_J_PER_KG_K * t_k)
+
+
+@njit(cache=True)
+def dynamic_pressure_error_m(speed_mps: float, fraction: float) -> float:
+    """The static port's error in barometric altitude for an error of ``fraction`` of the dynamic
+    pressure: Δh = c·q / (ρ g) = c·v² / (2 g), q = ½ρv² (hydrostatics dp = −ρ g dh)."""
+    return fraction * speed_mps * speed_mps / (2.0 * STANDARD_GRAVITY_MPS2)
 
 
 SCATTER_VAR_TIMES = 4.0
@@ -89,9 +120,11 @@ def track_baro_scatter(track: np.ndarray, t: float, altitude_m: float, tau_s: fl
 
 
 @njit(cache=True)
-def baro_sigma_m(prm: np.ndarray, descending: bool, scatter_m: float = 0.0) -> float:
+def baro_sigma_m(prm: np.ndarray, descending: bool, scatter_m: float = 0.0, speed_mps: float = 0.0) -> float:
     """The barometric altitude's 1σ (m): ``baro_sigma_m``; from apogee on at least ``baro_sigma_descent_m``
-    and the barometer's own scatter (:func:`track_baro_scatter`).
+    and the barometer's own scatter (:func:`track_baro_scatter`); going up at ``speed_mps`` combined
+    with the static port's dynamic-pressure error, σ = √(σ₀² + (c v²/2g)²) (:func:`dynamic_pressure_error_m`,
+    c = ``baro_dynamic_pressure_error``).
 
     Under a parachute the static port sees the tumble, the spin and the swing: the CATS Hedy descent
     (spinning at ~200 °/s, ±600 °/s twists) scatters 4–12 m about the onboard estimate in swings of
@@ -103,7 +136,12 @@ def baro_sigma_m(prm: np.ndarray, descending: bool, scatter_m: float = 0.0) -> f
     if descending:
         s = scatter_m if math.isfinite(scatter_m) else 0.0
         return max(p.baro_sigma_m, p.baro_sigma_descent_m, s)
-    return p.baro_sigma_m
+    dq = (
+        dynamic_pressure_error_m(speed_mps, p.baro_dynamic_pressure_error)
+        if math.isfinite(speed_mps)
+        else 0.0
+    )
+    return math.sqrt(p.baro_sigma_m**2 + dq * dq)
 
 
 @njit(cache=True)
@@ -147,16 +185,23 @@ def fuse_baro_kernel(
 
 
 def fuse_baro(
-    x: np.ndarray, P: np.ndarray, altitude_m: float, params: FilterParams, *, descending: bool = False
+    x: np.ndarray,
+    P: np.ndarray,
+    altitude_m: float,
+    params: FilterParams,
+    *,
+    descending: bool = False,
+    t_pad_k: float = ISA_T0_K,
 ) -> tuple[np.ndarray, np.ndarray, FuseResult]:
-    """Pure form: returns new ``(x, P, result)``; the speed gate is applied from ``x``'s velocity,
-    ``descending`` (from apogee on) selects ``baro_sigma_descent_m``."""
+    """Pure form: returns new ``(x, P, result)``; the Mach gate is applied from ``x``'s velocity and
+    height (an ISA pad, ``t_pad_k``), ``descending`` (from apogee on) selects ``baro_sigma_descent_m``."""
     try:
         state = filter_state_around(x, P, params)
     except ValueError as e:
         raise ValueError(f"fuse_baro: {e}") from None
     res = np.zeros(4)
-    gated = float(np.linalg.norm(state.x[V_I : V_I + 3])) > params.baro_max_speed_mps
-    sigma = baro_sigma_m(state.prm, bool(descending))
+    speed = float(np.linalg.norm(state.x[V_I : V_I + 3]))
+    gated = not descending and mach_number(speed, t_pad_k, float(-state.x[P_I + 2])) > params.baro_max_mach
+    sigma = baro_sigma_m(state.prm, bool(descending), 0.0, 0.0 if descending else speed)
     fuse_baro_kernel(state, float(altitude_m), float(-state.x[P_I + 2]), gated, sigma, res)
     return state.x, state.P, FuseResult.from_row(res)

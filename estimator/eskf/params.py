@@ -138,17 +138,24 @@ class FilterParams:
     the readings about an α-β track of them with this time constant (s); see fuse_baro.track_baro_scatter.
     TARS Intrepid III's descent: 20–23 m for 30 s, then 7–10 m."""
     baro_gate_sigma: float = 5.0
-    baro_max_speed_mps: float = 120.0
-    """Above this speed the static port reads wrong (dynamic pressure, transonic shocks): no baro fuse."""
+    baro_max_mach: float = 0.35
+    """Above this Mach number going up (the estimated speed over the speed of sound of the estimated
+    air at the estimated height, fuse_baro.mach_number) the static port reads wrong — towards Mach 1
+    the transonic shocks, by hundreds of metres (the Kairos booster: 130–280 m high at Mach 0.4–0.9):
+    no baro fuse. 0.35 is 120 m/s on a standard day at the pad, 115 m/s on a cold one at 3 km."""
     baro_hold_after_speed_s: float = 1.0
-    """… and for this long after the speed came back below it."""
+    """… and for this long after the Mach number came back below it."""
+    baro_dynamic_pressure_error: float = 0.05
+    """The static port's error 1σ as a fraction of the dynamic pressure q = ½ρv² (below the Mach
+    gate): in altitude c·q/(ρg) = c·v²/(2g), added to the baro 1σ (fuse_baro.baro_sigma_m): 2.5 m at
+    50 m/s, 10 m at 100 m/s. The Kairos booster's error was 6–11 % of q at Mach 0.4–0.9."""
     baro_delay_s: float = 0.05
     """The barometer's lag (s): a reading is compared with the altitude this long before its stamp."""
     baro_reset_timeout_s: float = 2.0
     """After this long with every baro reading rejected by its gate (PX4's height reset), the height
     is reset to the barometer and the vertical velocity to the barometric rate; counted n_baro_reset."""
     baro_speed_gate_max_s: float = 30.0
-    """The speed gate (baro_max_speed_mps) holds at most this long in one go (s): a filter whose speed
+    """The speed gate (baro_max_mach) holds at most this long in one go (s): a filter whose speed
     ran away must not lock the barometer out for the rest of the flight."""
 
     # --- static (pad/landed) updates ---
@@ -200,6 +207,10 @@ class FilterParams:
     """A main candidate (the |f| spike) is confirmed when the descent rate falls below this fraction of
     the rate at the spike within main_confirm_window_s (a late ejection shock under the drogue does
     not slow the descent; a main does)."""
+    main_min_descent_mps: float = 8.0
+    """A main candidate needs a descent of at least this (m/s, smoothed) at its spike: a canopy's sign
+    is the slowdown, and a rocket barely falling has none to show (the Kairos booster: a snatch 2 s
+    after the drogue, falling at 3 m/s just past apogee, was taken for its main; onboard at 250 s)."""
     main_confirm_window_s: float = 5.0
     main_confirm_hold_s: float = 1.0
     """… and the slower descent has held this long (s): the rebound after a drogue's snatch (CATS Hedy:

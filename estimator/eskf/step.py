@@ -38,6 +38,7 @@ from estimator.eskf.fuse_baro import (
     baro_sigma_m,
     fuse_baro_kernel,
     isa_pad_temperature_k,
+    mach_number,
     track_baro_scatter,
 )
 from estimator.eskf.fuse_gps import (
@@ -791,7 +792,8 @@ def baro_step(state: FilterState, t: float, pressure_pa: float, res: np.ndarray)
     then = np.empty(6)
     history_state(state.hist, state.mem, t - p.baro_delay_s, x, then)
     descending = m.phase >= APOGEE and m.phase != LANDED
-    sigma = baro_sigma_m(state.prm, descending, scatter)
+    speed = math.sqrt(x[V_I] ** 2 + x[V_I + 1] ** 2 + x[V_I + 2] ** 2)
+    sigma = baro_sigma_m(state.prm, descending, scatter, speed)
     code = fuse_baro_kernel(state, h, -then[2], gated, sigma, res)
     if (m.phase == DROGUE or m.phase == MAIN) and code in (BARO_FUSED, BARO_REJECTED):
         watch_canopy_descent(state.mem, state.prm, t, res[0], res[1] - sigma**2 + p.baro_sigma_descent_m**2)
@@ -816,13 +818,15 @@ def baro_step(state: FilterState, t: float, pressure_pa: float, res: np.ndarray)
 
 @njit(cache=True, inline="always")
 def _baro_speed_gate(state: FilterState, t: float) -> bool:
-    """Whether the speed gate holds this reading: faster than baro_max_speed_mps going up, and
+    """Whether the speed gate holds this reading: going up faster than baro_max_mach (the estimated
+    speed at the estimated height's air temperature, fuse_baro.mach_number), and
     baro_hold_after_speed_s after; never longer than baro_speed_gate_max_s in one go."""
     x = state.x
     p = state.prm[0]
     m = state.mem[0]
     speed = math.sqrt(x[V_I] ** 2 + x[V_I + 1] ** 2 + x[V_I + 2] ** 2)
-    if speed > p.baro_max_speed_mps and (m.phase == BOOST or m.phase == COAST):
+    fast = mach_number(speed, m.t_pad_k, -x[P_I + 2]) > p.baro_max_mach
+    if fast and (m.phase == BOOST or m.phase == COAST):
         # (only going up: a fast descent is no transonic ascent, and a descent the filter thinks fast
         # while the barometer disagrees must reach the height reset below)
         m.baro_hold_until = t + p.baro_hold_after_speed_s

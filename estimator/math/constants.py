@@ -27,3 +27,6 @@ ISA_LAPSE_K_PER_M = 0.0065
 
 R_AIR_J_PER_KG_K = 287.05287
 """Specific gas constant of dry air (J/(kg·K))."""
+
+HEAT_CAPACITY_RATIO_AIR = 1.4
+"""γ = c_p / c_v of dry air, for the speed of sound a = √(γ R T)."""

@@ -13,6 +13,7 @@ from estimator.eskf.fuse_baro import (
     altitude_above_pad_m,
     fuse_baro,
     isa_pad_temperature_k,
+    mach_number,
     track_baro_scatter,
 )
 from estimator.eskf.fuse_gps import GPS_RESET, GPS_ROWS, GpsFix, derived_velocity, fuse_gps, fuse_gps_kernel
@@ -125,14 +126,48 @@ def test_baro_under_a_parachute_takes_its_descent_sigma() -> None:
     # GIVEN a descent at 100 m whose barometer reads 8 m high (a tumbling rocket's static port)
     x, P = state(vel=(0.0, 0.0, 25.0))
     P[DP, DP] = np.eye(3) * 0.5**2
-    # WHEN fused with the ascent's 1 m, THEN 8 m is outside the 5σ gate: rejected
-    _, _, res_up = fuse_baro(x, P, 108.0, FilterParams())
+    # (12 m high: the ascent's 1σ at 25 m/s, 1 m and 1.6 m of dynamic pressure, gives 2 m)
+    # WHEN fused with the ascent's 1σ, THEN 12 m is outside the 5σ gate: rejected
+    _, _, res_up = fuse_baro(x, P, 112.0, FilterParams())
     assert not res_up.accepted and res_up.test_ratio > 1.0
     # WHEN fused as a descent reading (baro_sigma_descent_m = 5 m), THEN accepted, with a small gain
-    x_d, _, res_d = fuse_baro(x, P, 108.0, FilterParams(), descending=True)
+    x_d, _, res_d = fuse_baro(x, P, 112.0, FilterParams(), descending=True)
     assert res_d.accepted
     assert res_d.innovation_var == pytest.approx(0.5**2 + 5.0**2 + P[DBB, DBB], rel=1e-6)
     assert 100.0 < -x_d[POS][2] < 100.5
+
+
+def test_baro_gate_is_the_estimated_mach_number_at_the_estimated_height() -> None:
+    # GIVEN 115 m/s going up (Mach 0.338 at a standard pad, 0.368 at 3 km on a day 25 K cold)
+    vel = (0.0, 0.0, -115.0)
+    x_low, P_low = state(pos=(0.0, 0.0, -10.0), vel=vel)
+    x_high, P_high = state(pos=(0.0, 0.0, -3000.0), vel=vel)
+    # WHEN read at a standard pad's 10 m, THEN below Mach 0.35: fused
+    _, _, low = fuse_baro(x_low, P_low, 10.0, FilterParams())
+    assert low.accepted
+    # WHEN read at 3 km above a pad at 263.15 K (the sound speed 313 m/s there), THEN gated
+    _, _, high = fuse_baro(x_high, P_high, 3000.0, FilterParams(), t_pad_k=263.15)
+    assert not high.accepted and math.isnan(high.test_ratio)
+    # … and the Mach number itself against a = √(γ R T) of the air there
+    a = math.sqrt(1.4 * 287.05287 * (263.15 - 0.0065 * 3000.0))
+    assert mach_number(115.0, 263.15, 3000.0) == pytest.approx(115.0 / a, rel=1e-12)
+    assert mach_number(340.294, 288.15, 0.0) == pytest.approx(1.0, abs=1e-4)
+
+
+def test_baro_sigma_grows_with_the_dynamic_pressure_going_up() -> None:
+    # GIVEN a rocket going up at 100 m/s, its barometer reading 12 m high (transonic-port direction)
+    x, P = state(vel=(0.0, 0.0, -100.0))
+    _, _, res = fuse_baro(x, P, 112.0, FilterParams())
+    # THEN the reading's variance holds c·q/(ρg) = c·v²/2g of static-port error beside the 1 m noise
+    q_over_rho = 0.5 * 100.0**2
+    port_m = 0.05 * q_over_rho / 9.80665
+    assert res.innovation_var == pytest.approx(P[DP, DP][2, 2] + P[DBB, DBB] + 1.0 + port_m**2, rel=1e-9)
+    # … so 12 m high at 100 m/s is accepted, with a small gain
+    assert res.accepted
+    # WHEN slow (5 m/s), THEN the 1σ is the barometer's own: 12 m high is rejected at 5σ
+    x_slow, P_slow = state(vel=(0.0, 0.0, -5.0))
+    _, _, slow = fuse_baro(x_slow, P_slow, 112.0, FilterParams())
+    assert not slow.accepted
 
 
 def test_baro_scatter_is_the_readings_own_noise_about_their_trend() -> None:

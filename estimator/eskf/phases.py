@@ -12,7 +12,8 @@ force ``f_a = (f_m − b_a)·a`` (the accelerometer along the rocket axis):
                        to when it first rose 0.3 m/s² above the floor
     drogue  → main     |f| > g + deploy_accel for 0.05 s, at least main_min_delay_s after the drogue,
                        dated to when |f| first rose 0.9 m/s² above g, confirmed when within
-                       main_confirm_window_s the descent rate falls below main_slowdown_fraction of
+                       main_confirm_window_s the descent rate (at least main_min_descent_mps at the
+                       spike: a canopy must have a descent to slow) falls below main_slowdown_fraction of
                        its value at the spike and stays there for main_confirm_hold_s (both smoothed
                        over VD_EMA_TIME_S; a late ejection shock under the drogue does not slow it,
                        the drogue's own snatch slows it for a moment — the rebound — and a glitch
@@ -243,14 +244,17 @@ def _drogue_to_main(mem: np.ndarray, prm: np.ndarray, t: float, f_norm_mps2: flo
         m.phase_cand_t = math.nan
     if not math.isfinite(m.main_cand_s):
         return False
-    # confirmed by the slower descent a main gives, held (or at once when already slow)
-    already_slow = m.main_cand_vd < 2.0 * p.landing_speed_mps
+    if m.main_cand_vd < p.main_min_descent_mps:
+        m.main_cand_s = math.nan  # nothing to slow down (just past apogee, a snatch): no canopy's sign
+        m.main_slow_t = math.nan
+        return False
+    # confirmed by the slower descent a main gives, held
     slower = t - m.main_cand_s >= 0.3 and m.vd_ema < p.main_slowdown_fraction * m.main_cand_vd
     if not slower:
         m.main_slow_t = math.nan
     elif not math.isfinite(m.main_slow_t):
         m.main_slow_t = t
-    if already_slow or (slower and t - m.main_slow_t >= p.main_confirm_hold_s):
+    if slower and t - m.main_slow_t >= p.main_confirm_hold_s:
         m.main_s = m.main_cand_s
         m.phase = MAIN
         m.phase_cand_t = math.nan

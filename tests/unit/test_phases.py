@@ -111,3 +111,15 @@ def test_a_main_slows_the_descent_for_good() -> None:
     # THEN the main is dated to the spike and the phase is MAIN
     assert mem[0]["main_s"] == pytest.approx(6.0, abs=0.02)
     assert mem[0]["phase"] == MAIN
+
+
+def test_a_shock_just_past_apogee_is_not_a_main() -> None:
+    # GIVEN a drogue that has not yet slowed anything: 3 m/s down, a 3 g snatch 2.5 s after the
+    # drogue (the Kairos booster's: onboard main at 250 s), then the drogue descent building to 25 m/s
+    def profile(t: float) -> tuple[float, float]:
+        f = 3 * G if 2.5 <= t < 2.8 else G
+        return min(25.0, 3.0 + 4.0 * max(t - 3.0, 0.0)), f
+
+    mem = _descent(profile)
+    # THEN no main: there was no descent for a canopy to slow
+    assert math.isnan(mem[0]["main_s"]) and mem[0]["phase"] == DROGUE

@@ -142,13 +142,13 @@ class FilterParams:
     """Above this Mach number going up (the estimated speed over the speed of sound of the estimated
     air at the estimated height, fuse_baro.mach_number) the static port reads wrong — towards Mach 1
     the transonic shocks, by hundreds of metres (the Kairos booster: 130–280 m high at Mach 0.4–0.9):
-    no baro fuse. 0.35 is 120 m/s on a standard day at the pad, 115 m/s on a cold one at 3 km."""
+    no baro fuse. 0.35 is 120 m/s on a standard day at the pad, 110 m/s 3 km above a pad 25 K colder."""
     baro_hold_after_speed_s: float = 1.0
     """… and for this long after the Mach number came back below it."""
     baro_dynamic_pressure_error: float = 0.05
     """The static port's error 1σ as a fraction of the dynamic pressure q = ½ρv² (below the Mach
-    gate): in altitude c·q/(ρg) = c·v²/(2g), added to the baro 1σ (fuse_baro.baro_sigma_m): 2.5 m at
-    50 m/s, 10 m at 100 m/s. The Kairos booster's error was 6–11 % of q at Mach 0.4–0.9."""
+    gate): in altitude c·q/(ρg) = c·v²/(2g), added to the baro 1σ (fuse_baro.baro_sigma_m): 6 m at
+    50 m/s, 25 m at 100 m/s. The Kairos booster's error was 6–11 % of q at Mach 0.4–0.9."""
     baro_delay_s: float = 0.05
     """The barometer's lag (s): a reading is compared with the altitude this long before its stamp."""
     baro_reset_timeout_s: float = 2.0

@@ -428,11 +428,19 @@ def _fuse_groups(
     res: np.ndarray,
 ) -> tuple[int, int]:
     """Gate and fuse the selected ``groups`` — (N, E) position, D position, (N, E) velocity, D velocity —
-    each as a whole (a pair passes only when both pass); returns (components accepted, tried)."""
+    each as a whole (a pair passes only when both pass); returns (components accepted, tried).
+
+    A fix whose N/E position fails its gate is a position outlier in all three axes (a receiver's
+    wrong solution, multipath): its height is gated (the test ratio recorded) but not fused. After an
+    unaided boost the height's variance has grown and a 60 m outlier passes the D gate alone: fused,
+    it moved the height 60 m and, through the position–velocity covariance, the vertical velocity by
+    21 m/s, which the precise GPS vertical velocity then failed to pass for the rest of the coast.
+    """
     h_idx = np.empty(1, dtype=np.int64)
     h_val = np.ones(1)
     n_ok = 0
     n_tried = 0
+    horizontal_position_failed = False
     for g in range(4):
         if not groups[g]:
             continue
@@ -454,6 +462,10 @@ def _fuse_groups(
             res[k, 2] = ratio
             if not ratio <= 1.0:
                 passed = False
+        if g == 0 and not passed:
+            horizontal_position_failed = True
+        if g == 1 and horizontal_position_failed:
+            passed = False
         if passed:
             for k in range(lo, hi):
                 h_idx[0] = idx[k]

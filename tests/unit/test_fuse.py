@@ -59,8 +59,30 @@ def test_gps_100_m_jump_is_rejected_by_the_gate() -> None:
     assert not res[0].accepted and not res[1].accepted
     assert res[0].test_ratio > 1.0
     assert x1[POS][0] == pytest.approx(x[POS][0], abs=1e-9)
-    # ... while the vertical and the velocity that agree are still used
-    assert res[2].accepted and res[3].accepted
+    # ... the velocity that agrees is still used; the height of a position outlier is not (next test)
+    assert res[3].accepted and res[4].accepted and res[5].accepted
+    assert not res[2].accepted
+
+
+def test_gps_position_outlier_moves_neither_height_nor_vertical_speed_after_an_unaided_boost() -> None:
+    """The real-world set's gentle seed 522: GPS lost lock in the boost; its first fix back was a
+    position outlier (106 m N, 44 m E, 60 m up). The height's variance had grown with no aiding, so
+    the 60 m passed the D gate alone; fused, it moved the height 60 m and, through the position–
+    velocity covariance, the vertical speed by 21 m/s — for the rest of the coast (pointing at
+    apogee 30°). An outlier in N/E is one in all three axes: its height is not fused."""
+    # GIVEN a state after 4 s unaided: height 1σ 15 m, vertical speed 1σ 5 m/s, correlated 0.9
+    x, P = state()
+    P[DP, DP] = np.eye(3) * 15.0**2
+    P[DV, DV] = np.eye(3) * 5.0**2
+    P[DP.start + 2, DV.start + 2] = P[DV.start + 2, DP.start + 2] = 0.9 * 15.0 * 5.0
+    # WHEN a fix 106 m N, 44 m E and 60 m up arrives with a velocity that agrees
+    fix = x[POS] + [106.0, 44.0, -60.0]
+    x1, _, res = fuse_gps(x, P, fix, x[V], FilterParams(gps_delay_s=0.0))
+    # THEN the height's own test would pass (the premise) but it is not fused: height and vertical speed kept
+    assert res[2].test_ratio <= 1.0 and not res[2].accepted, res[2]
+    assert not res[0].accepted
+    assert abs(x1[POS][2] - x[POS][2]) < 1.0, x1[POS][2] - x[POS][2]
+    assert abs(x1[V][2] - x[V][2]) < 0.5, x1[V][2] - x[V][2]
 
 
 def test_gps_sequential_scalar_update_equals_the_batch_kalman_update() -> None:

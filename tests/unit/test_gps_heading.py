@@ -20,7 +20,6 @@ from estimator.eskf.fuse_gps import (
     GPS_DECOUPLED_ACCEL_NOISE_MPS2_RTHZ,
     GPS_FUSED,
     GPS_NO_HEADING,
-    GPS_PARTIAL,
     GPS_REJECTED,
     GPS_RESET,
     GPS_ROWS,
@@ -213,7 +212,8 @@ def test_horizontal_rejected_for_the_timeout_is_reset_even_when_the_height_passe
         codes.append(code)
         if code == GPS_RESET:
             break
-    # THEN the height is fused while N/E fail the gate, and after the timeout (4 s) N/E are reset to GPS
-    assert codes[:4] == [GPS_PARTIAL] * 4, codes
+    # THEN nothing is fused while N/E fail the gate (the height of a fix whose N/E fail is not fused:
+    # fuse_gps._fuse_groups), and after the timeout (4 s) N/E are reset to GPS
+    assert codes[:4] == [GPS_REJECTED] * 4, codes
     assert codes[-1] == GPS_RESET, codes
     assert x[POS][:2] == pytest.approx(fix[:2], abs=1e-6)

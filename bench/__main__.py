@@ -1,4 +1,8 @@
-"""Run every benchmark module of this package that has a ``main()`` (or those named on the command line)."""
+"""Run every benchmark module of this package that has a ``main()`` (or those named on the command line).
+
+``python -m bench NAME --option ...``: the options after one name go to that benchmark
+(``python -m bench estimator_accuracy --set real-world``).
+"""
 
 from __future__ import annotations
 
@@ -17,11 +21,19 @@ def _modules() -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    names = list(sys.argv[1:] if argv is None else argv)
+    args = list(sys.argv[1:] if argv is None else argv)
+    first_option = next((i for i, a in enumerate(args) if a.startswith("-")), len(args))
+    names, options = args[:first_option], args[first_option:]
     available = _modules()
-    if any(n in ("-h", "--help") for n in names):
-        print("usage: python -m bench [NAME ...]\n\nbenchmarks: " + ", ".join(available))
+    if not names and any(n in ("-h", "--help") for n in options):
+        print(
+            "usage: python -m bench [NAME ...] | python -m bench NAME [OPTIONS]\n\nbenchmarks: "
+            + ", ".join(available)
+        )
         return 0
+    if options and len(names) != 1:
+        print("bench: options go to one benchmark: python -m bench NAME [OPTIONS]", file=sys.stderr)
+        return 2
     unknown = [n for n in names if n not in available]
     if unknown:
         print(
@@ -37,7 +49,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"=== bench.{name} ===", flush=True)
         t0 = time.perf_counter()
         try:
-            module.main([]) if _takes_argv(module.main) else module.main()
+            if options and not _takes_argv(module.main):
+                raise SystemExit(f"bench.{name} takes no options")
+            module.main(options) if _takes_argv(module.main) else module.main()
         except Exception:  # report and run the others
             traceback.print_exc()
             failed.append(name)

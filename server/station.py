@@ -18,7 +18,6 @@ closes everything.
 from __future__ import annotations
 
 import contextlib
-import json
 import threading
 import time
 from dataclasses import dataclass
@@ -67,15 +66,10 @@ class StationConfig:
 
 
 def load_calibration(path: Path) -> dict:
-    """Read and check cal.json (estimator.calibration.fit.Calibration); ValueError naming the file."""
+    """Read and check cal.json (:meth:`estimator.calibration.fit.Calibration.read_json`)."""
     from estimator.calibration.fit import Calibration
 
-    try:
-        data = json.loads(Path(path).read_text())
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{path}: not JSON ({exc})") from None
-    Calibration.from_dict(data, source=str(path))
-    return data
+    return Calibration.read_json(path)
 
 
 class Station:

@@ -366,6 +366,22 @@ class Calibration:
         return out
 
     @staticmethod
+    def read_json(path: str | os.PathLike[str]) -> dict:
+        """Read cal.json at ``path`` and check it (:meth:`from_dict`); the JSON object as read.
+
+        Raises:
+            OSError: it cannot be read. ValueError: not JSON, or not a calibration (naming the file).
+        """
+        try:
+            data = json.loads(Path(path).read_text())
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"{path}: not JSON ({exc})") from None
+        except UnicodeDecodeError:
+            raise ValueError(f"{path}: not a text file") from None
+        Calibration.from_dict(data, source=str(path))
+        return data
+
+    @staticmethod
     def from_dict(data: Mapping[str, Any], *, source: str = "cal.json") -> Calibration:
         """Read the cal.json object; ValueError naming ``source`` and the key on bad input."""
         if not isinstance(data, Mapping):

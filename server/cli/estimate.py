@@ -66,11 +66,10 @@ def run(args: argparse.Namespace) -> int:
     calibration = None
     if args.calibration:
         from estimator.calibration.fit import Calibration
-        from server.station import load_calibration
 
         try:
             calibration = Calibration.from_dict(
-                load_calibration(Path(args.calibration)), source=args.calibration
+                Calibration.read_json(Path(args.calibration)), source=args.calibration
             )
         except OSError as exc:
             raise CliError(f"{args.calibration}: {exc.strerror or exc}") from None

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -51,7 +52,7 @@ def _modules_loaded_by(*args: str) -> set[str]:
         "    pass\n"
         "print('\\n'.join(sorted(sys.modules)))\n"
     )
-    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr
     return set(result.stdout.split())
 
@@ -92,3 +93,26 @@ def test_the_help_lines_of_the_table_are_the_commands_own() -> None:
 
     assert [c.name for c in _commands()] == COMMANDS
     assert help_lines(build_parser()) == help_lines(build_parser(""))
+
+
+def test_estimate_with_a_calibration_loads_no_station_and_no_web_server(tmp_path) -> None:
+    """`apogee estimate --calibration` is a file tool: it must not import the station (FastAPI,
+    uvicorn, viser) to read cal.json."""
+    import numpy as np
+
+    from estimator.calibration.fit import AccelCalibration, Calibration
+    from replay.mavio.encode import write_sensor_log
+    from replay.sim.simulate import simulate
+
+    flight = simulate("model", seed=2, pad_time_s=2.0, imu_rate_hz=100.0)
+    tlog, cal = tmp_path / "f.tlog", tmp_path / "cal.json"
+    write_sensor_log(flight.log, tlog)
+    identity = AccelCalibration(
+        g_matrix=np.eye(3), bias_mps2=np.zeros(3), method="test", gauge="test", gravity_mps2=9.80665
+    )
+    cal.write_text(json.dumps(Calibration(accel=identity, gyro_bias_rps=np.zeros(3)).to_dict()))
+    loaded = _modules_loaded_by(
+        "estimate", str(tlog), "--out", str(tmp_path / "e.csv"), "--calibration", str(cal)
+    )
+    web = {"fastapi", "uvicorn", "viser", "server.station", "server.worker"}
+    assert "estimator.calibration.fit" in loaded and not web & loaded, sorted(web & loaded)

@@ -39,6 +39,7 @@ import math
 import re
 from dataclasses import dataclass
 
+from pymavlink.dialects.v10 import ardupilotmega as mavlink_v1
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 _MARKER_V1 = 0xFE
@@ -60,8 +61,10 @@ _VALID, _UNKNOWN, _SHORT, _BAD, _BAD_CRC = range(5)
 _REV8 = bytes(int(f"{i:08b}"[::-1], 2) for i in range(256))
 _CRC_EXTRA = {msgid: bytes((_REV8[cls.crc_extra],)) for msgid, cls in mavlink.mavlink_map.items()}
 """Each known message's CRC_EXTRA byte, bit-reversed for :func:`x25_crc`."""
-_V1_MAX_LEN = {msgid: cls.unpacker.size for msgid, cls in mavlink.mavlink_map.items() if msgid < 256}
-"""Each MAVLink 1 message's whole payload (bytes): a longer MAVLink 1 frame is not that message."""
+_V1_LEN = {msgid: cls.unpacker.size for msgid, cls in mavlink_v1.mavlink_map.items()}
+"""Each MAVLink 1 message's payload (bytes): its base fields, no extensions (pymavlink's v1.0
+dialect). MAVLink 1 has neither truncation nor extensions, so a MAVLink 1 frame of a known id
+and any other length is not that message (random bytes passed the CRC as one, bench fuzz)."""
 
 
 def x25_crc(data: bytes, extra: bytes = b"") -> int:
@@ -141,7 +144,8 @@ def frame_at(buf: bytes, i: int) -> tuple[int, int]:
         payload_end = i + 6 + buf[i + 1]
         end = payload_end + 2
         msgid = buf[i + 5]
-        if buf[i + 1] > _V1_MAX_LEN.get(msgid, 255):
+        v1_len = _V1_LEN.get(msgid)
+        if v1_len is not None and buf[i + 1] != v1_len:
             return _BAD, i + 1
     if end > n:
         return _SHORT, end

@@ -88,6 +88,27 @@ def test_parser_keeps_exact_bytes_and_counts_garbage() -> None:
     assert parser.counts.bad_bytes >= len(junk) - 2, parser.counts
 
 
+def test_a_mavlink1_frame_of_the_wrong_length_is_no_packet_even_with_a_good_crc() -> None:
+    """MAVLink 1 has no truncation: ALTITUDE is 32 bytes there. An 8-byte ALTITUDE frame whose CRC
+    happens to match (what bench fuzz found in 10⁶ noise datagrams) is refused; real MAVLink 1
+    packets (pymavlink's v1.0 dialect) still pass."""
+    from pymavlink.dialects.v10 import ardupilotmega as mavlink1
+    from pymavlink.generator.mavcrc import x25crc
+
+    v1 = mavlink1.MAVLink(None, srcSystem=1, srcComponent=1)
+    real = [
+        bytes(v1.heartbeat_encode(6, 8, 0, 0, 4, 3).pack(v1)),
+        bytes(v1.altitude_encode(1, *range(6)).pack(v1)),
+    ]
+    body = bytes([8, 0, 209, 61, 141]) + bytes(range(8))  # len, seq, sysid, compid, msgid, payload
+    crc = x25crc(body)  # pymavlink's own CRC, CRC_EXTRA included: the frame is well formed but for its length
+    crc.accumulate(bytes([mavlink1.MAVLink_altitude_message.crc_extra]))
+    forged = b"\xfe" + body + bytes([crc.crc & 0xFF, crc.crc >> 8])
+    parser = PacketParser(datagrams=True)
+    got = [p.raw for d in (*real, forged) for p in parser.feed(d)]
+    assert got == real, "the real v1 packets pass, the 8-byte ALTITUDE does not"
+
+
 def test_parser_resyncs_after_a_corrupt_frame_in_a_stream() -> None:
     maker = PacketMaker()
     good = [maker.highres_imu(i * 0.0025) for i in range(5)]

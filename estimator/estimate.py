@@ -118,6 +118,8 @@ class Estimate:
     """False when the gyro never moved (all readings equal: an axial-only TeleMetrum export, a dead or
     stuck gyro): the altitude, speed and phases stand, the attitude columns are the pad's and say
     nothing about the flight."""
+    origin_deg: tuple[float, float, float] | None = None
+    """The pad: the GNSS origin of the NED frame (lat °, lon °, alt m MSL); None without a GPS fix."""
 
     def __len__(self) -> int:
         return len(self.time_s)

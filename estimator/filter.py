@@ -19,7 +19,7 @@ from estimator.config import EstimatorConfig
 from estimator.eskf.columns import empty_gps, empty_imu, new_cursor, new_outputs, thrust_table
 from estimator.eskf.filter_state import new_filter_state
 from estimator.eskf.fuse_common import FuseResult
-from estimator.eskf.memory import PHASES, counters
+from estimator.eskf.memory import PHASES, counters, gps_origin_deg
 from estimator.eskf.output import imu_row
 from estimator.eskf.state_layout import BA_I, BG_I, SG_I
 from estimator.eskf.step import baro_step, gps_step
@@ -205,6 +205,11 @@ class Estimator:
     def counters(self) -> dict[str, int]:
         """Bad-input and fusion counters (NaN samples, time going backwards, gaps, rejected fixes …)."""
         return counters(self._state.mem)
+
+    @property
+    def origin_deg(self) -> tuple[float, float, float] | None:
+        """The pad: the GNSS origin of the local NED frame (lat °, lon °, alt m MSL), None before a fix."""
+        return gps_origin_deg(self._state.mem)
 
     @property
     def max_altitude_m(self) -> float:

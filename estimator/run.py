@@ -24,7 +24,7 @@ from estimator.baseline.first_order_filter import run_first_order
 from estimator.config import EstimatorConfig
 from estimator.eskf.columns import Inputs, Outputs, inputs_from_log, new_cursor, new_outputs
 from estimator.eskf.filter_state import FilterState, new_filter_state
-from estimator.eskf.memory import PHASES, counters
+from estimator.eskf.memory import PHASES, counters, gps_origin_deg
 from estimator.eskf.output import imu_row
 from estimator.eskf.params import FilterParams
 from estimator.eskf.state_layout import BA_I, DBA_I, DSG_I, SG_I
@@ -233,6 +233,7 @@ def _assemble(
         max_speed_mps=float(mem[0]["max_speed_mps"]),
         max_accel_mps2=float(mem[0]["max_accel_mps2"]),
         attitude_available=gyro_moves(log.gyro_rps),
+        origin_deg=gps_origin_deg(mem),
     )
 
 

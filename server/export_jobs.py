@@ -99,7 +99,7 @@ class ExportJobs:
                 self._executor(), _export_into, fn, str(tlog), str(work), out.name, kwargs
             )
             self.computed += 1
-            for name in made:  # the export and what it writes beside it (est.events.json)
+            for name in made:  # the export and what it writes beside it (events, summary)
                 os.replace(work / name, folder / name)
         finally:
             shutil.rmtree(work, ignore_errors=True)
@@ -111,7 +111,7 @@ class ExportJobs:
         """Other revisions of this flight's export (and their files beside them)."""
         stem = keep.name.removesuffix(suffix)
         for p in folder.glob(f"flight-{flight_id}-r*"):
-            beside = suffix == ".csv" and p.name.endswith(".events.json")
+            beside = suffix == ".csv" and p.name.endswith((".events.json", ".summary.json"))
             if p.name.split(".")[0] != stem and (p.suffix == suffix or beside):
                 with contextlib.suppress(OSError):
                     p.unlink()

@@ -71,9 +71,29 @@ def write_kml(tlog: Path, out: Path, *, name: str) -> int:
 
 
 def write_estimates_csv(tlog: Path, out: Path) -> Path:
-    """Run the headless estimator over ``tlog`` and write est.csv (+ est.events.json beside it)."""
+    """Run the headless estimator over ``tlog`` and write est.csv, with est.events.json and the
+    flight summary (:func:`summary_path`) beside it: one estimate for the three."""
+    import json
+
     from replay.estimate import estimate_file, write_estimate_csv
+    from replay.flight_summary import flight_summary
+    from server.flight_history import plot_columns_of_estimate
+    from server.frames import json_safe
 
     estimate = estimate_file(tlog)
     write_estimate_csv(estimate, out)
+    doc = {
+        "summary": flight_summary(estimate),
+        "plot": plot_columns_of_estimate(estimate, max_points=REPORT_POINTS),
+    }
+    summary_path(out).write_text(json.dumps(json_safe(doc)), encoding="utf-8")
     return out
+
+
+REPORT_POINTS = 800
+"""Plot points of the whole flight kept for the report's inline plots."""
+
+
+def summary_path(csv_path: Path) -> Path:
+    """The summary written beside an estimates CSV: ``<stem>.summary.json`` (``{"summary", "plot"}``)."""
+    return csv_path.with_name(csv_path.stem + ".summary.json")

@@ -28,8 +28,11 @@ PLOT_COLUMNS: tuple[str, ...] = (
     "tilt_sigma_deg",
     "onboard_altitude_m",
     "onboard_vertical_speed_mps",
+    "north_m",
+    "east_m",
 )
-"""The plotted quantities, as named in the state frame (``onboard_`` = the flight computer's)."""
+"""The plotted quantities, as named in the state frame (``onboard_`` = the flight computer's;
+``north_m``, ``east_m``: the track from the pad, for the recovery map)."""
 
 MIN_DT_S = 0.05
 """Closest spacing of the kept points (s): 20 a second of flight."""
@@ -158,6 +161,8 @@ def plot_columns_of_estimate(estimate, *, max_points: int = MAX_POINTS, min_dt_s
         "seed_accel_mps2": np.asarray(estimate.seed_accel_mps2, dtype=float)[picks],
         "tilt_deg": np.asarray(estimate.tilt_deg, dtype=float)[picks],
         "tilt_sigma_deg": np.asarray(estimate.tilt_sigma_deg, dtype=float)[picks],
+        "north_m": np.asarray(estimate.pos_ned_m, dtype=float)[picks, 0],
+        "east_m": np.asarray(estimate.pos_ned_m, dtype=float)[picks, 1],
     }
     out: dict = {"time_s": [float(x) for x in t[picks]]}
     out.update({k: [_finite(v) for v in col] for k, col in columns.items()})

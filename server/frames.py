@@ -105,6 +105,10 @@ class StateFrame:
     onboard: dict[str, Any] | None
     """The flight computer's own estimate at ``time_s``: altitude_m, vertical_speed_mps,
     tilt_deg, accel_mps2, state, time_s (null without a reference stream)."""
+    recovery: dict[str, Any] | None
+    """Where to walk to: pad (lat_deg, lon_deg, alt_m, source: estimator or first_fix), fix (the
+    newest good fix) and landing (kind: actual or predicted), each with lat_deg, lon_deg, north_m,
+    east_m, distance_m, bearing_deg from the pad (null without a pad)."""
 
     def to_dict(self) -> dict[str, Any]:
         """The frame's JSON object: ``type`` first, then the fields in order."""
@@ -126,12 +130,14 @@ def state_frame(
     sample_age_s: float | None = None,
     vehicle_q_nb: Sequence[float] | None = None,
     onboard: Mapping[str, Any] | None = None,
+    recovery: Mapping[str, Any] | None = None,
 ) -> dict:
     """The ``{"type": "state"}`` frame (:class:`StateFrame`) for one flight state, as JSON-ready data.
 
     Implements: altitude_m = −down; vertical_speed_mps = −v_down; accel_mps2 = f_b · axis_b
     (axial specific force); roll_rate_dps = ω_b · axis_b in °/s. ``onboard`` is the flight
-    computer's own estimate at the state's time (:meth:`server.onboard.OnboardTrack.at`), passed on.
+    computer's own estimate at the state's time (:meth:`server.onboard.OnboardTrack.at`) and
+    ``recovery`` the recovery panel's points (:func:`replay.recovery.recovery`), passed on.
     """
     axis = np.asarray(rocket_axis_b, dtype=float)
     pos = np.asarray(state.pos_ned_m, dtype=float)
@@ -165,6 +171,7 @@ def state_frame(
         sample_age_s=_num(sample_age_s, 4),
         vehicle_q_nb=_vec(vehicle_q_nb, 7),
         onboard=None if onboard is None else json_safe(dict(onboard)),
+        recovery=None if recovery is None else json_safe(dict(recovery)),
     ).to_dict()
 
 

@@ -5,9 +5,11 @@ the whole file (:func:`estimator.run.run`, with its hindsight pass) knows them a
 its own process for the reason the estimator worker does (``server.worker``): its numba kernels
 hold the GIL for long stretches, and on a thread of the station they would delay the receive
 threads, the dispatcher and the websocket. The same pass gives the page's plots the whole flight
-(:func:`server.flight_history.plot_columns_of_estimate`, decimated in the child). The process is
+(:func:`server.flight_history.plot_columns_of_estimate`, decimated in the child) and the flight
+summary (:func:`replay.flight_summary.flight_summary`). The process is
 spawned (no fork of a threaded process), dies with the station (``PR_SET_PDEATHSIG``), and sends
-one message back: the events dict and the plot columns, or the one-line reason there are none.
+one message back: the events dict, the plot columns and the summary, or the one-line reason there
+are none.
 """
 
 from __future__ import annotations
@@ -20,13 +22,14 @@ from pathlib import Path
 
 
 def headless_events_main(path: str, conn: Connection) -> None:
-    """The child: estimate ``path`` headless, send ``("events", (events, plot columns))`` or
-    ``("error", reason)``."""
+    """The child: estimate ``path`` headless, send ``("events", (events, plot columns, summary))``
+    or ``("error", reason)``."""
     from server.worker import die_with_parent
 
     die_with_parent()
     try:
         from estimator.run import run
+        from replay.flight_summary import flight_summary
         from replay.mavio.decode import read_sensor_log
         from replay.mavio.sanity import screen_log
         from server.flight_history import plot_columns_of_estimate
@@ -35,7 +38,7 @@ def headless_events_main(path: str, conn: Connection) -> None:
         estimate = run(log)
         events = estimate.events
         events = events.to_dict() if hasattr(events, "to_dict") else dict(events)
-        conn.send(("events", (events, plot_columns_of_estimate(estimate))))
+        conn.send(("events", (events, plot_columns_of_estimate(estimate), flight_summary(estimate))))
     except Exception as exc:  # the live events still work; say why these are missing
         conn.send(("error", f"{type(exc).__name__}: {exc}"))
     finally:
@@ -45,7 +48,7 @@ def headless_events_main(path: str, conn: Connection) -> None:
 class HeadlessEvents:
     """Starts the child, waits for its answer on a thread (a pipe read: no GIL held), ends it on stop.
 
-    :attr:`events` and :attr:`plot_columns` are None until the answer came (or for ever, with
+    :attr:`events`, :attr:`plot_columns` and :attr:`summary` are None until the answer came (or for ever, with
     :attr:`note` saying why); ``on_ready()`` is called on this thread once they are set.
     """
 
@@ -53,6 +56,7 @@ class HeadlessEvents:
         self.path = Path(path)
         self.events: dict | None = None
         self.plot_columns: dict | None = None
+        self.summary: dict | None = None
         self._on_ready = on_ready
         self.note: str | None = None
         self._ctx = mp.get_context(start_method)
@@ -84,7 +88,7 @@ class HeadlessEvents:
                 self.note = f"the headless estimate's process ended without an answer (exit code {code})"
             return
         if kind == "events":
-            self.events, self.plot_columns = value
+            self.events, self.plot_columns, self.summary = value
             if self._on_ready is not None:
                 self._on_ready()
         else:

@@ -26,6 +26,7 @@ from estimator.samples import GpsSample, ImuSample
 from replay.importers import decode_reference_message
 from replay.mavio.decode import Decoder
 from replay.mavio.sanity import SampleScreen
+from replay.recovery import is_good_fix
 from server.calibration_live import LiveCalibration
 from server.framing import Packet
 from server.link import DuplicateFilter, LinkQuality
@@ -68,6 +69,8 @@ class Ingest:
         self.sources: dict[int, Source] = {}
         self.gps: dict | None = None
         """The newest GPS fix (fix type, satellites, position) for the frames and the status."""
+        self.first_fix: dict | None = None
+        """The first good (3D) fix: the pad until the estimator has its own origin."""
         self.dispatched = 0
         self._queue: queue.Queue[list[Packet]] = queue.Queue(maxsize=queue_reads)
         self._next_source_id = 1
@@ -201,6 +204,8 @@ class Ingest:
                 "alt_m": sample.alt_m,
                 "time_s": sample.time_s,
             }
+            if self.first_fix is None and is_good_fix(self.gps):
+                self.first_fix = self.gps
         if self.history is not None:
             self.history.append(sample)
             if isinstance(sample, ImuSample):

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from replay.recovery import pad_of, recovery
 from server.flight_history import FlightHistory
 from server.frames import events_frame, history_frame, state_frame
 from server.ingest import Ingest
@@ -63,6 +64,8 @@ class Publisher:
         self.link_brief: dict = {}
         """The link summary the state frames carry (refreshed by the station's housekeeping)."""
         self.scene_errors = 0
+        self.origin_deg: tuple[float, float, float] | None = None
+        """The estimator's GNSS origin (the pad), once it has one."""
         self.history = FlightHistory()
         """The flight so far (live) or the whole file's headless estimate (replay, once ready)."""
 
@@ -78,6 +81,9 @@ class Publisher:
         detected = extras.get("rocket_axis_b")
         if self._configured_axis_b is None and detected is not None and math.hypot(*detected) > 0.5:
             self.axis_b = tuple(detected)  # the estimator's, once it has found it on the pad
+        origin = extras.get("origin_deg")
+        if origin is not None:
+            self.origin_deg = tuple(origin)
         max_alt = extras.get("max_altitude_m")
         if max_alt is not None and math.isfinite(max_alt):
             known = self.max_altitude_m
@@ -89,7 +95,7 @@ class Publisher:
         if sinks:
             liftoff = self.events.get("liftoff_s")
             frame = functools.partial(  # built only if a client sends it (most are decimated away)
-                state_frame,
+                self._state_frame,
                 state,
                 rocket_axis_b=self.axis_b or (1.0, 0.0, 0.0),
                 max_altitude_m=max_alt,
@@ -104,6 +110,23 @@ class Publisher:
                 sink.publish_lazy("state", frame)
         if self.scene is not None:
             self._draw(state, vehicle_q)
+
+    @property
+    def pad(self) -> dict | None:
+        """The pad (:func:`replay.recovery.pad_of`): the estimator's origin, else the first good fix."""
+        return pad_of(self.origin_deg, self.ingest.first_fix)
+
+    def _state_frame(self, state, **kwargs) -> dict:
+        """The state frame with the recovery panel's points (computed only for frames sent)."""
+        rec = recovery(
+            pad=self.pad,
+            fix=kwargs.get("gps"),
+            pos_ned_m=state.pos_ned_m,
+            vel_ned_mps=state.vel_ned_mps,
+            phase=str(state.phase),
+            events=self.events,
+        )
+        return state_frame(state, recovery=rec, **kwargs)
 
     def on_plot(self, states) -> None:
         """The worker's plot points (a batch's states ``MIN_DT_S`` apart): into the history."""
@@ -133,6 +156,8 @@ class Publisher:
             state.tilt_sigma_deg,
             ob.get("altitude_m"),
             ob.get("vertical_speed_mps"),
+            float(state.pos_ned_m[0]),
+            float(state.pos_ned_m[1]),
         )
 
     def attach_hub(self, hub) -> None:
@@ -183,6 +208,19 @@ class Publisher:
             frame = events_frame(events)
             for sink in sinks:
                 sink.publish(frame)
+
+    def start_flight(self, ingest: Ingest) -> None:
+        """Another file replayed (:meth:`server.station.Station.open_replay`): nothing of the old
+        flight is kept — its states, events, maxima, pad and plots; every client hears so."""
+        self.ingest = ingest
+        self.axis_b = self._configured_axis_b
+        self.max_altitude_m = None
+        self.origin_deg = None
+        self.known_events = {}
+        self.history = FlightHistory()
+        self.on_reset()
+        self.on_events({})
+        self.publish_history()
 
     def on_reset(self) -> None:
         """After a backwards seek or a worker restart: the newest state and events are stale."""

@@ -37,6 +37,17 @@ def token_needed(host: str) -> bool:
     return not is_loopback_host(host)
 
 
+def check_tile_url(url: str) -> str:
+    """A map tile URL template: http(s) with ``{z}``, ``{x}``, ``{y}``; ValueError naming what is missing."""
+    missing = [p for p in ("{z}", "{x}", "{y}") if p not in url]
+    if urlsplit(url).scheme not in ("http", "https") or missing:
+        raise ValueError(
+            f"--map-tiles {url!r}: needs an http(s) URL with {{z}}, {{x}} and {{y}}"
+            + (f" (missing {' '.join(missing)})" if missing else "")
+        )
+    return url
+
+
 def make_token() -> str:
     return secrets.token_urlsafe(18)
 
@@ -87,6 +98,9 @@ class Settings:
     ``--source`` strings (``--allow-source-host``)."""
     max_sources: int = 8
     """Live sources at most; the API adds no more (each is a thread and a socket)."""
+    map_tiles: str | None = None
+    """A map tile URL template (``https://tile.example/{z}/{x}/{y}.png``, ``--map-tiles``) the
+    page's recovery map draws under the track; None (the default): no tiles, nothing fetched."""
     extra: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -96,6 +110,8 @@ class Settings:
             raise ValueError(f"upload limit {self.upload_limit_bytes} bytes must be positive")
         if self.max_sources < 1:
             raise ValueError(f"max_sources {self.max_sources} must be at least 1")
+        if self.map_tiles is not None:
+            check_tile_url(self.map_tiles)
 
     @property
     def token_required(self) -> bool:

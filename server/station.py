@@ -111,6 +111,8 @@ class Station:
         self.worker: EstimatorWorker | None = None
         self.viser_port: int | None = None
         self._stopping = threading.Event()
+        self._switching = threading.Lock()
+        """Held while :meth:`open_replay` swaps the parts (the housekeeping waits)."""
         self._housekeeping: threading.Thread | None = None
         self._started = False
 
@@ -154,16 +156,8 @@ class Station:
         config = self.config
         self.library = FlightLibrary(self.flights_dir)
         if self.mode == "replay":
-            self.replay = ReplayControl(
-                ReplayData.load(self.replay_file),
-                speed=config.speed,
-                paused=config.start_paused,
-                sink=self.ingest.sink_blocking,
-                on_seek=self._after_seek,
-                headless_events=config.hindsight_events,
-                on_headless=self._headless_ready,
-            )
-            self.publisher.replay = self.replay
+            data = ReplayData.load(self.replay_file)
+            self._make_replay(data, speed=config.speed, paused=config.start_paused)
         elif config.record:
             path = session_path(self.flights_dir, self.started_utc)
             self.ingest.recorder = Recorder(path)
@@ -184,6 +178,24 @@ class Station:
             target=self._housekeeping_loop, name="housekeeping", daemon=True
         )
         self._housekeeping.start()
+        self._start_worker()
+        return self
+
+    def _make_replay(self, data: ReplayData, *, speed: float | str, paused: bool) -> None:
+        self.replay = ReplayControl(
+            data,
+            speed=speed,
+            paused=paused,
+            sink=self.ingest.sink_blocking,
+            on_seek=self._after_seek,
+            headless_events=self.config.hindsight_events,
+            on_headless=self._headless_ready,
+        )
+        self.publisher.replay = self.replay
+
+    def _start_worker(self) -> None:
+        """The estimator worker over the station's samples (and, replaying, the replay started)."""
+        config = self.config
         replay = self.replay
         self.worker = EstimatorWorker(
             self.history,
@@ -204,7 +216,33 @@ class Station:
         ).start()
         if replay is not None:
             replay.start()
-        return self
+
+    def open_replay(self, path: Path) -> dict:
+        """Replay another file (the library's "Replay"): the replay clock, the estimator, the
+        decoder and everything derived from the old file start over; paused at the new start.
+
+        Raises:
+            LookupError: this station is live.
+            ValueError: the file cannot be replayed (the old replay goes on).
+        """
+        self._require_replay()
+        data = ReplayData.load(path)  # a bad file fails here, before anything stops
+        with self._switching:
+            self.replay.stop()
+            self.worker.stop()
+            self.ingest.stop(drain_s=0.0)
+            self.replay_file = Path(path)
+            self.ingest = Ingest(
+                live=False,
+                history=None,
+                forwarder=self.ingest.forwarder,
+                queue_reads=self.config.ingest_queue_reads,
+            )
+            self.publisher.start_flight(self.ingest)
+            self._make_replay(data, speed=1.0, paused=True)
+            self.ingest.start()
+            self._start_worker()
+        return self._after_control()
 
     def set_calibration(self, path: Path) -> None:
         """Make cal.json at ``path`` the active calibration (the estimator restarts with it)."""
@@ -257,10 +295,11 @@ class Station:
     def _housekeeping_loop(self) -> None:
         last_library = 0.0
         while not self._stopping.wait(0.2):
-            self.publisher.link_brief = self.ingest.link_summary(self._source_statuses())
-            if self.replay is not None and self.publisher.hub is not None:
-                self.replay.check_clock()
-                self.publisher.hub.publish(replay_frame(self.replay.snapshot()))
+            with self._switching:
+                self.publisher.link_brief = self.ingest.link_summary(self._source_statuses())
+                if self.replay is not None and self.publisher.hub is not None:
+                    self.replay.check_clock()
+                    self.publisher.hub.publish(replay_frame(self.replay.snapshot()))
             now = time.monotonic()
             if self.ingest.recorder is not None and now - last_library >= 1.0:
                 last_library = now
@@ -327,6 +366,11 @@ class Station:
         seen = self.publisher.known_events
         return dict(seen) if replay is None else replay.jump_events(seen)
 
+    def replay_summary(self) -> dict | None:
+        """The replayed file's flight summary (its headless estimate), None until it is ready."""
+        headless = None if self.replay is None else self.replay.headless
+        return None if headless is None else headless.summary
+
     def replay_snapshot(self) -> dict | None:
         return None if self.replay is None else self.replay.snapshot()
 
@@ -366,6 +410,7 @@ class Station:
             "worker": None if self.worker is None else self.worker.status(),
             "samples": len(self.history),
             "gps": ingest.gps,
+            "pad": self.publisher.pad,
             "max_altitude_m": self.publisher.max_altitude_m,
             "mqtt": self.publisher.output_status("mqtt"),
         }

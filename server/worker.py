@@ -316,7 +316,11 @@ def worker_main(
                 altitude_m = -float(state.pos_ned_m[2])
                 if altitude_m > max_altitude_m:
                     max_altitude_m = altitude_m
-                extras = {"max_altitude_m": max_altitude_m, "rocket_axis_b": _axis(est)}
+                extras = {
+                    "max_altitude_m": max_altitude_m,
+                    "rocket_axis_b": _axis(est),
+                    "origin_deg": getattr(est, "origin_deg", None),  # the pad (not every estimator has one)
+                }
                 latest.offer((processed, state, getattr(sample, "recv_time_s", math.nan), extras))
                 if state.phase != last_phase:
                     phase_changed = last_phase is not None or phase_changed
@@ -432,7 +436,8 @@ class EstimatorWorker:
     Args:
         history: the samples to feed.
         on_state: called (receiver thread) with ``(state, recv_time_s, extras)`` per state; extras
-            holds ``max_altitude_m`` (since the start, through seeks) and ``rocket_axis_b``.
+            holds ``max_altitude_m`` (since the start, through seeks), ``rocket_axis_b`` and
+            ``origin_deg`` (the pad: the NED frame's GNSS origin, None before a fix).
         on_events: called with the events dict when it changes.
         on_reset: called after a backwards seek or a restart (derived state must be rebuilt).
         on_ready: called (on the receiver thread) each time a worker process is ready, and when one

@@ -10,6 +10,8 @@ Phase codes are the positions in :class:`estimator.state.Phase` (``PHASES[code]`
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from estimator.state import Phase
@@ -198,3 +200,17 @@ def new_memory() -> np.ndarray:
 def counters(mem: np.ndarray) -> dict[str, int]:
     """The bad-input and fusion counters of a memory row, by name."""
     return {name: int(mem[0][name]) for name in COUNTERS}
+
+
+def gps_origin_deg(mem: np.ndarray) -> tuple[float, float, float] | None:
+    """The GNSS origin the local NED frame is measured from: (latitude °, longitude °, altitude m
+    MSL) — the mean of the good pad fixes, or the first fix when the filter started in flight —
+    or None before the first fix set it."""
+    m = mem[0]
+    if int(m["origin_set"]) != 1:
+        return None
+    return (
+        math.degrees(float(m["origin_lat_rad"])),
+        math.degrees(float(m["origin_lon_rad"])),
+        float(m["origin_alt_m"]),
+    )

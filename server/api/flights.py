@@ -3,18 +3,20 @@
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 from pathlib import Path
 
 from fastapi import APIRouter, HTTPException, Request
-from fastapi.responses import FileResponse
+from fastapi.responses import FileResponse, HTMLResponse
 from starlette.concurrency import run_in_threadpool
 from starlette.datastructures import UploadFile
 
 from server.api.deps import SettingsDep, StationDep
-from server.exports import write_estimates_csv, write_kml
+from server.exports import summary_path, write_estimates_csv, write_kml
 from server.frames import json_safe
 from server.library import FlightLibrary
+from server.report import report_html
 
 router = APIRouter(prefix="/flights", tags=["flights"])
 _CHUNK = 1 << 20
@@ -29,7 +31,8 @@ def _library(station) -> FlightLibrary:
 
 def _with_urls(row: dict) -> dict:
     base = f"/api/flights/{row['id']}"
-    return row | {"urls": {"tlog": f"{base}/tlog", "csv": f"{base}/csv", "kml": f"{base}/kml"}}
+    kinds = {"tlog": "tlog", "csv": "csv", "kml": "kml", "summary": "summary", "report": "report.html"}
+    return row | {"urls": {kind: f"{base}/{path}" for kind, path in kinds.items()}}
 
 
 def _flight(station, flight_id: int) -> tuple[dict, Path]:
@@ -81,21 +84,55 @@ async def download_kml(
     )
 
 
-@router.get("/{flight_id}/csv")
-async def download_csv(
-    flight_id: int, request: Request, station: StationDep, settings: SettingsDep
-) -> FileResponse:
-    """The headless estimate of the flight as est.csv: computed once per revision of its tlog, in
-    the export process (server/export_jobs.py), off the live path."""
+async def _estimates(flight_id: int, request: Request, station, settings) -> tuple[dict, Path]:
+    """The flight's row and its estimates CSV (with the events and the summary beside it): computed
+    once per revision of its tlog, in the export process (server/export_jobs.py), off the live path."""
     row, path = _flight(station, flight_id)
     jobs = request.app.state.exports
+    folder = _exports_folder(station, settings)
     try:
-        out = await jobs.get(write_estimates_csv, path, _exports_folder(station, settings), row["id"], ".csv")
+        out = await jobs.get(write_estimates_csv, path, folder, row["id"], ".csv")
+        if not summary_path(out).is_file():  # exported before summaries were written beside it
+            out.unlink(missing_ok=True)
+            out = await jobs.get(write_estimates_csv, path, folder, row["id"], ".csv")
     except ImportError as exc:
         raise HTTPException(503, f"estimates are not available in this build: {exc}") from None
     except ValueError as exc:
         raise HTTPException(422, f"flight {flight_id}: cannot estimate: {exc}") from None
+    return row, out
+
+
+@router.get("/{flight_id}/csv")
+async def download_csv(
+    flight_id: int, request: Request, station: StationDep, settings: SettingsDep
+) -> FileResponse:
+    """The headless estimate of the flight as est.csv."""
+    row, out = await _estimates(flight_id, request, station, settings)
     return FileResponse(out, media_type="text/csv", filename=f"{Path(row['file']).stem}.est.csv")
+
+
+@router.get("/{flight_id}/summary")
+async def flight_summary(
+    flight_id: int, request: Request, station: StationDep, settings: SettingsDep
+) -> dict:
+    """The flight summary (replay.flight_summary) of the same headless estimate as the CSV."""
+    row, out = await _estimates(flight_id, request, station, settings)
+    doc = json.loads(summary_path(out).read_text(encoding="utf-8"))
+    return {"id": row["id"], "file": row["file"], **doc["summary"]}
+
+
+@router.get("/{flight_id}/report.html")
+async def flight_report(
+    flight_id: int, request: Request, station: StationDep, settings: SettingsDep
+) -> HTMLResponse:
+    """The one-page report (server/report.py) to download: the summary and the plots as SVG."""
+    row, out = await _estimates(flight_id, request, station, settings)
+    doc = json.loads(summary_path(out).read_text(encoding="utf-8"))
+    stem = Path(row["file"]).stem
+    return HTMLResponse(
+        report_html(doc["summary"], doc["plot"], title=stem),
+        headers={"Content-Disposition": f'attachment; filename="{stem}.report.html"'},
+    )
 
 
 @router.post("", status_code=201)

@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from pathlib import Path
 
 from fastapi import APIRouter, HTTPException
+from fastapi.responses import HTMLResponse
 from pydantic import BaseModel
 
 from server.api.deps import StationDep
 from server.frames import json_safe
+from server.report import report_html
 
 router = APIRouter(prefix="/replay", tags=["replay"])
 
@@ -20,6 +23,11 @@ class SeekBody(BaseModel):
 class SpeedBody(BaseModel):
     speed: float | str
     """0.1–20, or "max" (as fast as possible)."""
+
+
+class OpenBody(BaseModel):
+    flight_id: int
+    """A flight of the library (GET /api/flights)."""
 
 
 class JumpBody(BaseModel):
@@ -42,7 +50,37 @@ def replay_state(station: StationDep) -> dict:
     snap = station.replay_snapshot()
     if snap is None:
         raise HTTPException(409, "this station is live, not replaying")
-    return json_safe(snap | {"events": station.jump_events()})
+    return json_safe(snap | {"events": station.jump_events(), "summary": station.replay_summary()})
+
+
+@router.post("/open")
+def open_flight(body: OpenBody, station: StationDep) -> dict:
+    """Replay a library flight instead (paused at its start): 409 live, 404 unknown, 410 file gone."""
+    library = station.library
+    row = None if library is None or not 0 < body.flight_id < 1 << 63 else library.get(body.flight_id)
+    if row is None:
+        raise HTTPException(404, f"no flight with id {body.flight_id}")
+    try:
+        path = library.path_of(row)
+    except ValueError as exc:
+        raise HTTPException(400, str(exc)) from None
+    if not path.is_file():
+        raise HTTPException(410, f"flight {body.flight_id}: its file {row['file']} is gone")
+    return _control(lambda: station.open_replay(path))
+
+
+@router.get("/report.html")
+def replay_report(station: StationDep) -> HTMLResponse:
+    """The replayed file's one-page report, from the headless estimate (409 until it is ready)."""
+    replay = station.replay
+    headless = None if replay is None else replay.headless
+    if headless is None or headless.summary is None:
+        raise HTTPException(409, "no headless estimate of a replayed file (yet)")
+    stem = Path(replay.data.path).stem
+    return HTMLResponse(
+        report_html(headless.summary, headless.plot_columns or {}, title=stem),
+        headers={"Content-Disposition": f'attachment; filename="{stem}.report.html"'},
+    )
 
 
 @router.post("/play")

@@ -16,4 +16,5 @@ def status(station: StationDep, settings: SettingsDep, hub: HubDep) -> dict:
     body["viser_port"] = settings.viser_port if settings.viser_port is not None else station.viser_port
     body["token_required"] = settings.token_required
     body["hub"] = hub.status()
+    body["map_tiles"] = settings.map_tiles
     return json_safe(body)

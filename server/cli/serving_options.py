@@ -10,6 +10,7 @@ import numpy as np
 
 from estimator.rocket_axis import axis_name, parse_axis
 from server.mqtt import DEFAULT_PREFIX, DEFAULT_RATE_HZ, Broker, parse_broker, publish_station
+from server.settings import check_tile_url
 from server.station import StationConfig
 
 
@@ -53,6 +54,12 @@ def add_serving_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="HOST",
         help="a host that sources added from the page (tcp:, udpout:) may connect to, besides "
         "the hosts of --source; repeatable",
+    )
+    parser.add_argument(
+        "--map-tiles",
+        metavar="URL",
+        help="map tiles under the recovery map, e.g. https://tile.openstreetmap.org/{z}/{x}/{y}.png "
+        "(default: none — the map is drawn without tiles, nothing is fetched)",
     )
     add_mqtt_arguments(parser)
     parser.add_argument(
@@ -111,6 +118,7 @@ def serve(config: StationConfig, args: argparse.Namespace) -> int:
         viser_host=args.viser_host,
         allowed_hosts=tuple(args.allow_host),
         source_hosts=tuple(args.allow_source_host),
+        map_tiles=None if args.map_tiles is None else check_tile_url(args.map_tiles),
     )
     if broker is None:
         return station.run()

@@ -48,5 +48,5 @@ def test_the_headless_estimate_replaces_it_and_live_states_leave_it_be() -> None
 
 
 def test_a_row_of_the_wrong_length_is_refused() -> None:
-    with pytest.raises(ValueError, match="3 values for 8 columns"):
+    with pytest.raises(ValueError, match=f"3 values for {len(PLOT_COLUMNS)} columns"):
         FlightHistory().add(0.0, (1.0, 2.0, 3.0))

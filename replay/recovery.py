@@ -21,7 +21,7 @@ from replay.sim.simulate import ned_to_geodetic
 CANOPY_PHASES = ("drogue", "main")
 """Phases under a canopy: the landing point is predicted from the drift."""
 MIN_DESCENT_MPS = 0.5
-"""Below this descent rate the drift prediction is not made (it would divide by ~0)."""
+"""Below this descent rate (on the ground, not yet called landed) the landing is where it is."""
 GOOD_FIX_TYPE = 3
 """A 3D fix: the first one may stand for the pad."""
 
@@ -64,7 +64,8 @@ def landing_ne_m(
 
     Implements: after landing, the landing event's position (else the current one); under a canopy,
     p_NE + v_NE · t with t = h / v_D (height over the descent rate: the wind drift of the rest of
-    the descent, the drift velocity held); before apogee, None.
+    the descent, the drift velocity held), t = 0 when it hardly descends (down, not yet called
+    landed); before apogee, None.
     """
     events = events or {}
     north, east, down = (float(v) for v in pos_ned_m[:3])
@@ -77,9 +78,9 @@ def landing_ne_m(
         return None
     vn, ve, vd = (float(v) for v in vel_ned_mps[:3])
     height = -down
-    if not (_finite(vn, ve, vd, height) and vd > MIN_DESCENT_MPS):
+    if not _finite(north, east, vn, ve, vd, height):
         return None
-    t = max(height, 0.0) / vd
+    t = max(height, 0.0) / vd if vd > MIN_DESCENT_MPS else 0.0
     return "predicted", north + vn * t, east + ve * t
 
 

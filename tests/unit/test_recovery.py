@@ -25,7 +25,8 @@ def test_after_landing_it_is_the_landing_event_and_before_apogee_none() -> None:
     assert landing_ne_m([100.0, 40.0, 0.0], [0, 0, 0], "landed", events) == ("actual", 108.9, 41.1)
     assert landing_ne_m([100.0, 40.0, 0.0], [0, 0, 0], "landed", {}) == ("actual", 100.0, 40.0)
     assert landing_ne_m([0.0, 0.0, -150.0], [0.0, 0.0, -60.0], "boost") is None
-    assert landing_ne_m([0.0, 0.0, -150.0], [1.0, 0.0, 0.1], "drogue") is None  # hardly descending
+    # on the ground under the canopy, not yet called landed: where it is
+    assert landing_ne_m([90.0, 30.0, -0.2], [0.3, 0.1, 0.05], "drogue") == ("predicted", 90.0, 30.0)
 
 
 def test_distance_and_bearing_are_clockwise_from_north() -> None:

@@ -58,6 +58,7 @@
     vs: makeSeries(["vertical speed", "onboard"]),
     acc: makeSeries(["measured", "seed model"]),
     tilt: makeSeries(["tilt", "tilt 2σ"]),
+    track: makeSeries(["north", "east"]), // the recovery map's track, metres from the pad
   };
 
   // The station's history of the flight (a "history" frame: on connect and after each seek) is
@@ -68,6 +69,7 @@
     alt: ["altitude_m", "onboard_altitude_m"],
     vs: ["vertical_speed_mps", "onboard_vertical_speed_mps"],
     acc: ["accel_mps2", "seed_accel_mps2"],
+    track: ["north_m", "east_m"],
   };
 
   function onHistory(m) {
@@ -75,11 +77,12 @@
     stats.history = { source: m.source, points: m.time_s.length };
     historySource = m.source;
     const t = m.time_s;
-    for (const [key, names] of Object.entries(HISTORY_COLUMNS)) loadSeries(series[key], t, names.map((n) => m[n]));
+    for (const [key, names] of Object.entries(HISTORY_COLUMNS)) loadSeries(series[key], t, names.map((n) => m[n] || t.map(() => null)));
     const tilt = m.tilt_deg, sigma = m.tilt_sigma_deg;
     loadSeries(series.tilt, t, [tilt, tilt.map((v, i) => (v === null || sigma[i] === null ? null : v + 2 * sigma[i]))]);
     if (!onboardShown && m.onboard_altitude_m.some((v) => v !== null) && plots.alt) showOnboard();
     lastPlotDraw = 0;
+    lastMapDraw = 0;
   }
 
   function loadSeries(s, t, cols) {
@@ -155,7 +158,7 @@
       ),
     };
     const names = {
-      alt: ["altitude (m)", "onboard (m)"], vs: ["vertical speed (m/s)", "onboard (m/s)"],
+      alt: ["altitude", "onboard"], vs: ["vertical speed", "onboard"],
       acc: ["measured", "seed model"], tilt: ["tilt (°)", "tilt + 2σ"],
     }[key];
     opts.series.slice(1).forEach((s, i) => { s.label = names[i]; });
@@ -199,7 +202,11 @@
     const t0 = liftoffTime() ?? 0; // x: the flight's clock, seconds since liftoff
     for (const [key, p] of Object.entries(plots)) {
       const s = series[key];
-      p.setData([t0 ? s.t.map((t) => t - t0) : s.t, ...s.cols]);
+      const kind = PLOT_UNITS[key];
+      const label = kind ? unitName(kind) : p.axes[1].label;
+      if (p.axes[1].label !== label) p.axes[1].label = label;
+      const cols = kind ? s.cols.map((c) => c.map((v) => inUnit(kind, v))) : s.cols;
+      p.setData([t0 ? s.t.map((t) => t - t0) : s.t, ...cols]);
     }
   }
 
@@ -210,15 +217,15 @@
   }
 
   function drawNumbers(stateFrame) {
-    setText("v-altitude", fmt(stateFrame.altitude_m, 1));
-    setText("v-vspeed", fmt(stateFrame.vertical_speed_mps, 1));
-    setText("v-accel", fmt(stateFrame.accel_mps2, 1));
+    setText("v-altitude", fmt(inUnit("length", stateFrame.altitude_m), 1));
+    setText("v-vspeed", fmt(inUnit("speed", stateFrame.vertical_speed_mps), 1));
+    setText("v-accel", fmt(inUnit("accel", stateFrame.accel_mps2), 1));
     setText("v-tilt", fmt(stateFrame.tilt_deg, 1));
     setText("v-tilt-sigma", Number.isFinite(stateFrame.tilt_sigma_deg) ? `° ± ${stateFrame.tilt_sigma_deg.toFixed(1)}` : "°");
     setText("v-roll", fmt(stateFrame.roll_rate_dps, 0));
     setText("v-tsl", fmt(stateFrame.time_since_liftoff_s, 1));
-    setText("v-maxalt", fmt(stateFrame.max_altitude_m, 1));
-    setText("v-papogee", fmt(stateFrame.predicted_apogee_m, 0));
+    setText("v-maxalt", fmt(inUnit("length", stateFrame.max_altitude_m), 1));
+    setText("v-papogee", fmt(inUnit("length", stateFrame.predicted_apogee_m), 0));
     setText("v-time", fmt(stateFrame.time_s, 2));
     setText("v-age", fmt(stateFrame.sample_age_s, 2));
     const gps = stateFrame.gps;
@@ -253,8 +260,8 @@
       if (el.hidden === has) el.hidden = !has;
       if (has) setText(id, `onboard ${value.toFixed(digits)}${unit}`);
     };
-    show("o-altitude", ob && ob.altitude_m, 1, " m");
-    show("o-vspeed", ob && ob.vertical_speed_mps, 1, " m/s");
+    show("o-altitude", ob && inUnit("length", ob.altitude_m), 1, ` ${unitName("length")}`);
+    show("o-vspeed", ob && inUnit("speed", ob.vertical_speed_mps), 1, ` ${unitName("speed")}`);
     show("o-tilt", ob && ob.tilt_deg, 1, "°");
     const el = $("o-phase");
     const state = ob && ob.state ? ob.state : "";
@@ -266,10 +273,12 @@
     if (dirty && latest) {
       dirty = false;
       drawNumbers(latest);
+      drawRecovery(latest);
       stats.renders++;
     }
     drawTimelineCursor();
     drawPlots(now);
+    drawMap(now);
     requestAnimationFrame(frame);
   }
 
@@ -279,6 +288,7 @@
   // new cursor, the page says "seeking…" and the numbers are marked stale.
   let seekStartedMs = null;
   function startSeeking() {
+    calloutsFromHere();
     if (seekStartedMs === null) seekStartedMs = performance.now();
     stats.seeking = true;
     drawSeeking();
@@ -386,6 +396,9 @@
     pushPoint(series.acc, t, [stateFrame.accel_mps2, stateFrame.seed_accel_mps2]);
     const sigma = num(stateFrame.tilt_sigma_deg);
     pushPoint(series.tilt, t, [stateFrame.tilt_deg, sigma === null ? null : stateFrame.tilt_deg + 2 * sigma]);
+    const pos = stateFrame.pos_ned_m;
+    if (pos) pushPoint(series.track, t, [pos[0], pos[1]]);
+    canopyCallout(stateFrame);
   }
 
   function connect() {
@@ -488,7 +501,9 @@
     stats.eventsFrames++;
     stats.events = e;
     events = e;
+    eventCallouts(e);
     drawTimeline();
+    if (e.landing_s !== null && e.landing_s !== undefined) liveSummaryAfterLanding();
   }
 
   // The flight's own clock: T+ seconds since liftoff (vehicle time while liftoff is unknown), the
@@ -600,6 +615,25 @@
   }
 
   // ------------------------------------------------------------------ status, sources, flights
+  // viser's client turns its control panel into a bottom sheet that starts open and covers half
+  // of a view narrower than its "xs" breakpoint (576 px). On a phone the iframe is laid out
+  // VISER_MIN_PX wide and scaled down to the view's width: viser's desktop layout, whose panel
+  // starts minimized to a bar, and the 3D view full width.
+  const VISER_MIN_PX = 600;
+  function fitViser() {
+    const box = document.querySelector(".view3d");
+    const frame = $("viser");
+    const w = box.clientWidth, h = box.clientHeight;
+    const scaled = w > 0 && w < VISER_MIN_PX;
+    const s = w / VISER_MIN_PX;
+    const want = scaled
+      ? { position: "absolute", width: `${VISER_MIN_PX}px`, height: `${h / s}px`, minHeight: "0", transform: `scale(${s})`, transformOrigin: "0 0" }
+      : { position: "", width: "", height: "", minHeight: "", transform: "", transformOrigin: "" };
+    for (const [k, v] of Object.entries(want)) if (frame.style[k] !== v) frame.style[k] = v;
+    stats.viserScale = scaled ? s : 1;
+  }
+  new ResizeObserver(fitViser).observe(document.querySelector(".view3d"));
+
   function setViser(port) {
     if (!port || stats.viserUrl) return;
     const url = `${location.protocol}//${location.hostname}:${port}/`;
@@ -644,10 +678,13 @@
     return [`senders=${senders.map(one).join(" · ")}`];
   }
 
+  let summaryShown = false; // the replay's summary is shown once, unless another was asked for
   async function pollStatus() {
     try {
       const s = await api("/api/status");
+      const first = !stats.status;
       stats.status = s;
+      if (first) loadFlights(); // its rows' "replay" buttons depend on the mode
       setText("mode", s.mode || "–");
       setViser(s.viser_port);
       drawSources(s.sources);
@@ -663,13 +700,18 @@
       if (s.replay && !replay) onReplay({ type: "replay", ...s.replay });
       drawStarting(s.worker);
       // The recording's events come from the station's pre-pass: ask until it has them.
+      mapTiles = s.map_tiles || null;
       const complete = replayEvents && Number.isFinite(replayEvents.liftoff_s) && Number.isFinite(replayEvents.landing_s);
-      if (s.mode === "replay" && !complete) {
+      if (s.mode === "replay" && (!complete || !summaryShown)) {
         const r = await api("/api/replay");
         if (r && r.events) {
           replayEvents = r.events;
           stats.replayEvents = replayEvents;
           drawTimeline();
+        }
+        if (r && r.summary && !summaryShown) {
+          summaryShown = true;
+          showSummary(r.summary, (r.file || "").split("/").pop(), "/api/replay/report.html");
         }
       }
     } catch (e) {
@@ -698,6 +740,23 @@
     return `${n.toFixed(i ? 1 : 0)} ${units[i]}`;
   }
 
+  function flightName(f) {
+    const when = f.started_utc ? f.started_utc.replace("T", " ").replace(/\.\d+/, "") : "";
+    return [when, f.source || f.file || f.name].filter(Boolean).join(" · ") || `flight ${f.id}`;
+  }
+
+  // "Replay" beside a library flight: a replay station switches its replay to that file; the page
+  // then starts again from the new file's history.
+  async function replayFlight(f) {
+    try {
+      await api("/api/replay/open", { flight_id: f.id });
+      showError("upload-error", null);
+      location.reload();
+    } catch (e) {
+      showError("upload-error", e);
+    }
+  }
+
   async function loadFlights() {
     let data;
     try { data = await api("/api/flights"); } catch (e) { console.warn(e); return; }
@@ -707,7 +766,7 @@
       const id = encodeURIComponent(f.id);
       tr.append(document.createElement("td"), document.createElement("td"));
       const td3 = document.createElement("td");
-      for (const kind of ["tlog", "csv", "kml"]) {
+      for (const kind of ["tlog", "csv", "kml", "report"]) {
         const a = document.createElement("a");
         a.href = (f.urls && f.urls[kind]) || `/api/flights/${id}/${kind}`;
         a.textContent = kind;
@@ -716,14 +775,33 @@
         td3.appendChild(a);
       }
       tr.appendChild(td3);
+      const td4 = document.createElement("td");
+      const sum = document.createElement("button");
+      sum.type = "button";
+      sum.className = "show-summary";
+      sum.textContent = "summary";
+      sum.onclick = () => {
+        const row = tr.item;
+        loadSummary((row.urls && row.urls.summary) || `/api/flights/${id}/summary`, flightName(row), (row.urls && row.urls.report) || `/api/flights/${id}/report.html`);
+      };
+      const play = document.createElement("button");
+      play.type = "button";
+      play.className = "replay-flight";
+      play.textContent = "replay";
+      play.title = "open this flight in replay (a replay station switches to it)";
+      play.onclick = () => replayFlight(tr.item);
+      td4.append(sum, " ", play);
+      tr.appendChild(td4);
       return tr;
     }, (tr, f) => {
-      const when = f.started_utc ? f.started_utc.replace("T", " ").replace(/\.\d+/, "") : "";
-      const name = [when, f.source || f.file || f.name].filter(Boolean).join(" · ") || `flight ${f.id}`;
+      const name = flightName(f);
       setElText(tr.cells[0], name + (f.status && f.status !== "done" ? ` (${f.status})` : ""));
+      const replayable = !!(stats.status && stats.status.mode === "replay");
+      const play = tr.querySelector("button.replay-flight");
+      if (play.hidden === replayable) play.hidden = !replayable;
       const facts = [];
       if (Number.isFinite(f.duration_s)) facts.push(`${f.duration_s.toFixed(0)} s`);
-      if (Number.isFinite(f.max_altitude_m)) facts.push(`${f.max_altitude_m.toFixed(0)} m`);
+      if (Number.isFinite(f.max_altitude_m)) facts.push(`${inUnit("length", f.max_altitude_m).toFixed(0)} ${unitName("length")}`);
       if (Number.isFinite(f.size_bytes)) facts.push(humanSize(f.size_bytes));
       if (Number.isFinite(f.packets)) facts.push(`${f.packets} packets`);
       setElText(tr.cells[1], facts.join(" · "));
@@ -757,8 +835,381 @@
     });
   }
 
+  // ------------------------------------------------------------------ units
+  // Inside the page every number is SI; it is converted at the last step, to the units this
+  // browser chose (localStorage: the same for every page of the station it opens).
+  const FT_PER_M = 3.280839895;
+  const UNITS = {
+    length: { m: { k: 1, name: "m", spoken: "metres" }, ft: { k: FT_PER_M, name: "ft", spoken: "feet" } },
+    speed: { "m/s": { k: 1, name: "m/s" }, "ft/s": { k: FT_PER_M, name: "ft/s" }, mph: { k: 2.2369362921, name: "mph" } },
+  };
+  const PLOT_UNITS = { alt: "length", vs: "speed", acc: "accel" };
+  function stored(key, fallback) {
+    try { return localStorage.getItem(key) ?? fallback; } catch (_) { return fallback; }
+  }
+  function store(key, value) {
+    try { localStorage.setItem(key, value); } catch (_) { /* private mode: this page only */ }
+  }
+  const prefs = {
+    length: stored("apogee.units.length", "m") in UNITS.length ? stored("apogee.units.length", "m") : "m",
+    speed: stored("apogee.units.speed", "m/s") in UNITS.speed ? stored("apogee.units.speed", "m/s") : "m/s",
+    callouts: stored("apogee.callouts", "off") === "on",
+  };
+  stats.prefs = prefs;
+
+  function unit(kind) {
+    if (kind === "accel") return { k: UNITS.length[prefs.length].k, name: `${UNITS.length[prefs.length].name}/s²` };
+    return UNITS[kind][prefs[kind]];
+  }
+  const unitName = (kind) => unit(kind).name;
+  const inUnit = (kind, x) => (num(x) === null ? null : x * unit(kind).k);
+
+  function drawUnits() {
+    for (const el of document.querySelectorAll("[data-unit]")) setElText(el, unitName(el.dataset.unit));
+    dirty = true;
+    lastPlotDraw = 0;
+    lastMapDraw = 0;
+    drawSummary();
+  }
+
+  function initPrefs() {
+    for (const kind of ["length", "speed"]) {
+      const sel = $(`unit-${kind}`);
+      sel.value = prefs[kind];
+      sel.addEventListener("change", () => {
+        prefs[kind] = sel.value;
+        store(`apogee.units.${kind}`, sel.value);
+        drawUnits();
+      });
+    }
+    const box = $("callouts");
+    box.checked = prefs.callouts;
+    box.addEventListener("change", () => {
+      prefs.callouts = box.checked;
+      store("apogee.callouts", box.checked ? "on" : "off");
+      if (!box.checked && window.speechSynthesis) speechSynthesis.cancel();
+    });
+    drawUnits();
+  }
+
+  // ------------------------------------------------------------------ callouts
+  // Spoken by the browser (speechSynthesis), when switched on: each new event of the flight as
+  // it happens, and under a canopy the altitude every 10 s of flight. Events already known when
+  // the page connects or seeks are not read out again.
+  const CANOPY = ["drogue", "main"];
+  const CANOPY_CALLOUT_S = 10;
+  const speech = { spoken: new Set(), baseline: true, canopyT: null };
+
+  function say(text) {
+    if (!prefs.callouts || !window.speechSynthesis || typeof SpeechSynthesisUtterance === "undefined") return;
+    speechSynthesis.speak(new SpeechSynthesisUtterance(text));
+  }
+
+  function calloutsFromHere() {
+    speech.baseline = true;
+    speech.canopyT = null;
+  }
+
+  function calloutText(name, label, e) {
+    if (name === "apogee" && Number.isFinite(e.apogee_m)) {
+      return `apogee ${Math.round(inUnit("length", e.apogee_m))} ${unit("length").spoken}`;
+    }
+    return label;
+  }
+
+  function eventCallouts(e) {
+    const fresh = [];
+    const now = new Set();
+    for (const name of EVENT_NAMES) {
+      const v = e[name + "_s"];
+      const times = Array.isArray(v) ? v : [v];
+      times.forEach((t, i) => {
+        if (!Number.isFinite(t)) return;
+        const label = times.length > 1 && i > 0 ? `${name} ${i + 1}` : name;
+        now.add(label);
+        if (!speech.spoken.has(label)) fresh.push([t, calloutText(name, label, e), label]);
+      });
+    }
+    for (const label of speech.spoken) if (!now.has(label)) speech.spoken.delete(label); // seeked back before it
+    if (speech.baseline) {
+      fresh.forEach((f) => speech.spoken.add(f[2]));
+      speech.baseline = false;
+      return;
+    }
+    fresh.sort((a, b) => a[0] - b[0]).forEach(([, text, label]) => {
+      speech.spoken.add(label);
+      say(text);
+    });
+  }
+
+  function canopyCallout(s) {
+    if (!CANOPY.includes(s.phase) || !Number.isFinite(s.altitude_m)) {
+      speech.canopyT = null;
+      return;
+    }
+    const t = s.time_s;
+    if (speech.canopyT !== null && t - speech.canopyT < CANOPY_CALLOUT_S && t >= speech.canopyT) return;
+    const first = speech.canopyT === null;
+    speech.canopyT = t;
+    if (!first) say(`altitude ${Math.round(inUnit("length", s.altitude_m))} ${unit("length").spoken}`);
+  }
+
+  // ------------------------------------------------------------------ recovery
+  // The last GPS fix and the landing point (a state's `recovery`, computed by the station from the
+  // pad), distances and bearings from the pad and, when this device shares its location, from it.
+  const EARTH_RADIUS_M = 6371008.8;
+  let phone = null; // {lat_deg, lon_deg, accuracy_m}
+  let mapTiles = null; // the station's --map-tiles URL template, or null: no tiles
+  let lastMapDraw = 0;
+
+  // Distance (m) and initial bearing (° from true north) between two points: the haversine
+  // formula and the forward azimuth on a sphere of the Earth's mean radius.
+  function distanceBearing(lat1, lon1, lat2, lon2) {
+    const r = Math.PI / 180;
+    const p1 = lat1 * r, p2 = lat2 * r, dl = (lon2 - lon1) * r;
+    const a = Math.sin((p2 - p1) / 2) ** 2 + Math.cos(p1) * Math.cos(p2) * Math.sin(dl / 2) ** 2;
+    const d = 2 * EARTH_RADIUS_M * Math.asin(Math.min(1, Math.sqrt(a)));
+    const y = Math.sin(dl) * Math.cos(p2);
+    const x = Math.cos(p1) * Math.sin(p2) - Math.sin(p1) * Math.cos(p2) * Math.cos(dl);
+    return { distance_m: d, bearing_deg: ((Math.atan2(y, x) / r) + 360) % 360 };
+  }
+
+  // North, east (m) of a point from the pad (local tangent plane on the sphere; the map's scale).
+  function neOf(pad, lat, lon) {
+    const r = Math.PI / 180;
+    return [(lat - pad.lat_deg) * r * EARTH_RADIUS_M, (lon - pad.lon_deg) * r * EARTH_RADIUS_M * Math.cos(pad.lat_deg * r)];
+  }
+
+  const COMPASS = ["N", "NE", "E", "SE", "S", "SW", "W", "NW"];
+  function away(distance_m, bearing_deg, from) {
+    if (!Number.isFinite(distance_m)) return "";
+    const d = inUnit("length", distance_m);
+    const dist = d >= 10000 ? `${(d / 1000).toFixed(1)} k${unitName("length")}` : `${d.toFixed(0)} ${unitName("length")}`;
+    return `${dist} at ${bearing_deg.toFixed(0)}° ${COMPASS[Math.round(bearing_deg / 45) % 8]} from ${from}`;
+  }
+
+  function drawPoint(id, p) {
+    const has = !!(p && Number.isFinite(p.lat_deg) && Number.isFinite(p.lon_deg));
+    const coord = has ? `${p.lat_deg.toFixed(6)}, ${p.lon_deg.toFixed(6)}` : "–";
+    setText(`${id}-coord`, coord);
+    const geo = $(`${id}-geo`);
+    if (geo.hidden === has) geo.hidden = !has;
+    if (has && geo.getAttribute("href") !== `geo:${coord.replace(" ", "")}`) geo.setAttribute("href", `geo:${coord.replace(" ", "")}`);
+    const parts = has ? [away(p.distance_m, p.bearing_deg, "the pad")] : [];
+    if (has && phone) {
+      const fromPhone = distanceBearing(phone.lat_deg, phone.lon_deg, p.lat_deg, p.lon_deg);
+      parts.push(away(fromPhone.distance_m, fromPhone.bearing_deg, "you"));
+    }
+    setText(`${id}-from`, parts.join(" · "));
+  }
+
+  function drawRecovery(stateFrame) {
+    const s = stateFrame;
+    const rec = s && stateFrame.recovery;
+    stats.recovery = rec || null;
+    const pad = rec && rec.pad;
+    setText("rec-pad", pad ? `pad ${pad.lat_deg.toFixed(6)}, ${pad.lon_deg.toFixed(6)}${pad.source === "first_fix" ? " (first fix)" : ""}` : "no pad position yet (no GPS fix)");
+    const landing = rec && rec.landing;
+    setText("rec-landing-label", landing ? (landing.kind === "actual" ? "landing point" : "predicted landing (drift under the canopy)") : "landing point (predicted under the canopy)");
+    drawPoint("rec-landing", landing);
+    drawPoint("rec-fix", rec && rec.fix);
+    const fix = rec && rec.fix;
+    let age = null;
+    if (fix && Number.isFinite(fix.time_s) && Number.isFinite(s.time_s)) {
+      age = s.time_s - fix.time_s;
+      if (stats.status && stats.status.mode === "live" && lastStateMs !== null) age += (performance.now() - lastStateMs) / 1000;
+    }
+    setText("rec-fix-age", age === null ? "" : `${Math.max(0, age).toFixed(0)} s ago`);
+    if (phone) setText("rec-phone", `you: ${phone.lat_deg.toFixed(6)}, ${phone.lon_deg.toFixed(6)} (±${phone.accuracy_m.toFixed(0)} m)`);
+  }
+  setInterval(() => latest && drawRecovery(latest), 1000); // the fix's age grows when nothing comes
+
+  // 1, 2, 5 × 10ⁿ: the scale bar's length in the shown unit.
+  function niceLength(x) {
+    const p = 10 ** Math.floor(Math.log10(x));
+    return [5, 2, 1].map((m) => m * p).find((v) => v <= x) || p;
+  }
+
+  // The map: local metres around the pad (north up), drawn as SVG; tiles only from --map-tiles.
+  function drawMap(now) {
+    if (now - lastMapDraw < 500) return;
+    lastMapDraw = now;
+    const svg = $("rec-map");
+    const W = 320, H = 200;
+    const rec = latest && latest.recovery;
+    const pad = rec && rec.pad;
+    const tr = series.track;
+    const pts = [];
+    for (let i = 0; i < tr.t.length; i++) if (tr.cols[0][i] !== null && tr.cols[1][i] !== null) pts.push([tr.cols[0][i], tr.cols[1][i]]);
+    const marks = [{ kind: "pad", ne: [0, 0] }];
+    if (rec && rec.fix) marks.push({ kind: "fix", ne: [rec.fix.north_m, rec.fix.east_m] });
+    if (rec && rec.landing) marks.push({ kind: rec.landing.kind === "actual" ? "landing" : "predicted", ne: [rec.landing.north_m, rec.landing.east_m] });
+    if (phone && pad) marks.push({ kind: "phone", ne: neOf(pad, phone.lat_deg, phone.lon_deg) });
+    const all = pts.concat(marks.map((m) => m.ne));
+    let [n0, n1, e0, e1] = [Infinity, -Infinity, Infinity, -Infinity];
+    for (const [n, e] of all) { n0 = Math.min(n0, n); n1 = Math.max(n1, n); e0 = Math.min(e0, e); e1 = Math.max(e1, e); }
+    const cn = (n0 + n1) / 2, ce = (e0 + e1) / 2;
+    const span = Math.max(100, (n1 - n0) * 1.25, ((e1 - e0) * 1.25 * H) / W);
+    const k = H / span; // px per metre
+    const x = (e) => W / 2 + (e - ce) * k, y = (n) => H / 2 - (n - cn) * k;
+    const parts = [];
+    if (mapTiles && pad) parts.push(tileImages(pad, k, cn, ce, W, H));
+    if (pts.length > 1) parts.push(`<polyline class="track" points="${pts.map(([n, e]) => `${x(e).toFixed(1)},${y(n).toFixed(1)}`).join(" ")}"/>`);
+    for (const m of marks) {
+      const [px, py] = [x(m.ne[1]).toFixed(1), y(m.ne[0]).toFixed(1)];
+      if (m.kind === "pad") parts.push(`<rect class="m-pad" x="${px - 4}" y="${py - 4}" width="8" height="8"><title>pad</title></rect>`);
+      else parts.push(`<circle class="m-${m.kind}" cx="${px}" cy="${py}" r="${m.kind === "fix" ? 4 : 6}"><title>${m.kind}</title></circle>`);
+    }
+    const u = unit("length");
+    const barUnits = niceLength((W / 4 / k) * u.k);
+    const barPx = (barUnits / u.k) * k;
+    parts.push(`<g class="scale"><path d="M10 ${H - 12} v4 h${barPx.toFixed(1)} v-4"/><text x="10" y="${H - 16}">${barUnits} ${u.name}</text></g>`);
+    parts.push(`<g class="north"><path d="M${W - 16} 30 l6 -18 l6 18 l-6 -5 z"/><text x="${W - 10}" y="42" text-anchor="middle">N</text></g>`);
+    svg.innerHTML = parts.join("");
+    stats.map = { trackPoints: pts.length, metresPerPx: 1 / k, marks: marks.map((m) => m.kind), scale: `${barUnits} ${u.name}` };
+  }
+
+  // Web-Mercator tiles (z/x/y) under the map, placed by their corners in metres from the pad.
+  function tileImages(pad, k, cn, ce, W, H) {
+    const r = Math.PI / 180;
+    const mPerPx = 1 / k;
+    const z = Math.max(0, Math.min(19, Math.round(Math.log2((156543.03 * Math.cos(pad.lat_deg * r)) / mPerPx))));
+    const n2 = 2 ** z;
+    const tileX = (lon) => ((lon + 180) / 360) * n2;
+    const tileY = (lat) => ((1 - Math.log(Math.tan(lat * r) + 1 / Math.cos(lat * r)) / Math.PI) / 2) * n2;
+    const lonOf = (tx) => (tx / n2) * 360 - 180;
+    const latOf = (ty) => Math.atan(Math.sinh(Math.PI * (1 - (2 * ty) / n2))) / r;
+    const deg = (n, e) => [pad.lat_deg + n / (EARTH_RADIUS_M * r), pad.lon_deg + e / (EARTH_RADIUS_M * r * Math.cos(pad.lat_deg * r))];
+    const [latTop, lonLeft] = deg(cn + H / 2 / k, ce - W / 2 / k);
+    const [latBottom, lonRight] = deg(cn - H / 2 / k, ce + W / 2 / k);
+    const out = [];
+    for (let tx = Math.floor(tileX(lonLeft)); tx <= Math.floor(tileX(lonRight)) && out.length < 24; tx++) {
+      for (let ty = Math.floor(tileY(latTop)); ty <= Math.floor(tileY(latBottom)) && out.length < 24; ty++) {
+        const [nw, se] = [neOf(pad, latOf(ty), lonOf(tx)), neOf(pad, latOf(ty + 1), lonOf(tx + 1))];
+        const px = W / 2 + (nw[1] - ce) * k, py = H / 2 - (nw[0] - cn) * k;
+        const href = mapTiles.replace("{z}", z).replace("{x}", tx).replace("{y}", ty);
+        out.push(`<image class="tile" href="${href}" x="${px.toFixed(1)}" y="${py.toFixed(1)}" width="${((se[1] - nw[1]) * k).toFixed(1)}" height="${((nw[0] - se[0]) * k).toFixed(1)}" preserveAspectRatio="none"/>`);
+      }
+    }
+    return out.join("");
+  }
+
+  async function copyText(text, button) {
+    let ok = false;
+    try {
+      if (navigator.clipboard && window.isSecureContext) { await navigator.clipboard.writeText(text); ok = true; }
+    } catch (_) { ok = false; }
+    if (!ok) { // plain http on a phone (no clipboard API): a selected textarea and the copy command
+      const area = document.createElement("textarea");
+      area.value = text;
+      area.setAttribute("readonly", "");
+      area.style.position = "fixed";
+      area.style.opacity = "0";
+      document.body.appendChild(area);
+      area.select();
+      try { ok = document.execCommand("copy"); } catch (_) { ok = false; }
+      area.remove();
+    }
+    stats.copied = ok ? text : null;
+    button.textContent = ok ? "copied" : "select and copy";
+    setTimeout(() => { button.textContent = "copy"; }, 1500);
+  }
+
+  function initRecovery() {
+    for (const b of document.querySelectorAll("button.copy")) {
+      b.addEventListener("click", () => {
+        const text = $(b.dataset.copy).textContent;
+        if (text && text !== "–") copyText(text, b);
+      });
+    }
+    $("btn-locate").addEventListener("click", () => {
+      if (!navigator.geolocation) { setText("rec-phone", "this browser gives no location"); return; }
+      setText("rec-phone", "asking for this device's location…");
+      navigator.geolocation.watchPosition((pos) => {
+        phone = { lat_deg: pos.coords.latitude, lon_deg: pos.coords.longitude, accuracy_m: pos.coords.accuracy };
+        stats.phone = phone;
+        lastMapDraw = 0;
+        if (latest) drawRecovery(latest);
+      }, (err) => setText("rec-phone", `no location: ${err.message || "refused"}${window.isSecureContext ? "" : " (needs https or localhost)"}`),
+      { enableHighAccuracy: true, maximumAge: 5000 });
+    });
+  }
+
+  // ------------------------------------------------------------------ flight summary
+  // The headless estimate's table of the flight: the replayed file's (GET /api/replay), a library
+  // flight's (its row's "summary"), and live, the recording's once the rocket has landed.
+  let summary = null; // {data, title, report}
+  function showSummary(data, title, report) {
+    summary = { data, title, report };
+    stats.summary = summary;
+    $("summary").hidden = false;
+    setText("summary-title", title || "");
+    const a = $("summary-report");
+    if (a.getAttribute("href") !== report) a.setAttribute("href", report);
+    drawSummary();
+  }
+
+  function summaryRows(d) {
+    const mx = d.max || {}, ev = d.events || {}, descent = d.descent_mps || {};
+    const at = (t) => (Number.isFinite(t) ? ` at T+${t.toFixed(1)} s` : "");
+    const val = (kind, x, digits) => (num(x) === null ? "–" : `${inUnit(kind, x).toFixed(digits)} ${unitName(kind)}`);
+    const tplus = (t) => (Number.isFinite(t) ? `T+${t.toFixed(2)} s` : "–");
+    const rows = [
+      ["max-altitude", "max altitude", val("length", mx.altitude_m, 0) + at(mx.altitude_t)],
+      ["max-speed", "max speed", val("speed", mx.speed_mps, 1) + at(mx.speed_t)],
+      ["max-mach", "max Mach", (Number.isFinite(mx.mach) ? mx.mach.toFixed(2) : "–") + at(mx.mach_t)],
+      ["max-accel", "max acceleration", (Number.isFinite(mx.accel_mps2) ? `${val("accel", mx.accel_mps2, 1)} (${(mx.accel_mps2 / 9.80665).toFixed(1)} g)` : "–") + at(mx.accel_t)],
+      ["burnout", "burnout", (ev.burnout || []).map(tplus).join(", ") || "–"],
+      ["apogee", "apogee", ev.apogee === null || ev.apogee === undefined ? "–" : `${tplus(ev.apogee)} · ${val("length", d.apogee_m, 0)}`],
+      ["drogue", "drogue", tplus(ev.drogue)],
+      ["main", "main", tplus(ev.main)],
+      ["landing", "landing", tplus(ev.landing)],
+      ["descent-drogue", "descent under drogue", val("speed", descent.drogue, 1)],
+      ["descent-main", "descent under main", val("speed", descent.main, 1)],
+    ];
+    const land = d.landing;
+    if (land) {
+      const where = Number.isFinite(land.lat_deg) ? `${land.lat_deg.toFixed(6)}, ${land.lon_deg.toFixed(6)} · ` : "";
+      rows.push(["landing-point", "landing point", where + away(land.distance_m, land.bearing_deg, "the pad")]);
+    }
+    return rows;
+  }
+
+  function drawSummary() {
+    if (!summary) return;
+    keyed($("summary-table").querySelector("tbody"), summaryRows(summary.data), (r) => r[0], (r) => {
+      const tr = document.createElement("tr");
+      tr.append(document.createElement("th"), document.createElement("td"));
+      tr.firstChild.textContent = r[1];
+      return tr;
+    }, (tr, r) => setElText(tr.cells[1], r[2]));
+  }
+
+  async function loadSummary(url, title, report) {
+    summaryShown = true; // what the crew asked for is not replaced by the replay's
+    setText("summary-note", "estimating the flight…");
+    $("summary").hidden = false;
+    try {
+      showSummary(await api(url), title, report);
+      setText("summary-note", "");
+    } catch (e) {
+      setText("summary-note", String(e.message || e));
+    }
+  }
+
+  let liveSummaryAsked = false;
+  function liveSummaryAfterLanding() {
+    const rec = stats.status && stats.status.recording;
+    if (liveSummaryAsked || !stats.status || stats.status.mode !== "live" || !rec || !rec.flight_id) return;
+    liveSummaryAsked = true;
+    const base = `/api/flights/${encodeURIComponent(rec.flight_id)}`;
+    loadSummary(`${base}/summary`, "this flight", `${base}/report.html`);
+  }
+
   // ------------------------------------------------------------------ start
   initPlots();
+  initPrefs();
+  initRecovery();
   initReplayControls();
   initTimeline();
   initForms();

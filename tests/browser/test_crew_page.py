@@ -289,8 +289,13 @@ def test_summary_table_report_download_and_replay_from_the_library(browser, stat
 
 
 def test_replay_beside_a_library_flight_opens_it(browser, station, tmp_path) -> None:
-    # GIVEN a replay station of its own (this one switches files) and a flight in its library
-    own = start_station(["replay", str(station.tlog), "--flights", str(tmp_path / "flights")], cwd=tmp_path)
+    # GIVEN a replay station of its own (this one switches files; map tiles from a URL) and a
+    # flight in its library
+    tiles = "http://127.0.0.1:9/tiles/{z}/{x}/{y}.png"  # (nothing listens: the URLs are what is checked)
+    own = start_station(
+        ["replay", str(station.tlog), "--flights", str(tmp_path / "flights"), "--map-tiles", tiles],
+        cwd=tmp_path,
+    )
     try:
         req = urllib.request.Request(
             own.url.rstrip("/") + "/api/flights?name=library-copy.tlog",
@@ -300,6 +305,24 @@ def test_replay_beside_a_library_flight_opens_it(browser, station, tmp_path) -> 
         with urllib.request.urlopen(req, timeout=60) as r:
             flight = json.loads(r.read())
         page = open_page(browser, own)
+        # (with --map-tiles the map draws web-Mercator tiles of that URL under the track)
+        images = page.locator("#rec-map image.tile")
+        wait_for(lambda: images.count() > 0, timeout_s=30, what="map tiles")
+        zxy = [
+            tuple(int(v) for v in h.removeprefix("http://127.0.0.1:9/tiles/").removesuffix(".png").split("/"))
+            for h in images.evaluate_all("els => els.map(e => e.getAttribute('href'))")
+        ]
+        z = zxy[0][0]
+        lat, lon = (
+            math.radians(load_preset("model").launch.pad_lat_deg),
+            load_preset("model").launch.pad_lon_deg,
+        )
+        pad_tile = (  # the web-Mercator tile holding the pad: the map is drawn around it
+            int((lon + 180) / 360 * 2**z),
+            int((1 - math.log(math.tan(lat) + 1 / math.cos(lat)) / math.pi) / 2 * 2**z),
+        )
+        assert 14 <= z <= 19 and {t[0] for t in zxy} == {z}, zxy
+        assert pad_tile in {(x, y) for _, x, y in zxy}, (pad_tile, zxy)
         tr = page.locator(f"#flight-table tbody tr[data-key='{flight['id']}']")
         wait_for(
             lambda: tr.locator("button.replay-flight").is_visible(), timeout_s=30, what="its replay button"

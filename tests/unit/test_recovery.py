@@ -68,3 +68,15 @@ def test_the_frames_recovery_has_the_fix_and_the_landing_from_the_pad() -> None:
     no_fix = recovery(pad=PAD, fix={"fix_type": 1}, pos_ned_m=[0, 0, 0], vel_ned_mps=[0, 0, 0], phase="pad")
     assert no_fix["fix"] is None and no_fix["landing"] is None
     assert recovery(pad=None, fix=FIX, pos_ned_m=[0, 0, 0], vel_ned_mps=[0, 0, 0], phase="pad") is None
+
+
+def test_a_map_tile_url_needs_http_and_z_x_y() -> None:
+    from server.settings import Settings, check_tile_url
+
+    url = "https://tile.openstreetmap.org/{z}/{x}/{y}.png"
+    assert check_tile_url(url) == url and Settings(map_tiles=url).map_tiles == url
+    assert Settings().map_tiles is None  # off by default: nothing fetched
+    with pytest.raises(ValueError, match=r"missing \{y\}"):
+        check_tile_url("https://tile.example/{z}/{x}.png")
+    with pytest.raises(ValueError, match="http"):
+        check_tile_url("file:///etc/{z}/{x}/{y}")

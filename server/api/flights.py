@@ -12,21 +12,13 @@ from fastapi.responses import FileResponse, HTMLResponse
 from starlette.concurrency import run_in_threadpool
 from starlette.datastructures import UploadFile
 
-from server.api.deps import SettingsDep, StationDep
+from server.api.deps import SettingsDep, StationDep, library_flight, library_of, report_download
 from server.exports import summary_path, write_estimates_csv, write_kml
 from server.frames import json_safe
-from server.library import FlightLibrary
-from server.report import report_html
 
 router = APIRouter(prefix="/flights", tags=["flights"])
 _CHUNK = 1 << 20
 _MULTIPART_OVERHEAD = 64 * 1024
-
-
-def _library(station) -> FlightLibrary:
-    if station.library is None:
-        raise HTTPException(503, "the flight library is not open")
-    return station.library
 
 
 def _with_urls(row: dict) -> dict:
@@ -35,38 +27,24 @@ def _with_urls(row: dict) -> dict:
     return row | {"urls": {kind: f"{base}/{path}" for kind, path in kinds.items()}}
 
 
-def _flight(station, flight_id: int) -> tuple[dict, Path]:
-    lib = _library(station)
-    row = lib.get(flight_id) if 0 < flight_id < 1 << 63 else None  # (SQLite's ids are 64-bit)
-    if row is None:
-        raise HTTPException(404, f"no flight with id {flight_id}")
-    try:
-        path = lib.path_of(row)
-    except ValueError as exc:
-        raise HTTPException(400, str(exc)) from None
-    if not path.is_file():
-        raise HTTPException(410, f"flight {flight_id}: its file {row['file']} is gone")
-    return row, path
-
-
 def _exports_folder(station, settings) -> Path:
-    return settings.exports_dir or (_library(station).flights_dir / "exports")
+    return settings.exports_dir or (library_of(station).flights_dir / "exports")
 
 
 @router.get("")
 def list_flights(station: StationDep) -> dict:
-    return {"flights": [_with_urls(r) for r in _library(station).list()]}
+    return {"flights": [_with_urls(r) for r in library_of(station).list()]}
 
 
 @router.get("/{flight_id}")
 def get_flight(flight_id: int, station: StationDep) -> dict:
-    row, _ = _flight(station, flight_id)
+    row, _ = library_flight(station, flight_id)
     return json_safe(_with_urls(row))
 
 
 @router.get("/{flight_id}/tlog")
 def download_tlog(flight_id: int, station: StationDep) -> FileResponse:
-    row, path = _flight(station, flight_id)
+    row, path = library_flight(station, flight_id)
     return FileResponse(path, media_type="application/octet-stream", filename=Path(row["file"]).name)
 
 
@@ -74,7 +52,7 @@ def download_tlog(flight_id: int, station: StationDep) -> FileResponse:
 async def download_kml(
     flight_id: int, request: Request, station: StationDep, settings: SettingsDep
 ) -> FileResponse:
-    row, path = _flight(station, flight_id)
+    row, path = library_flight(station, flight_id)
     jobs = request.app.state.exports
     out = await jobs.get(
         write_kml, path, _exports_folder(station, settings), row["id"], ".kml", name=Path(row["file"]).stem
@@ -87,7 +65,7 @@ async def download_kml(
 async def _estimates(flight_id: int, request: Request, station, settings) -> tuple[dict, Path]:
     """The flight's row and its estimates CSV (with the events and the summary beside it): computed
     once per revision of its tlog, in the export process (server/export_jobs.py), off the live path."""
-    row, path = _flight(station, flight_id)
+    row, path = library_flight(station, flight_id)
     jobs = request.app.state.exports
     folder = _exports_folder(station, settings)
     try:
@@ -111,13 +89,18 @@ async def download_csv(
     return FileResponse(out, media_type="text/csv", filename=f"{Path(row['file']).stem}.est.csv")
 
 
+async def _summary_doc(flight_id: int, request: Request, station, settings) -> tuple[dict, dict]:
+    """The flight's row and ``{"summary", "plot"}`` written beside its estimates CSV."""
+    row, out = await _estimates(flight_id, request, station, settings)
+    return row, json.loads(summary_path(out).read_text(encoding="utf-8"))
+
+
 @router.get("/{flight_id}/summary")
 async def flight_summary(
     flight_id: int, request: Request, station: StationDep, settings: SettingsDep
 ) -> dict:
     """The flight summary (replay.flight_summary) of the same headless estimate as the CSV."""
-    row, out = await _estimates(flight_id, request, station, settings)
-    doc = json.loads(summary_path(out).read_text(encoding="utf-8"))
+    row, doc = await _summary_doc(flight_id, request, station, settings)
     return {"id": row["id"], "file": row["file"], **doc["summary"]}
 
 
@@ -126,13 +109,8 @@ async def flight_report(
     flight_id: int, request: Request, station: StationDep, settings: SettingsDep
 ) -> HTMLResponse:
     """The one-page report (server/report.py) to download: the summary and the plots as SVG."""
-    row, out = await _estimates(flight_id, request, station, settings)
-    doc = json.loads(summary_path(out).read_text(encoding="utf-8"))
-    stem = Path(row["file"]).stem
-    return HTMLResponse(
-        report_html(doc["summary"], doc["plot"], title=stem),
-        headers={"Content-Disposition": f'attachment; filename="{stem}.report.html"'},
-    )
+    row, doc = await _summary_doc(flight_id, request, station, settings)
+    return report_download(doc["summary"], doc["plot"], stem=Path(row["file"]).stem)
 
 
 @router.post("", status_code=201)
@@ -140,7 +118,7 @@ async def upload_flight(
     request: Request, station: StationDep, settings: SettingsDep, name: str | None = None
 ):
     """Upload a tlog: multipart form field ``file``, or the raw bytes with ``?name=FLIGHT.tlog``."""
-    lib = _library(station)
+    lib = library_of(station)
     limit = settings.upload_limit_bytes
     length = request.headers.get("content-length")
     ctype = request.headers.get("content-type", "")

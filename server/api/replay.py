@@ -9,9 +9,8 @@ from fastapi import APIRouter, HTTPException
 from fastapi.responses import HTMLResponse
 from pydantic import BaseModel
 
-from server.api.deps import StationDep
+from server.api.deps import StationDep, library_flight, report_download
 from server.frames import json_safe
-from server.report import report_html
 
 router = APIRouter(prefix="/replay", tags=["replay"])
 
@@ -56,16 +55,7 @@ def replay_state(station: StationDep) -> dict:
 @router.post("/open")
 def open_flight(body: OpenBody, station: StationDep) -> dict:
     """Replay a library flight instead (paused at its start): 409 live, 404 unknown, 410 file gone."""
-    library = station.library
-    row = None if library is None or not 0 < body.flight_id < 1 << 63 else library.get(body.flight_id)
-    if row is None:
-        raise HTTPException(404, f"no flight with id {body.flight_id}")
-    try:
-        path = library.path_of(row)
-    except ValueError as exc:
-        raise HTTPException(400, str(exc)) from None
-    if not path.is_file():
-        raise HTTPException(410, f"flight {body.flight_id}: its file {row['file']} is gone")
+    _, path = library_flight(station, body.flight_id)
     return _control(lambda: station.open_replay(path))
 
 
@@ -76,11 +66,7 @@ def replay_report(station: StationDep) -> HTMLResponse:
     headless = None if replay is None else replay.headless
     if headless is None or headless.summary is None:
         raise HTTPException(409, "no headless estimate of a replayed file (yet)")
-    stem = Path(replay.data.path).stem
-    return HTMLResponse(
-        report_html(headless.summary, headless.plot_columns or {}, title=stem),
-        headers={"Content-Disposition": f'attachment; filename="{stem}.report.html"'},
-    )
+    return report_download(headless.summary, headless.plot_columns or {}, stem=Path(replay.data.path).stem)
 
 
 @router.post("/play")

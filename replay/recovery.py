@@ -13,10 +13,7 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-import numpy as np
-
-from estimator.math.geodesy import geodetic_to_ned
-from replay.sim.simulate import ned_to_geodetic
+from estimator.math.geodesy import WGS84_A_M, WGS84_E2
 
 CANOPY_PHASES = ("drogue", "main")
 """Phases under a canopy: the landing point is predicted from the drift."""
@@ -92,21 +89,34 @@ def distance_bearing(north_m: float, east_m: float) -> tuple[float, float]:
     return math.hypot(north_m, east_m), math.degrees(math.atan2(east_m, north_m)) % 360.0
 
 
+def _metres_per_radian(pad: Mapping[str, Any]) -> tuple[float, float]:
+    """(M + h0, (N + h0)·cos lat0): metres per radian of latitude and of longitude at the pad.
+
+    Implements: M = a(1 − e²)/(1 − e² sin² lat0)^1.5, N = a/√(1 − e² sin² lat0) on WGS-84 — the local
+    tangent plane of :func:`replay.sim.simulate.ned_to_geodetic`, in scalars (a state frame's few
+    points: a numpy call per point cost 0.3 ms a frame).
+    """
+    lat0 = math.radians(float(pad["lat_deg"]))
+    h0 = float(pad.get("alt_m") or 0.0)
+    s2 = math.sin(lat0) ** 2
+    meridian = WGS84_A_M * (1 - WGS84_E2) / (1 - WGS84_E2 * s2) ** 1.5
+    normal = WGS84_A_M / math.sqrt(1 - WGS84_E2 * s2)
+    return meridian + h0, (normal + h0) * math.cos(lat0)
+
+
 def latlon_of_ne(pad: Mapping[str, Any], north_m: float, east_m: float) -> tuple[float, float]:
-    """Latitude, longitude (°) of a point north, east of the pad (:func:`ned_to_geodetic`)."""
-    lat, lon, _ = ned_to_geodetic(
-        np.array([north_m, east_m, 0.0]), pad["lat_deg"], pad["lon_deg"], float(pad.get("alt_m") or 0.0)
-    )
-    return float(lat), float(lon)
+    """Latitude, longitude (°) of a point north, east of the pad.
+
+    Implements: lat = lat0 + n/(M + h0), lon = lon0 + e/((N + h0)·cos lat0) (:func:`_metres_per_radian`).
+    """
+    k_lat, k_lon = _metres_per_radian(pad)
+    return pad["lat_deg"] + math.degrees(north_m / k_lat), pad["lon_deg"] + math.degrees(east_m / k_lon)
 
 
 def ne_of_latlon(pad: Mapping[str, Any], lat_deg: float, lon_deg: float) -> tuple[float, float]:
-    """North, east (m) of a latitude, longitude from the pad (:func:`geodetic_to_ned`, at pad height)."""
-    alt = float(pad.get("alt_m") or 0.0)
-    ned = geodetic_to_ned(
-        np.array([lat_deg]), np.array([lon_deg]), np.array([alt]), (pad["lat_deg"], pad["lon_deg"], alt)
-    )
-    return float(ned[0, 0]), float(ned[0, 1])
+    """North, east (m) of a latitude, longitude from the pad: the inverse of :func:`latlon_of_ne`."""
+    k_lat, k_lon = _metres_per_radian(pad)
+    return math.radians(lat_deg - pad["lat_deg"]) * k_lat, math.radians(lon_deg - pad["lon_deg"]) * k_lon
 
 
 def point(pad: Mapping[str, Any], north_m: float, east_m: float, **extra: Any) -> dict[str, Any]:

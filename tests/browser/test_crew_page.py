@@ -8,7 +8,11 @@ from __future__ import annotations
 
 import json
 import math
+import socket
+import subprocess
+import sys
 import urllib.request
+from pathlib import Path
 
 import pytest
 from browser_util import start_station, viser_frame, wait_for
@@ -18,6 +22,7 @@ from replay.sim.simulate import ned_to_geodetic
 
 pytestmark = pytest.mark.browser
 
+MAVTOOLS = Path(__file__).resolve().parents[1] / "integration" / "mavtools.py"
 FT_PER_M = 3.280839895
 SPOKEN = """
 window.__spoken = [];
@@ -364,3 +369,69 @@ def test_replay_beside_a_library_flight_opens_it(browser, station, tmp_path) -> 
         page.close()
     finally:
         own.stop()
+
+
+def test_live_after_landing_the_page_shows_the_recordings_summary(browser, station, tmp_path) -> None:
+    # GIVEN a live station on a UDP port and the flight sent to it at 5x its pace
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    live = start_station(
+        [
+            "serve",
+            "--source",
+            f"udpin:127.0.0.1:{port}",
+            "--no-viser",
+            "--flights",
+            str(tmp_path / "flights"),
+        ],
+        cwd=tmp_path,
+    )
+    page = None
+    sender = None
+    try:
+        page = open_page_now(browser, live)
+        sender = subprocess.Popen(
+            [
+                sys.executable,
+                str(MAVTOOLS),
+                "send",
+                str(station.tlog),
+                f"udp:127.0.0.1:{port}",
+                "--speed",
+                "5",
+            ],
+            stdout=subprocess.DEVNULL,
+        )
+        # WHEN the rocket lands
+        wait_for(
+            lambda: page.evaluate("window.apogee.events && window.apogee.events.landing_s") is not None,
+            timeout_s=120,
+            interval_s=0.5,
+            what="the live landing",
+        )
+        # THEN the page shows the recording's summary (the export of the session's tlog so far)
+        wait_for(lambda: page.evaluate("!!window.apogee.summary"), timeout_s=120, what="the live summary")
+        flight_id = api(live, "/api/status")["recording"]["flight_id"]
+        assert page.evaluate("window.apogee.summary.report") == f"/api/flights/{flight_id}/report.html"
+        got = page.evaluate("window.apogee.summary.data")
+        assert got["max"]["altitude_m"] == pytest.approx(truth_events(station)["apogee_m"], rel=0.03), got[
+            "max"
+        ]
+        row = page.locator("#summary-table tr[data-key='max-altitude'] td").inner_text()
+        assert row.startswith(f"{got['max']['altitude_m']:.0f} m"), row
+    finally:
+        if sender is not None:
+            sender.kill()
+            sender.wait(5)
+        if page is not None:
+            page.close()
+        live.stop()
+
+
+def open_page_now(browser, station):
+    """The page, before any state (a live station with no sender yet)."""
+    page = browser.new_page()
+    page.goto(station.url)
+    wait_for(lambda: page.evaluate("window.apogee && window.apogee.status"), timeout_s=30, what="the status")
+    return page

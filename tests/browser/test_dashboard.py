@@ -286,7 +286,7 @@ def test_upload_lists_the_flight_and_its_tlog_downloads_intact(page, station):
     assert got == station.tlog.read_bytes(), (
         f"downloaded {len(got)} bytes, recorded {station.tlog.stat().st_size}"
     )
-    assert {a.inner_text() for a in row.locator("a.download").all()} == {"tlog", "csv", "kml"}
+    assert {a.inner_text() for a in row.locator("a.download").all()} == {"tlog", "csv", "kml", "report"}
 
 
 def press(page, locator, hold_ms: int = 100) -> None:

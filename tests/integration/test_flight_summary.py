@@ -115,3 +115,6 @@ def test_summary_and_report_of_a_flight_match_its_truth(tmp_path, gentle) -> Non
         assert replayed["max"]["altitude_m"] == pytest.approx(mx["altitude_m"], abs=1e-6)
         assert replayed["landing"]["lat_deg"] == pytest.approx(lat, abs=1e-9)
         assert c.get("/api/replay/report.html").text.count("<svg") == 4
+        # AND "replay" of a flight the library does not have changes nothing
+        assert c.post("/api/replay/open", json={"flight_id": row["id"] + 99}).status_code == 404
+        assert c.get("/api/replay").json()["file"] == str(tlog)

@@ -42,7 +42,7 @@ def test_degrees_and_metres_from_the_pad_go_there_and_back() -> None:
     # 1000 m north is 1000 / 111,200 m per degree at 47° (WGS-84 meridian radius)
     assert (lat - PAD["lat_deg"]) * 111_200 == pytest.approx(1000.0, rel=2e-3)
     north, east = ne_of_latlon(PAD, lat, lon)
-    assert (north, east) == pytest.approx((1000.0, -500.0), abs=0.2)  # tangent plane vs ECEF: 1e-4
+    assert (north, east) == pytest.approx((1000.0, -500.0), abs=1e-6)
 
 
 def test_the_pad_is_the_estimators_origin_else_the_first_good_fix() -> None:

@@ -616,15 +616,15 @@
 
   // ------------------------------------------------------------------ status, sources, flights
   // viser's client turns its control panel into a bottom sheet that starts open and covers half
-  // of a view narrower than its "xs" breakpoint (576 px). On a phone the iframe is laid out
-  // VISER_MIN_PX wide and scaled down to the view's width: viser's desktop layout, whose panel
+  // of a view no wider than its "xs" breakpoint (36em, 576 px). There (a phone) the iframe is laid
+  // out VISER_MIN_PX wide and scaled down to the view's width: viser's desktop layout, whose panel
   // starts minimized to a bar, and the 3D view full width.
-  const VISER_MIN_PX = 600;
+  const VISER_MOBILE_MAX_PX = 576, VISER_MIN_PX = 600;
   function fitViser() {
     const box = document.querySelector(".view3d");
     const frame = $("viser");
     const w = box.clientWidth, h = box.clientHeight;
-    const scaled = w > 0 && w < VISER_MIN_PX;
+    const scaled = w > 0 && w <= VISER_MOBILE_MAX_PX;
     const s = w / VISER_MIN_PX;
     const want = scaled
       ? { position: "absolute", width: `${VISER_MIN_PX}px`, height: `${h / s}px`, minHeight: "0", transform: `scale(${s})`, transformOrigin: "0 0" }
@@ -701,6 +701,7 @@
       drawStarting(s.worker);
       // The recording's events come from the station's pre-pass: ask until it has them.
       mapTiles = s.map_tiles || null;
+      if (Number.isFinite(events.landing_s)) liveSummaryAfterLanding(); // (the events may come first)
       const complete = replayEvents && Number.isFinite(replayEvents.liftoff_s) && Number.isFinite(replayEvents.landing_s);
       if (s.mode === "replay" && (!complete || !summaryShown)) {
         const r = await api("/api/replay");

@@ -140,6 +140,15 @@ def start_station(args: list[str], *, cwd: Path, timeout_s: float = 90.0) -> Sta
     return Station(url=found[0], command=cmd, stop=stop)
 
 
+def free_udp_port() -> int:
+    """A UDP port on loopback nothing listens on (for a live station's ``udpin:`` source)."""
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
 def simulated_tlog(folder: Path, *, preset: str = "model", pad_time_s: float = 15.0) -> Path:
     """A flight from ``apogee simulate`` (the stand-in while ``apogee demo`` has no bundled flight)."""
     apogee = Path(sys.executable).with_name("apogee")

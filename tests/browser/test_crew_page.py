@@ -8,14 +8,13 @@ from __future__ import annotations
 
 import json
 import math
-import socket
 import subprocess
 import sys
 import urllib.request
 from pathlib import Path
 
 import pytest
-from browser_util import start_station, viser_frame, wait_for
+from browser_util import free_udp_port, start_station, viser_frame, wait_for
 
 from replay.sim.rocket_config import load_preset
 from replay.sim.simulate import ned_to_geodetic
@@ -373,9 +372,7 @@ def test_replay_beside_a_library_flight_opens_it(browser, station, tmp_path) -> 
 
 def test_live_after_landing_the_page_shows_the_recordings_summary(browser, station, tmp_path) -> None:
     # GIVEN a live station on a UDP port and the flight sent to it at 5x its pace
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
+    port = free_udp_port()
     live = start_station(
         [
             "serve",

@@ -6,24 +6,17 @@ The real ``apogee serve`` on a UDP port on loopback, fed by the integration test
 
 from __future__ import annotations
 
-import socket
 import subprocess
 import sys
 import time
 from pathlib import Path
 
 import pytest
-from browser_util import simulated_tlog, start_station, wait_for
+from browser_util import free_udp_port, simulated_tlog, start_station, wait_for
 
 pytestmark = pytest.mark.browser
 
 MAVTOOLS = Path(__file__).resolve().parents[1] / "integration" / "mavtools.py"
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def test_a_stopped_sender_turns_the_badge_to_link_lost(launch_browser, tmp_path):

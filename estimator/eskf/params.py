@@ -211,6 +211,10 @@ class FilterParams:
     """A main candidate needs a descent of at least this (m/s, smoothed) at its spike: a canopy's sign
     is the slowdown, and a rocket barely falling has none to show (the Kairos booster: a snatch 2 s
     after the drogue, falling at 3 m/s just past apogee, was taken for its main; onboard at 250 s)."""
+    main_min_height_m: float = 30.0
+    """… and to be this high (m above the pad, estimated) at its spike: below it the slowdown is the
+    ground's (the Kairos booster, drogue only, hit the ground at 11 m/s and the impact's jolt and
+    stop were taken for a main 4 s before the landing)."""
     main_confirm_window_s: float = 5.0
     main_confirm_hold_s: float = 1.0
     """… and the slower descent has held this long (s): the rebound after a drogue's snatch (CATS Hedy:

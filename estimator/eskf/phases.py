@@ -9,15 +9,25 @@ force ``f_a = (f_m − b_a)·a`` (the accelerometer along the rocket axis):
     coast   → boost    f_a > stage_accel for stage_confirm_s → the next stage (two-stage, air-start)
     coast   → apogee   v_d crosses 0 upward (the rocket starts to fall), dated by interpolation
     apogee  → drogue   |f| > its free-fall floor + 1.5 m/s² for 0.1 s (a parachute's drag), dated
-                       to when it first rose 0.3 m/s² above the floor
+                       to when it first rose 0.3 m/s² above the floor; the same rule runs in coast
+                       once the rocket climbs slower than g0·DEPLOY_EARLY_S, there with a shock
+                       (|f| > g + deploy_accel) besides: a flight computer that fires its drogue on
+                       its own apogee, a little before ours (the Kairos booster: the charge at 23.19 s,
+                       our v_d crossing 0 at 23.84 s), dates the drogue; the phase still follows
+                       v_d (apogee), then goes straight on to drogue
     drogue  → main     |f| > g + deploy_accel for 0.05 s, at least main_min_delay_s after the drogue,
                        dated to when |f| first rose 0.9 m/s² above g, confirmed when within
                        main_confirm_window_s the descent rate (at least main_min_descent_mps at the
-                       spike: a canopy must have a descent to slow) falls below main_slowdown_fraction of
+                       spike, main_min_height_m up: a canopy must have a descent to slow, and the
+                       ground stops a rocket too) falls below main_slowdown_fraction of
                        its value at the spike and stays there for main_confirm_hold_s (both smoothed
                        over VD_EMA_TIME_S; a late ejection shock under the drogue does not slow it,
                        the drogue's own snatch slows it for a moment — the rebound — and a glitch
-                       of the velocity estimate fakes a moment of slowdown; a main holds it)
+                       of the velocity estimate fakes a moment of slowdown; a main holds it). A
+                       step of v_d that the specific force cannot make in one sample
+                       (|Δv_d| > (|f| + g)·dt + VD_JUMP_MPS) is the filter correcting its estimate
+                       (a reset to the barometer or GPS), not motion: the smoothed rate and the rate
+                       at a pending spike are shifted by it, so a corrected drift is no slowdown
     any descent → landed  still (| |f| − g | small, |ω| < landing_gyro_max (both adapted to the
                        pad noise, see step._adapt_static_thresholds): a canopy swings, the
                        ground does not) for landing_confirm_s, not contradicted by a moving GPS fix,
@@ -50,6 +60,13 @@ DEPLOY_DROGUE_CONFIRM_S = 0.1
 PREDICTION_PERIOD_S = 0.05
 VD_EMA_TIME_S = 1.0
 """Time constant of the smoothed descent rate used to confirm a main (s)."""
+VD_JUMP_MPS = 5.0
+"""A step of the estimated v_d this much (m/s) beyond what |f| + g can make in one sample is a
+correction of the estimate (the Kairos booster under its drogue: 45 → 11 m/s at one barometer
+reset, after 10 s of inertial drift under a tumbling drogue)."""
+DEPLOY_EARLY_S = 2.0
+"""A deployment shock is taken for the drogue in coast once the climb rate is below g0 times this
+(s): within about this long of apogee."""
 
 
 @njit(cache=True)
@@ -95,6 +112,15 @@ def update_phase(
     # the descent rate smoothed over ~1 s (the main's slowdown is judged on it, not on one noisy sample)
     dt_ema = t - m.t_last
     a_ema = min(1.0, dt_ema / VD_EMA_TIME_S) if dt_ema > 0.0 else 1.0
+    dt_vd = t - m.vd_last_t
+    if dt_vd > 0.0:
+        step = vd - m.vd_last
+        if abs(step) > (f_norm_mps2 + g0) * dt_vd + VD_JUMP_MPS:
+            # a correction of the estimate, not motion: carried into what the main is judged on
+            m.vd_ema += step
+            m.main_cand_vd += step
+    m.vd_last = vd
+    m.vd_last_t = t
     m.vd_ema = vd if not math.isfinite(m.vd_ema) else m.vd_ema + a_ema * (vd - m.vd_ema)
     if phase != PAD:
         if speed > m.max_speed_mps:
@@ -110,11 +136,17 @@ def update_phase(
     elif phase == BOOST:
         changed = _boost_to_coast(mem, prm, t, axial_mps2)
     elif phase == COAST:
+        if -vd < g0 * DEPLOY_EARLY_S and not math.isfinite(m.drogue_s):
+            _watch_early_drogue(mem, prm, t, f_norm_mps2, g0)
         changed = _coast_to_boost_or_apogee(mem, prm, t, axial_mps2, vd)
     elif phase == APOGEE:
-        changed = _apogee_to_drogue(mem, t, f_norm_mps2)
+        if math.isfinite(m.drogue_s):  # fired in coast, before v_d crossed 0
+            m.phase = DROGUE
+            changed = True
+        else:
+            changed = _apogee_to_drogue(mem, t, f_norm_mps2)
     elif phase == DROGUE and t - m.drogue_s >= prm[0].main_min_delay_s:
-        changed = _drogue_to_main(mem, prm, t, f_norm_mps2, g0)
+        changed = _drogue_to_main(mem, prm, t, f_norm_mps2, g0, alt)
 
     # landing, from any descent phase: still (a parachute swings, the ground does not) and not
     # contradicted by GPS (a recent fix moving faster than landing_speed)
@@ -195,37 +227,69 @@ def _coast_to_boost_or_apogee(
         m.apogee_s = m.max_alt_s
         m.apogee_m = m.max_alt_m
         m.phase_cand_t = math.nan
+        # the drogue's watch starts afresh from the free fall (its floor in coast was the drag's)
+        m.deploy_floor_mps2 = math.nan
+        m.deploy_cand_t = math.nan
+        m.deploy_start_t = math.nan
         return True
     return False
+
+
+@njit(cache=True, inline="always")
+def _watch_early_drogue(mem: np.ndarray, prm: np.ndarray, t: float, f_norm_mps2: float, g0: float) -> None:
+    """The drogue's rule in coast near apogee, with a shock besides; dates ``drogue_s``, the phase
+    stays coast (its apogee is v_d's)."""
+    m = mem[0]
+    if f_norm_mps2 > g0 + prm[0].deploy_accel_mps2 and not math.isfinite(m.deploy_shock_t):
+        m.deploy_shock_t = t
+    fired = _deploy_rule(mem, t, f_norm_mps2)
+    if math.isfinite(fired) and math.isfinite(m.deploy_shock_t):
+        m.drogue_s = fired
+    elif not math.isfinite(m.deploy_start_t):
+        m.deploy_shock_t = math.nan  # |f| back at its floor (or a rise without a shock): no parachute
 
 
 @njit(cache=True, inline="always")
 def _apogee_to_drogue(mem: np.ndarray, t: float, f_norm_mps2: float) -> bool:
     """A parachute opening shows as |f| rising from its free-fall floor (the body's own drag)."""
     m = mem[0]
-    if not math.isfinite(m.deploy_floor_mps2) or f_norm_mps2 < m.deploy_floor_mps2:
-        m.deploy_floor_mps2 = f_norm_mps2
-    if f_norm_mps2 > m.deploy_floor_mps2 + DEPLOY_START_MPS2:
-        if not math.isfinite(m.phase_start_t):
-            m.phase_start_t = t
-    else:
-        m.phase_start_t = math.nan
-    if f_norm_mps2 > m.deploy_floor_mps2 + DEPLOY_DROGUE_ACCEL_MPS2:
-        if not math.isfinite(m.phase_cand_t):
-            m.phase_cand_t = t
-        if t - m.phase_cand_t >= DEPLOY_DROGUE_CONFIRM_S:
-            m.drogue_s = m.phase_start_t if math.isfinite(m.phase_start_t) else m.phase_cand_t
-            m.phase = DROGUE
-            m.phase_cand_t = math.nan
-            m.phase_start_t = math.nan
-            return True
-    else:
-        m.phase_cand_t = math.nan
-    return False
+    fired = _deploy_rule(mem, t, f_norm_mps2)
+    if not math.isfinite(fired):
+        return False
+    m.drogue_s = fired
+    m.phase = DROGUE
+    return True
 
 
 @njit(cache=True, inline="always")
-def _drogue_to_main(mem: np.ndarray, prm: np.ndarray, t: float, f_norm_mps2: float, g0: float) -> bool:
+def _deploy_rule(mem: np.ndarray, t: float, f_norm_mps2: float) -> float:
+    """|f| above its floor + DEPLOY_DROGUE_ACCEL for DEPLOY_DROGUE_CONFIRM_S: returns the time it
+    first rose DEPLOY_START above the floor (and starts over), else NaN."""
+    m = mem[0]
+    if not math.isfinite(m.deploy_floor_mps2) or f_norm_mps2 < m.deploy_floor_mps2:
+        m.deploy_floor_mps2 = f_norm_mps2
+    if f_norm_mps2 > m.deploy_floor_mps2 + DEPLOY_START_MPS2:
+        if not math.isfinite(m.deploy_start_t):
+            m.deploy_start_t = t
+    else:
+        m.deploy_start_t = math.nan
+    if f_norm_mps2 > m.deploy_floor_mps2 + DEPLOY_DROGUE_ACCEL_MPS2:
+        if not math.isfinite(m.deploy_cand_t):
+            m.deploy_cand_t = t
+        if t - m.deploy_cand_t >= DEPLOY_DROGUE_CONFIRM_S:
+            fired = m.deploy_start_t if math.isfinite(m.deploy_start_t) else m.deploy_cand_t
+            m.deploy_start_t = math.nan
+            m.deploy_cand_t = math.nan
+            return fired
+    else:
+        m.deploy_cand_t = math.nan
+    return math.nan
+
+
+@njit(cache=True, inline="always")
+def _drogue_to_main(
+    mem: np.ndarray, prm: np.ndarray, t: float, f_norm_mps2: float, g0: float, alt_m: float
+) -> bool:
     p = prm[0]
     m = mem[0]
     if f_norm_mps2 > g0 + 3.0 * DEPLOY_START_MPS2:
@@ -236,7 +300,7 @@ def _drogue_to_main(mem: np.ndarray, prm: np.ndarray, t: float, f_norm_mps2: flo
     if f_norm_mps2 > g0 + p.deploy_accel_mps2:
         if not math.isfinite(m.phase_cand_t):
             m.phase_cand_t = t
-        if t - m.phase_cand_t >= 0.05 and not math.isfinite(m.main_cand_s):
+        if t - m.phase_cand_t >= 0.05 and not math.isfinite(m.main_cand_s) and alt_m >= p.main_min_height_m:
             m.main_cand_s = m.phase_start_t if math.isfinite(m.phase_start_t) else m.phase_cand_t
             m.main_cand_vd = m.vd_ema
             m.main_slow_t = math.nan

@@ -256,8 +256,8 @@ def test_kairos_axes_gyro_tilt_follows_the_onboard_tilt_and_the_gps_path(tmp_pat
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="issue 13, the filter: the ESKF pulls the tilt 5° below the gyro's in boost (the barometer "
-    "reads 130–280 m high around Mach 1 and the fusion turns that into a steeper attitude)",
+    reason="issue 13, the filter: the first GPS fix fused in flight (4.05 s, 9 g, the receiver's height "
+    "85 m below ours) turns the tilt 5.0° below the gyro's in one update; coast fixes pull it 0.5–2° more",
 )
 def test_kairos_default_estimate_tilt_within_3_deg_of_onboard_and_gps(tmp_path: Path) -> None:
     rms_onboard, gps, _, _, _ = _kairos_estimate(tmp_path)
@@ -272,11 +272,6 @@ KAIROS_DROGUE_TOL_S = 0.5
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 13, the filter: the height follows the barometer's transonic error (max height 3187 m "
-    "vs the GPS apogee 2928 m, +8.9 %), the drogue 1.3 s late, a main 2 s after it (onboard: at 250 s)",
-)
 def test_kairos_height_apogee_and_events_against_gps_and_onboard(tmp_path: Path) -> None:
     """Issue 13's done-when on the Kairos booster: our maximum height within 1 % of the GPS apogee,
     no false main, the drogue within 0.5 s of the onboard one (AltOS fires it at apogee)."""

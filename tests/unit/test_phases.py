@@ -70,35 +70,43 @@ def test_detector_walks_pad_boost_coast_apogee() -> None:
     assert m["apogee_s"] == pytest.approx(t_apogee, abs=0.02)
 
 
-def _descent(profile, params: FilterParams | None = None) -> np.ndarray:
-    """Run the detector from DROGUE over ``profile(t) -> (v_d, |f|)``, 100 Hz from t = 0 (the drogue)."""
+def _descent(profile, params: FilterParams | None = None, height_m: float = 2000.0) -> np.ndarray:
+    """Run the detector from DROGUE over ``profile(t) -> (v_d, |f|)``, 100 Hz from t = 0 (the drogue),
+    ``height_m`` up at its start (the height follows v_d)."""
     mem = new_memory()
     mem[0]["phase"] = DROGUE
     mem[0]["drogue_s"] = 0.0
     prm = (params or FilterParams()).to_record()
     x = np.zeros(NX)
     x[Q_I] = 1.0
-    x[P_I + 2] = -2000.0
+    x[P_I + 2] = -height_m
     for i in range(int(20.0 / 0.01)):
         t = i * 0.01
         vd, f = profile(t)
         x[V_I + 2] = vd
+        x[P_I + 2] += vd * 0.01
         update_phase(mem, prm, t, x, f, f, 1.0, G)
     return mem
 
 
 def test_a_shock_and_a_velocity_glitch_under_the_drogue_is_not_a_main() -> None:
     # GIVEN a drogue descent at 30 m/s, a 5 g shock at t = 2.4 s (a snatch, a late ejection) and the
-    # velocity estimate glitching to 20 m/s upwards for 0.4 s after it (a height reset's kick)
+    # velocity estimate glitching to 20 m/s upwards for 0.4 s after it, pulled there and back over
+    # 0.2 s each way (fusion kicking v_d by 2.5 m/s a sample: within what the step takes for motion)
     def profile(t: float) -> tuple[float, float]:
         f = 5 * G if 2.4 <= t < 2.9 else G
-        return (-20.0 if 3.0 <= t < 3.4 else 30.0), f
+        glitch = min(1.0, max(0.0, (t - 3.0) / 0.2)) - min(1.0, max(0.0, (t - 3.6) / 0.2))
+        return 30.0 - 50.0 * glitch, f
 
     # THEN no main: the smoothed rate dips below the slowdown for ~0.5 s, shorter than the hold;
     # without the hold the glitch confirms one, dated to the shock
     assert math.isnan(_descent(profile)[0]["main_s"])
     glitched = _descent(profile, FilterParams(main_confirm_hold_s=0.0))[0]
     assert glitched["main_s"] == pytest.approx(2.4, abs=0.02)
+    # and the same glitch as a step (a height reset's kick) is a correction, not a slowdown, even
+    # without the hold
+    stepped = lambda t: ((-20.0 if 3.0 <= t < 3.6 else 30.0), profile(t)[1])  # noqa: E731
+    assert math.isnan(_descent(stepped, FilterParams(main_confirm_hold_s=0.0))[0]["main_s"])
 
 
 def test_a_main_slows_the_descent_for_good() -> None:
@@ -123,3 +131,73 @@ def test_a_shock_just_past_apogee_is_not_a_main() -> None:
     mem = _descent(profile)
     # THEN no main: there was no descent for a canopy to slow
     assert math.isnan(mem[0]["main_s"]) and mem[0]["phase"] == DROGUE
+
+
+def test_a_drogue_fired_just_before_our_apogee_dates_the_drogue() -> None:
+    # GIVEN a coast 1.5 s from apogee (v_d = −15 m/s, drag 1 m/s²) and a flight computer firing its
+    # drogue on its own apogee 0.6 s before ours: a 24 g charge for 20 ms, then a tumbling body
+    # and a canopy's drag of 8 m/s² (the Kairos booster: the charge at 23.19 s, v_d = 0 at 23.84 s)
+    mem = new_memory()
+    mem[0]["phase"] = COAST
+    prm = FilterParams().to_record()
+    x = np.zeros(NX)
+    x[Q_I] = 1.0
+    alt, dt, seen = 2900.0, 0.01, {}
+    for i in range(int(6.0 / dt)):
+        t = i * dt
+        vd = -15.0 + G * t
+        f = 1.0 if t < 0.9 else (24 * G if t < 0.92 else 8.0)
+        alt -= vd * dt
+        x[V_I + 2], x[P_I + 2] = vd, -alt
+        update_phase(mem, prm, t, x, -f, f, 1.0, G)
+        seen.setdefault(int(mem[0]["phase"]), t)
+    m = mem[0]
+    # THEN the drogue is dated to the charge, the apogee still to v_d's zero, and the phase is drogue
+    assert m["drogue_s"] == pytest.approx(0.9, abs=0.011)
+    assert m["apogee_s"] == pytest.approx(15.0 / G, abs=0.02)
+    assert seen[DROGUE] == pytest.approx(seen[APOGEE] + dt, abs=1e-9)
+    assert m["phase"] == DROGUE
+
+
+def test_a_deploy_shock_far_from_apogee_is_not_a_drogue() -> None:
+    # GIVEN a coast at 100 m/s up with a 24 g jolt for 20 ms and 8 m/s² after it (not near apogee)
+    mem = new_memory()
+    mem[0]["phase"] = COAST
+    prm = FilterParams().to_record()
+    x = np.zeros(NX)
+    x[Q_I] = 1.0
+    x[V_I + 2] = -100.0
+    for i in range(200):
+        t = i * 0.01
+        f = 1.0 if t < 0.9 else (24 * G if t < 0.92 else 8.0)
+        update_phase(mem, prm, t, x, -f, f, 1.0, G)
+    # THEN no drogue: the watch starts within DEPLOY_EARLY_S of apogee
+    assert math.isnan(mem[0]["drogue_s"]) and mem[0]["phase"] == COAST
+
+
+def test_a_corrected_velocity_drift_under_the_drogue_is_not_a_main() -> None:
+    # GIVEN a drogue descent the estimate lets drift from 12 to 45 m/s over 10 s (inertial drift,
+    # the truth stays at 11 m/s), a 2.2 g jolt at 8 s, and at 10 s the filter's reset to the
+    # barometer putting v_d back at 11 m/s (the Kairos booster: 45 → 11 m/s at 34.84 s, its jolt
+    # at 32.74 s; onboard main at 250 s)
+    def profile(t: float) -> tuple[float, float]:
+        f = 2.2 * G if 8.0 <= t < 8.2 else G
+        return (12.0 + 3.3 * t if t < 10.0 else 11.0), f
+
+    mem = _descent(profile)
+    # THEN no main: the step to 11 m/s is a correction of the estimate, not a canopy slowing it
+    assert math.isnan(mem[0]["main_s"]) and mem[0]["phase"] == DROGUE
+
+
+def test_the_ground_stopping_a_drogue_descent_is_not_a_main() -> None:
+    # GIVEN a booster on its drogue alone, 11 m/s down, hitting the ground at t = 5 s (55 m below
+    # the start): a 4.8 g jolt stopping it within 0.3 s, then no descent at all (the Kairos
+    # booster: taken for a main at 307.5 s, 4 s before its landing; onboard main at 250 s, where
+    # its descent shows no canopy's slowdown)
+    def profile(t: float) -> tuple[float, float]:
+        f = 4.8 * G if 5.0 <= t < 5.3 else G
+        return (11.0 if t < 5.0 else max(0.0, 11.0 - 3.8 * G * (t - 5.0))), f
+
+    # THEN no main at the ground; the same jolt and stop 300 m up would be one
+    assert math.isnan(_descent(profile, height_m=55.0)[0]["main_s"])
+    assert _descent(profile, height_m=355.0)[0]["main_s"] == pytest.approx(5.0, abs=0.02)

@@ -133,44 +133,43 @@ def test_a_shock_just_past_apogee_is_not_a_main() -> None:
     assert math.isnan(mem[0]["main_s"]) and mem[0]["phase"] == DROGUE
 
 
-def test_a_drogue_fired_just_before_our_apogee_dates_the_drogue() -> None:
-    # GIVEN a coast 1.5 s from apogee (v_d = −15 m/s, drag 1 m/s²) and a flight computer firing its
-    # drogue on its own apogee 0.6 s before ours: a 24 g charge for 20 ms, then a tumbling body
-    # and a canopy's drag of 8 m/s² (the Kairos booster: the charge at 23.19 s, v_d = 0 at 23.84 s)
+def _coast(vd_of_t, duration_s: float) -> tuple[np.ndarray, dict[int, float]]:
+    """Run the detector from COAST at 100 Hz over ``v_d(t)``, 2900 m up, with a drag of 1 m/s², a 24 g
+    charge at 0.9 s for 20 ms and 8 m/s² after it (a tumbling body, a canopy); returns the memory and
+    when each phase was first seen."""
     mem = new_memory()
     mem[0]["phase"] = COAST
     prm = FilterParams().to_record()
     x = np.zeros(NX)
     x[Q_I] = 1.0
     alt, dt, seen = 2900.0, 0.01, {}
-    for i in range(int(6.0 / dt)):
+    for i in range(int(duration_s / dt)):
         t = i * dt
-        vd = -15.0 + G * t
+        vd = vd_of_t(t)
         f = 1.0 if t < 0.9 else (24 * G if t < 0.92 else 8.0)
         alt -= vd * dt
         x[V_I + 2], x[P_I + 2] = vd, -alt
         update_phase(mem, prm, t, x, -f, f, 1.0, G)
         seen.setdefault(int(mem[0]["phase"]), t)
+    return mem, seen
+
+
+def test_a_drogue_fired_just_before_our_apogee_dates_the_drogue() -> None:
+    # GIVEN a coast 1.5 s from apogee (v_d = −15 m/s, drag 1 m/s²) and a flight computer firing its
+    # drogue on its own apogee 0.6 s before ours: a 24 g charge for 20 ms, then a tumbling body
+    # and a canopy's drag of 8 m/s² (the Kairos booster: the charge at 23.19 s, v_d = 0 at 23.84 s)
+    mem, seen = _coast(lambda t: -15.0 + G * t, 6.0)
     m = mem[0]
     # THEN the drogue is dated to the charge, the apogee still to v_d's zero, and the phase is drogue
     assert m["drogue_s"] == pytest.approx(0.9, abs=0.011)
     assert m["apogee_s"] == pytest.approx(15.0 / G, abs=0.02)
-    assert seen[DROGUE] == pytest.approx(seen[APOGEE] + dt, abs=1e-9)
+    assert seen[DROGUE] == pytest.approx(seen[APOGEE] + 0.01, abs=1e-9)  # the next sample
     assert m["phase"] == DROGUE
 
 
 def test_a_deploy_shock_far_from_apogee_is_not_a_drogue() -> None:
     # GIVEN a coast at 100 m/s up with a 24 g jolt for 20 ms and 8 m/s² after it (not near apogee)
-    mem = new_memory()
-    mem[0]["phase"] = COAST
-    prm = FilterParams().to_record()
-    x = np.zeros(NX)
-    x[Q_I] = 1.0
-    x[V_I + 2] = -100.0
-    for i in range(200):
-        t = i * 0.01
-        f = 1.0 if t < 0.9 else (24 * G if t < 0.92 else 8.0)
-        update_phase(mem, prm, t, x, -f, f, 1.0, G)
+    mem, _ = _coast(lambda t: -100.0, 2.0)
     # THEN no drogue: the watch starts within DEPLOY_EARLY_S of apogee
     assert math.isnan(mem[0]["drogue_s"]) and mem[0]["phase"] == COAST
 

@@ -93,7 +93,9 @@ def test_udp_flight_is_recorded_byte_identical_and_streamed(tmp_path, speed) -> 
     assert status["link"]["packets"] == n and status["link"]["loss_pct"] == 0.0
     assert status["link"]["rssi"] == 180
     assert final["gps"]["satellites"] == 12 and final["link"]["packets"] > 0
-    assert 0 <= final["sample_age_s"] < 1.0
+    # the newest sample's wall-clock age when its frame was built: small, but a pause of the whole
+    # VM by its host (a second or two, docs/pitfalls.md) falls between receiving and building
+    assert 0 <= final["sample_age_s"] < 3.0
 
 
 def test_garbage_and_loss_are_counted_and_the_estimate_goes_on(tmp_path) -> None:

@@ -59,7 +59,9 @@ def test_a_replay_reaches_200_subscribers_at_the_configured_rate_in_order(tmp_pa
         times = [f["time_s"] for _, f in states]
         assert times == sorted(set(times)), f"subscriber {i}: out of order or repeated"
         assert len(states) >= 0.98 * len(first), f"subscriber {i} got {len(states)} of {len(first)}"
-        playing = [t for (t, f) in states if 0.5 < f["time_s"] < 7.5]
+        # the rate published, by the states' own (vehicle) times: a 1x replay, so one vehicle second
+        # is one wall second at the station; arrival times would also measure the broker's batching
+        playing = [f["time_s"] for (_, f) in states if 0.5 < f["time_s"] < 7.5]
         rate = typical_rate_hz(playing)
         assert 17.0 <= rate <= 21.0, f"subscriber {i}: {rate:.1f} states/s, configured 20"
     # The same JSON as the websocket's: the last state published is one the station's page was sent.

@@ -149,6 +149,19 @@ def free_udp_port() -> int:
         return s.getsockname()[1]
 
 
+def start_live_station(port: int, folder: Path) -> Station | None:
+    """``apogee serve`` listening on UDP ``port`` of loopback, recording into ``folder/flights``."""
+    args = [
+        "serve",
+        "--source",
+        f"udpin:127.0.0.1:{port}",
+        "--no-viser",
+        "--flights",
+        str(folder / "flights"),
+    ]
+    return start_station(args, cwd=folder)
+
+
 def simulated_tlog(folder: Path, *, preset: str = "model", pad_time_s: float = 15.0) -> Path:
     """A flight from ``apogee simulate`` (the stand-in while ``apogee demo`` has no bundled flight)."""
     apogee = Path(sys.executable).with_name("apogee")

@@ -8,14 +8,13 @@ the residuals, and saves the calibration, which becomes the active one.
 from __future__ import annotations
 
 import json
-import socket
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
-from browser_util import start_station, wait_for
+from browser_util import free_udp_port, start_station, wait_for
 
 from estimator.calibration.fit import Calibration
 from replay.mavio.encode import write_sensor_log
@@ -28,12 +27,6 @@ ERRORS = {
     "accel_bias_mps2": np.array([0.2, -0.25, 0.15]),
     "gyro_bias_rps": np.radians([0.3, -0.4, 0.2]),
 }
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def test_the_six_poses_tick_off_and_the_result_is_saved(launch_browser, tmp_path) -> None:

@@ -14,7 +14,7 @@ import urllib.request
 from pathlib import Path
 
 import pytest
-from browser_util import free_udp_port, start_station, viser_frame, wait_for
+from browser_util import free_udp_port, start_live_station, start_station, viser_frame, wait_for
 
 from replay.sim.rocket_config import load_preset
 from replay.sim.simulate import ned_to_geodetic
@@ -373,17 +373,7 @@ def test_replay_beside_a_library_flight_opens_it(browser, station, tmp_path) -> 
 def test_live_after_landing_the_page_shows_the_recordings_summary(browser, station, tmp_path) -> None:
     # GIVEN a live station on a UDP port and the flight sent to it at 5x its pace
     port = free_udp_port()
-    live = start_station(
-        [
-            "serve",
-            "--source",
-            f"udpin:127.0.0.1:{port}",
-            "--no-viser",
-            "--flights",
-            str(tmp_path / "flights"),
-        ],
-        cwd=tmp_path,
-    )
+    live = start_live_station(port, tmp_path)
     page = None
     sender = None
     try:

@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
-from browser_util import free_udp_port, simulated_tlog, start_station, wait_for
+from browser_util import free_udp_port, simulated_tlog, start_live_station, wait_for
 
 pytestmark = pytest.mark.browser
 
@@ -22,17 +22,7 @@ MAVTOOLS = Path(__file__).resolve().parents[1] / "integration" / "mavtools.py"
 def test_a_stopped_sender_turns_the_badge_to_link_lost(launch_browser, tmp_path):
     tlog = simulated_tlog(tmp_path)
     port = free_udp_port()
-    st = start_station(
-        [
-            "serve",
-            "--source",
-            f"udpin:127.0.0.1:{port}",
-            "--no-viser",
-            "--flights",
-            str(tmp_path / "flights"),
-        ],
-        cwd=tmp_path,
-    )
+    st = start_live_station(port, tmp_path)
     sender = subprocess.Popen(
         [sys.executable, str(MAVTOOLS), "send", str(tlog), f"udp:127.0.0.1:{port}"], stdout=subprocess.DEVNULL
     )

@@ -7,18 +7,12 @@ import time
 
 import numpy as np
 import pytest
-from browser_util import start_station, wait_for
+from browser_util import free_udp_port, start_station, wait_for
 
 from estimator.samples import ImuSample
 from replay.mavio.encode import MavlinkEncoder
 
 pytestmark = pytest.mark.browser
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def send_pad_imu(port: int, t0_s: float, seconds: float, *, rate_hz: float = 400.0, speed: float = 4.0):

@@ -20,6 +20,7 @@ demo: $(STAMP)
 
 test: $(STAMP) system-deps
 	$(VENV)/bin/ruff check .
+	$(PY) -m estimator.warmup
 	$(VENV)/bin/pytest
 
 bench: $(STAMP)

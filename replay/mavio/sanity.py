@@ -29,6 +29,7 @@ summary.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 from collections import deque
 from dataclasses import dataclass, field
@@ -142,20 +143,31 @@ def baro_in_range(pressure_pa) -> np.ndarray:
 
 
 # -- the clock ------------------------------------------------------------------------------------------
-def clock_limit(past: np.ndarray, ahead_s: float = AHEAD_S) -> float:
+def clock_limit(past, ahead_s: float = AHEAD_S) -> float:
     """The latest time a stream's next sample may carry without being held: its clock + ``ahead_s``.
 
     Implements: c = median(past) + ½(n − 1)·Δ, the median of the previous n sample times moved
     on by the half-window it lags behind (Δ = median of their intervals, ≥ 0); the limit is
     c + ahead_s + SLACK_INTERVALS·Δ, so that a slow stream (a 1 Hz radio IMU, 10 Hz GPS) is not
     "ahead" at every sample. No previous sample: no limit.
+
+    ``past`` is any sequence of floats (the live screen's deque): the medians are taken in plain
+    Python, as numpy's call overhead is most of the cost on 31 numbers, once per sample.
     """
-    n = len(past)
+    times = list(past)
+    n = len(times)
     if n == 0:
         return math.inf
-    med = float(np.median(past))
-    dt = max(float(np.median(np.diff(past))), 0.0) if n > 1 else 0.0
+    med = _median(times)
+    dt = max(_median([b - a for a, b in itertools.pairwise(times)]), 0.0) if n > 1 else 0.0
     return med + 0.5 * (n - 1) * dt + ahead_s + SLACK_INTERVALS * dt
+
+
+def _median(values: list[float]) -> float:
+    """The median as numpy's: the middle value, or the mean of the two middle values."""
+    s = sorted(values)
+    n = len(s)
+    return s[n // 2] if n % 2 else 0.5 * (s[n // 2 - 1] + s[n // 2])
 
 
 def ahead_of_clock(
@@ -263,14 +275,35 @@ def _stream(sample: Sample) -> str:
     raise TypeError(f"SampleScreen: {type(sample).__name__} is not a sensor sample")
 
 
+def _floats(values) -> list[float]:
+    return np.asarray(values, dtype=float).ravel().tolist()
+
+
+def _all_within(values: np.ndarray, limit: float) -> bool:
+    """One sample's :func:`_within`: every component finite with |x_i| ≤ limit (NaN fails)."""
+    return all(abs(v) <= limit for v in _floats(values))
+
+
 def _in_range(sample: Sample) -> bool:
+    """One sample's :func:`imu_in_range` / :func:`gps_in_range` / :func:`baro_in_range`, in plain
+    Python (the array functions cost ~40 µs of numpy overhead on a single row)."""
     if isinstance(sample, ImuSample):
-        return bool(imu_in_range(sample.accel_mps2[None], sample.gyro_rps[None], sample.mag_gauss[None])[0])
-    if isinstance(sample, GpsSample):
-        return bool(
-            gps_in_range([sample.lat_deg], [sample.lon_deg], [sample.alt_m], sample.vel_ned_mps[None])[0]
+        mag = _floats(sample.mag_gauss)
+        return (
+            _all_within(sample.accel_mps2, ACCEL_LIMIT_MPS2)
+            and _all_within(sample.gyro_rps, GYRO_LIMIT_RPS)
+            and (all(v != v for v in mag) or all(abs(v) <= MAG_LIMIT_GAUSS for v in mag))
         )
-    return bool(baro_in_range([sample.pressure_pa])[0])
+    if isinstance(sample, GpsSample):
+        lat, lon, alt = float(sample.lat_deg), float(sample.lon_deg), float(sample.alt_m)
+        return (
+            abs(lat) <= 90.0
+            and abs(lon) <= 180.0
+            and GPS_ALT_RANGE_M[0] <= alt <= GPS_ALT_RANGE_M[1]
+            and all(v != v or abs(v) <= GPS_SPEED_LIMIT_MPS for v in _floats(sample.vel_ned_mps))
+        )
+    p = float(sample.pressure_pa)
+    return PRESSURE_RANGE_PA[0] <= p <= PRESSURE_RANGE_PA[1]
 
 
 class _Clock:
@@ -300,7 +333,7 @@ class _Clock:
                     counts.ahead[stream] += 1
                     entry[0] = None
                     entry[1] = False
-        limit = clock_limit(np.fromiter(self.times, float, len(self.times)), self.ahead_s)
+        limit = clock_limit(self.times, self.ahead_s)
         self.times.append(t)
         self.queue.append([sample, t > limit, limit, 0])
         out: list[Sample] = []

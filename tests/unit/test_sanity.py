@@ -89,16 +89,18 @@ def test_the_edges_of_the_ranges_pass() -> None:
     drop = [
         ImuSample(0.1, np.array([2000.1, 0.0, 0.0]), z),
         ImuSample(0.2, z, z, mag_gauss=np.array([20.0, 0.0, 0.0])),
+        ImuSample(0.3, np.array([np.nan, 0.0, 0.0]), z),  # (NaN is no reading)
         BaroSample(0.2, 0.5),
         BaroSample(0.3, 2e5),
         GpsSample(0.1, 91.0, 0.0, 0.0),
         GpsSample(0.2, 0.0, 181.0, 0.0),
         GpsSample(0.3, 0.0, 0.0, 3e5),
         GpsSample(0.4, 0.0, 0.0, 0.0, np.array([0.0, 0.0, 5000.0])),
+        GpsSample(0.5, np.inf, 0.0, 0.0),
     ]
     assert all(screen.admit(s) == [s] for s in keep)
     assert all(screen.admit(s) == [] for s in drop)
-    assert screen.counts.out_of_range == {"imu": 2, "gps": 4, "baro": 2}
+    assert screen.counts.out_of_range == {"imu": 3, "gps": 5, "baro": 2}
 
 
 def test_live_and_headless_keep_the_same_samples() -> None:

@@ -10,7 +10,9 @@ and the same ``rng`` state gives the same draw. The ranges, and what they stand 
 - the static port: 0–3 % of the dynamic pressure at every speed, 2–12 % more around Mach 1 (the
   Kairos TeleMega read 130–280 m high at Mach 0.7–1.0: 4–5 % of q̄), and an α² term;
 - GPS: latency 0.10–0.20 s, altitude noise 2–3× the horizontal, lock lost above 3.5–6 g or
-  above 250–515 m/s (each on half the draws), a fix in 100–500 an outlier of 20–100 m;
+  above 250–515 m/s (each on half the draws), a fix in 100–500 an outlier of 20–100 m, and on half
+  the draws a receiver whose solution falls behind above 4 g (``GpsConfig.dynamic_limit_g``: up to
+  1 s, as the Kairos TeleMega's u-blox did in its 9 g boost);
 - IMU: a low-g accelerometer of ±8, ±16 or ±24 g with a ±200 g one beside it, the board turned
   by N(0, 1°) per axis, a magnetometer with hard iron N(0, 0.15 G) and 5 % soft iron;
 - the rows: 20–100 Hz, each interval jittered 5–30 %, gaps of 10–130 ms at 0.1–1 per second.
@@ -90,6 +92,8 @@ def real_world(config: RocketConfig, rng: np.random.Generator) -> RocketConfig:
         gap_min_s=0.01,
         gap_max_s=0.13,
     )
+    # (drawn last: the draws above stay those of the flights before this one was added)
+    gps = replace(gps, dynamic_limit_g=4.0 if rng.random() < 0.5 else 0.0)
     sensors = replace(
         sensors,
         imu_rate_hz=SIM_IMU_RATE_HZ,

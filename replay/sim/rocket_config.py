@@ -416,6 +416,15 @@ class GpsConfig:
     lock_loss_speed_mps: float = 0.0
     """The receiver loses lock above this speed (0 = never; COCOM: 515 m/s; some modules far lower)
     and regains it ``reacquire_s`` after falling below it."""
+    dynamic_limit_g: float = 0.0
+    """The receiver's navigation filter assumes at most this specific force (g0; 0 = no limit, an
+    ideal receiver; a u-blox in its "airborne < 4 g" model: 4). Above it the reported position and
+    velocity fall behind the rocket's: those of τ seconds before, τ rising towards
+    ``dynamic_lag_max_s`` with time constant ``dynamic_lag_time_s`` and falling back to 0 with the
+    same time constant once the acceleration is below the limit (what the Kairos booster's TeleMega
+    showed: 0.2 s after 1 s of a 9 g boost, 0.7 s after 4 s; docs/pitfalls.md)."""
+    dynamic_lag_max_s: float = 1.0
+    dynamic_lag_time_s: float = 3.0
     outlier_probability: float = 0.0
     """Chance that a fix is an outlier (a multipath or bad-geometry jump)."""
     outlier_sigma_m: float = 50.0
@@ -428,6 +437,9 @@ class GpsConfig:
         _positive("[sensors.gps] outlier_sigma_m", self.outlier_sigma_m, allow_zero=True)
         _positive("[sensors.gps] lock_loss_g", self.lock_loss_g, allow_zero=True)
         _positive("[sensors.gps] reacquire_s", self.reacquire_s, allow_zero=True)
+        _positive("[sensors.gps] dynamic_limit_g", self.dynamic_limit_g, allow_zero=True)
+        _positive("[sensors.gps] dynamic_lag_max_s", self.dynamic_lag_max_s, allow_zero=True)
+        _positive("[sensors.gps] dynamic_lag_time_s", self.dynamic_lag_time_s)
         for name in (
             "latency_s",
             "horizontal_sigma_m",

@@ -60,7 +60,7 @@ from estimator.rocket_axis import AXIS_NAMES
 from estimator.samples import SensorLog
 from estimator.state import EST_CSV_COLUMNS, EVENT_KEYS, Phase
 from replay.sim import atmosphere
-from replay.sim.rocket_config import RocketConfig, StageConfig, check_axis, load_preset
+from replay.sim.rocket_config import GpsConfig, RocketConfig, StageConfig, check_axis, load_preset
 
 FloatArray = NDArray[np.float64]
 
@@ -900,6 +900,25 @@ def _gauss_markov(rng: np.random.Generator, n: int, sigma: FloatArray, phi: floa
     return out
 
 
+def receiver_lag_s(time_s: FloatArray, specific_force_b_mps2: FloatArray, gps: GpsConfig) -> FloatArray:
+    """How far behind the rocket a receiver's solution is (s), per truth sample (GpsConfig.dynamic_limit_g).
+
+    Implements: dτ/dt = (τ_max − τ)/T while |f| > limit, −τ/T below it (τ(0) = 0), integrated
+    exactly per step (τ relaxes towards its target by 1 − exp(−Δt/T)).
+    """
+    lag = np.zeros(len(time_s))
+    if gps.dynamic_limit_g <= 0 or gps.dynamic_lag_max_s <= 0:
+        return lag
+    above = np.linalg.norm(specific_force_b_mps2, axis=1) > gps.dynamic_limit_g * G0
+    decay = np.exp(-np.diff(time_s, prepend=time_s[0]) / gps.dynamic_lag_time_s)
+    tau = 0.0
+    for i in range(len(time_s)):  # (a few 10k samples: the loop is cheap beside the simulation)
+        target = gps.dynamic_lag_max_s if above[i] else 0.0
+        tau = target + (tau - target) * decay[i]
+        lag[i] = tau
+    return lag
+
+
 def _gps_model(
     config: RocketConfig, truth: Truth, rng: np.random.Generator, rng_outlier: np.random.Generator
 ) -> dict[str, Any]:
@@ -908,8 +927,11 @@ def _gps_model(
     t0, t1 = float(truth.time_s[0]), float(truth.time_s[-1])
     valid = t0 + np.arange(int(math.floor((t1 - t0 - gps.latency_s) * gps.rate_hz)) + 1) / gps.rate_hz
     m = len(valid)
-    pos = np.column_stack([np.interp(valid, truth.time_s, truth.pos_ned_m[:, i]) for i in range(3)])
-    vel = np.column_stack([np.interp(valid, truth.time_s, truth.vel_ned_mps[:, i]) for i in range(3)])
+    seen = valid - np.interp(
+        valid, truth.time_s, receiver_lag_s(truth.time_s, truth.specific_force_b_mps2, gps)
+    )
+    pos = np.column_stack([np.interp(seen, truth.time_s, truth.pos_ned_m[:, i]) for i in range(3)])
+    vel = np.column_stack([np.interp(seen, truth.time_s, truth.vel_ned_mps[:, i]) for i in range(3)])
     white = rng.standard_normal((m, 3)) * np.array(
         [gps.horizontal_sigma_m, gps.horizontal_sigma_m, gps.vertical_sigma_m]
     )

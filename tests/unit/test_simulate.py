@@ -30,6 +30,7 @@ from replay.sim.simulate import (
     TRUTH_COLUMNS,
     SimulatedFlight,
     read_truth_csv,
+    receiver_lag_s,
     simulate,
     write_events_json,
     write_truth_csv,
@@ -549,6 +550,40 @@ def test_gps_loses_lock_under_high_g_and_reacquires() -> None:
     want = np.array([np.any((high_t <= v) & (high_t > v - 3.0)) for v in valid])
     assert np.array_equal(lost, want), (valid[lost], high_t)
     assert lost.sum() >= 30, "at least the boost and 3 s after it"
+
+
+def test_gps_above_its_dynamic_limit_falls_behind_and_catches_up() -> None:
+    # GIVEN a receiver whose navigation filter assumes at most 4 g (u-blox "airborne < 4 g")
+    gps = GpsConfig(
+        dropout_rate_per_min=0.0,
+        dynamic_limit_g=4.0,
+        horizontal_sigma_m=0.0,
+        vertical_sigma_m=0.0,
+        drift_sigma_m=0.0,
+        velocity_sigma_mps=0.0,
+    )
+    sim = sensor_flight(rate=50.0, pad=2.0, gps=gps)
+    log, tr = sim.log, sim.truth
+    f = np.linalg.norm(tr.specific_force_b_mps2, axis=1)
+    above = f > 4.0 * G0
+    start = int(np.argmax(above))
+    end = start + int(np.argmin(above[start:]))  # the boost: the first run above the limit
+    lag = receiver_lag_s(tr.time_s, tr.specific_force_b_mps2, gps)
+    # THEN the lag grows while above the limit (1 − e^(−t/3 s) of 1 s), and decays after it
+    t_end = tr.time_s[end - 1]
+    boost_s = t_end - tr.time_s[start]
+    assert boost_s > 0.5 and not above[end : end + int(6.0 / np.median(np.diff(tr.time_s)))].any()
+    assert lag[:start].max() == 0.0
+    expected = 1.0 - math.exp(-boost_s / 3.0)
+    assert np.interp(t_end, tr.time_s, lag) == pytest.approx(expected, rel=0.1)
+    assert np.interp(t_end + 6.0, tr.time_s, lag) == pytest.approx(expected * math.exp(-2.0), rel=0.15)
+    # AND the fixes report the rocket of that long ago: its height below the truth of then
+    valid = log.gps_time_s - gps.latency_s
+    i = int(np.argmin(np.abs(valid - t_end)))
+    seen = valid[i] - np.interp(valid[i], tr.time_s, lag)
+    alt0 = log.gps_alt_m[0]
+    assert log.gps_alt_m[i] - alt0 == pytest.approx(-np.interp(seen, tr.time_s, tr.pos_ned_m[:, 2]), abs=0.5)
+    assert log.gps_alt_m[i] - alt0 < -np.interp(valid[i], tr.time_s, tr.pos_ned_m[:, 2]) - 1.0
 
 
 def test_read_truth_csv_takes_est_csv_extras(tmp_path: Path) -> None:

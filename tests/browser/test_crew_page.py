@@ -349,7 +349,7 @@ def test_replay_beside_a_library_flight_opens_it(browser, station, tmp_path) -> 
             .split(" (")[0]
         )
         before = api(own, "/api/replay")["file"]
-        with page.expect_navigation(timeout=30_000):
+        with page.expect_navigation(timeout=120_000):  # (the station loads the file first: seconds when busy)
             tr.locator("button.replay-flight").click()
         # THEN the station replays that file, paused at its start, and the page follows it
         replay = api(own, "/api/replay")

@@ -16,11 +16,13 @@ system-deps:
 
 demo: $(STAMP)
 	$(PY) -m estimator.warmup
+	$(PY) -m replay.csv_text
 	$(VENV)/bin/apogee demo
 
 test: $(STAMP) system-deps
 	$(VENV)/bin/ruff check .
 	$(PY) -m estimator.warmup
+	$(PY) -m replay.csv_text
 	$(VENV)/bin/pytest
 
 bench: $(STAMP)

@@ -12,7 +12,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import re
 from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -26,6 +25,7 @@ from estimator.estimate import Estimate
 from estimator.math.constants import STANDARD_GRAVITY_MPS2
 from estimator.run import run
 from estimator.state import EST_CSV_COLUMNS
+from replay.csv_text import REPR, TEXT, CsvBlock
 from replay.sim.rocket_config import RocketConfig
 
 if TYPE_CHECKING:
@@ -175,16 +175,16 @@ def estimate_file(
             bar.close()
 
 
-_CSV_CHUNK_ROWS = 8192
-"""Rows formatted per string operation (bounds the memory of the Python floats it needs)."""
-_NOT_FINITE = re.compile(r",-?(?:nan|inf)(?=[,\r])")
+_CSV_CHUNK_ROWS = 16384
+"""Rows formatted per call of the compiled formatter (bounds its byte buffer to a few MB)."""
 
 
-def _csv_columns(est: Estimate) -> list[tuple[np.ndarray, str]]:
-    """est.csv's columns in order, each with its printf format (docs/contracts.md).
+def _csv_columns(est: Estimate) -> tuple[list[np.ndarray], list[int]]:
+    """est.csv's columns in order, each with its format (docs/contracts.md, :mod:`replay.csv_text`).
 
     ``time_s`` as Python's shortest round-trip ``repr``, the contract's other numbers to 9
-    significant digits, ``phase`` as text, the extras to 7.
+    significant digits (``%.9g``), ``phase`` as text, the extras to 7; a non-finite number is an
+    empty field (``time_s`` is always finite: run() keeps only finite times).
     """
     numeric = [
         est.q_nb[:, 0],
@@ -218,46 +218,29 @@ def _csv_columns(est: Estimate) -> list[tuple[np.ndarray, str]]:
         est.predicted_landing_ne_m[:, 0],
         est.predicted_landing_ne_m[:, 1],
     ]
-    return [
-        (np.asarray(est.time_s, dtype=np.float64), "%r"),
-        *((np.asarray(c, dtype=np.float64), "%.9g") for c in numeric),
-        (np.asarray(est.phase).astype(str), "%s"),
-        *((np.asarray(c, dtype=np.float64), "%.7g") for c in extras),
-    ]
-
-
-def _csv_text(columns: list[tuple[np.ndarray, str]], first: int, end: int) -> str:
-    """Rows ``first .. end-1`` of est.csv, formatted by one ``%`` over the whole block.
-
-    A non-finite number is an empty field (NaN and ±inf print as ``nan``/``inf``/``-inf`` and are
-    blanked after formatting); ``time_s`` is always finite (run() keeps only finite times).
-    """
-    rows = end - first
-    block = np.empty((rows, len(columns)), dtype=object)
-    for j, (values, _) in enumerate(columns):
-        block[:, j] = values[first:end]
-    row_format = ",".join(spec for _, spec in columns) + "\r\n"
-    text = (row_format * rows) % tuple(block.ravel().tolist())
-    return _NOT_FINITE.sub(",", text)
+    columns = [est.time_s, *numeric, est.phase, *extras]
+    kinds = [REPR] + [9] * len(numeric) + [TEXT] + [7] * len(extras)
+    return columns, kinds
 
 
 def write_estimate_csv(est: Estimate, path: str | os.PathLike[str]) -> tuple[Path, Path]:
     """Write ``est.csv`` (the contract's columns, then extras) and ``est.events.json`` beside it.
 
-    The rows are formatted from the column arrays a block at a time (no Python loop per row or
-    per value); lines end in CRLF, as Python's csv module writes them.
+    The rows are formatted from the column arrays by one compiled pass a block of rows at a
+    time (:mod:`replay.csv_text`, byte for byte what Python's ``%.9g``/``repr`` give); lines end
+    in CRLF, as Python's csv module writes them.
 
     Returns:
         ``(csv_path, events_path)``; the events file is ``<stem>.events.json``.
     """
     path = Path(path)
     events_path = path.with_name(path.stem + ".events.json")
-    n = len(est)
-    columns = _csv_columns(est)
-    with open(path, "w", newline="") as fh:
-        fh.write(",".join(CSV_COLUMNS + EXTRA_COLUMNS) + "\r\n")
-        for first in range(0, n, _CSV_CHUNK_ROWS):
-            fh.write(_csv_text(columns, first, min(n, first + _CSV_CHUNK_ROWS)))
+    block = CsvBlock(*_csv_columns(est))
+    buffer = np.empty(min(block.n, _CSV_CHUNK_ROWS) * block.row_max, dtype=np.uint8)
+    with open(path, "wb") as fh:
+        fh.write((",".join(CSV_COLUMNS + EXTRA_COLUMNS) + "\r\n").encode())
+        for first in range(0, block.n, _CSV_CHUNK_ROWS):
+            fh.write(block.rows(first, min(block.n, first + _CSV_CHUNK_ROWS), buffer))
     with open(events_path, "w") as fh:
         json.dump(est.events.to_dict(), fh, indent=2)
         fh.write("\n")

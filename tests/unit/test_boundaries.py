@@ -14,7 +14,7 @@ PROJECT = ("estimator", "replay", "server", "web", "bench")
 
 ALLOWED = {
     "estimator": {"estimator", "numpy", "numba", "scipy"},
-    "replay": {"estimator", "replay", "numpy", "pymavlink", "scipy", "tqdm"},
+    "replay": {"estimator", "replay", "numpy", "numba", "pymavlink", "scipy", "tqdm"},
     "web": {"estimator", "web", "numpy", "viser"},
 }
 STDLIB_FORBIDDEN_IN_ESTIMATOR = {

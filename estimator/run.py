@@ -101,31 +101,37 @@ def run(
     if not hindsight or config.filter != "eskf":
         return _run_once(log, config, progress)
     half = None if progress is None else (lambda f: progress(0.5 * f))
-    first, x_end, P_end = _run_once(log, config, half, want_state=True)
-    refined = _hindsight_params(config.kernel_params(), first, x_end, P_end)
+    state, cursor, out = _pass(log, config, half)
+    landed = cursor[0]["landed"] == 1
+    x_end, P_end = (out.landed_x, out.landed_P) if landed else (state.x, state.P)
+    liftoff_s = FlightEvents.from_memory(state.mem).liftoff_s
+    refined = _hindsight_params(config.kernel_params(), liftoff_s, x_end, P_end)
     if refined is None:
         if progress is not None:
             progress(1.0)
-        return first
+        return _assemble(log, config, state, cursor, out)
+    first_counters = counters(state.mem)
+    del state, cursor, out, x_end, P_end  # the first pass's columns are not kept (memory)
     second = None if progress is None else (lambda f: progress(0.5 + 0.5 * f))
     est = _run_once(log, replace(config, params=refined), second)
     # a safety net: a second pass that disagrees with the sensors more than the first is not kept
-    rejected_first = first.counters["n_gps_rejected"] + first.counters["n_baro_rejected"]
+    rejected_first = first_counters["n_gps_rejected"] + first_counters["n_baro_rejected"]
     rejected_second = est.counters["n_gps_rejected"] + est.counters["n_baro_rejected"]
     if rejected_second > 1.5 * rejected_first + 20:
-        return first
+        return _run_once(log, config, None)  # the first pass again (deterministic), assembled
     return est
 
 
 def _hindsight_params(
-    params: FilterParams, first: Estimate, x: np.ndarray, P: np.ndarray
+    params: FilterParams, liftoff_s: float | None, x: np.ndarray, P: np.ndarray
 ) -> FilterParams | None:
     """Initial accelerometer bias and roll-axis scale from a first pass, when it learnt them.
 
-    ``x``, ``P`` are the first pass's state at landing (before any static update on the ground,
-    where the rocket lies at an unknown attitude) or at the end of the data.
+    ``liftoff_s`` is the first pass's liftoff; ``x``, ``P`` its state at landing (before any
+    static update on the ground, where the rocket lies at an unknown attitude) or at the end of
+    the data.
     """
-    if first.events.liftoff_s is None or not np.all(np.isfinite(x)):
+    if liftoff_s is None or not np.all(np.isfinite(x)):
         return None
     changes: dict[str, float] = {}
     sg_sigma = math.sqrt(max(P[DSG_I, DSG_I], 0.0))
@@ -141,8 +147,13 @@ def _hindsight_params(
     return replace(params, **changes) if changes else None
 
 
-def _run_once(log: SensorLog, config: EstimatorConfig, progress, want_state: bool = False):
-    """One causal pass: ``est``, or with ``want_state`` ``(est, x, P)`` at landing (else at the end)."""
+def _run_once(log: SensorLog, config: EstimatorConfig, progress) -> Estimate:
+    """One causal pass, assembled into an :class:`Estimate`."""
+    return _assemble(log, config, *_pass(log, config, progress))
+
+
+def _pass(log: SensorLog, config: EstimatorConfig, progress) -> tuple[FilterState, np.ndarray, Outputs]:
+    """One causal pass over the log: the filter state at the end, the cursor, the output columns."""
     state = new_filter_state(config)
     inputs = inputs_from_log(log, config)
     n = len(inputs.imu.time_s)
@@ -157,10 +168,7 @@ def _run_once(log: SensorLog, config: EstimatorConfig, progress, want_state: boo
             progress(stop / n if n else 1.0)
         if stop >= n:
             break
-    est = _assemble(log, config, state, cursor, out)
-    if want_state and cursor[0]["landed"] == 1:
-        return est, out.landed_x, out.landed_P
-    return (est, state.x, state.P) if want_state else est
+    return state, cursor, out
 
 
 def _assemble(

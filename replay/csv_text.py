@@ -25,6 +25,7 @@ compares with Python's own formatting on millions of values, ties and edges incl
 from __future__ import annotations
 
 import math
+from typing import BinaryIO
 
 import numpy as np
 from numba import njit
@@ -48,6 +49,8 @@ _ZERO = np.uint64(48)
 """Unsigned constants: numba makes a float of an unsigned and a signed integer."""
 _HARD = 0
 """The byte left where Python formats the number."""
+BLOCK_ROWS = 4096
+"""Rows formatted per kernel call by :meth:`CsvBlock.write` (its work buffer: ~3 MB for est.csv)."""
 _FIELD_MAX = 24
 """Bytes of the widest ``%.Pg`` field: '-1.2345678901234567e-308'."""
 
@@ -250,7 +253,8 @@ def _repr_fields(columns: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
 
 
 class CsvBlock:
-    """A table of columns ready to be written as CSV rows: :meth:`rows` formats rows ``first..end-1``.
+    """A table of columns ready to be written as CSV rows: :meth:`write` writes them to a file,
+    :meth:`rows` formats rows ``first..end-1``.
 
     Args:
         columns: each a 1-D array of the same length: float columns (converted to float64) or
@@ -271,8 +275,7 @@ class CsvBlock:
         self.n = lengths.pop()
         self.kinds = np.asarray(kinds, dtype=np.int64)
         self.g_digits = [k for k in kinds if k > 0]
-        floats = [np.asarray(c, dtype=np.float64) for c, k in zip(columns, kinds, strict=True) if k > 0]
-        self.numbers = np.stack(floats, axis=1) if floats else np.zeros((self.n, 0))
+        self.floats = [np.asarray(c, dtype=np.float64) for c, k in zip(columns, kinds, strict=True) if k > 0]
         self.reprs = [
             np.asarray(c, dtype=np.float64) for c, k in zip(columns, kinds, strict=True) if k == REPR
         ]
@@ -286,16 +289,32 @@ class CsvBlock:
             + 2
         )
 
-    def rows(self, first: int, end: int, buffer: np.ndarray | None = None) -> bytes:
-        """Rows ``first .. end-1`` as bytes (CRLF line ends); ``buffer`` (uint8, at least
-        ``rows · row_max`` long) is used as the work space when given."""
+    def rows(self, first: int, end: int) -> bytes:
+        """Rows ``first .. end-1`` as bytes (CRLF line ends)."""
+        return bytes(self._format(first, end, None))
+
+    def write(self, fh: BinaryIO, block_rows: int = BLOCK_ROWS) -> int:
+        """Write every row to the binary file ``fh``, ``block_rows`` at a time (one work buffer
+        of ``block_rows · row_max`` bytes); returns the bytes written."""
+        buffer = np.empty(min(self.n, block_rows) * self.row_max, dtype=np.uint8)
+        written = 0
+        for first in range(0, self.n, block_rows):
+            text = self._format(first, min(self.n, first + block_rows), buffer)
+            fh.write(text)
+            written += len(text)
+        return written
+
+    def _format(self, first: int, end: int, buffer: np.ndarray | None) -> bytes | np.ndarray:
+        """Rows ``first .. end-1``: a view of ``buffer`` (valid until its next use) or bytes."""
         rows = end - first
         if rows <= 0:
             return b""
         need = rows * self.row_max
         out = buffer if buffer is not None and len(buffer) >= need else np.empty(need, dtype=np.uint8)
         hard = np.empty(max(64, rows // 16), dtype=np.int64)
-        numbers = self.numbers[first:end]
+        numbers = np.empty((rows, len(self.floats)))  # the block's rows, the row's numbers together
+        for j, col in enumerate(self.floats):
+            numbers[:, j] = col[first:end]
         codes = self.codes[first:end]
         text, text_start = _repr_fields([c[first:end] for c in self.reprs])
         args = (self.kinds, numbers, codes, self.table, self.table_start, text, text_start, out)
@@ -303,15 +322,14 @@ class CsvBlock:
         if n_hard > len(hard):  # many undecided numbers (subnormals, say): again with room for all
             hard = np.empty(n_hard, dtype=np.int64)
             size, n_hard = _rows_kernel(*args, hard)
-        written = out[:size].tobytes()
         if not n_hard:
-            return written
+            return out[:size]
         f = numbers.shape[1]
         fixes = [
             f"{float(numbers[k // f, k % f]):.{self.g_digits[k % f]}g}".encode()
             for k in hard[:n_hard].tolist()
         ]
-        parts = written.split(b"\0")
+        parts = out[:size].tobytes().split(b"\0")
         pieces = [parts[0]]
         for fix, part in zip(fixes, parts[1:], strict=True):
             pieces += [fix, part]
@@ -319,13 +337,13 @@ class CsvBlock:
 
 
 def csv_rows(columns: list[np.ndarray], kinds: list[int]) -> bytes:
-    """All rows of ``columns`` as CSV bytes (see :class:`CsvBlock`); for a large table write blocks
-    of rows with :meth:`CsvBlock.rows` instead."""
+    """All rows of ``columns`` as CSV bytes (see :class:`CsvBlock`); a large table is better
+    written to its file with :meth:`CsvBlock.write`, a block of rows at a time."""
     block = CsvBlock(columns, kinds)
     return block.rows(0, block.n)
 
 
-__all__ = ["REPR", "TEXT", "CsvBlock", "csv_rows", "warm_up"]
+__all__ = ["BLOCK_ROWS", "REPR", "TEXT", "CsvBlock", "csv_rows", "warm_up"]
 
 
 def warm_up() -> None:

@@ -175,10 +175,6 @@ def estimate_file(
             bar.close()
 
 
-_CSV_CHUNK_ROWS = 16384
-"""Rows formatted per call of the compiled formatter (bounds its byte buffer to a few MB)."""
-
-
 def _csv_columns(est: Estimate) -> tuple[list[np.ndarray], list[int]]:
     """est.csv's columns in order, each with its format (docs/contracts.md, :mod:`replay.csv_text`).
 
@@ -226,7 +222,7 @@ def _csv_columns(est: Estimate) -> tuple[list[np.ndarray], list[int]]:
 def write_estimate_csv(est: Estimate, path: str | os.PathLike[str]) -> tuple[Path, Path]:
     """Write ``est.csv`` (the contract's columns, then extras) and ``est.events.json`` beside it.
 
-    The rows are formatted from the column arrays by one compiled pass a block of rows at a
+    The rows are formatted from the column arrays by one compiled pass, a block of rows at a
     time (:mod:`replay.csv_text`, byte for byte what Python's ``%.9g``/``repr`` give); lines end
     in CRLF, as Python's csv module writes them.
 
@@ -235,12 +231,9 @@ def write_estimate_csv(est: Estimate, path: str | os.PathLike[str]) -> tuple[Pat
     """
     path = Path(path)
     events_path = path.with_name(path.stem + ".events.json")
-    block = CsvBlock(*_csv_columns(est))
-    buffer = np.empty(min(block.n, _CSV_CHUNK_ROWS) * block.row_max, dtype=np.uint8)
     with open(path, "wb") as fh:
         fh.write((",".join(CSV_COLUMNS + EXTRA_COLUMNS) + "\r\n").encode())
-        for first in range(0, block.n, _CSV_CHUNK_ROWS):
-            fh.write(block.rows(first, min(block.n, first + _CSV_CHUNK_ROWS), buffer))
+        CsvBlock(*_csv_columns(est)).write(fh)
     with open(events_path, "w") as fh:
         json.dump(est.events.to_dict(), fh, indent=2)
         fh.write("\n")

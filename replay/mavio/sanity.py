@@ -197,8 +197,8 @@ def ahead_of_clock(
 
         past = sliding_window_view(t[:-1], window)  # past[j] = t[j : j+window], before sample j+window
         steps = sliding_window_view(np.diff(t)[:-1], window - 1)  # their intervals
-        for start in range(0, len(past), 65_536):  # in chunks: a median over a view copies
-            stop = min(start + 65_536, len(past))
+        for start in range(0, len(past), 8192):  # in chunks: a median over a view copies (4 MB)
+            stop = min(start + 8192, len(past))
             med = np.median(past[start:stop], axis=1)
             dt = np.maximum(np.median(steps[start:stop], axis=1), 0.0)
             limit[window + start : window + stop] = (

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import math
 
 import numpy as np
@@ -69,7 +70,10 @@ def test_a_table_of_every_kind_is_pythons_row_for_row():
     columns[0][::97] = np.resize(specials, len(columns[0][::97]))
     kinds = [REPR, 9, TEXT, 7, 7]
     block = CsvBlock(columns, kinds)
-    ours = b"".join(block.rows(first, min(n, first + 4096)) for first in range(0, n, 4096))
+    ours = io.BytesIO()
+    assert block.write(ours, block_rows=4096) == len(ours.getvalue())
+    assert ours.getvalue() == block.rows(0, n)
+    ours = ours.getvalue()
     assert ours == _python_rows(columns, kinds)
 
 

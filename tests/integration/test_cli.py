@@ -116,3 +116,15 @@ def test_estimate_with_a_calibration_loads_no_station_and_no_web_server(tmp_path
     )
     web = {"fastapi", "uvicorn", "viser", "server.station", "server.worker"}
     assert "estimator.calibration.fit" in loaded and not web & loaded, sorted(web & loaded)
+
+
+def test_import_loads_no_estimator_kernels_and_no_station(tmp_path) -> None:
+    """`apogee import` converts a log to a tlog: numpy and pymavlink, never numba (its import and
+    registries cost most of a second), scipy or the station."""
+    csv = Path(__file__).parents[1] / "data" / "altos_prometheus_cut"
+    csv = csv / "2022-06-24-serial-5115-flight-0001-TeleMetrum.csv.gz"
+    out = tmp_path / "f.tlog"
+    loaded = _modules_loaded_by("import", "--out", str(out), "altos", str(csv))
+    assert out.stat().st_size > 0
+    heavy = {"numba", "llvmlite", "scipy", "fastapi", "uvicorn", "viser", "server.station", "estimator.run"}
+    assert not heavy & loaded, f"apogee import imported {sorted(heavy & loaded)}"

@@ -541,13 +541,13 @@ def _boot_window(t: np.ndarray, order: np.ndarray, boot: int | None, st: DecodeS
     ``boot`` None = the segment with the most IMU samples.
     """
     starts = [0]
-    last = -math.inf
-    for i, x in enumerate(t.tolist()):
-        if x < last - _REBOOT_BACK_S:
-            starts.append(i)
-            last = x
-        elif x > last:
-            last = x
+    while True:  # the latest time of the segment so far: a running maximum from its first sample
+        seg = t[starts[-1] :]
+        latest = np.fmax.accumulate(seg)  # NaN is never the latest, nor a reboot
+        back = np.flatnonzero(seg[1:] < latest[:-1] - _REBOOT_BACK_S)
+        if len(back) == 0:
+            break
+        starts.append(starts[-1] + 1 + int(back[0]))
     st.boots = len(starts)
     bounds = [*starts, len(t)]
     sizes = [bounds[i + 1] - bounds[i] for i in range(len(starts))]

@@ -197,9 +197,12 @@ def ahead_of_clock(
 
         past = sliding_window_view(t[:-1], window)  # past[j] = t[j : j+window], before sample j+window
         steps = sliding_window_view(np.diff(t)[:-1], window - 1)  # their intervals
+        # times in order (a recording's usual case): an odd window's median is its middle time
+        middle = window % 2 == 1 and bool(np.all(t[1:] >= t[:-1]))
         for start in range(0, len(past), 8192):  # in chunks: a median over a view copies (4 MB)
             stop = min(start + 8192, len(past))
-            med = np.median(past[start:stop], axis=1)
+            half = window // 2
+            med = t[start + half : stop + half] if middle else np.median(past[start:stop], axis=1)
             dt = np.maximum(np.median(steps[start:stop], axis=1), 0.0)
             limit[window + start : window + stop] = (
                 med + 0.5 * (window - 1) * dt + ahead_s + SLACK_INTERVALS * dt

@@ -120,3 +120,22 @@ def test_live_and_headless_keep_the_same_samples() -> None:
     out, counts = screen_log(log)
     assert sorted(kept) == sorted(out.imu_time_s.tolist())
     assert counts.to_dict() == screen.counts.to_dict()
+
+
+def test_ordered_times_live_and_headless_agree_on_gaps_and_a_forged_tail() -> None:
+    """Times in order (the headless clock takes the window's middle time as its median): the link
+    gaps are confirmed by the samples after them, a jump in the last few samples is not."""
+    rng = np.random.default_rng(15)
+    t = np.cumsum(rng.uniform(0.001, 0.004, 12_000))
+    gaps = rng.choice(np.arange(100, 11_000), 6, replace=False)
+    for i in gaps:
+        t[i:] += 4.0  # a link gap: everything after it is later
+    t[-3:] += 50.0  # a jump the stream's end cannot confirm
+    drop, confirmed = ahead_of_clock(t)
+    assert confirmed >= len(gaps)  # each gap: the samples until the median passes it are ahead
+    assert np.flatnonzero(drop).tolist() == [len(t) - 3, len(t) - 2, len(t) - 1]
+    kept, screen = run_live(imu_log(t))
+    out, counts = screen_log(imu_log(t))
+    assert sorted(kept) == out.imu_time_s.tolist() == t[:-3].tolist()
+    # live, the tail is still held waiting for the samples that would confirm it
+    assert counts.confirmed == screen.counts.confirmed and counts.ahead["imu"] == screen.held() == 3

@@ -26,12 +26,12 @@ from estimator.math.constants import STANDARD_GRAVITY_MPS2
 from estimator.run import run
 from estimator.state import EST_CSV_COLUMNS
 from replay.csv_text import REPR, TEXT, CsvBlock
-from replay.sim.rocket_config import RocketConfig
 
 if TYPE_CHECKING:
     from estimator.calibration.fit import Calibration
     from replay.mavio.decode import DecodeStats
     from replay.mavio.sanity import ScreenCounts
+    from replay.sim.rocket_config import RocketConfig
 
 CSV_COLUMNS = EST_CSV_COLUMNS
 """The est.csv columns of docs/contracts.md, in order."""

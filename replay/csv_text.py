@@ -10,16 +10,19 @@ into one byte buffer with a numba kernel instead, and produces exactly what Pyth
   result is within half an ulp of the exact product, so rounding it gives the exact ``N``
   unless the exact product lies within a few ulps of a half (a tie, or too close to call);
 - ``repr`` (the shortest digits that read back as the same double, Steele & White / Gay's
-  mode 0, exponent form below 1e-4 or from 1e16): the correctly rounded ``P``-digit decimal for
-  ``P = 1, 2, …, 15``, the first that reads back as ``x``; reading back ``N · 10^m`` is exact
-  (one correctly rounded operation on exact operands, Clinger's fast path) for ``N < 2^53``;
+  mode 0, exponent form below 1e-4 or from 1e16): the correctly rounded ``P``-digit decimal
+  for the least ``P`` that reads back as ``x``, found by bisection (``P`` digits reading back
+  means ``P + 1`` do). Up to 15 digits as above, reading back ``N · 10^m`` being exact for
+  ``N < 2^53`` (one correctly rounded operation on exact operands, Clinger's fast path); 16
+  and 17 digits in 128-bit integers: ``x = m · 2^-s``, ``N = m · 10^k >> s`` rounded, and the
+  remainder says whether ``N · 10^-k`` is within half the spacing of the doubles at ``x``;
 - text columns as given (a small table of byte strings and a code per row).
 
 A number the kernel cannot decide that way — a product too close to a half, an exponent outside
-``±22``, more than 15 digits for ``repr``, a power of two for ``repr`` (its rounding interval is
-lopsided), a subnormal — is left as a NUL byte and its place recorded; Python then formats
-those few (about one in a million random doubles) and splices them in. ``tests/unit/test_csv_text.py``
-compares with Python's own formatting on millions of values, ties and edges included.
+``±22``, for ``repr`` a power of two (its rounding interval is lopsided) or a magnitude outside
+about 5e-4 … 9e15 needing 16 digits, a subnormal — is left as a NUL byte and its place
+recorded; Python then formats those few and splices them in. ``tests/unit/test_csv_text.py``
+compares with Python's own formatting on ties, edges and random bit patterns.
 """
 
 from __future__ import annotations
@@ -44,8 +47,11 @@ _POW10_E = np.array([10.0**k for k in range(_E_MIN, _E_MAX + 2)])
 """10^k near enough for the first guess of ``X`` (the search corrects a guess one off)."""
 _REL_ERROR = 2.0**-51
 """Four times the relative error bound of one correctly rounded operation (2^-53)."""
+_POW10_U64 = np.array([10**k for k in range(20)], dtype=np.uint64)
 _TEN = np.uint64(10)
 _ZERO = np.uint64(48)
+_M32 = np.uint64(0xFFFFFFFF)
+_S32 = np.uint64(32)
 """Unsigned constants: numba makes a float of an unsigned and a signed integer."""
 _HARD = 0
 """The byte left where Python formats the number."""
@@ -86,21 +92,117 @@ def _nearest_digits(a: float, p: int) -> tuple[int, int, bool]:
 
 
 @njit(cache=True)
+def _mul128(a: np.uint64, b: np.uint64) -> tuple[np.uint64, np.uint64]:
+    """(high, low) 64-bit words of the 128-bit product ``a · b``."""
+    a_lo, a_hi = a & _M32, a >> _S32
+    b_lo, b_hi = b & _M32, b >> _S32
+    p0, p1, p2, p3 = a_lo * b_lo, a_lo * b_hi, a_hi * b_lo, a_hi * b_hi
+    mid = (p0 >> _S32) + (p1 & _M32) + (p2 & _M32)
+    return p3 + (p1 >> _S32) + (p2 >> _S32) + (mid >> _S32), (p0 & _M32) | (mid << _S32)
+
+
+_TIE = -1
+"""_exact_digits status: ``a · 10^k`` is exactly half-way between two integers."""
+
+
+@njit(cache=True)
+def _exact_digits(a: float, p: int) -> tuple[int, int, bool, int]:
+    """(N, X, reads back, status) for ``p`` ≤ 17 digits, in integers: ``a = m · 2^-s`` (53-bit
+    ``m``, ``1 ≤ s ≤ 63``), ``N`` = ``m · 10^k >> s`` rounded (``k = p - 1 - X`` in 0..19), and
+    ``N · 10^-k`` reads back as ``a`` when its distance to ``a``, ``d · 2^-s / 10^k``, is below
+    half the spacing ``2^-s`` of the doubles there: ``2d < 10^k`` (``=`` too for an even ``m``).
+    ``status`` 1 when decided, 0 outside those ranges, :data:`_TIE` on an exact tie."""
+    f, ex = math.frexp(a)
+    s = 53 - ex
+    if s < 1 or s > 63:
+        return 0, 0, False, 0
+    m = np.uint64(f * 9007199254740992.0)  # f · 2^53, exact
+    e = ((ex - 1) * 78913) >> 18
+    if e < _E_MIN or e > _E_MAX:
+        return 0, 0, False, 0
+    if a >= _POW10_E[e + 1 - _E_MIN]:
+        e += 1
+    su = np.uint64(s)
+    one = np.uint64(1)
+    for _ in range(3):
+        k = p - 1 - e
+        if k < 0 or k > 19:
+            return 0, 0, False, 0
+        ten_k = _POW10_U64[k]
+        hi, lo = _mul128(m, ten_k)
+        if hi >> su:
+            return 0, 0, False, 0  # N beyond 64 bits (cannot happen for p ≤ 17)
+        n = (hi << (np.uint64(64) - su)) | (lo >> su)
+        rem = lo & ((one << su) - one)
+        half = one << (su - one)
+        if rem == half:
+            return 0, 0, False, _TIE
+        d = rem
+        if rem > half:
+            n += one
+            d = (one << su) - rem
+        if n >= _POW10_U64[p]:
+            e += 1
+        elif n < _POW10_U64[p - 1]:
+            e -= 1
+        else:
+            back = np.uint64(2) * d < ten_k or (np.uint64(2) * d == ten_k and (m & one) == 0)
+            return np.int64(n), e, back, 1  # (int() of a uint64 stays unsigned)
+    return 0, 0, False, 0
+
+
+@njit(cache=True)
+def _shortest_digits(a: float) -> tuple[int, int, int, bool]:
+    """(N, X, P, ok): the fewest digits ``P`` whose nearest decimal ``N · 10^(X-P+1)`` reads back
+    as ``a`` > 0 (Python's ``repr``); a binary search, as ``P`` digits reading back means ``P+1``
+    do. ``ok`` False when undecided, or for a power of two (its lower spacing is half its upper).
+
+    A tie at ``P`` ≤ 15 digits (``a`` is a decimal of ``P + 1`` digits ending in 5) does not read
+    back: both neighbours are half a unit of the ``P``-th digit away, more than 2^-53 · 10 · |a|."""
+    f, _ = math.frexp(a)
+    if f == 0.5:
+        return 0, 0, 0, False
+    lo, hi = 1, 17
+    best_n, best_x, best_p = 0, 0, 0
+    while lo < hi or best_p != lo:
+        p = (lo + hi) // 2 if lo < hi else lo
+        ok = False
+        if p <= 15:
+            n, x, ok = _nearest_digits(a, p)
+            m = x - p + 1
+            if ok and -22 <= m <= 22:
+                back = (n * _POW10[m] if m >= 0 else n / _POW10[-m]) == a  # exact: n < 2^53
+            else:
+                ok = False
+        if not ok:  # 16 or 17 digits, or a float product too close to a half
+            n, x, back, status = _exact_digits(a, p)
+            if status == _TIE and p <= 15:
+                back = False
+            elif status != 1:
+                return 0, 0, 0, False
+        if back:
+            best_n, best_x, best_p = n, x, p
+            hi = p
+        elif lo < hi:
+            lo = p + 1
+        else:
+            return 0, 0, 0, False  # 17 digits always read back: unreachable
+    return best_n, best_x, best_p, True
+
+
+@njit(cache=True)
 def _rows_kernel(
     kinds: np.ndarray,
     numbers: np.ndarray,
     codes: np.ndarray,
     table: np.ndarray,
     table_start: np.ndarray,
-    text: np.ndarray,
-    text_start: np.ndarray,
     out: np.ndarray,
     hard: np.ndarray,
 ) -> tuple[int, int]:
     """Rows into ``out``, fields in ``kinds`` order, ``,`` between them, CRLF after each row:
-    ``%.Pg`` fields from ``numbers`` ((n, F) float64), :data:`TEXT` fields from ``codes`` ((n, T)
-    into ``table``), :data:`REPR` fields already formatted (``text`` bytes, the row's field ``r``
-    at ``text_start[r, i] .. text_start[r, i+1]``). Returns (bytes written, undecided numbers);
+    number fields (``%.Pg`` and :data:`REPR`) from ``numbers`` ((n, F) float64), :data:`TEXT`
+    fields from ``codes`` ((n, T) into ``table``). Returns (bytes written, undecided numbers);
     ``hard`` gets each undecided number's flat index ``row · F + column``.
 
     One function on purpose: numba counts references to an array passed to a helper, which cost
@@ -113,7 +215,6 @@ def _rows_kernel(
     for i in range(n):
         f = 0
         t = 0
-        r = 0
         for j in range(kinds.shape[0]):
             if j:
                 out[pos] = 44  # ,
@@ -126,17 +227,19 @@ def _rows_kernel(
                     pos += 1
                 t += 1
                 continue
-            if p == REPR:
-                for b in range(text_start[r, i], text_start[r, i + 1]):
-                    out[pos] = text[b]
-                    pos += 1
-                r += 1
-                continue
-            # %.{p}g: the p-digit N and exponent X of |v|, trailing zeros dropped (sd digits left)
             v = numbers[i, f]
             f += 1
             if not math.isfinite(v):
-                continue
+                if p == REPR:  # nan, inf, -inf
+                    if math.isnan(v):
+                        out[pos], out[pos + 1], out[pos + 2] = 110, 97, 110
+                    else:
+                        if v < 0:
+                            out[pos] = 45
+                            pos += 1
+                        out[pos], out[pos + 1], out[pos + 2] = 105, 110, 102
+                    pos += 3
+                continue  # %g: an empty field
             field = pos
             if v == 0.0 or v < 0.0:
                 if math.copysign(1.0, v) < 0:  # -0.0 included
@@ -145,11 +248,26 @@ def _rows_kernel(
                 if v == 0.0:
                     out[pos] = 48
                     pos += 1
+                    if p == REPR:
+                        out[pos] = 46
+                        out[pos + 1] = 48
+                        pos += 2
                     continue
+            # the sd significant digits of N (trailing zeros dropped) and the exponent X of |v|;
+            # exponent form when X < -4 or X ≥ sci_from; repr ends a whole number in ".0"
             a = abs(v)
             ok = a >= 2.2250738585072014e-308  # a subnormal is left to Python
             if ok:
-                m, x, ok = _nearest_digits(a, p)
+                if p == REPR:
+                    m, x, digits, ok = _shortest_digits(a)
+                    sci_from = 16
+                else:
+                    m, x, ok = _nearest_digits(a, p)
+                    if not ok:  # too close to a half for one float product: in integers
+                        m, x, _, status = _exact_digits(a, p)
+                        ok = status == 1
+                    digits = p
+                    sci_from = p
             if not ok:
                 if n_hard < hard.shape[0]:
                     hard[n_hard] = i * n_float + f - 1
@@ -159,11 +277,11 @@ def _rows_kernel(
                 continue
             u = np.uint64(m)  # unsigned: C's division, not Python's floor (a new name: numba types a
             # name once, and int64 with uint64 would make it a float)
-            sd = p
+            sd = digits
             while sd > 1 and u % _TEN == 0:
                 u //= _TEN
                 sd -= 1
-            if x < -4 or x >= p:  # d.ddde±XX
+            if x < -4 or x >= sci_from:  # d.ddde±XX
                 if sd > 1:
                     for b in range(pos + sd, pos + 1, -1):
                         out[b] = _ZERO + u % _TEN
@@ -200,6 +318,10 @@ def _rows_kernel(
                     out[b] = _ZERO + u % _TEN
                     u //= _TEN
                 pos += x + 1
+                if p == REPR:
+                    out[pos] = 46
+                    out[pos + 1] = 48
+                    pos += 2
             else:  # ddd.ddd
                 dot = pos + x + 1
                 for b in range(pos + sd, dot, -1):
@@ -234,22 +356,9 @@ def _text_table(columns: list[np.ndarray], n: int) -> tuple[np.ndarray, np.ndarr
     return np.stack(codes, axis=1), table, start
 
 
-def _repr_fields(columns: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    """``repr`` of each float of ``columns`` (Python's own: the shortest digits that read back,
-    which the kernel cannot find exactly beyond 15 digits) → (bytes, offsets (R, n+1))."""
-    texts, starts, base = [], [], 0
-    for col in columns:
-        words = list(map(repr, col.tolist()))
-        joined = "".join(words).encode()
-        start = np.empty(len(words) + 1, dtype=np.int64)
-        start[0] = base
-        np.cumsum(np.fromiter(map(len, words), dtype=np.int64, count=len(words)), out=start[1:])
-        start[1:] += base
-        texts.append(joined)
-        starts.append(start)
-        base += len(joined)
-    text = np.frombuffer(b"".join(texts) or b"\0", dtype=np.uint8)
-    return text, (np.stack(starts) if starts else np.zeros((0, 1), dtype=np.int64))
+def _python_text(v: float, kind: int) -> bytes:
+    """What the kernel left undecided, formatted by Python itself (always finite)."""
+    return (repr(v) if kind == REPR else f"{v:.{kind}g}").encode()
 
 
 class CsvBlock:
@@ -274,20 +383,15 @@ class CsvBlock:
             raise ValueError(f"CsvBlock: kinds {kinds} (0 = repr, -1 = text, 1..17 = %.Pg)")
         self.n = lengths.pop()
         self.kinds = np.asarray(kinds, dtype=np.int64)
-        self.g_digits = [k for k in kinds if k > 0]
-        self.floats = [np.asarray(c, dtype=np.float64) for c, k in zip(columns, kinds, strict=True) if k > 0]
-        self.reprs = [
-            np.asarray(c, dtype=np.float64) for c, k in zip(columns, kinds, strict=True) if k == REPR
+        self.float_kinds = [k for k in kinds if k != TEXT]
+        self.floats = [
+            np.asarray(c, dtype=np.float64) for c, k in zip(columns, kinds, strict=True) if k != TEXT
         ]
         self.codes, self.table, self.table_start = _text_table(
             [c for c, k in zip(columns, kinds, strict=True) if k == TEXT], self.n
         )
         text_width = int(np.max(np.diff(self.table_start))) if len(self.table_start) > 1 else 0
-        self.row_max = (
-            (len(self.g_digits) + len(self.reprs)) * (_FIELD_MAX + 1)
-            + self.codes.shape[1] * (text_width + 1)
-            + 2
-        )
+        self.row_max = len(self.floats) * (_FIELD_MAX + 1) + self.codes.shape[1] * (text_width + 1) + 2
 
     def rows(self, first: int, end: int) -> bytes:
         """Rows ``first .. end-1`` as bytes (CRLF line ends)."""
@@ -316,8 +420,7 @@ class CsvBlock:
         for j, col in enumerate(self.floats):
             numbers[:, j] = col[first:end]
         codes = self.codes[first:end]
-        text, text_start = _repr_fields([c[first:end] for c in self.reprs])
-        args = (self.kinds, numbers, codes, self.table, self.table_start, text, text_start, out)
+        args = (self.kinds, numbers, codes, self.table, self.table_start, out)
         size, n_hard = _rows_kernel(*args, hard)
         if n_hard > len(hard):  # many undecided numbers (subnormals, say): again with room for all
             hard = np.empty(n_hard, dtype=np.int64)
@@ -326,7 +429,7 @@ class CsvBlock:
             return out[:size]
         f = numbers.shape[1]
         fixes = [
-            f"{float(numbers[k // f, k % f]):.{self.g_digits[k % f]}g}".encode()
+            _python_text(float(numbers[k // f, k % f]), self.float_kinds[k % f])
             for k in hard[:n_hard].tolist()
         ]
         parts = out[:size].tobytes().split(b"\0")

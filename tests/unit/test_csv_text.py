@@ -56,6 +56,25 @@ def test_g_format_is_pythons(digits):
     assert csv_rows([values], [digits]) == _python_rows([values], [digits])
 
 
+def test_repr_is_pythons():
+    """The shortest round-trip digits, 1 to 17 of them (16 and 17 in exact integers): vehicle times
+    in µs and ms, a 400 Hz clock, random magnitudes, random bit patterns, and the edges."""
+    rng = np.random.default_rng(17)
+    n = 60_000
+    mantissas = rng.integers(1, 2**52, n, dtype=np.int64) | (1 << 52)
+    values = np.concatenate(
+        [
+            rng.integers(0, 10**10, n) * 1e-6,
+            rng.integers(0, 10**8, n) * 1e-3,
+            np.arange(n) / 400.0,
+            mantissas.astype(np.float64) * 2.0 ** rng.integers(-75, 20, n).astype(np.float64),
+            np.frombuffer(rng.integers(0, 2**63, n, dtype=np.int64).tobytes(), dtype=np.float64),
+            -_hard_values(rng, 2_000),
+        ]
+    )
+    assert csv_rows([values], [REPR]) == _python_rows([values], [REPR])
+
+
 def test_a_table_of_every_kind_is_pythons_row_for_row():
     rng = np.random.default_rng(15)
     n = 30_000

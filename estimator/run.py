@@ -20,7 +20,6 @@ from dataclasses import replace
 import numpy as np
 from numba import njit
 
-from estimator.baseline.first_order_filter import run_first_order
 from estimator.config import EstimatorConfig
 from estimator.eskf.columns import Inputs, Outputs, inputs_from_log, new_cursor, new_outputs
 from estimator.eskf.filter_state import FilterState, new_filter_state
@@ -97,6 +96,8 @@ def run(
     """
     config = config or EstimatorConfig()
     if config.filter == "seed":
+        from estimator.baseline.first_order_filter import run_first_order  # (its import: only for it)
+
         return run_first_order(log, config=config, progress=progress)
     if not hindsight or config.filter != "eskf":
         return _run_once(log, config, progress)

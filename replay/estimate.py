@@ -18,7 +18,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from estimator.baseline.motor import LinearMass, PiecewiseThrustCurve
 from estimator.config import EstimatorConfig
 from estimator.eskf.params import FilterParams
 from estimator.estimate import Estimate
@@ -101,6 +100,8 @@ def estimator_config_from_rocket(
 
 def _baseline_models(rocket: RocketConfig):
     """The seed's F(t) and m(t) of the first stage (the diagnostic is for single-stage flights)."""
+    from estimator.baseline.motor import LinearMass, PiecewiseThrustCurve
+
     stage = rocket.stages[0]
     upper_mass = sum(_stage_mass(st) for st in rocket.stages[1:])
     airframe = rocket.rocket.dry_mass_kg + upper_mass

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from server.checkpoint_runner import CheckpointRunner
 from server.frames import replay_frame
 from server.ingest import Ingest
 from server.library import FlightLibrary, utc_now
@@ -109,6 +110,8 @@ class Station:
         self.flight_id: int | None = None
         self.started_utc = utc_now()
         self.worker: EstimatorWorker | None = None
+        self.checkpoints: CheckpointRunner | None = None
+        """A replay's checkpoints over the whole file, made ahead of the cursor (fast seeks)."""
         self.viser_port: int | None = None
         self._stopping = threading.Event()
         self._switching = threading.Lock()
@@ -215,6 +218,14 @@ class Station:
             min_emit_period_s=config.worker_min_emit_period_s,
         ).start()
         if replay is not None:
+            self.checkpoints = CheckpointRunner(
+                self.history,
+                on_checkpoint=self.worker.store_checkpoint,
+                factory=config.estimator_factory,
+                config=config.estimator_config,
+                calibration=self.calibration,
+                start_method=config.worker_start_method,
+            ).start()
             replay.start()
 
     def open_replay(self, path: Path) -> dict:
@@ -229,6 +240,7 @@ class Station:
         data = ReplayData.load(path)  # a bad file fails here, before anything stops
         with self._switching:
             self.replay.stop()
+            self.checkpoints.stop()
             self.worker.stop()
             self.ingest.stop(drain_s=0.0)
             self.replay_file = Path(path)
@@ -271,6 +283,8 @@ class Station:
                     recorder.path.unlink(missing_ok=True)
                 else:
                     self._update_library(status="complete")
+        if self.checkpoints is not None:
+            self.checkpoints.stop()
         if self.worker is not None:
             self.worker.stop()
         if self.ingest.forwarder is not None:
@@ -326,7 +340,8 @@ class Station:
         self.ingest.restart_decoding()
         if self.worker is not None:
             self.worker.seek(samples_before_cursor)
-        self.publisher.publish_history()
+        if self.publisher.history.source != "headless":  # the whole file's: the same after a seek
+            self.publisher.publish_history()
 
     def _headless_ready(self) -> None:
         columns = self.replay.headless.plot_columns
@@ -407,7 +422,10 @@ class Station:
             if ingest.recorder is None
             else ingest.recorder.status() | {"flight_id": self.flight_id},
             "forward": None if ingest.forwarder is None else ingest.forwarder.status(),
-            "worker": None if self.worker is None else self.worker.status(),
+            "worker": None
+            if self.worker is None
+            else self.worker.status()
+            | {"checkpoint_runner": None if self.checkpoints is None else self.checkpoints.status()},
             "samples": len(self.history),
             "gps": ingest.gps,
             "pad": self.publisher.pad,

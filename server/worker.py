@@ -638,6 +638,14 @@ class EstimatorWorker:
         self._new_generation()
         self._reload(self._limit() - 1)
 
+    def _newest_checkpoint(self, target: int) -> int:
+        """The index of the newest checkpoint at or before sample ``target`` (−1: none). A checkpoint
+        runner's (server/checkpoint_runner.py) may lie ahead of the estimator: a seek forward loads
+        it rather than running every sample in between."""
+        with self._lock:
+            i = bisect.bisect_right(self._checkpoint_idx, target) - 1
+            return self._checkpoint_idx[i] if i >= 0 else -1
+
     def _reload(self, target: int) -> None:
         """Load the newest checkpoint at or before sample ``target`` and catch up to it."""
         with self._lock:
@@ -699,9 +707,10 @@ class EstimatorWorker:
                 seek_to, self._seek_to = self._seek_to, None
             if seek_to is not None:
                 target = seek_to - 1
-                if target >= self._next - 1:  # forward: keep the state, run through to the target
-                    self._catchup_until = target
-                else:
+                ahead = self._newest_checkpoint(target) - (self._next - 1)
+                if target >= self._next - 1 and ahead < self._checkpoint_every:
+                    self._catchup_until = target  # forward, no checkpoint far ahead: run through
+                else:  # backward, or a checkpoint nearer the target than the estimator is
                     self._new_generation()
                     self._reload(target)
             limit = self._limit()
@@ -752,7 +761,7 @@ class EstimatorWorker:
                     if msg[1] == self._gen:
                         self._on_events(msg[2])
             elif kind == "checkpoint":
-                self._store_checkpoint(msg[1], msg[2])
+                self.store_checkpoint(msg[1], msg[2])
             elif kind == "no_checkpoint":
                 self.stats.checkpoint_note = msg[1]
             elif kind == "ready":
@@ -768,7 +777,9 @@ class EstimatorWorker:
             elif kind == "gap":
                 self.stats.gaps += 1
 
-    def _store_checkpoint(self, idx: int, blob: bytes) -> None:
+    def store_checkpoint(self, idx: int, blob: bytes) -> None:
+        """Keep a checkpoint (the pickled estimator after sample ``idx``): the worker's own, or a
+        checkpoint runner's over the same samples (any thread)."""
         with self._lock:
             if idx in self._checkpoints:
                 return

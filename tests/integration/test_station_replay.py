@@ -11,6 +11,7 @@ from mavtools import read_tlog_raw, write_tlog
 from stationkit import TOY, FrameReader, running_station, wait_until, ws_url
 from test_station_live import boost_stream
 
+from estimator.samples import ImuSample
 from replay.mavio.decode import read_sensor_log
 from server.headless_events import HeadlessEvents
 from server.station import StationConfig
@@ -73,6 +74,47 @@ def test_seek_back_and_forth_gives_the_straight_run_state_and_one_shared_cursor(
         )
         a.close()
         b.close()
+
+
+def test_a_seek_forward_resumes_from_the_checkpoint_runners_nearest_checkpoint(tmp_path, flight) -> None:
+    """The checkpoint runner estimates the whole file ahead of the cursor: a seek far forward loads
+    its newest checkpoint before the target and runs at most its spacing of samples — the state is
+    the straight run's all the same."""
+    from server.checkpoint_runner import CHECKPOINT_EVERY
+
+    with running_station(replay_config(tmp_path, flight, start_paused=True)) as gs:
+        c = httpx.Client(base_url=gs.url)
+        reader = FrameReader(ws_url(gs))
+        runner = lambda: c.get("/api/status").json()["worker"]["checkpoint_runner"]  # noqa: E731
+        wait_until(lambda: runner()["done"], timeout_s=60, what="the checkpoint runner at the end")
+        samples = c.get("/api/status").json()["samples"]
+        assert runner()["checkpoints"] == samples // CHECKPOINT_EVERY and runner()["note"] is None
+        imu_times = [s.time_s for s in read_sensor_log(flight).samples() if isinstance(s, ImuSample)]
+        for target in (11.5, 3.2, 9.9):
+            seen = len(reader.frames)
+            assert c.post("/api/replay/seek", json={"time_s": target}).status_code == 200
+            truth = toy_state_at(flight, target)
+            frame = reader.wait_for(
+                lambda f, t=truth: f["type"] == "state" and abs(f["time_s"] - t.time_s) < 1e-6
+            )
+            assert frame["altitude_m"] == pytest.approx(-truth.pos_ned_m[2], abs=1e-3)
+            assert frame["vertical_speed_mps"] == pytest.approx(-truth.vel_ned_mps[2], abs=1e-3)
+            count = sum(1 for t in imu_times if t <= target)
+            wait_until(
+                lambda n=seen, k=count: any(
+                    f["type"] == "events" and f["events"]["samples"] == k for _, f in reader.frames[n:]
+                ),
+                what=f"the events after the seek to {target}",
+            )
+            events = next(
+                f["events"]
+                for _, f in reader.frames[seen:]
+                if f["type"] == "events" and f["events"]["samples"] == count
+            )
+            assert events["stepped_here"] <= CHECKPOINT_EVERY, (
+                f"seek to {target}: the worker ran {events['stepped_here']} IMU samples after loading"
+            )
+        reader.close()
 
 
 def test_play_pause_speed_and_as_fast_as_possible(tmp_path, flight) -> None:

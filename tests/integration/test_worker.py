@@ -128,7 +128,7 @@ def test_seek_backwards_and_forwards_gives_the_state_of_a_straight_run() -> None
     try:
         got.wait_for_time(samples[-1].time_s)
         assert worker.status()["checkpoints"] >= 6
-        for count in (1234, 5100, 40):
+        for count in (1234, 5100, 40, 900):
             expected = straight_run(samples, count)
             seen = len(got.items)
             limit["n"] = count
@@ -144,7 +144,10 @@ def test_seek_backwards_and_forwards_gives_the_state_of_a_straight_run() -> None
             np.testing.assert_allclose(
                 state.vel_ned_mps, expected.vel_ned_mps, rtol=1e-12, err_msg=f"seek {count}"
             )
-        assert got.resets == 2, "backwards seeks reload a checkpoint; the forward one runs on"
+        assert got.resets == 3, (
+            "backwards seeks and the one forward past checkpoints (1234 → 5100: from 4999) reload a "
+            "checkpoint; the short one forward (40 → 900, none in between) runs on"
+        )
     finally:
         worker.stop()
 

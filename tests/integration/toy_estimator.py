@@ -26,6 +26,15 @@ class ToyEstimator:
         config = config or {}
         self.die_at = config.get("die_at")
         self.die_once_file = config.get("die_once_file")
+        self.stepped_here = 0
+        """Samples stepped since this object was made or unpickled (not in checkpoints): how much a
+        seek had to run."""
+
+    def __getstate__(self) -> dict:
+        return {k: v for k, v in self.__dict__.items() if k != "stepped_here"}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state, stepped_here=0)
 
     @classmethod
     def warm_up(cls, config=None) -> None:
@@ -36,6 +45,7 @@ class ToyEstimator:
         if not isinstance(sample, ImuSample):
             return None
         self.count += 1
+        self.stepped_here += 1
         if self.count == self.die_at and self.die_once_file and os.path.exists(self.die_once_file):
             os.remove(self.die_once_file)
             os._exit(3)  # a crash in the middle of a flight (once)
@@ -57,4 +67,4 @@ class ToyEstimator:
 
     @property
     def events(self):
-        return {"liftoff_s": None, "samples": self.count}
+        return {"liftoff_s": None, "samples": self.count, "stepped_here": self.stepped_here}

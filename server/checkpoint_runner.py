@@ -5,8 +5,8 @@ into a part of the flight it has not run yet had to run the estimator over every
 position to the new cursor (a 5-minute 400 Hz flight: up to 120,000 samples, 3–12 s on this
 2-core machine) before the page saw a state there. The runner is the same worker loop
 (:func:`~server.worker.worker_main`, the same estimator, calibration and samples, so the same
-checkpoints to the bit) in a second spawned process, niced below the station and its worker,
-fed the replay's whole :class:`~server.worker.SampleHistory` at once and emitting nothing but a
+checkpoints to the bit) in a second spawned process, niced a little below the station and its worker,
+fed the replay's whole :class:`~server.worker.SampleHistory` at once (pipe backpressure) and emitting nothing but a
 checkpoint every ``checkpoint_every`` samples. Each one goes into the worker's store
 (``on_checkpoint``); a seek then loads the newest checkpoint at or before the cursor and runs at
 most ``checkpoint_every`` samples (:meth:`~server.worker.EstimatorWorker.seek`).
@@ -34,10 +34,16 @@ CHECKPOINT_EVERY = 1000
 _BATCH = 2000
 
 
+NICE = 2
+"""The runner's niceness: a little below the station and its worker. Not more: on a machine kept
+busy by other programs a process at nice 10 gets a tenth of a core's share and would take minutes."""
+
+
 def runner_main(*args: Any) -> None:
-    """The child: niced below the station's threads and its estimator worker, then the worker loop."""
+    """The child: niced (:data:`NICE`) below the station's threads and its estimator worker, then the
+    worker loop."""
     with contextlib.suppress(OSError):
-        os.nice(10)
+        os.nice(NICE)
     worker_main(*args)
 
 

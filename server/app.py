@@ -14,7 +14,7 @@ from fastapi import FastAPI, WebSocket
 from fastapi.responses import FileResponse, HTMLResponse, Response
 from fastapi.staticfiles import StaticFiles
 
-from server.api import calibration, flights, replay, sources, status
+from server.api import calibration, flights, ports, replay, sources, status
 from server.api.deps import TOKEN_COOKIE
 from server.export_jobs import ExportJobs
 from server.hub import TelemetryHub
@@ -66,7 +66,7 @@ def create_app(
     app.state.hub = hub
     app.state.exports = ExportJobs()
     install_security(app, settings, station.config.sources)
-    for module in (status, sources, replay, flights, calibration):
+    for module in (status, sources, ports, replay, flights, calibration):
         app.include_router(module.router, prefix="/api")
 
     @app.websocket("/ws/telemetry")

@@ -5,11 +5,12 @@ into a part of the flight it has not run yet had to run the estimator over every
 position to the new cursor (a 5-minute 400 Hz flight: up to 120,000 samples, 3–12 s on this
 2-core machine) before the page saw a state there. The runner is the same worker loop
 (:func:`~server.worker.worker_main`, the same estimator, calibration and samples, so the same
-checkpoints to the bit) in a second spawned process, niced a little below the station and its worker,
-fed the replay's whole :class:`~server.worker.SampleHistory` at once (pipe backpressure) and emitting nothing but a
-checkpoint every ``checkpoint_every`` samples. Each one goes into the worker's store
-(``on_checkpoint``); a seek then loads the newest checkpoint at or before the cursor and runs at
-most ``checkpoint_every`` samples (:meth:`~server.worker.EstimatorWorker.seek`).
+checkpoints to the bit) in a second spawned process, niced a little below the station and its
+worker, fed the replay's whole :class:`~server.worker.SampleHistory` at once (the pipe's
+backpressure paces it) and emitting nothing but a checkpoint every ``checkpoint_every`` samples.
+Each one goes into the worker's store (``on_checkpoint``); a seek then loads the newest
+checkpoint at or before the cursor and runs at most ``checkpoint_every`` samples
+(:meth:`~server.worker.EstimatorWorker.seek`).
 
 It runs once, from the start of the file, and ends when it has reached the end; it dies with the
 station. If it fails (an estimator that cannot pickle, a crash) seeks are as slow as before,
@@ -138,7 +139,12 @@ class CheckpointRunner:
         self._close()
 
     def status(self) -> dict:
-        return {"checkpoints": self.checkpoints, "reached": self.reached, "done": self.done, "note": self.note}
+        return {
+            "checkpoints": self.checkpoints,
+            "reached": self.reached,
+            "done": self.done,
+            "note": self.note,
+        }
 
     def stop(self) -> None:
         self._stop.set()

@@ -19,6 +19,7 @@ import ipaddress
 import os
 import re
 import socket
+import sys
 import threading
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,6 +29,7 @@ from starlette.responses import JSONResponse
 from starlette.types import ASGIApp, Receive, Scope, Send
 
 from server.api.deps import TOKEN_COOKIE
+from server.serial_ports import same_device
 from server.settings import TOKEN_HEADER, Settings, is_loopback_host, origin_allowed, token_ok
 from server.sources import SourceSpec, parse_conn
 
@@ -37,11 +39,18 @@ _WILDCARDS = frozenset({"0.0.0.0", "::", ""})
 _TTY_CLASS = Path("/sys/class/tty")
 
 SOURCE_REFUSED = (
-    "source refused: from the API this station opens only serial ports (/dev/tty… with a serial "
-    "driver), connections to the hosts given at start (--source, --allow-source-host), listeners "
+    "source refused: from the API this station opens only serial ports (GET /api/serial/ports), "
+    "connections to the hosts given at start (--source, --allow-source-host), listeners "
     "on its own address, and at most {max} sources"
 )
-"""The one text of every refusal: it never says whether a path exists or what it is."""
+"""The one text of every refusal of a host, a listener, a file or one source too many."""
+NOT_A_SERIAL_PORT = (
+    "'{path}' is not a serial port this station may open: connect to one of GET /api/serial/ports "
+    "(a serial device with a driver: USB radios, UARTs), or start the station with --allow-serial "
+    "PATH for another device such as a pseudo-terminal"
+)
+"""The one text of every serial path refused (only the path given is echoed): it never says
+whether a path exists or what it is."""
 
 
 def _bare_host(host_header: str) -> str:
@@ -179,6 +188,11 @@ class SourceRefused(ValueError):
     """A connection string the API will not open (always :data:`SOURCE_REFUSED`)."""
 
 
+class NotASerialPort(ValueError):
+    """A serial connection string whose path is no serial port the API may open (422,
+    :data:`NOT_A_SERIAL_PORT`)."""
+
+
 def is_serial_port(path: str) -> str | None:
     """The device node ``path`` resolves to when it is a real serial port, else None.
 
@@ -192,6 +206,27 @@ def is_serial_port(path: str) -> str | None:
     if name == real or not name or "/" in name:
         return None
     return real if (_TTY_CLASS / name / "device").exists() else None
+
+
+def api_serial_device(path: str, allowed: frozenset[str]) -> str | None:
+    """The device to open for a serial path from the API, or None: a serial port with a driver
+    (Linux: :func:`is_serial_port`), one of the ports pyserial lists (macOS, Windows), or one the
+    operator named with ``--allow-serial`` (``allowed``, compared as :func:`same_device`).
+    Nothing is opened."""
+    if sys.platform.startswith("linux"):
+        device = is_serial_port(path)
+        if device is not None:
+            return device
+    wanted = same_device(path)
+    if wanted in allowed:
+        return wanted
+    if not sys.platform.startswith("linux"):
+        from serial.tools import list_ports
+
+        listed = {same_device(info.device): info.device for info in list_ports.comports()}
+        if wanted in listed:
+            return listed[wanted] if os.name != "posix" else wanted
+    return None
 
 
 @dataclass(slots=True)
@@ -211,6 +246,9 @@ class SourcePolicy:
     remote_hosts: frozenset[str]
     listen_hosts: frozenset[str]
     max_sources: int = 8
+    serial_allowed: frozenset[str] = frozenset()
+    """Devices besides the serial ports found that the API may open (``--allow-serial``, as
+    :func:`~server.serial_ports.same_device`)."""
     lock: threading.Lock = field(default_factory=threading.Lock)
     """Held from the check to the open: two requests cannot both take the last place."""
 
@@ -224,10 +262,12 @@ class SourcePolicy:
             remote_hosts=frozenset(_normal(h) for h in remote),
             listen_hosts=frozenset(_normal(h) for h in listen),
             max_sources=settings.max_sources,
+            serial_allowed=frozenset(same_device(p) for p in settings.serial_devices),
         )
 
     def check(self, conn: str, *, open_sources: int) -> str:
-        """The connection string to open for ``conn`` (serial: the resolved device), or SourceRefused.
+        """The connection string to open for ``conn`` (serial: the resolved device); SourceRefused,
+        or NotASerialPort for a serial path that is none the API may open.
 
         ValueError (not refused) for a string that is not a connection string at all.
         """
@@ -235,6 +275,8 @@ class SourcePolicy:
         refused = SourceRefused(SOURCE_REFUSED.format(max=self.max_sources))
         if open_sources >= self.max_sources:
             raise refused
+        if spec.kind == "serial" and api_serial_device(spec.path, self.serial_allowed) is None:
+            raise NotASerialPort(NOT_A_SERIAL_PORT.format(path=spec.path))
         allowed = self._allowed(spec)
         if allowed is None:
             raise refused
@@ -243,7 +285,7 @@ class SourcePolicy:
     def _allowed(self, spec: SourceSpec) -> str | None:
         host = _normal(spec.host)
         if spec.kind == "serial":
-            device = is_serial_port(spec.path)
+            device = api_serial_device(spec.path, self.serial_allowed)
             return None if device is None else f"{device},{spec.baud}"
         if spec.kind in ("tcp", "udpout"):
             return spec.conn if host in self.remote_hosts else None

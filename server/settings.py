@@ -96,6 +96,9 @@ class Settings:
     source_hosts: tuple[str, ...] = ()
     """Hosts ``tcp:``/``udpout:`` sources added from the API may reach, besides those of the
     ``--source`` strings (``--allow-source-host``)."""
+    serial_devices: tuple[str, ...] = ()
+    """Devices ``POST /api/sources`` may open besides the serial ports found (``--allow-serial``:
+    a pseudo-terminal of ``socat`` or of a radio simulator), listed by ``GET /api/serial/ports``."""
     max_sources: int = 8
     """Live sources at most; the API adds no more (each is a thread and a socket)."""
     map_tiles: str | None = None

@@ -1,9 +1,10 @@
 """MAVLink sources: UDP, TCP and serial receivers, each on its own thread.
 
 A connection string uses the MAVProxy/pymavlink forms (``udpin:0.0.0.0:14550``, ``udpout:H:P``,
-``tcp:H:P``, ``tcpin:H:P``, ``/dev/ttyUSB0,57600``, or a ``.tlog`` path, which the station
-replays through the replay clock). The sockets and the serial port are opened here with the
-standard library, never through ``mavutil.mavlink_connection`` (which takes a new file for a serial
+``tcp:H:P``, ``tcpin:H:P``, ``/dev/ttyUSB0,57600`` — ``COM3,57600`` on Windows, ``serial:DEVICE,BAUD``
+anywhere —, or a ``.tlog`` path, which the station replays through the replay clock). The
+sockets are opened here with the standard library and the serial port with pyserial (Linux,
+macOS, Windows), never through ``mavutil.mavlink_connection`` (which takes a new file for a serial
 port and executes paths containing ``/bin/``).
 
 The receive thread of a source only reads, parses (its own :class:`~server.framing.PacketParser`)
@@ -14,7 +15,9 @@ disk. When the sink is full the packets are counted as ``drops``.
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
+import re
 import selectors
 import socket
 import sys
@@ -31,6 +34,7 @@ PacketSink = Callable[[list[Packet]], bool]
 """Takes the packets of one read; returns False when it had to drop them (queue full)."""
 
 KINDS = ("udpin", "udpout", "tcp", "tcpin", "serial", "tlog")
+_WINDOWS_PORT = re.compile(r"^COM\d+(,|$)", re.IGNORECASE)
 _DEFAULT_BAUD = 57600
 _POLL_S = 0.2
 _CMSG_DROPS = socket.CMSG_SPACE(4)
@@ -94,7 +98,8 @@ class SourceSpec:
 def parse_conn(conn: str) -> SourceSpec:
     """Parse a MAVProxy-style connection string; ValueError naming the string and the allowed forms."""
     allowed = (
-        "udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT, /dev/ttyX[,BAUD] or FILE.tlog"
+        "udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT, /dev/ttyX[,BAUD], COMn[,BAUD], "
+        "serial:DEVICE[,BAUD] or FILE.tlog"
     )
     text = conn.strip()
     if not text:
@@ -114,7 +119,7 @@ def parse_conn(conn: str) -> SourceSpec:
         if not 0 <= port <= 65535 or (port == 0 and kind in ("udpout", "tcp")):
             raise ValueError(f"source '{conn}': port {port} out of range 1-65535")
         return SourceSpec(kind, conn, host=host.strip("[]"), port=port)
-    if text.startswith("/dev/") or text.startswith("serial:"):
+    if text.startswith("/dev/") or text.startswith("serial:") or _WINDOWS_PORT.match(text):
         device = text.removeprefix("serial:")
         path, _, baud_text = device.partition(",")
         try:
@@ -398,64 +403,63 @@ class TcpInSource(Source):
 
 
 class SerialSource(Source):
-    """``/dev/ttyX,BAUD`` — a serial port in raw mode (termios; no pyserial needed on POSIX)."""
+    """``/dev/ttyX,BAUD`` (``COM3,BAUD`` on Windows) — a serial port through pyserial: raw, 8N1, no
+    flow control, exclusive on POSIX. A port that goes away (a USB radio unplugged) is closed,
+    ``connected`` turns false with the error, and it is opened again every second until it is back.
+    """
 
     def open(self) -> None:
-        import termios
+        self.port = self._open_port()
 
-        speed = getattr(termios, f"B{self.spec.baud}", None)
-        if speed is None:
-            raise ValueError(f"source '{self.spec.conn}': baud rate {self.spec.baud} is not supported")
+    def _open_port(self):
+        import serial
+
+        exclusive = {"exclusive": True} if os.name == "posix" else {}
         try:
-            fd = os.open(self.spec.path, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
-        except OSError as exc:
+            port = serial.Serial(self.spec.path, self.spec.baud, timeout=_POLL_S, **exclusive)
+        except ValueError as exc:  # pyserial: a baud rate or setting the port cannot take
+            raise ValueError(f"source '{self.spec.conn}': {exc}") from None
+        except (serial.SerialException, OSError) as exc:
+            if getattr(exc, "errno", None) == errno.ENOTTY or "Inappropriate ioctl" in str(exc):
+                raise ValueError(
+                    f"source '{self.spec.conn}': {self.spec.path} is not a serial port"
+                ) from None
             raise OSError(
                 f"source '{self.spec.conn}': cannot open serial port {self.spec.path}: {exc}"
             ) from exc
-        if not os.isatty(fd):
-            os.close(fd)
-            raise ValueError(f"source '{self.spec.conn}': {self.spec.path} is not a serial port")
-        attrs = termios.tcgetattr(fd)
-        # cfmakeraw: no echo, no line editing, no signal characters, 8 data bits, no parity.
-        attrs[0] &= ~(
-            termios.IGNBRK
-            | termios.BRKINT
-            | termios.PARMRK
-            | termios.ISTRIP
-            | termios.INLCR
-            | termios.IGNCR
-            | termios.ICRNL
-            | termios.IXON
-            | termios.IXOFF
-        )
-        attrs[1] &= ~termios.OPOST
-        attrs[2] &= ~(termios.CSIZE | termios.PARENB | termios.CRTSCTS)
-        attrs[2] |= termios.CS8 | termios.CREAD | termios.CLOCAL
-        attrs[3] &= ~(termios.ECHO | termios.ECHONL | termios.ICANON | termios.ISIG | termios.IEXTEN)
-        attrs[4] = attrs[5] = speed
-        termios.tcsetattr(fd, termios.TCSANOW, attrs)
-        self.fd = fd
         self.connected = True
+        self.last_error = None
+        return port
 
     def _run(self) -> None:
-        sel = selectors.DefaultSelector()
-        sel.register(self.fd, selectors.EVENT_READ)
+        import serial
+
+        if self.port is None:
+            try:
+                self.port = self._open_port()
+            except ValueError as exc:
+                raise OSError(str(exc)) from None
+        port = self.port
         try:
             while not self._stop.is_set():
-                if not sel.select(_POLL_S):
-                    continue
-                try:
-                    data = os.read(self.fd, 65536)
-                except BlockingIOError:
-                    continue
+                data = port.read(max(1, min(65536, port.in_waiting)))  # ≤ _POLL_S when nothing comes
                 if data:
                     self._deliver(data)
+        except (serial.SerialException, OSError, TypeError) as exc:  # TypeError: closed under a read
+            if self._stop.is_set():
+                return
+            raise OSError(f"serial port {self.spec.path}: {exc}") from None
         finally:
-            sel.close()
+            self.connected = False
+            self.port = None
+            with contextlib.suppress(Exception):
+                port.close()
 
     def close(self) -> None:
-        with contextlib.suppress(OSError, AttributeError):
-            os.close(self.fd)
+        port = getattr(self, "port", None)
+        if port is not None:
+            with contextlib.suppress(Exception):
+                port.close()
 
 
 _CLASSES: dict[str, type[Source]] = {

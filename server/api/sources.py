@@ -1,8 +1,9 @@
 """Live sources: list, connect (POST {"conn": "udpin:..."}), disconnect (DELETE /api/sources/{id}).
 
 What the API may open is narrower than the command line (``server.security.SourcePolicy``):
-serial ports with a serial driver, the hosts given at start, listeners on the server's own
-address, a capped number. Every refusal is the same 403 text.
+serial ports (those ``GET /api/serial/ports`` lists, and ``--allow-serial`` devices), the hosts
+given at start, listeners on the server's own address, a capped number. A serial path that is no
+such port is 422, one text for every path; every other refusal is the same 403 text.
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ from fastapi import APIRouter, HTTPException, Request, Response
 from pydantic import BaseModel
 
 from server.api.deps import StationDep
-from server.security import SourcePolicy, SourceRefused
+from server.security import NotASerialPort, SourcePolicy, SourceRefused
 
 router = APIRouter(prefix="/sources", tags=["sources"])
 
@@ -36,6 +37,8 @@ def add_source(body: SourceBody, station: StationDep, request: Request) -> dict:
             return station.add_source(conn)
         except SourceRefused as exc:
             raise HTTPException(403, str(exc)) from None
+        except NotASerialPort as exc:
+            raise HTTPException(422, str(exc)) from None
         except (ValueError, OSError) as exc:
             raise HTTPException(400, str(exc)) from None
 

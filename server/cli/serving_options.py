@@ -56,6 +56,14 @@ def add_serving_arguments(parser: argparse.ArgumentParser) -> None:
         "the hosts of --source; repeatable",
     )
     parser.add_argument(
+        "--allow-serial",
+        action="append",
+        default=[],
+        metavar="PATH",
+        help="a device the page may connect to besides the serial ports found (a pseudo-terminal "
+        "of socat or a radio simulator); repeatable",
+    )
+    parser.add_argument(
         "--map-tiles",
         metavar="URL",
         help="map tiles under the recovery map, e.g. https://tile.openstreetmap.org/{z}/{x}/{y}.png "
@@ -118,6 +126,7 @@ def serve(config: StationConfig, args: argparse.Namespace) -> int:
         viser_host=args.viser_host,
         allowed_hosts=tuple(args.allow_host),
         source_hosts=tuple(args.allow_source_host),
+        serial_devices=tuple(args.allow_serial),
         map_tiles=None if args.map_tiles is None else check_tile_url(args.map_tiles),
     )
     if broker is None:

@@ -347,17 +347,22 @@ def test_the_api_opens_no_terminal_and_no_file(tmp_path) -> None:
 
     import httpx
 
+    from server.security import NOT_A_SERIAL_PORT
+
     master, slave = os.openpty()
     before = termios.tcgetattr(slave)
-    conns = [
-        f"serial:{os.ttyname(slave)}",  # someone's terminal: raw mode would hand us its keystrokes
-        f"{os.ttyname(slave)},115200",
-        "/dev/../etc/passwd",
-        "serial:/etc/shadow",
-        "serial:/etc",
-        "/dev/does-not-exist",
-        "/dev/null",
-        "/dev/tty",
+    paths = [
+        (f"serial:{os.ttyname(slave)}", os.ttyname(slave)),  # someone's terminal: raw mode would
+        (f"{os.ttyname(slave)},115200", os.ttyname(slave)),  # hand us its keystrokes
+        ("/dev/../etc/passwd", "/dev/../etc/passwd"),
+        ("serial:/etc/shadow", "/etc/shadow"),
+        ("serial:/etc", "/etc"),
+        ("/dev/does-not-exist", "/dev/does-not-exist"),
+        ("/dev/null", "/dev/null"),
+        ("/dev/tty", "/dev/tty"),
+        ("COM3,57600", "COM3"),
+    ]
+    hosts = [
         "udpin:0.0.0.0:0",  # all interfaces while the server listens on loopback
         "tcpin:0.0.0.0:0",
         "tcp:10.255.255.1:5760",  # a host nobody configured
@@ -365,9 +370,14 @@ def test_the_api_opens_no_terminal_and_no_file(tmp_path) -> None:
     ]
     try:
         with _api_station(tmp_path) as gs:
-            answers = [httpx.post(gs.url + "api/sources", json={"conn": c}) for c in conns]
-            assert [r.status_code for r in answers] == [403] * len(conns)
-            assert len({r.json()["detail"] for r in answers}) == 1, "one text: it tells nothing about paths"
+            answers = [httpx.post(gs.url + "api/sources", json={"conn": c}) for c, _ in paths]
+            assert [r.status_code for r in answers] == [422] * len(paths), "a path where a port was expected"
+            assert [r.json()["detail"] for r in answers] == [
+                NOT_A_SERIAL_PORT.format(path=path) for _, path in paths
+            ], "one text, the path given echoed: it tells nothing about what exists"
+            answers = [httpx.post(gs.url + "api/sources", json={"conn": c}) for c in hosts]
+            assert [r.status_code for r in answers] == [403] * len(hosts)
+            assert len({r.json()["detail"] for r in answers}) == 1, "one text"
             assert len(gs.station.sources) == 1
         assert termios.tcgetattr(slave) == before, "the terminal was not touched"
     finally:

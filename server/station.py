@@ -89,8 +89,7 @@ class Station:
             replay_file, sources = Path(tlogs[0]), []
         for conn in sources:
             parse_conn(conn)  # fail early with the connection string in the message
-        if replay_file is None and not sources:
-            raise ValueError("a station needs at least one --source (or a .tlog to replay)")
+        # A live station may start without a source: the page connects one (the radio, POST /api/sources).
         self.config = config
         self.mode = "replay" if replay_file is not None else "live"
         self.replay_file = None if replay_file is None else Path(replay_file)

@@ -16,9 +16,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--source",
         action="append",
+        default=[],
         metavar="CONN",
-        required=True,
-        help="udpin:0.0.0.0:14550, udpout:H:P, tcp:H:P, tcpin:H:P, /dev/ttyUSB0,57600 or a .tlog",
+        help="udpin:0.0.0.0:14550, udpout:H:P, tcp:H:P, tcpin:H:P, /dev/ttyUSB0,57600 (COM3,57600) or "
+        "a .tlog; repeatable; none: connect one from the page (its serial port list, or a connection string)",
     )
     p.add_argument(
         "--record",

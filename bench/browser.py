@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import tempfile
 import time
@@ -155,7 +156,9 @@ def main(argv: list[str] | None = None) -> int:
             a1 = page.evaluate("({f: window.apogee.stateFrames, b: window.apogee.wsBytes})")
             v1 = dict(viser_ws)
             status1 = _get(base + "/api/status")
-            seek_s = measure_seeks(page, _get(base + "/api/status")["replay"])
+            before_seeks = _get(base + "/api/status")
+            runner = (before_seeks["worker"] or {}).get("checkpoint_runner")
+            seek_s = measure_seeks(page, before_seeks["replay"])
             if args.screenshot:
                 _post(base + "/api/replay/pause")
                 time.sleep(2.0)  # let the paused frame reach the page and the plots redraw
@@ -171,6 +174,7 @@ def main(argv: list[str] | None = None) -> int:
     viser_mps = (v1["messages"] - v0["messages"]) / elapsed
     viser_bps = (v1["bytes"] - v0["bytes"]) / elapsed
     print(f"flight: {'demo' if not args.file else args.file}; window {elapsed:.1f} s from liftoff at 1x")
+    print(f"  load average {' '.join(f'{x:.1f}' for x in os.getloadavg())} (1, 5, 15 min; 2 cores shared)")
     print(f"  liftoff {events.get('liftoff_s')} s, apogee {events.get('apogee_s')} s (vehicle time)")
     print(f"station produced           {produced:8.1f} states/s (estimator worker, 400 Hz IMU)")
     print(
@@ -188,6 +192,11 @@ def main(argv: list[str] | None = None) -> int:
         print("page open -> rocket        not seen within 120 s")
     else:
         print(f"page open -> rocket shown  {rocket_at[0]:8.2f} .. {rocket_at[1]:.2f} s (two screenshots)")
+    if runner is not None:
+        print(
+            f"checkpoint runner          {runner['checkpoints']} checkpoints, "
+            f"{'done' if runner['done'] else 'still running'} when the seeks began"
+        )
     print(
         f"seek -> state (paused)     median {np.median(seek_s):5.2f} s, max {max(seek_s):.2f} s "
         f"= {max(seek_s):.2f} x the 1 s goal; each: {' '.join(f'{s:.2f}' for s in seek_s)}"

@@ -29,9 +29,11 @@ from typing import Any
 
 from server.worker import DEFAULT_FACTORY, PipeQueue, SampleHistory, worker_main
 
-CHECKPOINT_EVERY = 1000
-"""Samples between the runner's checkpoints: a seek runs at most this many (about 2 s of a
-400 Hz flight with its GPS and barometer; ~20–60 ms of estimator time here)."""
+CHECKPOINT_EVERY = 500
+"""Samples between the runner's checkpoints: a seek runs at most this many (about 1 s of a
+400 Hz flight with its GPS and barometer: ~10 ms of estimator time on an idle core, 0.1–0.3 s on
+this machine kept busy by other programs). Each checkpoint is ~47 kB (the real estimator): a
+5-minute 400 Hz flight keeps ~250 of them, 12 MB."""
 _BATCH = 2000
 
 

@@ -81,6 +81,12 @@ def create_app(
         response: Response
         response = FileResponse(index) if index.is_file() else HTMLResponse(PLACEHOLDER_PAGE)
         response.headers["Cache-Control"] = "no-cache"
+        # Origin-keyed: the browser gives the page a renderer process of its own, apart from the 3D
+        # view's iframe (viser on another port of the same host is the same *site*, so it would
+        # share the page's main thread): three.js's frames, software-rendered at ~3/s on a machine
+        # without a GPU, then no longer hold back the page's telemetry and seeks (bench/browser.py:
+        # seek → state 0.5–1.05 s → 0.13–0.2 s, load 10–15).
+        response.headers["Origin-Agent-Cluster"] = "?1"
         if settings.token and token and token_ok(settings.token, header=token, bearer=None, query=None):
             # The page opened with ?token= may control the station: keep the token in a same-site cookie.
             response.set_cookie(TOKEN_COOKIE, token, httponly=True, samesite="strict")

@@ -10,10 +10,12 @@ process in the tests so that the server's receive path sees real traffic.
 from __future__ import annotations
 
 import argparse
+import os
 import random
 import socket
 import struct
 import sys
+import threading
 import time
 from collections.abc import Iterator
 
@@ -166,6 +168,45 @@ def send_main(argv: list[str]) -> int:
         sent += 1
     print(f"sent={sent} dropped={dropped} garbage={garbage}", flush=True)
     return 0
+
+
+class PtyRadio:
+    """A USB radio stand-in: the master end of a real pseudo-terminal pair, into which a thread
+    writes a 100 Hz boost's packets (HIGHRES_IMU, HEARTBEAT, system 7) until stopped; the station
+    opens the other end, :attr:`path`, as a serial port."""
+
+    def __init__(self) -> None:
+        self.master, self.slave = os.openpty()
+        self.path = os.ttyname(self.slave)
+        self.sent = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def start(self) -> PtyRadio:
+        self._thread.start()
+        return self
+
+    def _run(self) -> None:
+        maker = PacketMaker(system_id=7, component_id=1)
+        t, dt = 0.0, 0.01
+        while not self._stop.is_set():
+            up = 3 * 9.80665 if t > 1.0 else 0.0
+            chunk = maker.highres_imu(t, accel=(0.0, 0.0, -9.80665 - up))
+            if self.sent % 10 == 0:
+                chunk += maker.heartbeat()
+            try:
+                os.write(self.master, chunk)
+            except OSError:
+                return
+            self.sent += 1
+            t += dt
+            time.sleep(dt)
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(2)
+        for fd in (self.master, self.slave):
+            os.close(fd)
 
 
 if __name__ == "__main__":

@@ -11,53 +11,14 @@ from __future__ import annotations
 
 import contextlib
 import os
-import threading
-import time
 from pathlib import Path
 
 import httpx
 import pytest
-from mavtools import PacketMaker
+from mavtools import PacketMaker, PtyRadio
 from stationkit import TOY, FrameReader, running_station, wait_until, ws_url
 
 from server.station import StationConfig
-
-
-class PtyRadio:
-    """The radio's side of a pty pair: writes a 100 Hz flight's packets until stopped."""
-
-    def __init__(self) -> None:
-        self.master, self.slave = os.openpty()
-        self.path = os.ttyname(self.slave)
-        self.sent = 0
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-
-    def start(self) -> PtyRadio:
-        self._thread.start()
-        return self
-
-    def _run(self) -> None:
-        maker = PacketMaker(system_id=7, component_id=1)
-        t, dt = 0.0, 0.01
-        while not self._stop.is_set():
-            up = 3 * 9.80665 if t > 1.0 else 0.0
-            chunk = maker.highres_imu(t, accel=(0.0, 0.0, -9.80665 - up))
-            if self.sent % 10 == 0:
-                chunk += maker.heartbeat()
-            try:
-                os.write(self.master, chunk)
-            except OSError:
-                return
-            self.sent += 1
-            t += dt
-            time.sleep(dt)
-
-    def stop(self) -> None:
-        self._stop.set()
-        self._thread.join(2)
-        for fd in (self.master, self.slave):
-            os.close(fd)
 
 
 @pytest.fixture

@@ -1207,6 +1207,9 @@
     loadSummary(`${base}/summary`, "this flight", `${base}/report.html`);
   }
 
+  // For radio.js (the serial port list): the API call, the status poll, the sources' error line.
+  window.apogeeUi = { api, pollStatus, showSourceError };
+
   // ------------------------------------------------------------------ start
   initPlots();
   initPrefs();

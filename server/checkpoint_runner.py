@@ -54,7 +54,8 @@ class CheckpointRunner:
     """Runs the estimator over the whole ``history`` in a niced process, handing each checkpoint to
     ``on_checkpoint(index, blob)`` (index = the last sample it includes; blob as the worker's).
 
-    :attr:`reached` is how many samples it has run; :attr:`note` says why it stopped early.
+    :attr:`reached` is how many samples its newest checkpoint covers; :attr:`note` says why it
+    stopped early (None when it ran to the end, or is still running).
     """
 
     def __init__(

@@ -37,6 +37,8 @@ def test_the_page_lists_the_allowed_pty_connects_it_and_states_come(tmp_path, ra
     with live_station(tmp_path, serial_devices=(radio.path,)) as gs:
         c = httpx.Client(base_url=gs.url)
         assert c.get("/api/sources").json()["sources"] == [], "a live station may start with no source"
+        # The page is origin-keyed: Chromium renders it apart from the 3D view's iframe (web/README.md).
+        assert c.get("/").headers["origin-agent-cluster"] == "?1"
         listed = c.get("/api/serial/ports").json()
         assert listed["default_baud"] == 57600 and 57600 in listed["baud_rates"]
         pty = [p for p in listed["ports"] if p["device"] == radio.path]

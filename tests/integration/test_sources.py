@@ -58,6 +58,14 @@ def test_parse_conn_serial_and_tlog() -> None:
     )
     assert parse_conn("/dev/ttyACM0").baud == 57600
     assert parse_conn("flights/a b.tlog").kind == "tlog"
+    windows = parse_conn("COM3,57600")  # a Windows laptop's USB radio
+    assert (windows.kind, windows.path, windows.baud) == ("serial", "COM3", 57600)
+    assert (parse_conn("serial:/dev/cu.usbserial-A10K").path, parse_conn("com12").kind) == (
+        "/dev/cu.usbserial-A10K",
+        "serial",
+    )
+    with pytest.raises(ValueError, match="not a connection string"):
+        parse_conn("COMPUTER")
 
 
 @pytest.mark.parametrize(

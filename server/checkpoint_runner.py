@@ -74,6 +74,7 @@ class CheckpointRunner:
         self._args = (factory, config, 1.0, checkpoint_every, calibration)
         self._ctx = mp.get_context(start_method)
         self._stop = threading.Event()
+        self._start_lock = threading.Lock()
         self._proc: mp.process.BaseProcess | None = None
         self._in_q: PipeQueue | None = None
         self._out_q: PipeQueue | None = None
@@ -85,6 +86,14 @@ class CheckpointRunner:
         self._receiver = threading.Thread(target=self._receive, name="checkpoint-receiver", daemon=True)
 
     def start(self) -> CheckpointRunner:
+        """Spawn the process and feed it (once; nothing after :meth:`stop`)."""
+        with self._start_lock:
+            if self._proc is not None or self._stop.is_set():
+                return self
+            self._spawn()
+        return self
+
+    def _spawn(self) -> None:
         in_read, in_write = self._ctx.Pipe(duplex=False)
         out_read, out_write = self._ctx.Pipe(duplex=False)
         self._in_q, self._out_q = PipeQueue(in_write), PipeQueue(out_read)
@@ -100,7 +109,6 @@ class CheckpointRunner:
         out_write.close()
         self._receiver.start()
         self._feeder.start()
-        return self
 
     @property
     def pid(self) -> int | None:
@@ -150,7 +158,8 @@ class CheckpointRunner:
         }
 
     def stop(self) -> None:
-        self._stop.set()
+        with self._start_lock:
+            self._stop.set()
         proc = self._proc
         if proc is not None and proc.is_alive():
             proc.kill()

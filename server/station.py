@@ -204,7 +204,7 @@ class Station:
             on_state=self.publisher.on_state,
             on_events=self.publisher.on_events,
             on_reset=self.publisher.on_reset,
-            on_ready=(lambda: None) if replay is None else replay.clock.release,
+            on_ready=(lambda: None) if replay is None else self._estimator_ready,
             on_plot=self.publisher.on_plot,
             factory=config.estimator_factory,
             config=config.estimator_config,
@@ -224,8 +224,15 @@ class Station:
                 config=config.estimator_config,
                 calibration=self.calibration,
                 start_method=config.worker_start_method,
-            ).start()
+            )
             replay.start()
+
+    def _estimator_ready(self) -> None:
+        """A replay's worker is ready: the clock goes, and the checkpoint runner starts (once; not
+        before, so that its start-up does not slow the worker's, which the page is waiting for)."""
+        self.replay.clock.release()
+        if self.checkpoints is not None:
+            self.checkpoints.start()
 
     def open_replay(self, path: Path) -> dict:
         """Replay another file (the library's "Replay"): the replay clock, the estimator, the

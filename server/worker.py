@@ -25,8 +25,9 @@ each tagged with its first index and a *generation*), the worker returns
 Checkpoints make two things cheap and exact: a *seek* in a replay (load the latest checkpoint at or
 before the target, re-run the samples from there to the target without emitting, then go on —
 never a stale state; a replay's checkpoint runner, server/checkpoint_runner.py, makes them over
-the whole file ahead of the cursor, so that a seek anywhere runs at most a few hundred samples), and a *restart* after the worker died (same thing up to the newest sample;
-ingest and recording never noticed, they do not depend on the worker).
+the whole file ahead of the cursor, so that a seek anywhere runs at most a few hundred samples),
+and a *restart* after the worker died (same thing up to the newest sample; ingest and recording
+never noticed, they do not depend on the worker).
 """
 
 from __future__ import annotations

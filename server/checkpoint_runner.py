@@ -124,7 +124,13 @@ class CheckpointRunner:
                 self._in_q.put(("samples", 0, first, self.history.slice(first, end), False))
                 first = end
             self._in_q.put(("stop",))
-        except (OSError, ValueError, EOFError, IndexError) as exc:
+        except (
+            OSError,
+            ValueError,
+            EOFError,
+            IndexError,
+            TypeError,
+        ) as exc:  # TypeError: closed under a write
             if not self._stop.is_set():
                 self.note = self.note or f"feeding stopped: {type(exc).__name__}: {exc}"
 
@@ -144,7 +150,8 @@ class CheckpointRunner:
             elif kind in ("no_checkpoint", "fatal"):
                 self.note = str(msg[-1]).strip().splitlines()[-1]
                 break
-        if self.note is None and self.reached < len(self.history) - self._args[3]:
+        stopped = self._stop.is_set()
+        if self.note is None and not stopped and self.reached < len(self.history) - self._args[3]:
             self.note = f"the process ended at sample {self.reached} of {len(self.history)}"
         self.done = True
         self._close()

@@ -283,3 +283,59 @@ def test_both_estimators_meet_the_worker_protocol_and_a_non_estimator_is_named()
     assert worker.status()["last_error"] == (
         "TypeError: Counter is not an estimator the worker can run: no step, events, rocket_axis_b"
     )
+
+
+def test_the_checkpoint_runners_checkpoints_are_the_straight_runs() -> None:
+    """The runner (server/checkpoint_runner.py) runs the worker's loop over the whole history in a
+    process of its own: each of its checkpoints is the estimator a straight run has after that
+    sample, so a seek that loads one is exact."""
+    import pickle
+
+    from server.checkpoint_runner import CheckpointRunner
+
+    samples = flight_samples(3000)
+    got: dict[int, bytes] = {}
+    runner = CheckpointRunner(
+        SampleHistory(samples), on_checkpoint=got.__setitem__, factory=TOY, checkpoint_every=500
+    ).start()
+    try:
+        deadline = time.monotonic() + 60
+        while not runner.done and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert runner.status() == {
+            "checkpoints": len(samples) // 500,
+            "reached": len(samples) // 500 * 500,
+            "done": True,
+            "note": None,
+        }
+    finally:
+        runner.stop()
+    assert sorted(got) == [i * 500 - 1 for i in range(1, len(samples) // 500 + 1)]
+    for idx, blob in got.items():
+        est, max_altitude_m = pickle.loads(blob)
+        truth = straight_run(samples, idx + 1)
+        np.testing.assert_array_equal(est.pos, truth.pos_ned_m, err_msg=f"checkpoint {idx}")
+        np.testing.assert_array_equal(est.vel, truth.vel_ned_mps, err_msg=f"checkpoint {idx}")
+        assert max_altitude_m >= -truth.pos_ned_m[2]
+
+
+def test_a_checkpoint_runner_stopped_early_ends_quietly() -> None:
+    from server.checkpoint_runner import CheckpointRunner
+
+    errors: list = []
+    old_hook = threading.excepthook
+    threading.excepthook = errors.append
+    try:
+        for delay_s in (0.0, 0.2):
+            runner = CheckpointRunner(
+                SampleHistory(flight_samples(20_000)), on_checkpoint=lambda i, b: None, factory=TOY
+            )
+            runner.start()
+            pid = runner.pid
+            time.sleep(delay_s)
+            runner.stop()
+            assert runner.status()["note"] is None, "stopped: nothing went wrong"
+            assert runner.start().pid == pid, "no second process, and none after a stop"
+    finally:
+        threading.excepthook = old_hook
+    assert errors == []

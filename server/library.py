@@ -123,12 +123,14 @@ class FlightLibrary:
         max_altitude_m: float | None = None,
         status: str | None = None,
         packets: int | None = None,
+        source: str | None = None,
     ) -> None:
         fields = {
             "duration_s": duration_s,
             "max_altitude_m": max_altitude_m,
             "status": status,
             "packets": packets,
+            "source": source,
         }
         sets = [(k, v) for k, v in fields.items() if v is not None]
         if not sets:

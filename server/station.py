@@ -94,6 +94,7 @@ class Station:
         self.mode = "replay" if replay_file is not None else "live"
         self.replay_file = None if replay_file is None else Path(replay_file)
         self._live_conns = sources
+        self._recorded_conns: list[str] = list(sources)
         self.flights_dir = Path(config.flights_dir) if config.flights_dir else default_flights_dir()
         self.calibration = None if config.calibration is None else load_calibration(config.calibration)
         self.calibration_path: Path | None = None if config.calibration is None else Path(config.calibration)
@@ -301,7 +302,11 @@ class Station:
     # -- sources -----------------------------------------------------------------------------------
     def add_source(self, conn: str) -> dict:
         """Open a live source (POST /api/sources). ValueError/OSError with the reason."""
-        return self.ingest.add_source(conn)
+        added = self.ingest.add_source(conn)
+        if self.library is not None and self.flight_id is not None and conn not in self._recorded_conns:
+            self._recorded_conns.append(conn)  # the recording's library row names every source it had
+            self.library.update(self.flight_id, source=", ".join(self._recorded_conns))
+        return added
 
     def remove_source(self, source_id: int) -> bool:
         return self.ingest.remove_source(source_id)

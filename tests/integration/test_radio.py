@@ -56,6 +56,8 @@ def test_the_page_lists_the_allowed_pty_connects_it_and_states_come(tmp_path, ra
         reader.close()
         assert c.delete(f"/api/sources/{src['id']}").status_code == 204
         assert c.get("/api/sources").json()["sources"] == []
+        flights = c.get("/api/flights").json()["flights"]
+        assert [f["source"] for f in flights] == [f"{radio.path},57600"], "the recording names its radio"
 
 
 def test_the_port_list_is_the_machines_serial_devices(tmp_path) -> None:

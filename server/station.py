@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from server.checkpoint_runner import CheckpointRunner
 from server.frames import replay_frame
 from server.ingest import Ingest
 from server.library import FlightLibrary, utc_now
@@ -88,12 +89,12 @@ class Station:
             replay_file, sources = Path(tlogs[0]), []
         for conn in sources:
             parse_conn(conn)  # fail early with the connection string in the message
-        if replay_file is None and not sources:
-            raise ValueError("a station needs at least one --source (or a .tlog to replay)")
+        # A live station may start without a source: the page connects one (the radio, POST /api/sources).
         self.config = config
         self.mode = "replay" if replay_file is not None else "live"
         self.replay_file = None if replay_file is None else Path(replay_file)
         self._live_conns = sources
+        self._recorded_conns: list[str] = list(sources)
         self.flights_dir = Path(config.flights_dir) if config.flights_dir else default_flights_dir()
         self.calibration = None if config.calibration is None else load_calibration(config.calibration)
         self.calibration_path: Path | None = None if config.calibration is None else Path(config.calibration)
@@ -109,6 +110,8 @@ class Station:
         self.flight_id: int | None = None
         self.started_utc = utc_now()
         self.worker: EstimatorWorker | None = None
+        self.checkpoints: CheckpointRunner | None = None
+        """A replay's checkpoints over the whole file, made ahead of the cursor (fast seeks)."""
         self.viser_port: int | None = None
         self._stopping = threading.Event()
         self._switching = threading.Lock()
@@ -202,7 +205,7 @@ class Station:
             on_state=self.publisher.on_state,
             on_events=self.publisher.on_events,
             on_reset=self.publisher.on_reset,
-            on_ready=(lambda: None) if replay is None else replay.clock.release,
+            on_ready=(lambda: None) if replay is None else self._estimator_ready,
             on_plot=self.publisher.on_plot,
             factory=config.estimator_factory,
             config=config.estimator_config,
@@ -215,7 +218,22 @@ class Station:
             min_emit_period_s=config.worker_min_emit_period_s,
         ).start()
         if replay is not None:
+            self.checkpoints = CheckpointRunner(
+                self.history,
+                on_checkpoint=self.worker.store_checkpoint,
+                factory=config.estimator_factory,
+                config=config.estimator_config,
+                calibration=self.calibration,
+                start_method=config.worker_start_method,
+            )
             replay.start()
+
+    def _estimator_ready(self) -> None:
+        """A replay's worker is ready: the clock goes, and the checkpoint runner starts (once; not
+        before, so that its start-up does not slow the worker's, which the page is waiting for)."""
+        self.replay.clock.release()
+        if self.checkpoints is not None:
+            self.checkpoints.start()
 
     def open_replay(self, path: Path) -> dict:
         """Replay another file (the library's "Replay"): the replay clock, the estimator, the
@@ -229,6 +247,7 @@ class Station:
         data = ReplayData.load(path)  # a bad file fails here, before anything stops
         with self._switching:
             self.replay.stop()
+            self.checkpoints.stop()
             self.worker.stop()
             self.ingest.stop(drain_s=0.0)
             self.replay_file = Path(path)
@@ -271,6 +290,8 @@ class Station:
                     recorder.path.unlink(missing_ok=True)
                 else:
                     self._update_library(status="complete")
+        if self.checkpoints is not None:
+            self.checkpoints.stop()
         if self.worker is not None:
             self.worker.stop()
         if self.ingest.forwarder is not None:
@@ -281,7 +302,11 @@ class Station:
     # -- sources -----------------------------------------------------------------------------------
     def add_source(self, conn: str) -> dict:
         """Open a live source (POST /api/sources). ValueError/OSError with the reason."""
-        return self.ingest.add_source(conn)
+        added = self.ingest.add_source(conn)
+        if self.library is not None and self.flight_id is not None and conn not in self._recorded_conns:
+            self._recorded_conns.append(conn)  # the recording's library row names every source it had
+            self.library.update(self.flight_id, source=", ".join(self._recorded_conns))
+        return added
 
     def remove_source(self, source_id: int) -> bool:
         return self.ingest.remove_source(source_id)
@@ -326,7 +351,8 @@ class Station:
         self.ingest.restart_decoding()
         if self.worker is not None:
             self.worker.seek(samples_before_cursor)
-        self.publisher.publish_history()
+        if self.publisher.history.source != "headless":  # the whole file's: the same after a seek
+            self.publisher.publish_history()
 
     def _headless_ready(self) -> None:
         columns = self.replay.headless.plot_columns
@@ -407,7 +433,10 @@ class Station:
             if ingest.recorder is None
             else ingest.recorder.status() | {"flight_id": self.flight_id},
             "forward": None if ingest.forwarder is None else ingest.forwarder.status(),
-            "worker": None if self.worker is None else self.worker.status(),
+            "worker": None
+            if self.worker is None
+            else self.worker.status()
+            | {"checkpoint_runner": None if self.checkpoints is None else self.checkpoints.status()},
             "samples": len(self.history),
             "gps": ingest.gps,
             "pad": self.publisher.pad,

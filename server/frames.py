@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from estimator.math.euler import euler_from_quat
 from estimator.state import EVENT_KEYS, FlightState
 
 
@@ -109,6 +110,17 @@ class StateFrame:
     """Where to walk to: pad (lat_deg, lon_deg, alt_m, source: estimator or first_fix), fix (the
     newest good fix) and landing (kind: actual or predicted), each with lat_deg, lon_deg, north_m,
     east_m, distance_m, bearing_deg from the pad (null without a pad)."""
+    input_check: dict[str, Any] | None
+    """Whether the estimator can use this vehicle's input: usable, reasons (code imu_too_slow or
+    not_a_rocket, text), imu_rate_hz, mav_type, mav_type_name, autopilot; when usable is false the
+    page shows vehicle_own instead of the estimate (docs/vehicles.md)."""
+    vehicle_own: dict[str, Any] | None
+    """The vehicle's own estimate, as QGroundControl shows it: roll_deg, pitch_deg, yaw_deg,
+    attitude_time_s (ATTITUDE), lat_deg, lon_deg, alt_m, relative_alt_m, vel_ned_mps,
+    ground_speed_mps, climb_mps, heading_deg, north_m, east_m (from the pad), position_time_s
+    (GLOBAL_POSITION_INT); null where it sends neither."""
+    vehicle: dict[str, Any] | None
+    """Which vehicle: null for the primary (the first to send IMU), system_id and component_id for another."""
 
     def to_dict(self) -> dict[str, Any]:
         """The frame's JSON object: ``type`` first, then the fields in order."""
@@ -131,6 +143,9 @@ def state_frame(
     vehicle_q_nb: Sequence[float] | None = None,
     onboard: Mapping[str, Any] | None = None,
     recovery: Mapping[str, Any] | None = None,
+    input_check: Mapping[str, Any] | None = None,
+    vehicle_own: Mapping[str, Any] | None = None,
+    vehicle: tuple[int, int] | None = None,
 ) -> dict:
     """The ``{"type": "state"}`` frame (:class:`StateFrame`) for one flight state, as JSON-ready data.
 
@@ -172,18 +187,70 @@ def state_frame(
         vehicle_q_nb=_vec(vehicle_q_nb, 7),
         onboard=None if onboard is None else json_safe(dict(onboard)),
         recovery=None if recovery is None else json_safe(dict(recovery)),
+        input_check=None if input_check is None else json_safe(dict(input_check)),
+        vehicle_own=None if vehicle_own is None else json_safe(dict(vehicle_own)),
+        vehicle=vehicle_ref(vehicle),
     ).to_dict()
 
 
-def events_frame(events: Mapping[str, Any]) -> dict:
-    """The ``{"type": "events"}`` frame: est.events.json's keys (absent events null)."""
+def vehicle_ref(vehicle: tuple[int, int] | None) -> dict[str, int] | None:
+    """A frame's ``vehicle``: None for the primary, ``{"system_id", "component_id"}`` for another."""
+    return None if vehicle is None else {"system_id": int(vehicle[0]), "component_id": int(vehicle[1])}
+
+
+def vehicle_own(
+    q_nb: Sequence[float] | None,
+    attitude_time_s: float | None,
+    position: Mapping[str, Any] | None,
+    ne_from_pad: tuple[float, float] | None,
+) -> dict[str, Any] | None:
+    """The state frame's ``vehicle_own``: the vehicle's ATTITUDE and GLOBAL_POSITION_INT in degrees.
+
+    Implements: roll, pitch, yaw = ZYX Euler angles of q_nb (:func:`estimator.math.euler.euler_from_quat`);
+    ground speed = √(v_N² + v_E²); climb = −v_D. ``position`` is the decoder's
+    ``vehicle_position``, ``ne_from_pad`` its north, east from the pad (None without a pad).
+    """
+    out: dict[str, Any] = {}
+    q = None if q_nb is None else np.asarray(q_nb, dtype=float)
+    if q is not None and q.shape == (4,) and np.all(np.isfinite(q)) and np.linalg.norm(q) > 0.5:
+        roll, pitch, yaw = np.degrees(euler_from_quat(q / np.linalg.norm(q)))
+        out.update(
+            roll_deg=_num(roll, 2),
+            pitch_deg=_num(pitch, 2),
+            yaw_deg=_num(float(yaw) % 360.0, 2),
+            attitude_time_s=_num(attitude_time_s, 3),
+        )
+    if position is not None:
+        vel = np.asarray(position.get("vel_ned_mps") or (math.nan,) * 3, dtype=float)
+        out.update(
+            lat_deg=_num(position.get("lat_deg"), 7),
+            lon_deg=_num(position.get("lon_deg"), 7),
+            alt_m=_num(position.get("alt_m"), 2),
+            relative_alt_m=_num(position.get("relative_alt_m"), 2),
+            vel_ned_mps=_vec(vel, 2),
+            ground_speed_mps=_num(math.hypot(vel[0], vel[1]), 2),
+            climb_mps=_num(-vel[2], 2),
+            heading_deg=_num(position.get("heading_deg"), 2),
+            north_m=None if ne_from_pad is None else _num(ne_from_pad[0], 2),
+            east_m=None if ne_from_pad is None else _num(ne_from_pad[1], 2),
+            position_time_s=_num(position.get("time_s"), 3),
+        )
+    return out or None
+
+
+def events_frame(events: Mapping[str, Any], *, vehicle: tuple[int, int] | None = None) -> dict:
+    """The ``{"type": "events"}`` frame: est.events.json's keys (absent events null); another
+    vehicle's carries ``vehicle`` (:func:`vehicle_ref`) too."""
     out = {k: events.get(k) for k in EVENT_KEYS}
     if out["burnout_s"] is None:
         out["burnout_s"] = []
     elif not isinstance(out["burnout_s"], list | tuple):
         out["burnout_s"] = [out["burnout_s"]]
     extra = {k: v for k, v in events.items() if k not in out}
-    return {"type": "events", "events": json_safe({**out, **extra})}
+    frame = {"type": "events", "events": json_safe({**out, **extra})}
+    if vehicle is not None:
+        frame["vehicle"] = vehicle_ref(vehicle)
+    return frame
 
 
 def replay_frame(snapshot: Mapping[str, Any]) -> dict:
@@ -191,6 +258,10 @@ def replay_frame(snapshot: Mapping[str, Any]) -> dict:
     return {"type": "replay", **json_safe(dict(snapshot))}
 
 
-def history_frame(snapshot: Mapping[str, Any]) -> dict:
-    """The ``{"type": "history"}`` frame from :meth:`server.flight_history.FlightHistory.snapshot`."""
-    return {"type": "history", **json_safe(dict(snapshot))}
+def history_frame(snapshot: Mapping[str, Any], *, vehicle: tuple[int, int] | None = None) -> dict:
+    """The ``{"type": "history"}`` frame from :meth:`server.flight_history.FlightHistory.snapshot`;
+    another vehicle's carries ``vehicle`` (:func:`vehicle_ref`) too."""
+    frame = {"type": "history", **json_safe(dict(snapshot))}
+    if vehicle is not None:
+        frame["vehicle"] = vehicle_ref(vehicle)
+    return frame

@@ -29,6 +29,8 @@ from starlette.websockets import WebSocket, WebSocketDisconnect
 from web.latest import LatestByKey
 
 KINDS = ("events", "replay", "history", "state")  # rare ones first; history before the states it precedes
+# Other vehicles' frames have slots of their own, ``state@SYS-COMP`` (capped as ``state``), ``events@…``,
+# ``history@…`` (server/publish.py): the frames' ``type`` stays state, events, history.
 
 
 class _Frame:
@@ -154,7 +156,8 @@ class TelemetryHub:
             self._loop = asyncio.get_running_loop()
         rate = self.max_rate_hz if rate_hz is None else max(0.5, min(float(rate_hz), self.max_rate_hz))
         slots: LatestByKey[str, _Frame] = LatestByKey(
-            {kind: 1.0 / rate if kind == "state" else 0.0 for kind in KINDS}
+            {kind: 1.0 / rate if kind == "state" else 0.0 for kind in KINDS},
+            default_period_s=lambda kind: 1.0 / rate if kind.startswith("state@") else 0.0,
         )
         client = _Client(self._next_id, websocket, slots)
         self._next_id += 1

@@ -14,6 +14,13 @@ The station's receive side, threads of the main process each with one job:
 
 In a replay the raw packets come from :class:`server.replay_control.ReplayFeeder` at the replay
 clock's pace (no duplicate check: a seek re-sends packets; the history is the file's, decoded once).
+
+Vehicles: each (system, component) that sends IMU is one :class:`VehicleFeed` (its decoder, screen,
+GPS fix, onboard track, :class:`~replay.mavio.input_check.InputCheck` and, live, its sample
+history). The *primary* vehicle is the first to send IMU — the one vehicle of every contract that
+names no vehicle (``/api/status`` ``vehicle``, state frames without a ``vehicle`` field); up to
+:data:`MAX_VEHICLES` − 1 others get feeds of their own (:attr:`Ingest.others`), the rest are
+counted in :attr:`Ingest.refused`.
 """
 
 from __future__ import annotations
@@ -24,7 +31,8 @@ import time
 
 from estimator.samples import GpsSample, ImuSample
 from replay.importers import decode_reference_message
-from replay.mavio.decode import Decoder
+from replay.mavio.decode import IMU_TYPES, Decoder
+from replay.mavio.input_check import InputCheck
 from replay.mavio.sanity import SampleScreen
 from replay.recovery import is_good_fix
 from server.calibration_live import LiveCalibration
@@ -34,6 +42,82 @@ from server.onboard import OnboardTrack
 from server.recorder import Recorder
 from server.sources import Forwarder, Source, open_source, parse_conn
 from server.worker import SampleHistory
+
+MAX_VEHICLES = 4
+"""Vehicles estimated at once (the primary and up to three others): one estimator process each."""
+_IMU = frozenset(IMU_TYPES)
+
+
+class VehicleFeed:
+    """One vehicle's side of the dispatcher: decoded, screened, its newest GPS fix and input check.
+
+    Args:
+        decoder: the vehicle's decoder (the primary's picks the first sender of IMU).
+        history: where its samples go (live); None in a replay (the file's history is fed).
+    """
+
+    def __init__(self, decoder: Decoder, history: SampleHistory | None) -> None:
+        self.decoder = decoder
+        self.history = history
+        self.screen = SampleScreen()
+        self.onboard = OnboardTrack()
+        self.check = InputCheck()
+        self.gps: dict | None = None
+        """The newest GPS fix (fix type, satellites, position) for the frames and the status."""
+        self.first_fix: dict | None = None
+        """The first good (3D) fix: the pad until the estimator has its own origin."""
+        self.on_imu = None
+        """Called with each IMU sample that reaches the history (the primary's live calibration)."""
+
+    @property
+    def key(self) -> tuple[int, int] | None:
+        """(system id, component id), once known."""
+        return self.decoder.vehicle
+
+    def take(self, msg, mtype: str, sender: tuple[int, int], sample) -> None:
+        """A message of this vehicle, ``sample`` what its decoder made of it (or None)."""
+        if mtype == "HEARTBEAT" and sender == self.decoder.vehicle:
+            self.check.heartbeat(msg.type, msg.autopilot)
+        if sample is None:
+            return
+        for s in self.screen.admit(sample):
+            self._use(s)
+
+    def onboard_value(self, msg) -> None:
+        """The flight computer's own estimate (replay.importers' reference stream) into :attr:`onboard`."""
+        ref = decode_reference_message(msg)
+        if ref is not None:
+            self.onboard.add(*ref)
+
+    def _use(self, sample) -> None:
+        """A decoded sample the screen let through: the GPS shown, the input check, the history."""
+        if isinstance(sample, GpsSample):
+            self.gps = {
+                "fix_type": sample.fix_type,
+                "satellites": sample.satellites,
+                "lat_deg": sample.lat_deg,
+                "lon_deg": sample.lon_deg,
+                "alt_m": sample.alt_m,
+                "time_s": sample.time_s,
+            }
+            if self.first_fix is None and is_good_fix(self.gps):
+                self.first_fix = self.gps
+        elif isinstance(sample, ImuSample):
+            self.check.imu(sample.time_s)
+        if self.history is not None:
+            self.history.append(sample)
+            if self.on_imu is not None and isinstance(sample, ImuSample):
+                self.on_imu(sample)
+
+    def restart(self) -> None:
+        """After a replay seek: time order, screen and onboard track start over, on the same vehicle."""
+        vehicle = self.decoder.vehicle
+        self.decoder = (
+            Decoder() if vehicle is None else Decoder(system_id=vehicle[0], component_id=vehicle[1])
+        )
+        self.screen.restart()
+        self.onboard.reset()
+        self.check.restart()
 
 
 class Ingest:
@@ -62,15 +146,15 @@ class Ingest:
         self.forwarder = forwarder
         self.link = LinkQuality()
         self.dedup = DuplicateFilter()
-        self.decoder = Decoder()
-        self.screen = SampleScreen()
-        self.onboard = OnboardTrack()
         self.calibration_live = LiveCalibration()
+        self.primary = VehicleFeed(Decoder(), history)
+        """The first vehicle to send IMU (``decoder``, ``gps``, … below are its)."""
+        self.primary.on_imu = self.calibration_live.add  # raw, before any calibration correction
+        self.others: dict[tuple[int, int], VehicleFeed] = {}
+        """The other vehicles that send IMU, in the order they were first heard (≤ MAX_VEHICLES − 1)."""
+        self.refused: dict[tuple[int, int], int] = {}
+        """Senders of IMU beyond :data:`MAX_VEHICLES`: their messages, not estimated."""
         self.sources: dict[int, Source] = {}
-        self.gps: dict | None = None
-        """The newest GPS fix (fix type, satellites, position) for the frames and the status."""
-        self.first_fix: dict | None = None
-        """The first good (3D) fix: the pad until the estimator has its own origin."""
         self.dispatched = 0
         self._queue: queue.Queue[list[Packet]] = queue.Queue(maxsize=queue_reads)
         self._next_source_id = 1
@@ -78,6 +162,49 @@ class Ingest:
         self._stopping = threading.Event()
         self._thread = threading.Thread(target=self._dispatch_loop, name="dispatcher", daemon=True)
         self._replay_next_record = 0
+
+    # -- the primary vehicle's feed, by the names the publishers and the status use -----------------
+    @property
+    def decoder(self) -> Decoder:
+        return self.primary.decoder
+
+    @property
+    def screen(self) -> SampleScreen:
+        return self.primary.screen
+
+    @property
+    def onboard(self) -> OnboardTrack:
+        return self.primary.onboard
+
+    @property
+    def check(self) -> InputCheck:
+        return self.primary.check
+
+    @property
+    def gps(self) -> dict | None:
+        return self.primary.gps
+
+    @property
+    def first_fix(self) -> dict | None:
+        return self.primary.first_fix
+
+    def feeds(self) -> list[VehicleFeed]:
+        """Every vehicle's feed, the primary first."""
+        return [self.primary, *list(self.others.values())]
+
+    def add_vehicle(self, key: tuple[int, int]) -> VehicleFeed | None:
+        """The feed of another vehicle (made now if new; a replay makes those of its file up front);
+        None beyond :data:`MAX_VEHICLES` or for the primary."""
+        feed = self.others.get(key)
+        if feed is not None or key == self.primary.key:
+            return feed
+        if 1 + len(self.others) >= MAX_VEHICLES:
+            self.refused[key] = self.refused.get(key, 0) + 1
+            return None
+        history = SampleHistory() if self.history is not None else None
+        feed = VehicleFeed(Decoder(system_id=key[0], component_id=key[1]), history)
+        self.others = {**self.others, key: feed}  # replaced whole: readers iterate without a lock
+        return feed
 
     # -- lifecycle ---------------------------------------------------------------------------------
     def start(self) -> Ingest:
@@ -146,10 +273,9 @@ class Ingest:
         return [s.status() for s in sources]
 
     def restart_decoding(self) -> None:
-        """After a replay seek: the decoder's per-stream time order and the onboard track start over."""
-        self.decoder = Decoder()
-        self.screen.restart()
-        self.onboard.reset()
+        """After a replay seek: each vehicle's per-stream time order and onboard track start over."""
+        for feed in self.feeds():
+            feed.restart()
 
     # -- dispatcher --------------------------------------------------------------------------------
     def _dispatch_loop(self) -> None:
@@ -185,40 +311,36 @@ class Ingest:
         if mtype == "RADIO_STATUS":
             self.link.radio.update(msg, now)
             return
+        sender = (p.system_id, p.component_id)
         if mtype == "NAMED_VALUE_FLOAT":
-            self._onboard_value(msg)
-        sample = self.decoder.decode(msg, recv_time_s=now)
-        if sample is None:
+            feed = self._feed_of_system(sender[0])
+            if feed is not None:
+                feed.onboard_value(msg)
+        primary = self.primary
+        sample = primary.decoder.decode(msg, recv_time_s=now)  # (it counts the other senders)
+        vehicle = primary.decoder.vehicle
+        if vehicle is None or sender == vehicle:
+            primary.take(msg, mtype, sender, sample)
             return
-        for s in self.screen.admit(sample):
-            self._use(s)
+        feed = self.others.get(sender)
+        if feed is None:
+            if sender in self.refused:
+                self.refused[sender] += 1
+                return
+            if mtype not in _IMU:
+                return
+            feed = self.add_vehicle(sender)  # (None beyond MAX_VEHICLES: counted in refused)
+            if feed is None:
+                return
+        feed.take(msg, mtype, sender, feed.decoder.decode(msg, recv_time_s=now))
 
-    def _use(self, sample) -> None:
-        """A decoded sample the screen let through: the GPS shown, the history, the calibration."""
-        if isinstance(sample, GpsSample):
-            self.gps = {
-                "fix_type": sample.fix_type,
-                "satellites": sample.satellites,
-                "lat_deg": sample.lat_deg,
-                "lon_deg": sample.lon_deg,
-                "alt_m": sample.alt_m,
-                "time_s": sample.time_s,
-            }
-            if self.first_fix is None and is_good_fix(self.gps):
-                self.first_fix = self.gps
-        if self.history is not None:
-            self.history.append(sample)
-            if isinstance(sample, ImuSample):
-                self.calibration_live.add(sample)  # raw, before any calibration correction
-
-    def _onboard_value(self, msg) -> None:
-        """The flight computer's own estimate (replay.importers' reference stream) into :attr:`onboard`."""
-        vehicle = self.decoder.vehicle
-        if vehicle is not None and msg.get_srcSystem() != vehicle[0]:
-            return
-        ref = decode_reference_message(msg)
-        if ref is not None:
-            self.onboard.add(*ref)
+    def _feed_of_system(self, system_id: int) -> VehicleFeed | None:
+        """Whose onboard estimate a reference stream of ``system_id`` is: the primary's while it is
+        not known or of that system, else the first other vehicle of that system."""
+        vehicle = self.primary.decoder.vehicle
+        if vehicle is None or vehicle[0] == system_id:
+            return self.primary
+        return next((f for k, f in self.others.items() if k[0] == system_id), None)
 
     # -- link --------------------------------------------------------------------------------------
     def link_summary(self, statuses: list[dict]) -> dict:

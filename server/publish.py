@@ -9,20 +9,29 @@ GPS fix, the link summary, the vehicle's own attitude, the flight computer's est
 state's time) and the rocket axis: the configured one, else the estimator's once it found it.
 The flight's history for the plots (:class:`server.flight_history.FlightHistory`) is kept here
 too, and sent as a ``history`` frame to each client as it connects and to all after a seek.
+
+One publisher per vehicle: the primary's frames are those of every contract (no ``vehicle``
+field); another vehicle's (``vehicle=(sysid, compid)``) carry ``vehicle`` and go into hub slots of
+their own (``state@SYS-COMP``, …), to the websocket only, and its scene is a companion rocket.
+Where the vehicle's input cannot be estimated (:mod:`replay.mavio.input_check`), the frames say
+so (``input_check``) and the scene draws the vehicle's own attitude at its own position instead.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
-from replay.recovery import pad_of, recovery
+from estimator.state import Phase
+from replay.recovery import ne_of_latlon, pad_of, recovery
 from server.flight_history import FlightHistory
-from server.frames import events_frame, history_frame, state_frame
+from server.frames import events_frame, history_frame, state_frame, vehicle_own
 from server.ingest import Ingest
 from server.replay_control import ReplayControl
 
@@ -31,9 +40,13 @@ class Publisher:
     """What the station shows: the newest state and events, to the hub and the scene when attached.
 
     Args:
-        ingest: the dispatcher's side (GPS fix, vehicle attitude, onboard track).
+        ingest: the dispatcher's side of the vehicle (GPS fix, vehicle attitude, onboard track,
+            input check): the :class:`~server.ingest.Ingest` for the primary, a
+            :class:`~server.ingest.VehicleFeed` for another.
         replay: the replay control, or None live (a state's sample age is then wall-clock age).
         rocket_axis_b: the configured nose direction in the IMU frame; None = the estimator's.
+        vehicle: None for the primary vehicle, ``(system id, component id)`` for another.
+        reference_pad: another vehicle's: the primary's pad (its scene is drawn from there).
     """
 
     def __init__(
@@ -42,8 +55,15 @@ class Publisher:
         replay: ReplayControl | None,
         *,
         rocket_axis_b: tuple[float, float, float] | None = None,
+        vehicle: tuple[int, int] | None = None,
+        reference_pad: Callable[[], dict | None] | None = None,
     ) -> None:
         self.ingest = ingest
+        self.vehicle = vehicle
+        suffix = "" if vehicle is None else f"@{vehicle[0]}-{vehicle[1]}"
+        self.kinds = {k: k + suffix for k in ("state", "events", "history")}
+        """The hub's slot of each frame type: ``state``, … for the primary, ``state@2-1``, … else."""
+        self._reference_pad = reference_pad
         self.replay = replay
         self.hub = None
         self.scene = None
@@ -90,7 +110,10 @@ class Publisher:
             self.max_altitude_m = max_alt if known is None else max(known, max_alt)
         else:
             max_alt = None
-        vehicle_q = self.ingest.decoder.vehicle_q_nb
+        decoder = self.ingest.decoder
+        vehicle_q = decoder.vehicle_q_nb
+        check = self.ingest.check.verdict()
+        own = self._vehicle_own(decoder)
         sinks = self._sinks()
         if sinks:
             liftoff = self.events.get("liftoff_s")
@@ -105,11 +128,27 @@ class Publisher:
                 sample_age_s=self._sample_age_s(recv_time_s),
                 vehicle_q_nb=vehicle_q,
                 onboard=self.ingest.onboard.at(state.time_s),
+                input_check=check,
+                vehicle_own=own,
+                vehicle=self.vehicle,
             )
+            kind = self.kinds["state"]
             for sink in sinks:
-                sink.publish_lazy("state", frame)
+                sink.publish_lazy(kind, frame)
         if self.scene is not None:
-            self._draw(state, vehicle_q)
+            if check["usable"]:
+                self._draw(state, vehicle_q)
+            else:
+                self._draw(own_state(state, vehicle_q, own), None)
+
+    def _vehicle_own(self, decoder) -> dict | None:
+        """The vehicle's own attitude and position (the frame's ``vehicle_own``)."""
+        position = decoder.vehicle_position
+        pad = self.pad
+        ne = None
+        if position is not None and pad is not None:
+            ne = ne_of_latlon(pad, position["lat_deg"], position["lon_deg"])
+        return vehicle_own(decoder.vehicle_q_nb, decoder.vehicle_attitude_time_s, position, ne)
 
     @property
     def pad(self) -> dict | None:
@@ -117,14 +156,17 @@ class Publisher:
         return pad_of(self.origin_deg, self.ingest.first_fix)
 
     def _state_frame(self, state, **kwargs) -> dict:
-        """The state frame with the recovery panel's points (computed only for frames sent)."""
+        """The state frame with the recovery panel's points (computed only for frames sent).
+
+        Where the estimate is not usable its landing point is not either: only the last fix."""
+        usable = kwargs["input_check"]["usable"]
         rec = recovery(
             pad=self.pad,
             fix=kwargs.get("gps"),
             pos_ned_m=state.pos_ned_m,
             vel_ned_mps=state.vel_ned_mps,
-            phase=str(state.phase),
-            events=self.events,
+            phase=str(state.phase) if usable else "",
+            events=self.events if usable else {},
         )
         return state_frame(state, recovery=rec, **kwargs)
 
@@ -163,15 +205,15 @@ class Publisher:
     def attach_hub(self, hub) -> None:
         """Publish to ``hub``; each client that connects gets the flight's history first."""
         self.hub = hub
-        hub.greet("history", self._history_frame)
+        hub.greet(self.kinds["history"], self._history_frame)
 
     def _history_frame(self) -> dict:
-        return history_frame(self.history.snapshot())
+        return history_frame(self.history.snapshot(), vehicle=self.vehicle)
 
     def publish_history(self) -> None:
         """Send every client the history again (after a seek; once the headless estimate is in)."""
         if self.hub is not None:
-            self.hub.publish_lazy("history", self._history_frame)
+            self.hub.publish_lazy(self.kinds["history"], self._history_frame)
 
     def on_headless(self, plot_columns: dict) -> None:
         """The whole file's headless estimate replaces the history; the onboard columns come from
@@ -188,9 +230,21 @@ class Publisher:
             if axis is not None and axis != self._scene_axis_b:
                 self._scene_axis_b = axis
                 self.scene.set_rocket_axis(axis)
-            self.scene.update(state, vehicle_q_nb=vehicle_q)  # the scene's one rate cap (60 draws/s)
+            if self._reference_pad is None:
+                self.scene.update(state, vehicle_q_nb=vehicle_q)  # the scene's one rate cap (60 draws/s)
+            else:  # another vehicle: drawn from the primary's pad
+                self.scene.update(state, vehicle_q_nb=vehicle_q, offset_ned_m=self._offset_ned_m())
         except Exception:
             self.scene_errors += 1
+
+    def _offset_ned_m(self) -> tuple[float, float, float]:
+        """This vehicle's pad north, east, down of the primary's (0 while either is unknown)."""
+        here, there = self.pad, self._reference_pad()
+        if here is None or there is None:
+            return (0.0, 0.0, 0.0)
+        n, e = ne_of_latlon(there, here["lat_deg"], here["lon_deg"])
+        up = (here.get("alt_m") or 0.0) - (there.get("alt_m") or 0.0)
+        return (n, e, -up) if math.isfinite(up) else (n, e, 0.0)
 
     def _sample_age_s(self, recv_time_s: float) -> float | None:
         """Age of the newest sample: live, since it was received (wall clock); replay, behind the cursor."""
@@ -205,9 +259,12 @@ class Publisher:
                 self.known_events[k] = v
         sinks = self._sinks()
         if sinks:
-            frame = events_frame(events)
+            frame = events_frame(events, vehicle=self.vehicle)
             for sink in sinks:
-                sink.publish(frame)
+                if self.vehicle is None:
+                    sink.publish(frame)
+                else:  # (published under its own slot: its type is still "events")
+                    sink.publish_lazy(self.kinds["events"], lambda f=frame: f)
 
     def start_flight(self, ingest: Ingest) -> None:
         """Another file replayed (:meth:`server.station.Station.open_replay`): nothing of the old
@@ -227,9 +284,28 @@ class Publisher:
         self.latest = None
         self.events = {}
         for sink in self._sinks():
-            sink.clear("state")
+            sink.clear(self.kinds["state"])
         if self.scene is not None:
             try:
                 self.scene.reset()
             except Exception:
                 self.scene_errors += 1
+
+
+def own_state(state, vehicle_q_nb, own: dict | None):
+    """What the scene draws where the estimate is not usable: the vehicle's own attitude (else
+    ours) at its own position — north, east from the pad, its relative altitude up — with no
+    uncertainty cone, no predictions, no phase colour (else the estimate's position)."""
+    q = state.q_nb if vehicle_q_nb is None else np.asarray(vehicle_q_nb, dtype=float)
+    pos = state.pos_ned_m
+    if own is not None and own.get("north_m") is not None and own.get("relative_alt_m") is not None:
+        pos = np.array([own["north_m"], own["east_m"], -own["relative_alt_m"]], dtype=float)
+    return dataclasses.replace(
+        state,
+        q_nb=q,
+        pos_ned_m=pos,
+        phase=Phase.PAD,
+        tilt_sigma_deg=math.nan,
+        predicted_apogee_m=math.nan,
+        predicted_landing_ne_m=None,
+    )

@@ -16,17 +16,18 @@ import math
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from estimator.samples import ImuSample
 from replay.clock import ReplayClock
-from replay.mavio.decode import Decoder
+from replay.mavio.decode import IMU_TYPES, Decoder
 from replay.mavio.sanity import SampleScreen
 from replay.mavio.tlog import TlogStats, read_tlog
 from server.framing import Packet, PacketParser
 from server.headless_events import HeadlessEvents
+from server.ingest import MAX_VEHICLES
 from server.worker import SampleHistory
 
 
@@ -43,6 +44,10 @@ class ReplayData:
     sample_time_s: list[float]
     stats: TlogStats
     screen: SampleScreen
+    others: dict[tuple[int, int], tuple[list[Any], list[float]]] = field(default_factory=dict)
+    """The other vehicles that send IMU (≤ ``MAX_VEHICLES`` − 1, in the order first heard): their
+    screened samples and, for each, the replay clock's time (the primary's newest IMU time) where
+    it lies in the file — what the clock releases them by."""
 
     @staticmethod
     def load(path: Path) -> ReplayData:
@@ -57,8 +62,10 @@ class ReplayData:
         samples: list[Any] = []
         stimes: list[float] = []
         t_imu = -math.inf
+        others: dict[tuple[int, int], tuple[Decoder, SampleScreen, list, list]] = {}
         for record in read_tlog(path, stats=stats):
-            sample = decoder.decode(record.msg)
+            msg = record.msg
+            sample = decoder.decode(msg)
             raws.append(record.raw)
             for s in () if sample is None else screen.admit(sample):
                 if isinstance(s, ImuSample):  # (a forged time is never the replay clock's)
@@ -66,6 +73,21 @@ class ReplayData:
                 samples.append(s)
                 stimes.append(t_imu)
             ptimes.append(t_imu)
+            sender = (msg.get_srcSystem(), msg.get_srcComponent())
+            if decoder.vehicle is not None and sender != decoder.vehicle:
+                other = others.get(sender)
+                if other is None and msg.get_type() in _IMU and 1 + len(others) < MAX_VEHICLES:
+                    other = others[sender] = (
+                        Decoder(system_id=sender[0], component_id=sender[1]),
+                        SampleScreen(),
+                        [],
+                        [],
+                    )
+                if other is not None:
+                    decoded = other[0].decode(msg)
+                    for s in () if decoded is None else other[1].admit(decoded):
+                        other[2].append(s)
+                        other[3].append(t_imu)
         if not math.isfinite(t_imu):
             raise ValueError(
                 f"replay file {path}: no IMU messages of a vehicle ({stats.messages} messages read)"
@@ -73,7 +95,15 @@ class ReplayData:
         first = next(t for t in ptimes if math.isfinite(t))
         ptimes = [first if not math.isfinite(t) else t for t in ptimes]
         stimes = [first if not math.isfinite(t) else t for t in stimes]
-        return ReplayData(path, raws, ptimes, samples, stimes, stats, screen)
+        other_samples = {
+            key: (o[2], [first if not math.isfinite(t) else t for t in o[3]])
+            for key, o in others.items()
+            if o[2]
+        }
+        return ReplayData(path, raws, ptimes, samples, stimes, stats, screen, other_samples)
+
+
+_IMU = frozenset(IMU_TYPES)
 
 
 class ReplayFeeder:
@@ -174,6 +204,8 @@ class ReplayControl:
     ) -> None:
         self.data = data
         self.history = SampleHistory(data.samples, data.sample_time_s)
+        self.other_histories = {key: SampleHistory(*pair) for key, pair in data.others.items()}
+        """The other vehicles' samples, on the replay clock's time axis."""
         times = data.packet_time_s
         # Held at the start until the estimator worker is ready (its kernels loaded): the flight
         # is not played to a page that would see only a catch-up blur of its first seconds.
@@ -196,20 +228,24 @@ class ReplayControl:
             self.headless.stop()
 
     # -- what the estimator worker may be fed ------------------------------------------------------
-    def worker_limit(self) -> int:
-        """How many samples the worker may have: up to the cursor (all, as fast as possible)."""
+    def worker_limit(self, history: SampleHistory | None = None) -> int:
+        """How many samples the worker may have: up to the cursor (all, as fast as possible).
+
+        ``history``: another vehicle's (:attr:`other_histories`); None = the primary's."""
+        history = self.history if history is None else history
         clock = self.clock
         if clock.as_fast_as_possible and not clock.paused:
-            return len(self.history)
-        return self.history.count_until(clock.cursor_s)
+            return len(history)
+        return history.count_until(clock.cursor_s)
 
-    def worker_wait(self, next_index: int) -> None:
+    def worker_wait(self, next_index: int, history: SampleHistory | None = None) -> None:
         """Sleep until sample ``next_index`` may be fed (or the clock changed)."""
+        history = self.history if history is None else history
         clock = self.clock
-        if next_index >= len(self.history):
+        if next_index >= len(history):
             clock.wait_for_change(0.1)
             return
-        wait_s = clock.wall_time_until(self.history.time_of(next_index))
+        wait_s = clock.wall_time_until(history.time_of(next_index))
         clock.wait_for_change(min(0.02, max(0.001, wait_s)))
 
     def state_made(self, time_s: float) -> None:

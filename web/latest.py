@@ -14,7 +14,7 @@ user offers and takes under its own lock, or on one thread or event loop.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Generic, TypeVar
 
 K = TypeVar("K")
@@ -83,18 +83,25 @@ class LatestByKey(Generic[K, V]):
 
     Args:
         periods_s: the period of each known key (s); their order is the order :meth:`take_due`
-            releases them in. Keys not listed are accepted, uncapped, after the listed ones.
+            releases them in. Keys not listed are accepted after the listed ones, each with the
+            period ``default_period_s(key)`` gives (uncapped without it).
     """
 
-    __slots__ = ("_caps",)
+    __slots__ = ("_caps", "_default")
 
-    def __init__(self, periods_s: Mapping[K, float] | None = None) -> None:
+    def __init__(
+        self,
+        periods_s: Mapping[K, float] | None = None,
+        *,
+        default_period_s: Callable[[K], float] | None = None,
+    ) -> None:
         self._caps: dict[K, RateCap[V]] = {k: RateCap(p) for k, p in (periods_s or {}).items()}
+        self._default = default_period_s
 
     def offer(self, key: K, value: V) -> None:
         cap = self._caps.get(key)
         if cap is None:
-            cap = self._caps[key] = RateCap()
+            cap = self._caps[key] = RateCap(0.0 if self._default is None else self._default(key))
         cap.offer(value)
 
     def clear(self, key: K) -> None:

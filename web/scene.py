@@ -17,7 +17,10 @@ it can be seen from tens of metres; the cameras look at its drawn middle. Node t
     /apogee/rocket/tilt_cone  translucent cone of half-angle 2·tilt_sigma about the axis, from the nose tip
     /apogee/vehicle           frame  wxyz = the vehicle's own ATTITUDE (faint wireframe ghost), if sent
     /apogee/trail/NNNN        line segments, one chunk of ≤ TRAIL_CHUNK segments each
+    /apogee/rocket_label      the primary's name, once other vehicles are drawn
     /apogee/ground, pad, north, predicted_apogee, predicted_landing
+    /apogee/vehicles/S-C      another vehicle (:class:`CompanionRocket`): its rocket in its own
+                              colours, its label and its trail (``/apogee/vehicles/S-C_trail/NNNN``)
 
 The trail is chunked: a full chunk is never resent, so each trail update sends at most
 ``TRAIL_CHUNK`` segments however long the flight (viser resends a node's points whole).
@@ -56,6 +59,10 @@ NOSE_COLOR = (125, 60, 210)
 FIN_COLOR = (40, 40, 48)
 GHOST_COLOR = (80, 150, 255)
 CONE_COLOR = (255, 210, 60)
+COMPANION_COLORS = ((0, 160, 150), (40, 170, 40), (200, 170, 0))
+"""Body colours of the other vehicles' rockets (teal, green, ochre), in the order they appear;
+the browser tests look for the teal."""
+COMPANION_NOSE_COLOR = (20, 60, 140)
 
 PHASE_COLORS: dict[Phase, tuple[int, int, int]] = {
     Phase.PAD: (150, 150, 150),
@@ -148,6 +155,8 @@ class RocketScene:
         self._flusher: threading.Thread | None = None
         self._apogee_text = ""
         self._landing_text = ""
+        self._companions: dict[tuple[int, int], CompanionRocket] = {}
+        self._label_text = ""
 
         self._mesh = rocket_mesh()
         self._q_bm = rotation_between((1.0, 0.0, 0.0), rocket_axis_b)
@@ -244,6 +253,9 @@ class RocketScene:
             receive_shadow=False,
             wxyz=q_bm,
         )
+        self._rocket_label = scene.add_label(
+            "/apogee/rocket_label", "", position=(0.0, 0.0, 0.0), visible=False
+        )
         self._apogee_marker = scene.add_icosphere(
             "/apogee/predicted_apogee", radius=3.0, color=(255, 230, 0), opacity=0.6, visible=False
         )
@@ -294,10 +306,11 @@ class RocketScene:
 
     def _apply_visibility(self) -> None:
         with self._lock:
-            for chunk in self._trail.chunks:
-                chunk.visible = self._show_trail.value
-            if self._trail.open_handle is not None:
-                self._trail.open_handle.visible = self._show_trail.value
+            for trail in (self._trail, *(c.trail for c in self._companions.values())):
+                for chunk in trail.chunks:
+                    chunk.visible = self._show_trail.value
+                if trail.open_handle is not None:
+                    trail.open_handle.visible = self._show_trail.value
             if not self._show_ghost.value:
                 self._vehicle.visible = False
 
@@ -428,13 +441,20 @@ class RocketScene:
             if self._closed.is_set():
                 return
             with self._latest_lock:
-                delay = self._latest.wait_s(time.monotonic())
+                waits = [self._latest.wait_s(time.monotonic())]
+                waits += [c.latest.wait_s(time.monotonic()) for c in self._companions.values()]
+            waits = [w for w in waits if w is not None]
+            delay = min(waits) if waits else None
             if delay:
                 time.sleep(delay)
             with self._latest_lock:
                 item = self._latest.take_now(time.monotonic())
+                others = [(c, c.latest.take_now(time.monotonic())) for c in self._companions.values()]
             with self._lock:
                 drew = self._draw(item)
+                for companion, taken in others:
+                    if taken is not None:
+                        companion.draw(*taken)
             if drew:
                 self._move_cameras()
             self._pay_camera_move()
@@ -473,6 +493,10 @@ class RocketScene:
             self._rocket.wxyz = q_nb
             self._update_tilt_cone(state.tilt_sigma_deg)
             self._update_vehicle(p_world, vehicle_q_nb)
+            if self._label_text:
+                self._rocket_label.position = label_position(
+                    p_world, q_nb, self._rocket_axis_b, self._mesh.length_m * self._size
+                )
             self._update_trail(pos, Phase(state.phase))
             apogee = state.predicted_apogee_m
             self.set_predictions(
@@ -510,8 +534,10 @@ class RocketScene:
         self._vehicle.wxyz = quat.normalize(q)
         _show(self._vehicle, True)
 
-    def _update_trail(self, pos: np.ndarray, phase: Phase) -> None:
-        trail = self._trail
+    def _update_trail(
+        self, pos: np.ndarray, phase: Phase, trail: _Trail | None = None, prefix: str = "/apogee/trail"
+    ) -> None:
+        trail = self._trail if trail is None else trail
         if trail.last_point is None:
             trail.last_point, trail.last_phase = pos, phase
             return
@@ -522,7 +548,7 @@ class RocketScene:
         trail.open_colors.append(PHASE_COLORS.get(phase, (200, 200, 200)))
         trail.last_point, trail.last_phase = pos, phase
         trail.points_total += 1
-        self._send_open_chunk()
+        self._send_open_chunk(trail, prefix)
         if len(trail.open_points) >= TRAIL_CHUNK:
             trail.chunks.append(trail.open_handle)
             trail.open_handle = None
@@ -530,13 +556,12 @@ class RocketScene:
             while len(trail.chunks) > self.max_trail_chunks:
                 trail.chunks.pop(0).remove()
 
-    def _send_open_chunk(self) -> None:
-        trail = self._trail
+    def _send_open_chunk(self, trail: _Trail, prefix: str) -> None:
         points = world_from_ned(np.stack(trail.open_points))
         colors = np.repeat(np.array(trail.open_colors, dtype=np.uint8)[:, None, :], 2, axis=1)
         if trail.open_handle is None:
             trail.open_handle = self.server.scene.add_line_segments(
-                f"/apogee/trail/{trail.counter:05d}",
+                f"{prefix}/{trail.counter:05d}",
                 points,
                 colors,
                 thickness=3.0,
@@ -579,6 +604,38 @@ class RocketScene:
                 if relabel and text != self._landing_text:
                     self._landing_label.text = self._landing_text = text
                     self._last_label_s = now
+
+    def companion(self, key: tuple[int, int], label: str) -> CompanionRocket:
+        """The rocket of another vehicle (made on first use): its ``update``/``reset`` as this scene's."""
+        with self._lock:
+            rocket = self._companions.get(key)
+            if rocket is None:
+                color = COMPANION_COLORS[len(self._companions) % len(COMPANION_COLORS)]
+                rocket = CompanionRocket(self, key, label, color)
+                self._companions = {**self._companions, key: rocket}
+            return rocket
+
+    def remove_companion(self, key: tuple[int, int]) -> None:
+        """Take another vehicle's rocket out of the scene (another file replayed)."""
+        with self._lock:
+            rocket = self._companions.get(key)
+            if rocket is not None:
+                self._companions = {k: v for k, v in self._companions.items() if k != key}
+                rocket.remove()
+
+    @property
+    def companions(self) -> dict[tuple[int, int], CompanionRocket]:
+        """The other vehicles' rockets by (system id, component id)."""
+        return dict(self._companions)
+
+    def set_label(self, text: str) -> None:
+        """Name the primary rocket in the view (shown once there are other vehicles; "" hides it)."""
+        with self._lock:
+            if text == self._label_text:
+                return
+            self._label_text = text
+            self._rocket_label.text = text
+            self._rocket_label.visible = bool(text)
 
     def reset(self) -> None:
         """Forget the trail and predictions (after a replay seek or a new flight)."""
@@ -646,6 +703,125 @@ class RocketScene:
         az = math.radians(float(self._follow_azimuth.value))
         el = math.radians(20.0)
         return distance * np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), -math.sin(el)])
+
+
+class CompanionRocket:
+    """Another vehicle's rocket in the scene of the primary: drawn in its own colours with its name,
+    from the primary's pad (``offset_ned_m``: its pad north, east, down of the primary's), with a
+    trail; no cone, ghost or predictions (the dashboard and the vehicle list carry its numbers).
+    Made by :meth:`RocketScene.companion`; its states are drawn by the scene's draw thread, each
+    vehicle at most ``max_draw_hz``."""
+
+    def __init__(
+        self, scene: RocketScene, key: tuple[int, int], label: str, color: tuple[int, int, int]
+    ) -> None:
+        self.scene = scene
+        self.key = key
+        self.label = label
+        self.color = color
+        self.latest: RateCap[tuple] = RateCap(scene._latest.period_s)
+        self.trail = _Trail()
+        self._prefix = f"/apogee/vehicles/{key[0]}-{key[1]}"
+        self._q_bm = scene._q_bm
+        self._axis_b = scene._rocket_axis_b
+        server = scene.server
+        mesh = scene._mesh
+        self._frame = server.scene.add_frame(self._prefix, show_axes=False, visible=False)
+        q_bm = tuple(float(v) for v in self._q_bm)
+        self._parts = [
+            server.scene.add_mesh_simple(f"{self._prefix}/{name}", v, f, color=c, wxyz=q_bm)
+            for name, (v, f), c in (("body", mesh.body, color), ("nose", mesh.nose, COMPANION_NOSE_COLOR))
+        ]
+        self._parts.append(
+            server.scene.add_mesh_simple(
+                f"{self._prefix}/fins", *mesh.fins, color=FIN_COLOR, side="double", wxyz=q_bm
+            )
+        )
+        self._label = server.scene.add_label(
+            f"{self._prefix}_label", label, position=(0.0, 0.0, 0.0), visible=False
+        )
+        self.draws = 0
+        self.position_ned_m: np.ndarray | None = None
+        """Where it was last drawn (NED from the primary's pad)."""
+
+    def update(
+        self,
+        state: FlightState,
+        *,
+        vehicle_q_nb: Sequence[float] | np.ndarray | None = None,
+        offset_ned_m: Sequence[float] = (0.0, 0.0, 0.0),
+    ) -> None:
+        """Take one state of this vehicle (stored; the scene's draw thread draws the newest)."""
+        pos = np.asarray(state.pos_ned_m, dtype=np.float64)
+        if pos.shape != (3,) or not np.all(np.isfinite(pos)):
+            raise ValueError(
+                f"CompanionRocket.update: pos_ned_m must be 3 finite numbers, got {state.pos_ned_m}"
+            )
+        with self.scene._latest_lock:
+            self.latest.offer((state, np.asarray(offset_ned_m, dtype=np.float64)))
+        self.scene._start_flusher()
+
+    def draw(self, state: FlightState, offset_ned_m: np.ndarray) -> None:
+        """Draw a taken state (the scene's lock held)."""
+        scene = self.scene
+        pos = np.asarray(state.pos_ned_m, dtype=np.float64) + offset_ned_m
+        q_nb = quat.normalize(np.asarray(state.q_nb, dtype=np.float64))
+        p_world = world_from_ned(pos)
+        size = scene._size
+        with scene.server.atomic():
+            for part in self._parts:
+                if part.scale != size:
+                    part.scale = size
+            self._frame.position = p_world
+            self._frame.wxyz = q_nb
+            _show(self._frame, True)
+            self._label.position = label_position(p_world, q_nb, self._axis_b, scene._mesh.length_m * size)
+            _show(self._label, True)
+            scene._update_trail(pos, Phase(state.phase), self.trail, f"{self._prefix}_trail")
+        self.position_ned_m = pos
+        self.draws += 1
+
+    def set_rocket_axis(self, axis_b: Sequence[float] | np.ndarray) -> bool:
+        """Draw it along a new body-frame axis (its estimator found it on the pad)."""
+        axis = np.asarray(axis_b, dtype=float).ravel()
+        if axis.shape != (3,) or not np.all(np.isfinite(axis)) or np.linalg.norm(axis) < 0.5:
+            raise ValueError(f"CompanionRocket.set_rocket_axis: axis_b {axis_b!r} is not a direction")
+        axis = axis / np.linalg.norm(axis)
+        with self.scene._lock:
+            if np.allclose(axis, self._axis_b, atol=1e-9):
+                return False
+            self._q_bm = rotation_between((1.0, 0.0, 0.0), axis)
+            self._axis_b = quat.rotate(self._q_bm, np.array([1.0, 0.0, 0.0]))
+            for part in self._parts:
+                part.wxyz = tuple(float(v) for v in self._q_bm)
+        return True
+
+    def reset(self) -> None:
+        """Forget its trail (after a seek)."""
+        with self.scene._lock, self.scene.server.atomic():
+            for chunk in self.trail.chunks:
+                chunk.remove()
+            if self.trail.open_handle is not None:
+                self.trail.open_handle.remove()
+            self.trail = _Trail(counter=self.trail.counter)
+            with self.scene._latest_lock:
+                self.latest.clear()
+
+    def remove(self) -> None:
+        """Take its nodes out of the scene."""
+        self.reset()
+        with self.scene._lock:
+            self._label.remove()
+            self._frame.remove()
+
+
+def label_position(p_world: np.ndarray, q_nb: np.ndarray, axis_b: np.ndarray, length_m: float) -> np.ndarray:
+    """Where a rocket's name floats: a little beyond its drawn nose.
+
+    Implements: p + R(q_nb) · axis_b · 1.15 L, in the world frame (NED → world).
+    """
+    nose_ned = quat.rotate(q_nb, axis_b * (1.15 * length_m))
+    return (np.asarray(p_world, dtype=np.float64) + world_from_ned(nose_ned)).astype(np.float64)
 
 
 def _show(handle: viser.SceneNodeHandle, visible: bool) -> None:

@@ -172,6 +172,10 @@ class Decoder:
         self.vehicle_attitude_time_s: float | None = None
         """Vehicle time of :attr:`vehicle_q_nb` (s)."""
         self._has_attitude_quaternion = False
+        self.vehicle_position: dict | None = None
+        """The vehicle's own newest GLOBAL_POSITION_INT (its fused estimate): ``time_s``,
+        ``lat_deg``, ``lon_deg``, ``alt_m`` (MSL), ``relative_alt_m`` (above its home),
+        ``vel_ned_mps``, ``heading_deg`` (None when unknown)."""
 
     @property
     def vehicle(self) -> tuple[int, int] | None:
@@ -372,6 +376,7 @@ class Decoder:
         t = msg.time_boot_ms * 1e-3
         vel = np.array((msg.vx, msg.vy, msg.vz), dtype=float) * 0.01
         self._gpi = (t, vel)
+        self._own_position(msg, t, vel)
         self._gpi_count += 1
         if self._now_s is None or t > self._now_s:
             self._now_s = t if self._now_s is None else max(self._now_s, t)
@@ -387,6 +392,22 @@ class Decoder:
             return None
         st.gps += 1
         return GpsSample(t, lat, lon, msg.alt * 1e-3, vel.copy(), 3, 255, recv_time_s=recv_time_s)
+
+    def _own_position(self, msg, t: float, vel: np.ndarray) -> None:
+        """GLOBAL_POSITION_INT as the vehicle's own estimate: lat/lon 1e-7°, alt and relative_alt
+        mm, velocity cm/s NED, heading cdeg (UINT16_MAX = unknown)."""
+        lat, lon = msg.lat * 1e-7, msg.lon * 1e-7
+        if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+            return
+        self.vehicle_position = {
+            "time_s": t,
+            "lat_deg": lat,
+            "lon_deg": lon,
+            "alt_m": msg.alt * 1e-3,
+            "relative_alt_m": msg.relative_alt * 1e-3,
+            "vel_ned_mps": vel.tolist(),
+            "heading_deg": None if msg.hdg == 65535 else msg.hdg * 0.01,
+        }
 
     def _baro(self, msg, recv_time_s: float) -> BaroSample | None:
         st = self.stats

@@ -22,12 +22,13 @@ from __future__ import annotations
 
 import atexit
 import contextlib
+import heapq
 import mmap
 import os
 import struct
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -41,6 +42,7 @@ __all__ = [
     "TlogWriter",
     "iter_frames",
     "map_file",
+    "merge_tlogs",
     "read_tlog",
     "mavlink_crc",
 ]
@@ -371,3 +373,26 @@ def read_tlog(
             raw = data[start:end]
             st.yielded += 1
             yield TlogRecord(ts, build(raw, msgid, v2, signed), raw)
+
+
+def merge_tlogs(paths: Sequence[str | os.PathLike[str]], out: str | os.PathLike[str]) -> int:
+    """Interleave the intact records of several tlogs into one, in record-timestamp order.
+
+    What a ground station hearing several vehicles at once records: e.g. a two-stage flight's
+    booster and sustainer (each simulated with its own system id,
+    :func:`replay.mavio.encode.write_sensor_log`) in one file. Records of equal timestamps keep the
+    order of ``paths``, then their file order. Corrupt bytes of the inputs are left out.
+
+    Returns:
+        The number of records written.
+    """
+    streams = [
+        ((r.timestamp_us, i, n, r.raw) for n, r in enumerate(read_tlog(path))) for i, path in enumerate(paths)
+    ]
+    count = 0
+    with open(out, "wb") as f:
+        for ts, _, _, raw in heapq.merge(*streams):
+            f.write(_TS.pack(ts))
+            f.write(raw)
+            count += 1
+    return count

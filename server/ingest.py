@@ -154,6 +154,9 @@ class Ingest:
         """The other vehicles that send IMU, in the order they were first heard (≤ MAX_VEHICLES − 1)."""
         self.refused: dict[tuple[int, int], int] = {}
         """Senders of IMU beyond :data:`MAX_VEHICLES`: their messages, not estimated."""
+        self._heartbeats: dict[tuple[int, int], tuple[int, int]] = {}
+        """The newest HEARTBEAT (type, autopilot) of each sender (≤ 64): a vehicle's first one may
+        come before its first IMU message, when it is not yet known to be a vehicle."""
         self.sources: dict[int, Source] = {}
         self.dispatched = 0
         self._queue: queue.Queue[list[Packet]] = queue.Queue(maxsize=queue_reads)
@@ -203,6 +206,8 @@ class Ingest:
             return None
         history = SampleHistory() if self.history is not None else None
         feed = VehicleFeed(Decoder(system_id=key[0], component_id=key[1]), history)
+        if key in self._heartbeats:
+            feed.check.heartbeat(*self._heartbeats[key])
         self.others = {**self.others, key: feed}  # replaced whole: readers iterate without a lock
         return feed
 
@@ -312,6 +317,8 @@ class Ingest:
             self.link.radio.update(msg, now)
             return
         sender = (p.system_id, p.component_id)
+        if mtype == "HEARTBEAT" and (sender in self._heartbeats or len(self._heartbeats) < 64):
+            self._heartbeats[sender] = (msg.type, msg.autopilot)
         if mtype == "NAMED_VALUE_FLOAT":
             feed = self._feed_of_system(sender[0])
             if feed is not None:
@@ -320,6 +327,8 @@ class Ingest:
         sample = primary.decoder.decode(msg, recv_time_s=now)  # (it counts the other senders)
         vehicle = primary.decoder.vehicle
         if vehicle is None or sender == vehicle:
+            if vehicle is not None and primary.check.mav_type is None and vehicle in self._heartbeats:
+                primary.check.heartbeat(*self._heartbeats[vehicle])  # heard before it sent IMU
             primary.take(msg, mtype, sender, sample)
             return
         feed = self.others.get(sender)

@@ -137,9 +137,9 @@ class Publisher:
                 sink.publish_lazy(kind, frame)
         if self.scene is not None:
             if check["usable"]:
-                self._draw(state, vehicle_q)
-            else:
-                self._draw(own_state(state, vehicle_q, own), None)
+                self._draw(state, vehicle_q, self.axis_b)
+            else:  # along the vehicle's own body x (MAVLink's FRD: forward), its attitude
+                self._draw(own_state(state, vehicle_q, own), None, (1.0, 0.0, 0.0))
 
     def _vehicle_own(self, decoder) -> dict | None:
         """The vehicle's own attitude and position (the frame's ``vehicle_own``)."""
@@ -224,9 +224,8 @@ class Publisher:
             self.history.fill_column(f"onboard_{name}", lambda t, n=name: (onboard.at(t) or {}).get(n))
         self.publish_history()
 
-    def _draw(self, state, vehicle_q) -> None:
+    def _draw(self, state, vehicle_q, axis) -> None:
         try:
-            axis = self.axis_b
             if axis is not None and axis != self._scene_axis_b:
                 self._scene_axis_b = axis
                 self.scene.set_rocket_axis(axis)

@@ -75,7 +75,8 @@ PHASE_COLORS: dict[Phase, tuple[int, int, int]] = {
 }
 """Trail colour per flight phase."""
 
-CAMERA_MODES = ("follow", "pad", "free")
+CAMERA_MODES = ("follow", "pad", "all vehicles", "free")
+"""The camera dropdown: follow the (primary) rocket, watch from the pad, frame every vehicle, or free."""
 TRAIL_CHUNK = 64
 """Segments per trail chunk (the most the trail resends at once)."""
 FOLLOW_OFFSET_NED_M = np.array([-18.0, -18.0, -7.0])
@@ -673,6 +674,8 @@ class RocketScene:
                     with client.atomic():
                         if mode == "follow":
                             self._follow(client, target)
+                        elif mode == "all vehicles":
+                            self._frame_all(client, target)
                         else:
                             client.camera.position = world_from_ned(PAD_EYE_NED_M)
                             client.camera.look_at = target
@@ -696,6 +699,22 @@ class RocketScene:
         """
         client.camera.position = target + self._follow_offset()
         client.camera.look_at = target
+
+    def _frame_all(self, client: viser.ClientHandle, target: np.ndarray) -> None:
+        """Look at the middle of every drawn rocket from the follow direction, far enough to see them all.
+
+        Implements: centre c = mean of the rockets' middles; distance = max(d_follow, 1.8·max|p − c|).
+        """
+        points = [target]
+        for rocket in self._companions.values():
+            if rocket.position_ned_m is not None:
+                points.append(world_from_ned(rocket.position_ned_m).astype(np.float64))
+        centre = np.mean(points, axis=0)
+        spread = max(float(np.linalg.norm(p - centre)) for p in points)
+        offset = self._follow_offset()
+        scale = max(1.0, 1.8 * spread / max(float(np.linalg.norm(offset)), 1e-6))
+        client.camera.position = centre + offset * scale
+        client.camera.look_at = centre
 
     def _follow_offset(self) -> np.ndarray:
         """Implements: d·(cos el cos az, cos el sin az, -sin el) in NED, el = 20° above the rocket."""

@@ -22,6 +22,9 @@
   let events = {}; // live events from the websocket (causal)
   let replayEvents = null; // every event of the recording (GET /api/replay), for jumping ahead
   let seeking = false;
+  // Input the estimator cannot use (a state's input_check.usable false: an IMU below 20 Hz, a
+  // vehicle that says it is no rocket): the vehicle's own estimate is shown instead of ours.
+  let ownActive = false;
 
   // ------------------------------------------------------------------ helpers
   const fmt = (x, digits = 1) => (x === null || x === undefined || !Number.isFinite(x) ? "–" : x.toFixed(digits));
@@ -74,6 +77,7 @@
 
   function onHistory(m) {
     stats.historyFrames = (stats.historyFrames || 0) + 1;
+    if (ownActive) return; // the plots show the vehicle's own numbers, not our estimate's history
     stats.history = { source: m.source, points: m.time_s.length };
     historySource = m.source;
     const t = m.time_s;
@@ -216,7 +220,43 @@
     if (el && el.textContent !== text) el.textContent = text;
   }
 
+  // The vehicle's own estimate (ATTITUDE, GLOBAL_POSITION_INT) where ours cannot be used.
+  function drawOwn(stateFrame) {
+    const own = stateFrame.vehicle_own || {};
+    const check = stateFrame.input_check || {};
+    setText("w-alt", fmt(inUnit("length", own.relative_alt_m), 1));
+    setText("w-climb", fmt(inUnit("speed", own.climb_mps), 1));
+    setText("w-roll", fmt(own.roll_deg, 1));
+    setText("w-pitch", fmt(own.pitch_deg, 1));
+    setText("w-yaw", fmt(own.yaw_deg, 0));
+    setText("w-gs", fmt(inUnit("speed", own.ground_speed_mps), 1));
+    setText("w-msl", fmt(inUnit("length", own.alt_m), 1));
+    setText("w-imu", fmt(check.imu_rate_hz, 1));
+  }
+
+  function ownEstimate(stateFrame) {
+    const check = stateFrame.input_check;
+    const own = !!(check && check.usable === false);
+    if (own !== ownActive) {
+      ownActive = own;
+      stats.ownEstimate = own;
+      $("numbers").classList.toggle("own-estimate", own);
+      $("input-warning").hidden = !own;
+      $("events-own").hidden = !own;
+      if (own) {
+        for (const s of Object.values(series)) loadSeries(s, [], s.cols.map(() => []));
+        historySource = "own";
+        if (summary && summary.report === "/api/replay/report.html") $("summary").hidden = true;
+      }
+      drawTimeline();
+    }
+    if (own) setText("input-reasons", (check.reasons || []).map((r) => r.text).join("; ") + ".");
+    stats.inputCheck = check || null;
+    return own;
+  }
+
   function drawNumbers(stateFrame) {
+    if (ownEstimate(stateFrame)) drawOwn(stateFrame);
     setText("v-altitude", fmt(inUnit("length", stateFrame.altitude_m), 1));
     setText("v-vspeed", fmt(inUnit("speed", stateFrame.vertical_speed_mps), 1));
     setText("v-accel", fmt(inUnit("accel", stateFrame.accel_mps2), 1));
@@ -243,12 +283,12 @@
       setText("v-loss", "");
     }
     drawOnboard(stateFrame.onboard);
-    const phase = stateFrame.phase || "";
+    const phase = ownActive ? "own" : stateFrame.phase || "";
     const badge = $("phase");
     if (badge.dataset.phase !== phase) {
       badge.dataset.phase = phase;
-      badge.textContent = phase || "–";
-      badge.title = "flight phase (our estimate)";
+      badge.textContent = ownActive ? "vehicle's own estimate" : phase || "–";
+      badge.title = ownActive ? "our estimator cannot use this vehicle's input: its own attitude and position are shown" : "flight phase (our estimate)";
     }
   }
 
@@ -389,6 +429,15 @@
     dirty = true;
     const t = stateFrame.time_s;
     if (!Number.isFinite(t)) return;
+    if (ownEstimate(stateFrame)) {
+      const own = stateFrame.vehicle_own || {};
+      pushPoint(series.alt, t, [own.relative_alt_m, null]);
+      pushPoint(series.vs, t, [own.climb_mps, null]);
+      pushPoint(series.acc, t, [null, null]);
+      pushPoint(series.tilt, t, [null, null]);
+      if (Number.isFinite(own.north_m)) pushPoint(series.track, t, [own.north_m, own.east_m]);
+      return;
+    }
     const ob = stateFrame.onboard || {};
     if (!onboardShown && stateFrame.onboard && plots.alt) showOnboard();
     pushPoint(series.alt, t, [stateFrame.altitude_m, ob.altitude_m]);
@@ -418,6 +467,10 @@
       stats.wsBytes += ev.data.length;
       let m;
       try { m = JSON.parse(ev.data); } catch (_) { return; }
+      if (m.vehicle) { // another vehicle's frame (the primary's have none): the vehicle list's
+        if (window.apogeeVehicles) window.apogeeVehicles.frame(m);
+        return;
+      }
       if (m.type === "state") onState(m); // m: a StateFrame (server/frames.py)
       else if (m.type === "replay") onReplay(m);
       else if (m.type === "history") onHistory(m);
@@ -479,6 +532,7 @@
   // ------------------------------------------------------------------ events timeline
   function eventList() {
     const out = [];
+    if (ownActive) return out; // our estimator's events do not apply
     const known = replayEvents || events;
     for (const name of EVENT_NAMES) {
       const v = known[name + "_s"] ?? events[name + "_s"];
@@ -699,6 +753,7 @@
       setText("link-detail", scalars.concat(link ? sendersText(link.senders) : []).join("  "));
       if (s.replay && !replay) onReplay({ type: "replay", ...s.replay });
       drawStarting(s.worker);
+      if (window.apogeeVehicles) window.apogeeVehicles.status(s);
       // The recording's events come from the station's pre-pass: ask until it has them.
       mapTiles = s.map_tiles || null;
       if (Number.isFinite(events.landing_s)) liveSummaryAfterLanding(); // (the events may come first)
@@ -710,7 +765,7 @@
           stats.replayEvents = replayEvents;
           drawTimeline();
         }
-        if (r && r.summary && !summaryShown) {
+        if (r && r.summary && !summaryShown && !ownActive) {
           summaryShown = true;
           showSummary(r.summary, (r.file || "").split("/").pop(), "/api/replay/report.html");
         }
@@ -864,6 +919,7 @@
   }
   const unitName = (kind) => unit(kind).name;
   const inUnit = (kind, x) => (num(x) === null ? null : x * unit(kind).k);
+  stats.units = { inUnit, unitName }; // (the vehicle list's numbers, web/static/vehicles.js)
 
   function drawUnits() {
     for (const el of document.querySelectorAll("[data-unit]")) setElText(el, unitName(el.dataset.unit));
@@ -919,6 +975,7 @@
   }
 
   function eventCallouts(e) {
+    if (ownActive) return;
     const fresh = [];
     const now = new Set();
     for (const name of EVENT_NAMES) {
@@ -944,7 +1001,7 @@
   }
 
   function canopyCallout(s) {
-    if (!CANOPY.includes(s.phase) || !Number.isFinite(s.altitude_m)) {
+    if (ownActive || !CANOPY.includes(s.phase) || !Number.isFinite(s.altitude_m)) {
       speech.canopyT = null;
       return;
     }

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import io
+import json
 import os
 import re
 import subprocess
 import sys
 import threading
 import time
+import urllib.request
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -60,6 +62,12 @@ def nose_mask(png: bytes) -> np.ndarray:
     """Pixels of the nose cone's violet (hue 255–290°, saturated)."""
     hue, sat, val = _hsv(png)
     return (hue >= 255) & (hue <= 290) & (sat > 90) & (val > 60)
+
+
+def companion_mask(png: bytes) -> np.ndarray:
+    """Pixels of the second vehicle's teal body (web/scene.py COMPANION_COLORS[0], hue ≈ 176°)."""
+    hue, sat, val = _hsv(png)
+    return (hue >= 165) & (hue <= 190) & (sat > 150) & (val > 60)
 
 
 def rocket_pixel_count(png: bytes) -> int:
@@ -200,3 +208,24 @@ def viser_frame(page, *, timeout_s: float = 60.0):
     frame.wait_for_selector("canvas", timeout=timeout_s * 1000)
     frame.add_style_tag(content=HIDE_VISER_NOTICES)
     return frame
+
+
+def post(station, path: str, body: dict | None = None) -> dict:
+    req = urllib.request.Request(
+        station.url.rstrip("/") + path,
+        data=json.dumps(body or {}).encode(),
+        headers={"Content-Type": "application/json"},
+        method="POST",
+    )
+    with urllib.request.urlopen(req, timeout=10) as r:
+        return json.loads(r.read() or b"null")
+
+
+def choose_camera(frame, mode: str) -> None:
+    """Pick a camera mode in viser's GUI (the "Camera" select of this browser's panel)."""
+    expand = frame.get_by_label("Expand panel")
+    if expand.count() and expand.first.is_visible():
+        expand.first.click()
+    frame.get_by_role("combobox").first.click()
+    frame.get_by_role("option", name=mode, exact=True).click()
+    frame.get_by_label("Minimize panel").first.click()  # fold it again: it covers the view

@@ -9,20 +9,18 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from browser_util import PlaywrightError, nose_mask, rocket_mask, rocket_pixel_count, viser_frame, wait_for
+from browser_util import (
+    PlaywrightError,
+    choose_camera,
+    nose_mask,
+    post,
+    rocket_mask,
+    rocket_pixel_count,
+    viser_frame,
+    wait_for,
+)
 
 pytestmark = pytest.mark.browser
-
-
-def post(station, path: str, body: dict | None = None) -> dict:
-    req = urllib.request.Request(
-        station.url.rstrip("/") + path,
-        data=json.dumps(body or {}).encode(),
-        headers={"Content-Type": "application/json"},
-        method="POST",
-    )
-    with urllib.request.urlopen(req, timeout=10) as r:
-        return json.loads(r.read() or b"null")
 
 
 def status(station) -> dict:
@@ -119,16 +117,6 @@ def test_rocket_stands_nose_up_on_the_pad(page, station):
     assert nose_y < body_y - 5, (
         f"nose centroid at row {nose_y:.0f}, body at {body_y:.0f}: the rocket is not upright"
     )
-
-
-def choose_camera(frame, mode: str) -> None:
-    """Pick a camera mode in viser's GUI (the "Camera" select of this browser's panel)."""
-    expand = frame.get_by_label("Expand panel")
-    if expand.count() and expand.first.is_visible():
-        expand.first.click()
-    frame.get_by_role("combobox").first.click()
-    frame.get_by_role("option", name=mode, exact=True).click()
-    frame.get_by_label("Minimize panel").first.click()  # fold it again: it covers the view
 
 
 def test_camera_follow_and_pad_modes(page, station):

@@ -9,7 +9,8 @@ own ingest feed, worker and publisher, exactly as with one vehicle. Each other v
 :class:`~server.worker.EstimatorWorker` process of its own (the filter holds the GIL: one process
 per vehicle keeps them from delaying each other and the receive threads) and a
 :class:`~server.publish.Publisher` whose frames carry ``vehicle`` and whose scene is a companion
-rocket. At most :data:`server.ingest.MAX_VEHICLES` in all (four processes on two cores, ~150 MB each).
+rocket. At most :data:`server.ingest.MAX_VEHICLES` in all (four processes, ~230 MB resident each).
+``docs/vehicles.md`` describes the design for users.
 """
 
 from __future__ import annotations

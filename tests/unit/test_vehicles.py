@@ -161,3 +161,29 @@ def test_vehicle_own_is_the_attitude_in_degrees_and_the_position_as_sent() -> No
     assert own["relative_alt_m"] == 46.0 and own["north_m"] == 30.0 and own["east_m"] == -40.0
     assert vehicle_own(None, None, None, None) is None
     assert set(vehicle_own(q, 1.0, None, None)) == {"roll_deg", "pitch_deg", "yaw_deg", "attitude_time_s"}
+
+
+def test_where_the_input_is_unusable_the_scene_draws_the_vehicles_own_attitude_and_position() -> None:
+    from estimator.state import FlightState, Phase
+    from server.publish import own_state
+
+    ours = FlightState(
+        time_s=5.0,
+        q_nb=np.array([1.0, 0.0, 0.0, 0.0]),
+        pos_ned_m=np.array([0.0, 0.0, 1224.0]),  # "pad at −1224 m"
+        vel_ned_mps=np.zeros(3),
+        phase=Phase.BOOST,
+        tilt_deg=0.0,
+        tilt_sigma_deg=3.0,
+        predicted_apogee_m=900.0,
+    )
+    q = np.array([0.9, 0.1, 0.2, 0.37])
+    q /= np.linalg.norm(q)
+    drawn = own_state(ours, q, {"north_m": 33.6, "east_m": 16.9, "relative_alt_m": 46.0})
+    assert np.allclose(drawn.q_nb, q) and np.allclose(drawn.pos_ned_m, (33.6, 16.9, -46.0))
+    assert (
+        drawn.phase == Phase.PAD and math.isnan(drawn.tilt_sigma_deg) and math.isnan(drawn.predicted_apogee_m)
+    )
+    assert drawn.time_s == 5.0 and ours.phase == Phase.BOOST, "ours is left as it was"
+    kept = own_state(ours, None, None)
+    assert np.allclose(kept.q_nb, ours.q_nb) and np.allclose(kept.pos_ned_m, ours.pos_ned_m)

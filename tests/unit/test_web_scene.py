@@ -181,3 +181,35 @@ def test_update_never_waits_for_a_draw_in_progress(server):
         time.sleep(0.01)
     assert scene.updates == 1 and np.allclose(scene._rocket.position, (0, 0, -5))
     scene.close()
+
+
+def test_another_vehicle_is_a_rocket_of_its_own_drawn_from_its_pad(server):
+    """A companion: its own colour, name, trail, position = its state + its pad's offset."""
+    from web.scene import COMPANION_COLORS, ROCKET_COLOR, label_position
+
+    scene = RocketScene(server, max_draw_hz=1e9)
+    other = scene.companion((2, 1), "2/1")
+    assert scene.companion((2, 1), "2/1") is other, "one rocket per vehicle"
+    assert tuple(other._parts[0].color) == COMPANION_COLORS[0] != ROCKET_COLOR
+    q = quat.exp(np.array([0.0, 0.3, 0.0]))
+    scene.update(_state(1.0, (0.0, 0.0, -50.0)))
+    for i in range(20):
+        other.update(_state(1.0 + i * 0.1, (0.0, 3.0 * i, -20.0), q=q), offset_ned_m=(5.0, 12.0, 0.0))
+        time.sleep(0.02)  # the scene's draw thread takes each (no cap at 1e9 Hz)
+    deadline = time.monotonic() + 5
+    while other.draws == 0 or not np.allclose(other.position_ned_m, (5.0, 69.0, -20.0)):
+        assert time.monotonic() < deadline, f"drawn {other.draws}, at {other.position_ned_m}"
+        time.sleep(0.02)
+    assert np.allclose(other._frame.position, (5.0, 69.0, -20.0)) and other._frame.visible
+    assert np.allclose(other._frame.wxyz, q) or np.allclose(other._frame.wxyz, -q)
+    expected = label_position(
+        np.array([5.0, 69.0, -20.0]), q, other._axis_b, scene._mesh.length_m * scene._size
+    )
+    assert np.allclose(other._label.position, expected) and other._label.text == "2/1"
+    assert other.trail.points_total >= 10, "its own trail, every 2 m"
+    assert scene._trail.points_total == 0, "not the primary's"
+    scene.set_label("1/1")
+    assert scene._rocket_label.visible and scene._rocket_label.text == "1/1"
+    scene.remove_companion((2, 1))
+    assert scene.companions == {} and not server.scene.get_handle_by_name(other._prefix)
+    scene.close()

@@ -602,6 +602,8 @@
   function setElText(el, text) {
     if (el.textContent !== text) el.textContent = text;
   }
+  stats.keyed = keyed; // (the vehicle list keeps its elements the same way: web/static/vehicles.js)
+  stats.setElText = setElText;
 
   function drawTimeline() {
     const bar = $("timeline");

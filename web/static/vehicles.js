@@ -56,25 +56,8 @@
     return parts.join(" · ");
   }
 
-  function keyed(parent, items, key, make, update) {
-    const old = new Map();
-    for (const n of parent.querySelectorAll(":scope > [data-key]")) old.set(n.dataset.key, n);
-    const els = items.map((item) => {
-      const k = key(item);
-      let el = old.get(k);
-      if (el) old.delete(k);
-      else { el = make(item); el.dataset.key = k; }
-      update(el, item);
-      return el;
-    });
-    old.forEach((n) => n.remove());
-    const now = [...parent.querySelectorAll(":scope > [data-key]")];
-    if (now.length !== els.length || now.some((n, i) => n !== els[i])) els.forEach((el) => parent.appendChild(el));
-  }
-
-  function setText(el, text) {
-    if (el.textContent !== text) el.textContent = text;
-  }
+  const keyed = (...args) => stats.keyed(...args); // app.js's: elements kept between messages
+  const setText = (el, text) => stats.setElText(el, text);
 
   function draw() {
     if (!dirty) return;

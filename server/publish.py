@@ -113,7 +113,11 @@ class Publisher:
         decoder = self.ingest.decoder
         vehicle_q = decoder.vehicle_q_nb
         check = self.ingest.check.verdict()
-        own = self._vehicle_own(decoder)
+        own_now = (
+            vehicle_q,
+            decoder.vehicle_attitude_time_s,
+            decoder.vehicle_position,
+        )  # (replaced, never changed)
         sinks = self._sinks()
         if sinks:
             liftoff = self.events.get("liftoff_s")
@@ -129,7 +133,7 @@ class Publisher:
                 vehicle_q_nb=vehicle_q,
                 onboard=self.ingest.onboard.at(state.time_s),
                 input_check=check,
-                vehicle_own=own,
+                vehicle_own=own_now,
                 vehicle=self.vehicle,
             )
             kind = self.kinds["state"]
@@ -139,16 +143,15 @@ class Publisher:
             if check["usable"]:
                 self._draw(state, vehicle_q, self.axis_b)
             else:  # along the vehicle's own body x (MAVLink's FRD: forward), its attitude
-                self._draw(own_state(state, vehicle_q, own), None, (1.0, 0.0, 0.0))
+                self._draw(own_state(state, vehicle_q, self._vehicle_own(*own_now)), None, (1.0, 0.0, 0.0))
 
-    def _vehicle_own(self, decoder) -> dict | None:
+    def _vehicle_own(self, q_nb, attitude_time_s, position) -> dict | None:
         """The vehicle's own attitude and position (the frame's ``vehicle_own``)."""
-        position = decoder.vehicle_position
         pad = self.pad
         ne = None
         if position is not None and pad is not None:
             ne = ne_of_latlon(pad, position["lat_deg"], position["lon_deg"])
-        return vehicle_own(decoder.vehicle_q_nb, decoder.vehicle_attitude_time_s, position, ne)
+        return vehicle_own(q_nb, attitude_time_s, position, ne)
 
     @property
     def pad(self) -> dict | None:
@@ -160,6 +163,7 @@ class Publisher:
 
         Where the estimate is not usable its landing point is not either: only the last fix."""
         usable = kwargs["input_check"]["usable"]
+        kwargs["vehicle_own"] = self._vehicle_own(*kwargs["vehicle_own"])
         rec = recovery(
             pad=self.pad,
             fix=kwargs.get("gps"),

@@ -70,6 +70,9 @@ NOT_ROCKET_TYPES: dict[int, str] = {
 }
 """MAVLink MAV_TYPE values (common.xml) of vehicles that are not rockets, with a short name."""
 
+_EVERY = 16
+"""The rate is measured again every this many samples (a sort of 64 intervals: not on each one)."""
+
 ROCKET_TYPE = 9
 """MAV_TYPE_ROCKET."""
 
@@ -89,6 +92,7 @@ class InputCheck:
         """The vehicle's HEARTBEAT ``type``; None before one is heard."""
         self.autopilot: int | None = None
         """The vehicle's HEARTBEAT ``autopilot``."""
+        self._since = 0
 
     def imu(self, time_s: float) -> None:
         """An IMU sample of the vehicle (its vehicle time, s)."""
@@ -96,7 +100,9 @@ class InputCheck:
         if times and not time_s > times[-1]:
             times.clear()  # a jump back (a seek, a reboot): intervals across it mean nothing
         times.append(time_s)
-        if len(times) > RATE_SAMPLES:
+        self._since += 1
+        if len(times) > RATE_SAMPLES and (self.imu_rate_hz is None or self._since >= _EVERY):
+            self._since = 0
             gaps = sorted(b - a for a, b in zip(times, list(times)[1:], strict=False))
             median = gaps[len(gaps) // 2]
             if median > 0:

@@ -187,3 +187,29 @@ def test_where_the_input_is_unusable_the_scene_draws_the_vehicles_own_attitude_a
     assert drawn.time_s == 5.0 and ours.phase == Phase.BOOST, "ours is left as it was"
     kept = own_state(ours, None, None)
     assert np.allclose(kept.q_nb, ours.q_nb) and np.allclose(kept.pos_ned_m, ours.pos_ned_m)
+
+
+def test_the_status_lists_the_vehicles_and_says_which_are_beyond_the_limit(tmp_path) -> None:
+    """/api/status of a station whose dispatcher heard six senders of IMU (not started: no workers)."""
+    from server.station import Station, StationConfig
+
+    station = Station(StationConfig(sources=("udpin:127.0.0.1:0",), flights_dir=tmp_path))
+    packets, _ = stream([7, 3, 9, 4, 5, 6], n_imu=20)
+    parser = PacketParser(source_id=1, datagrams=True)
+    for raw in packets:
+        station.ingest.sink(parser.feed(raw, time.time()))
+    station.ingest.start()
+    deadline = time.monotonic() + 10
+    while station.ingest.dispatched < len(packets) and time.monotonic() < deadline:
+        time.sleep(0.01)
+    station.ingest.stop()
+    for key, feed in station.ingest.others.items():
+        station._add_other(key, feed, feed.history)
+    status = station.status()
+    rows = status["vehicles"]
+    assert [(r["system_id"], r["primary"]) for r in rows] == [(7, True), (3, False), (9, False), (4, False)]
+    assert [r["samples"] for r in rows] == [21, 21, 21, 21], "20 IMU samples and a GPS fix each"
+    limit = status["vehicle_limit"]
+    assert limit["max"] == MAX_VEHICLES and [r["system_id"] for r in limit["refused"]] == [5, 6]
+    assert "5/1, 6/1 not estimated" in limit["message"] and "beyond the 4" in limit["message"]
+    assert status["vehicle"]["system_id"] == 7 and status["input_check"]["usable"] is True

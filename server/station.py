@@ -9,9 +9,9 @@
 * :class:`~server.replay_control.ReplayControl` (replays only) — the tlog, the replay clock and
   its feeder in place of the sources, the events of the headless estimate to jump to;
 * the flight library row, the active calibration, and a housekeeping thread (link summary,
-  replay frames at 5 Hz, the library row at 1 Hz, the estimators of vehicles heard live);
-* the other vehicles (:class:`~server.vehicles.OtherVehicle`): each vehicle after the first that
-  sends IMU, with its own worker and publisher (``server/vehicles.py``).
+  replay frames at 5 Hz, the library row at 1 Hz);
+* the other vehicles (:class:`~server.vehicles.OtherVehicles`): each vehicle after the first that
+  sends IMU, with its own worker and publisher (``docs/vehicles.md``).
 
 ``start()``, then the HTTP API (``server/api``) drives it through the methods below; ``stop()``
 closes everything.
@@ -33,7 +33,7 @@ from server.publish import Publisher
 from server.recorder import Recorder, default_flights_dir, session_path
 from server.replay_control import ReplayControl, ReplayData
 from server.sources import Forwarder, parse_conn
-from server.vehicles import MAX_VEHICLES, OtherVehicle, vehicle_label, vehicle_status
+from server.vehicles import OtherVehicles, vehicle_limit, vehicle_status
 from server.worker import DEFAULT_FACTORY, EstimatorWorker, SampleHistory
 
 __all__ = ["ReplayData", "Station", "StationConfig", "load_calibration"]
@@ -112,29 +112,25 @@ class Station:
         self.flight_id: int | None = None
         self.started_utc = utc_now()
         self.worker: EstimatorWorker | None = None
-        self.others: dict[tuple[int, int], OtherVehicle] = {}
-        """The vehicles after the first (primary) that send IMU, each estimated on its own."""
-        self._ready_workers: set = set()
-        """Replay: the vehicles whose worker is ready (the clock runs once every one is)."""
-        self.scene = None
         self.viser_port: int | None = None
         self._stopping = threading.Event()
         self._switching = threading.Lock()
         """Held while :meth:`open_replay` swaps the parts (the housekeeping waits)."""
         self._housekeeping: threading.Thread | None = None
         self._started = False
+        self.others = OtherVehicles(
+            self._other_worker, lambda: self.publisher.pad, rocket_axis_b=config.rocket_axis_b
+        )
+        """The vehicles after the first (primary) that send IMU, each estimated on its own."""
 
     # -- wiring ----------------------------------------------------------------------------------
     def attach_hub(self, hub) -> None:
         self.publisher.attach_hub(hub)
-        for other in list(self.others.values()):
-            other.publisher.attach_hub(hub)
+        self.others.attach_hub(hub)
 
     def attach_scene(self, scene) -> None:
         self.publisher.scene = scene
-        self.scene = scene
-        for other in list(self.others.values()):
-            other.publisher.scene = self._companion(other.key)
+        self.others.attach_scene(scene)
 
     # -- the parts, by the names the API and the tests use ----------------------------------------
     @property
@@ -192,10 +188,10 @@ class Station:
         )
         self._housekeeping.start()
         self._start_worker()
+        self.others.start_workers()
         return self
 
     def _make_replay(self, data: ReplayData, *, speed: float | str, paused: bool) -> None:
-        self._ready_workers = set()
         self.replay = ReplayControl(
             data,
             speed=speed,
@@ -206,103 +202,31 @@ class Station:
             on_headless=self._headless_ready,
         )
         self.publisher.replay = self.replay
-        for key, history in self.replay.other_histories.items():
-            feed = self.ingest.add_vehicle(key)
-            if feed is not None:
-                self._add_other(key, feed, history)
+        self.others.from_replay(self.ingest, self.replay)
 
     def _start_worker(self) -> None:
-        """The estimator workers over the station's samples (and, replaying, the replay started)."""
-        replay = self.replay
-        self.worker = self._make_worker(self.history, self.publisher, None, calibration=self.calibration)
-        for other in list(self.others.values()):
-            other.worker = self._make_worker(other.history, other.publisher, other.key)
-        if replay is not None:
-            replay.start()
-
-    def _make_worker(
-        self, history: SampleHistory, publisher: Publisher, key, *, calibration: dict | None = None
-    ) -> EstimatorWorker:
-        """One vehicle's estimator worker (``key`` None: the primary's; only it is calibrated)."""
+        """The estimator worker over the station's samples (and, replaying, the replay started)."""
         config = self.config
         replay = self.replay
-        if replay is None:
-            limit = wait = None
-        elif key is None:
-            limit, wait = replay.worker_limit, replay.worker_wait
-        else:
-            limit = lambda: replay.worker_limit(history)  # noqa: E731
-            wait = lambda n: replay.worker_wait(n, history)  # noqa: E731
-        return EstimatorWorker(
-            history,
-            on_state=publisher.on_state,
-            on_events=publisher.on_events,
-            on_reset=publisher.on_reset,
-            on_ready=(lambda: None) if replay is None else (lambda: self._worker_ready(key)),
-            on_plot=publisher.on_plot,
+        self.worker = EstimatorWorker(
+            self.history,
+            on_state=self.publisher.on_state,
+            on_events=self.publisher.on_events,
+            on_reset=self.publisher.on_reset,
+            on_ready=(lambda: None) if replay is None else replay.clock.release,
+            on_plot=self.publisher.on_plot,
             factory=config.estimator_factory,
             config=config.estimator_config,
-            calibration=calibration,
-            limit=limit,
-            wait=wait,
+            calibration=self.calibration,
+            limit=None if replay is None else replay.worker_limit,
+            wait=None if replay is None else replay.worker_wait,
             keep_history=replay is not None,
             start_method=config.worker_start_method,
             emit_period_s=config.worker_emit_period_s,
             min_emit_period_s=config.worker_min_emit_period_s,
         ).start()
-
-    def _worker_ready(self, key) -> None:
-        """A replay's worker is ready: the clock runs once every vehicle's is (held until then)."""
-        replay = self.replay
-        if replay is None:
-            return
-        self._ready_workers.add(key)
-        if self._ready_workers >= {None, *replay.other_histories}:
-            replay.clock.release()
-
-    # -- the other vehicles ------------------------------------------------------------------------
-    def _add_other(self, key: tuple[int, int], feed, history: SampleHistory) -> OtherVehicle:
-        """Another vehicle's publisher (its worker starts with the primary's, or at once when live)."""
-        publisher = Publisher(
-            feed,
-            None,
-            rocket_axis_b=self.config.rocket_axis_b,
-            vehicle=key,
-            reference_pad=lambda: self.publisher.pad,
-        )
-        if self.publisher.hub is not None:
-            publisher.attach_hub(self.publisher.hub)
-        if self.scene is not None:
-            publisher.scene = self._companion(key)
-        other = OtherVehicle(key, feed, history, publisher)
-        self.others = {**self.others, key: other}  # replaced whole: readers iterate without a lock
-        return other
-
-    def _companion(self, key: tuple[int, int]):
-        """The scene's rocket for another vehicle (None when the scene has none)."""
-        make = getattr(self.scene, "companion", None)
-        return None if make is None else make(key, vehicle_label(key))
-
-    def _adopt_vehicles(self) -> None:
-        """Live: each vehicle the dispatcher started feeding gets its estimator (housekeeping)."""
-        for key, feed in list(self.ingest.others.items()):
-            if key not in self.others and feed.history is not None:
-                other = self._add_other(key, feed, feed.history)
-                other.worker = self._make_worker(other.history, other.publisher, key)
-
-    def _stop_others(self) -> None:
-        for other in list(self.others.values()):
-            other.stop()
-            if self.scene is not None and hasattr(self.scene, "remove_companion"):
-                self.scene.remove_companion(other.key)
-        self.others = {}
-        if self.scene is not None and hasattr(self.scene, "set_label"):
-            self.scene.set_label("")
-
-    def _label_rockets(self) -> None:
-        """With other vehicles in the view, the primary's rocket is named too (housekeeping)."""
-        if self.others and self.scene is not None and hasattr(self.scene, "set_label"):
-            self.scene.set_label(vehicle_label(self.ingest.decoder.vehicle))
+        if replay is not None:
+            replay.start()
 
     def open_replay(self, path: Path) -> dict:
         """Replay another file (the library's "Replay"): the replay clock, the estimator, the
@@ -317,8 +241,8 @@ class Station:
         with self._switching:
             self.replay.stop()
             self.worker.stop()
-            self._stop_others()
             self.ingest.stop(drain_s=0.0)
+            self.others.stop()
             self.replay_file = Path(path)
             self.ingest = Ingest(
                 live=False,
@@ -330,6 +254,7 @@ class Station:
             self._make_replay(data, speed=1.0, paused=True)
             self.ingest.start()
             self._start_worker()
+            self.others.start_workers()
         return self._after_control()
 
     def set_calibration(self, path: Path) -> None:
@@ -361,10 +286,9 @@ class Station:
                     self._update_library(status="complete")
         if self.worker is not None:
             self.worker.stop()
-        for other in list(self.others.values()):
-            other.stop()
         if self.ingest.forwarder is not None:
             self.ingest.forwarder.close()
+        self.others.stop()
         if self.library is not None:
             self.library.close()
 
@@ -387,11 +311,8 @@ class Station:
         while not self._stopping.wait(0.2):
             with self._switching:
                 self.publisher.link_brief = self.ingest.link_summary(self._source_statuses())
-                if self.replay is None and self.worker is not None:
-                    self._adopt_vehicles()
-                for other in list(self.others.values()):
-                    other.publisher.link_brief = self.publisher.link_brief
-                self._label_rockets()
+                if self.worker is not None:
+                    self.others.housekeeping(self.ingest, self.publisher.link_brief)
                 if self.replay is not None and self.publisher.hub is not None:
                     self.replay.check_clock()
                     self.publisher.hub.publish(replay_frame(self.replay.snapshot()))
@@ -419,13 +340,9 @@ class Station:
 
     def _after_seek(self, samples_before_cursor: int) -> None:
         self.ingest.restart_decoding()
+        self.others.seek(self.replay.clock.cursor_s)
         if self.worker is not None:
             self.worker.seek(samples_before_cursor)
-        cursor = self.replay.clock.cursor_s
-        for other in list(self.others.values()):
-            if other.worker is not None:
-                other.worker.seek(other.history.count_until(cursor))
-            other.publisher.publish_history()
         self.publisher.publish_history()
 
     def _headless_ready(self) -> None:
@@ -497,19 +414,7 @@ class Station:
                 "others_total": link["others"],
             },
             "vehicles": self._vehicle_rows(),
-            "vehicle_limit": {
-                "max": MAX_VEHICLES,
-                "refused": [
-                    {"system_id": k[0], "component_id": k[1], "messages": n}
-                    for k, n in ingest.refused.items()
-                ],
-                "message": None
-                if not ingest.refused
-                else (
-                    f"{len(ingest.refused)} more vehicle(s) send IMU beyond the {MAX_VEHICLES} estimated "
-                    f"at once: {', '.join(vehicle_label(k) for k in ingest.refused)} not estimated"
-                ),
-            },
+            "vehicle_limit": vehicle_limit(ingest),
             "input_check": ingest.check.verdict(),
             "sanity": ingest.screen.counts.to_dict() | {"held": ingest.screen.held()},
             "phase": None if state is None else str(state.phase),
@@ -533,27 +438,39 @@ class Station:
     def _vehicle_rows(self) -> list[dict]:
         """``/api/status`` ``vehicles[]``: the primary (once known), then the others."""
         ingest = self.ingest
-        rows = []
-        if ingest.decoder.vehicle is not None:
-            rows.append(
+        key = ingest.decoder.vehicle
+        primary = (
+            []
+            if key is None
+            else [
                 vehicle_status(
-                    ingest.decoder.vehicle,
+                    key,
                     primary=True,
                     feed=ingest,
                     publisher=self.publisher,
                     worker=self.worker,
                     samples=len(self.history),
                 )
-            )
-        for other in list(self.others.values()):
-            rows.append(
-                vehicle_status(
-                    other.key,
-                    primary=False,
-                    feed=other.feed,
-                    publisher=other.publisher,
-                    worker=other.worker,
-                    samples=len(other.history),
-                )
-            )
-        return rows
+            ]
+        )
+        return primary + self.others.rows()
+
+    def _other_worker(self, history: SampleHistory, publisher: Publisher, limit, wait) -> EstimatorWorker:
+        """Another vehicle's estimator worker: the primary's settings, no calibration (a cal.json is
+        the primary's IMU's), fed by ``limit``/``wait`` (a replay's clock; None live)."""
+        config = self.config
+        return EstimatorWorker(
+            history,
+            on_state=publisher.on_state,
+            on_events=publisher.on_events,
+            on_reset=publisher.on_reset,
+            on_plot=publisher.on_plot,
+            factory=config.estimator_factory,
+            config=config.estimator_config,
+            limit=limit,
+            wait=wait,
+            keep_history=limit is not None,
+            start_method=config.worker_start_method,
+            emit_period_s=config.worker_emit_period_s,
+            min_emit_period_s=config.worker_min_emit_period_s,
+        ).start()

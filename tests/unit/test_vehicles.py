@@ -204,7 +204,7 @@ def test_the_status_lists_the_vehicles_and_says_which_are_beyond_the_limit(tmp_p
         time.sleep(0.01)
     station.ingest.stop()
     for key, feed in station.ingest.others.items():
-        station._add_other(key, feed, feed.history)
+        station.others._add(key, feed, feed.history)
     status = station.status()
     rows = status["vehicles"]
     assert [(r["system_id"], r["primary"]) for r in rows] == [(7, True), (3, False), (9, False), (4, False)]

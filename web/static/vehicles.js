@@ -1,19 +1,19 @@
 // The vehicle list: every vehicle that sends IMU, each estimated on its own (a two-stage flight's
 // booster and sustainer). The primary — the first heard — is the dashboard's; the others' frames
 // carry `vehicle` (server/README.md) and come here from app.js. Their rockets are in the 3D view,
-// each in its own colour with its name.
+// each in its own colour with its name. Loaded before app.js; it starts once the page is parsed
+// (every script run), using app.js's counters object `window.apogee`.
 "use strict";
 
 (function () {
   const $ = (id) => document.getElementById(id);
-  const stats = window.apogee || {};
+  let stats = {};
   const COLORS = ["#eb5014", "#00a096", "#28aa28", "#c8aa00"]; // web/scene.py: ROCKET_COLOR, COMPANION_COLORS
   const frames = new Map(); // "2/1" → the newest state frame of that vehicle
   const events = new Map(); // "2/1" → its events
   let rows = []; // /api/status vehicles[]
   let limit = null;
   let dirty = false;
-  stats.vehicles = { rows, frames: 0, list: [] };
 
   const keyOf = (v) => `${v.system_id}/${v.component_id}`;
   const fmt = (x, digits) => (x === null || x === undefined || !Number.isFinite(x) ? "–" : x.toFixed(digits));
@@ -24,6 +24,7 @@
   }
 
   function frame(m) {
+    if (!stats.vehicles) return; // (not started: the page is still being parsed)
     const key = keyOf(m.vehicle);
     if (m.type === "state") {
       frames.set(key, m);
@@ -33,6 +34,7 @@
   }
 
   function status(s) {
+    if (!stats.vehicles) return;
     rows = Array.isArray(s.vehicles) ? s.vehicles : [];
     limit = s.vehicle_limit || null;
     stats.vehicles.rows = rows;
@@ -99,6 +101,11 @@
     if (refused) setText(p, refused);
   }
 
-  setInterval(() => { dirty = true; draw(); }, 500); // the primary's numbers move without a message here
+  function start() {
+    stats = window.apogee;
+    stats.vehicles = { rows, frames: 0, list: [] };
+    setInterval(() => { dirty = true; draw(); }, 500); // the primary's numbers move without a message here
+  }
+  document.addEventListener("DOMContentLoaded", start);
   window.apogeeVehicles = { frame, status };
 })();

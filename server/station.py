@@ -9,7 +9,9 @@
 * :class:`~server.replay_control.ReplayControl` (replays only) — the tlog, the replay clock and
   its feeder in place of the sources, the events of the headless estimate to jump to;
 * the flight library row, the active calibration, and a housekeeping thread (link summary,
-  replay frames at 5 Hz, the library row at 1 Hz).
+  replay frames at 5 Hz, the library row at 1 Hz);
+* the other vehicles (:class:`~server.vehicles.OtherVehicles`): each vehicle after the first that
+  sends IMU, with its own worker and publisher (``docs/vehicles.md``).
 
 ``start()``, then the HTTP API (``server/api``) drives it through the methods below; ``stop()``
 closes everything.
@@ -32,6 +34,7 @@ from server.publish import Publisher
 from server.recorder import Recorder, default_flights_dir, session_path
 from server.replay_control import ReplayControl, ReplayData
 from server.sources import Forwarder, parse_conn
+from server.vehicles import OtherVehicles, vehicle_limit, vehicle_status
 from server.worker import DEFAULT_FACTORY, EstimatorWorker, SampleHistory
 
 __all__ = ["ReplayData", "Station", "StationConfig", "load_calibration"]
@@ -118,13 +121,19 @@ class Station:
         """Held while :meth:`open_replay` swaps the parts (the housekeeping waits)."""
         self._housekeeping: threading.Thread | None = None
         self._started = False
+        self.others = OtherVehicles(
+            self._other_worker, lambda: self.publisher.pad, rocket_axis_b=config.rocket_axis_b
+        )
+        """The vehicles after the first (primary) that send IMU, each estimated on its own."""
 
     # -- wiring ----------------------------------------------------------------------------------
     def attach_hub(self, hub) -> None:
         self.publisher.attach_hub(hub)
+        self.others.attach_hub(hub)
 
     def attach_scene(self, scene) -> None:
         self.publisher.scene = scene
+        self.others.attach_scene(scene)
 
     # -- the parts, by the names the API and the tests use ----------------------------------------
     @property
@@ -182,6 +191,7 @@ class Station:
         )
         self._housekeeping.start()
         self._start_worker()
+        self.others.start_workers()
         return self
 
     def _make_replay(self, data: ReplayData, *, speed: float | str, paused: bool) -> None:
@@ -195,6 +205,7 @@ class Station:
             on_headless=self._headless_ready,
         )
         self.publisher.replay = self.replay
+        self.others.from_replay(self.ingest, self.replay)
 
     def _start_worker(self) -> None:
         """The estimator worker over the station's samples (and, replaying, the replay started)."""
@@ -250,6 +261,7 @@ class Station:
             self.checkpoints.stop()
             self.worker.stop()
             self.ingest.stop(drain_s=0.0)
+            self.others.stop()
             self.replay_file = Path(path)
             self.ingest = Ingest(
                 live=False,
@@ -261,6 +273,7 @@ class Station:
             self._make_replay(data, speed=1.0, paused=True)
             self.ingest.start()
             self._start_worker()
+            self.others.start_workers()
         return self._after_control()
 
     def set_calibration(self, path: Path) -> None:
@@ -296,6 +309,7 @@ class Station:
             self.worker.stop()
         if self.ingest.forwarder is not None:
             self.ingest.forwarder.close()
+        self.others.stop()
         if self.library is not None:
             self.library.close()
 
@@ -322,6 +336,8 @@ class Station:
         while not self._stopping.wait(0.2):
             with self._switching:
                 self.publisher.link_brief = self.ingest.link_summary(self._source_statuses())
+                if self.worker is not None:
+                    self.others.housekeeping(self.ingest, self.publisher.link_brief)
                 if self.replay is not None and self.publisher.hub is not None:
                     self.replay.check_clock()
                     self.publisher.hub.publish(replay_frame(self.replay.snapshot()))
@@ -349,6 +365,7 @@ class Station:
 
     def _after_seek(self, samples_before_cursor: int) -> None:
         self.ingest.restart_decoding()
+        self.others.seek(self.replay.clock.cursor_s)
         if self.worker is not None:
             self.worker.seek(samples_before_cursor)
         if self.publisher.history.source != "headless":  # the whole file's: the same after a seek
@@ -422,6 +439,9 @@ class Station:
                 ],
                 "others_total": link["others"],
             },
+            "vehicles": self._vehicle_rows(),
+            "vehicle_limit": vehicle_limit(ingest),
+            "input_check": ingest.check.verdict(),
             "sanity": ingest.screen.counts.to_dict() | {"held": ingest.screen.held()},
             "phase": None if state is None else str(state.phase),
             "time_s": None if state is None else state.time_s,
@@ -443,3 +463,43 @@ class Station:
             "max_altitude_m": self.publisher.max_altitude_m,
             "mqtt": self.publisher.output_status("mqtt"),
         }
+
+    def _vehicle_rows(self) -> list[dict]:
+        """``/api/status`` ``vehicles[]``: the primary (once known), then the others."""
+        ingest = self.ingest
+        key = ingest.decoder.vehicle
+        primary = (
+            []
+            if key is None
+            else [
+                vehicle_status(
+                    key,
+                    primary=True,
+                    feed=ingest,
+                    publisher=self.publisher,
+                    worker=self.worker,
+                    samples=len(self.history),
+                )
+            ]
+        )
+        return primary + self.others.rows()
+
+    def _other_worker(self, history: SampleHistory, publisher: Publisher, limit, wait) -> EstimatorWorker:
+        """Another vehicle's estimator worker: the primary's settings, no calibration (a cal.json is
+        the primary's IMU's), fed by ``limit``/``wait`` (a replay's clock; None live)."""
+        config = self.config
+        return EstimatorWorker(
+            history,
+            on_state=publisher.on_state,
+            on_events=publisher.on_events,
+            on_reset=publisher.on_reset,
+            on_plot=publisher.on_plot,
+            factory=config.estimator_factory,
+            config=config.estimator_config,
+            limit=limit,
+            wait=wait,
+            keep_history=limit is not None,
+            start_method=config.worker_start_method,
+            emit_period_s=config.worker_emit_period_s,
+            min_emit_period_s=config.worker_min_emit_period_s,
+        ).start()

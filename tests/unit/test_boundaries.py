@@ -193,3 +193,13 @@ def test_the_checks_catch_a_circle_and_a_private_import(tmp_path: Path) -> None:
     edges = import_edges(modules)
     assert import_cycles(edges) == [["estimator.first_order", "estimator.run"]]
     assert private_imports(edges) == ["estimator.first_order:1 imports estimator.run._helper"]
+
+
+def test_test_modules_have_unique_names() -> None:
+    """pytest imports test modules by their basename (no packages under tests/): two files of one
+    name in different folders stop the whole collection ("import file mismatch")."""
+    tests = Path(__file__).resolve().parents[1]
+    names: dict[str, list[str]] = {}
+    for path in tests.rglob("test_*.py"):
+        names.setdefault(path.name, []).append(str(path.relative_to(tests)))
+    assert not {n: p for n, p in names.items() if len(p) > 1}

@@ -5,9 +5,10 @@ our own simulated rocket (400 Hz, MAV_TYPE_ROCKET), each compared with what pyma
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
-from conftest import SHARED_DATA, TEST_DATA
 from pymavlink import mavutil
 
 from estimator.samples import ImuSample
@@ -15,6 +16,9 @@ from replay.mavio.decode import Decoder
 from replay.mavio.input_check import MIN_IMU_RATE_HZ, NOT_ROCKET_TYPES, RATE_WINDOW, InputCheck, type_name
 from replay.mavio.tlog import read_tlog
 
+REPO = Path(__file__).resolve().parents[2]
+TEST_DATA = REPO / "tests" / "data"
+SHARED_DATA = REPO.parent / "shared" / "data"  # the real-data folder beside the checkout, if present
 DRONEKIT = TEST_DATA / "tlog" / "dronekit_flight_cut.tlog"
 VTOL = SHARED_DATA / "real" / "tlog" / "uavlogviewer_vtol.tlog"
 

@@ -76,15 +76,22 @@ def payload_columns(data: np.ndarray, index: FrameIndex, name: str) -> np.ndarra
     size = dtype.itemsize
     start = index.payload_start
     length = np.minimum(index.payload_end - start, size)
-    raw = np.zeros((len(start), size), dtype=np.uint8)
     whole = start + size <= len(data)
-    if np.any(whole):  # one row copy per frame: windows of `size` bytes at each payload
-        raw[whole] = np.lib.stride_tricks.sliding_window_view(data, size)[start[whole]]
+    windows = np.lib.stride_tricks.sliding_window_view(data, size) if len(data) >= size else None
+    if windows is not None and whole.all():  # one row copy per frame: the `size` bytes at each payload
+        raw = windows[start]
+    else:
+        raw = np.zeros((len(start), size), dtype=np.uint8)
+        if np.any(whole):
+            raw[whole] = windows[start[whole]]
     for k in np.flatnonzero(~whole).tolist():  # a payload near the end of the file
         raw[k, : length[k]] = data[start[k] : start[k] + length[k]]
-    short = np.flatnonzero(length < size)  # the bytes after a short payload are its CRC: zero them
-    if len(short):
-        raw[short] *= np.arange(size) < length[short, None]
+    # the bytes after a short payload (MAVLink 2 drops trailing zeros) are its CRC: zero them, one
+    # payload length at a time (a few lengths; a mask over all rows was 3 copies of the payloads)
+    short = length < size
+    if np.any(short):
+        for n in np.unique(length[short]).tolist():
+            raw[np.flatnonzero(length == n), n:] = 0
     return raw.view(dtype).ravel()
 
 

@@ -634,17 +634,20 @@ def read_sensor_log(
             st.other_senders += count
     st.not_sensor += counts.get(vehicle, 0) - sum(len(p) for (s, _), (p, _) in groups.items() if s == vehicle)
 
-    imu_t, accel, gyro, mag, imu_order = _bulk_imu(groups, vehicle, imu, st)
+    # the rules on the times alone (rows: the kept samples of the IMU stream), the readings
+    # gathered once at the end: a 1 kHz log's columns are 100 MB, copied at every rule before
+    imu_t, imu_order, rows, imu_columns = _bulk_imu(groups, vehicle, imu, st)
     keep = _not_forged(imu_t, st)
-    imu_t, accel, gyro, mag, imu_order = (a[keep] for a in (imu_t, accel, gyro, mag, imu_order))
+    imu_t, imu_order, rows = imu_t[keep], imu_order[keep], rows[keep]
     window = _boot_window(imu_t, imu_order, boot, st)
     inside = (imu_order >= window[0]) & (imu_order < window[1])
     st.other_boot += int(np.count_nonzero(~inside))
-    imu_t, accel, gyro, mag, imu_order = (a[inside] for a in (imu_t, accel, gyro, mag, imu_order))
+    imu_t, imu_order, rows = imu_t[inside], imu_order[inside], rows[inside]
     keep = _increasing(imu_t)
     st.out_of_order += int(np.count_nonzero(~keep))
     st.imu = int(np.count_nonzero(keep))
-    imu_t, accel, gyro, mag, imu_order = (a[keep] for a in (imu_t, accel, gyro, mag, imu_order))
+    imu_t, imu_order, rows = imu_t[keep], imu_order[keep], rows[keep]
+    accel, gyro, mag = imu_columns(rows)
     gps = _bulk_gps(groups, vehicle, imu_t, imu_order, window, st)
     baro_arr, _ = _columns(groups, vehicle, "SCALED_PRESSURE", window, st)
     baro_t = baro_arr["time_boot_ms"].astype(np.float64) * 1e-3
@@ -671,8 +674,9 @@ def read_sensor_log(
 
 
 def _bulk_imu(groups, vehicle, imu_only: str | None, st: DecodeStats):
-    """The best IMU stream of the vehicle → (time_s, accel, gyro, mag, file-order index); mag in
-    gauss from HIGHRES_IMU rows that mark it updated (fields_updated 0x1C0), NaN otherwise."""
+    """The best IMU stream of the vehicle → (time_s, file-order index, rows, columns) of its
+    complete, finite samples, where ``columns(rows)`` gives (accel, gyro, mag) of those rows;
+    mag in gauss from HIGHRES_IMU rows that mark it updated (fields_updated 0x1C0), NaN otherwise."""
     candidates = []  # (rank, name, instance, array, order)
     for name in IMU_TYPES:
         if imu_only is not None and name != imu_only:
@@ -692,34 +696,48 @@ def _bulk_imu(groups, vehicle, imu_only: str | None, st: DecodeStats):
                 ((_IMU_RANK[name], _SCALED_INSTANCE[name]), name, _SCALED_INSTANCE[name], arr, order)
             )
     if not candidates:
-        return np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, dtype=np.int64)
+        nothing = np.zeros(0, dtype=np.int64)
+
+        def no_columns(rows: np.ndarray):
+            return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3))
+
+        return np.zeros(0), nothing, nothing, no_columns
     candidates.sort(key=lambda c: c[0])
     _, name, instance, arr, order = candidates[0]
     st.imu_not_selected += sum(len(c[3]) for c in candidates[1:])
     st.imu_source = f"{name} id {instance}"
-    acc = np.stack((arr["xacc"], arr["yacc"], arr["zacc"]), axis=1).astype(np.float64)
-    gyro = np.stack((arr["xgyro"], arr["ygyro"], arr["zgyro"]), axis=1).astype(np.float64)
-    mag = np.full((len(arr), 3), np.nan)
     if name == "HIGHRES_IMU":
         t = arr["time_usec"].astype(np.float64) * 1e-6
         fu = arr["fields_updated"].astype(np.int64)
         full = ((fu & 0x3F) == 0x3F) | (fu == 0)
         st.imu_partial_update += int(np.count_nonzero(~full))
-        has_mag = (fu & HIGHRES_IMU_MAG) == HIGHRES_IMU_MAG
-        mag[has_mag] = np.stack((arr["xmag"], arr["ymag"], arr["zmag"]), axis=1)[has_mag]
     else:
         t = (
             (arr["time_usec"].astype(np.float64) * 1e-6)
             if name == "RAW_IMU"
             else (arr["time_boot_ms"].astype(np.float64) * 1e-3)
         )
-        acc *= MG_TO_MPS2
-        gyro *= _MRAD
         full = np.ones(len(t), dtype=bool)
-    finite = np.all(np.isfinite(acc), axis=1) & np.all(np.isfinite(gyro), axis=1)
+    finite = np.ones(len(t), dtype=bool)  # (the float fields' finiteness is the scaled values')
+    for axis_field in ("xacc", "yacc", "zacc", "xgyro", "ygyro", "zgyro"):
+        finite &= np.isfinite(arr[axis_field])
     st.non_finite += int(np.count_nonzero(full & ~finite))
-    ok = full & finite
-    return t[ok], acc[ok], gyro[ok], mag[ok], order[ok]
+    ok = np.flatnonzero(full & finite)
+
+    def columns(rows: np.ndarray):
+        sel = arr[ok[rows]]
+        acc = np.stack((sel["xacc"], sel["yacc"], sel["zacc"]), axis=1).astype(np.float64)
+        gyro = np.stack((sel["xgyro"], sel["ygyro"], sel["zgyro"]), axis=1).astype(np.float64)
+        mag = np.full((len(sel), 3), np.nan)
+        if name == "HIGHRES_IMU":
+            has_mag = (sel["fields_updated"].astype(np.int64) & HIGHRES_IMU_MAG) == HIGHRES_IMU_MAG
+            mag[has_mag] = np.stack((sel["xmag"], sel["ymag"], sel["zmag"]), axis=1)[has_mag]
+        else:
+            acc *= MG_TO_MPS2
+            gyro *= _MRAD
+        return acc, gyro, mag
+
+    return t[ok], order[ok], np.arange(len(ok)), columns
 
 
 def _bulk_gps(groups, vehicle, imu_t, imu_order, window, st: DecodeStats) -> dict[str, np.ndarray]:
@@ -819,7 +837,7 @@ def read_vehicle_attitude(
         path, {*_SENSOR_TYPES, "ATTITUDE", "ATTITUDE_QUATERNION"}, False, st
     )
     vehicle = _pick_vehicle(first_imu, first_sensor, system_id, component_id, groups)
-    imu_t, _, _, _, imu_order = _bulk_imu(groups, vehicle, None, st)
+    imu_t, imu_order, _, _ = _bulk_imu(groups, vehicle, None, st)
     window = _boot_window(imu_t, imu_order, boot, st)
     quat, _ = _columns(groups, vehicle, "ATTITUDE_QUATERNION", window)
     if len(quat):

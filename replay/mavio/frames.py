@@ -23,6 +23,7 @@ How (the rules of the per-record reader it replaced, to the byte):
 
 from __future__ import annotations
 
+import array
 import struct
 from dataclasses import dataclass, field
 
@@ -282,12 +283,11 @@ class _Candidates:
         self.status = np.full(len(pos), -1, dtype=np.int8)
         """Per candidate: -1 not computed, 0 bad CRC, 1 good CRC."""
         self._buf = buf
-        self.pos_list = pos.tolist()
 
     def index_of(self, offset: int) -> int:
         """The candidate at ``offset``, or -1."""
         i = int(np.searchsorted(self.pos, offset))
-        return i if i < len(self.pos) and self.pos_list[i] == offset else -1
+        return i if i < len(self.pos) and int(self.pos[i]) == offset else -1
 
     def check(self, idx: np.ndarray) -> np.ndarray:
         """CRC-good flags of the (known, structurally ok) candidates ``idx``, computed once each."""
@@ -341,8 +341,9 @@ def index_frames(data: bytes | memoryview | np.ndarray, stats: TlogStats | None 
         return _frame_index(buf, [], [])
     cand = _Candidates(buf)
     clock = RecordClock()
-    nxt = cand.next.tolist()
-    structural = cand.known.tolist()
+    # per candidate, for the Python walk along the chain: 8 and 1 bytes each (lists: 36 and 8)
+    nxt = array.array("q", cand.next.astype(np.int64).tobytes())
+    structural = cand.known.tobytes()
     parts: list[np.ndarray] = []
     stamps: list[np.ndarray] = []
     pos = 0
@@ -434,8 +435,9 @@ def _resync(cand: _Candidates, pos: int) -> int:
     skip = pos + 8
     start = int(np.searchsorted(cand.pos, pos))
     while start < len(known):
-        for i in (start + np.flatnonzero(known[start : start + 64])).tolist():
-            if cand.pos_list[i] != skip and cand.good(i):
+        idx = start + np.flatnonzero(known[start : start + 64])
+        for i, at in zip(idx.tolist(), cand.pos[idx].tolist(), strict=True):
+            if at != skip and cand.good(i):
                 return i
         start += 64
     return -1

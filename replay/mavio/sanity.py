@@ -199,14 +199,19 @@ def ahead_of_clock(
         steps = sliding_window_view(np.diff(t)[:-1], window - 1)  # their intervals
         # times in order (a recording's usual case): an odd window's median is its middle time
         middle = window % 2 == 1 and bool(np.all(t[1:] >= t[:-1]))
+        half = window // 2
+        med = np.empty(len(past))
         for start in range(0, len(past), 8192):  # in chunks: a median over a view copies (4 MB)
             stop = min(start + 8192, len(past))
-            half = window // 2
-            med = t[start + half : stop + half] if middle else np.median(past[start:stop], axis=1)
-            dt = np.maximum(np.median(steps[start:stop], axis=1), 0.0)
-            limit[window + start : window + stop] = (
-                med + 0.5 * (window - 1) * dt + ahead_s + SLACK_INTERVALS * dt
-            )
+            med[start:stop] = t[start + half : stop + half] if middle else np.median(past[start:stop], axis=1)
+        # Δ ≥ 0, so med + ahead_s never exceeds the limit (in floating point too: rounding is
+        # monotonic): the interval medians are needed only for the samples past it, a few
+        limit[window:] = med + ahead_s
+        rows = np.flatnonzero(t[window:] > limit[window:])
+        for start in range(0, len(rows), 8192):
+            j = rows[start : start + 8192]
+            dt = np.maximum(np.median(steps[j], axis=1), 0.0)
+            limit[window + j] = med[j] + 0.5 * (window - 1) * dt + ahead_s + SLACK_INTERVALS * dt
     ahead = np.flatnonzero(t > limit)
     for i in ahead.tolist():  # few: each is a gap or a forgery
         nxt = t[i + 1 : i + 1 + confirm]

@@ -111,7 +111,8 @@ def _exact_digits(a: float, p: int) -> tuple[int, int, bool, int]:
     ``m``, ``1 ≤ s ≤ 63``), ``N`` = ``m · 10^k >> s`` rounded (``k = p - 1 - X`` in 0..19), and
     ``N · 10^-k`` reads back as ``a`` when its distance to ``a``, ``d · 2^-s / 10^k``, is below
     half the spacing ``2^-s`` of the doubles there: ``2d < 10^k`` (``=`` too for an even ``m``).
-    ``status`` 1 when decided, 0 outside those ranges, :data:`_TIE` on an exact tie."""
+    ``status`` 1 when decided, 0 outside those ranges, :data:`_TIE` on an exact tie (for a whole
+    number ``a ≥ 10^p`` that is all it tells)."""
     f, ex = math.frexp(a)
     s = 53 - ex
     if s < 1 or s > 63:
@@ -126,6 +127,9 @@ def _exact_digits(a: float, p: int) -> tuple[int, int, bool, int]:
     one = np.uint64(1)
     for _ in range(3):
         k = p - 1 - e
+        if k < 0 and -k <= 17 and a < 9.2e18 and a == math.floor(a):  # a whole number: a tie?
+            r = np.int64(a) % _POW10_INT[-k]
+            return 0, 0, False, _TIE if r * 2 == _POW10_INT[-k] else 0
         if k < 0 or k > 19:
             return 0, 0, False, 0
         ten_k = _POW10_U64[k]
@@ -155,12 +159,23 @@ def _exact_digits(a: float, p: int) -> tuple[int, int, bool, int]:
 def _shortest_digits(a: float) -> tuple[int, int, int, bool]:
     """(N, X, P, ok): the fewest digits ``P`` whose nearest decimal ``N · 10^(X-P+1)`` reads back
     as ``a`` > 0 (Python's ``repr``); a binary search, as ``P`` digits reading back means ``P+1``
-    do. ``ok`` False when undecided, or for a power of two (its lower spacing is half its upper).
+    do (not for a power of two, whose lower spacing is half its upper: below). ``ok`` False when
+    undecided.
 
     A tie at ``P`` ≤ 15 digits (``a`` is a decimal of ``P + 1`` digits ending in 5) does not read
     back: both neighbours are half a unit of the ``P``-th digit away, more than 2^-53 · 10 · |a|."""
     f, _ = math.frexp(a)
     if f == 0.5:
+        # a power of two: its exact decimal, when it has at most 15 digits (0.0625, 1024.0), as
+        # no decimal of fewer digits is within 10^(X-14) > 2^-52 |a| of it; else undecided
+        for p in range(1, 16):
+            n, x, ok = _nearest_digits(a, p)
+            m = x - p + 1
+            if ok and -22 <= m <= 22:
+                if (n * _POW10[m] if m >= 0 else n / _POW10[-m]) == a:  # an exact read-back
+                    return n, x, p, True
+            elif _exact_digits(a, p)[3] != _TIE:  # a tie does not read back (as below)
+                return 0, 0, 0, False
         return 0, 0, 0, False
     lo, hi = 1, 17
     best_n, best_x, best_p = 0, 0, 0
@@ -432,10 +447,12 @@ class CsvBlock:
             _python_text(float(numbers[k // f, k % f]), self.float_kinds[k % f])
             for k in hard[:n_hard].tolist()
         ]
-        parts = out[:size].tobytes().split(b"\0")
-        pieces = [parts[0]]
-        for fix, part in zip(fixes, parts[1:], strict=True):
-            pieces += [fix, part]
+        text = memoryview(out)
+        pieces, prev = [], 0
+        for at, fix in zip(np.flatnonzero(out[:size] == _HARD).tolist(), fixes, strict=True):
+            pieces += [text[prev:at], fix]
+            prev = at + 1
+        pieces.append(text[prev:size])
         return b"".join(pieces)
 
 

@@ -58,7 +58,8 @@ def test_g_format_is_pythons(digits):
 
 def test_repr_is_pythons():
     """The shortest round-trip digits, 1 to 17 of them (16 and 17 in exact integers): vehicle times
-    in µs and ms, a 400 Hz clock, random magnitudes, random bit patterns, and the edges."""
+    in µs and ms, a 400 Hz clock, random magnitudes, random bit patterns, whole numbers, powers
+    of two, and the edges."""
     rng = np.random.default_rng(17)
     n = 60_000
     mantissas = rng.integers(1, 2**52, n, dtype=np.int64) | (1 << 52)
@@ -70,6 +71,8 @@ def test_repr_is_pythons():
             mantissas.astype(np.float64) * 2.0 ** rng.integers(-75, 20, n).astype(np.float64),
             np.frombuffer(rng.integers(0, 2**63, n, dtype=np.int64).tobytes(), dtype=np.float64),
             -_hard_values(rng, 2_000),
+            np.arange(5_000) * 5.0,  # whole numbers with a tie at fewer digits: 15.0, 125.0
+            2.0 ** np.arange(-60.0, 70.0),
         ]
     )
     assert csv_rows([values], [REPR]) == _python_rows([values], [REPR])

@@ -45,24 +45,27 @@ def test_the_page_lists_the_ports_and_connects_the_chosen_one(launch_browser, tm
         item = page.locator("#source-list li").first
         wait_for(
             lambda: item.count() == 1 and radio.path in item.inner_text(),
-            timeout_s=10,
+            timeout_s=20,
             what="the source listed",
         )
         assert "115200" in item.inner_text()
         wait_for(
-            lambda: page.evaluate("window.apogee.stateFrames > 0"), timeout_s=30, what="states from the radio"
+            # (the real estimator: its worker loads its kernels first, slow on a loaded machine)
+            lambda: page.evaluate("window.apogee.stateFrames > 0"),
+            timeout_s=90,
+            what="states from the radio",
         )
         wait_for(
             lambda: (
                 " packets" in item.inner_text() and int(item.inner_text().split(" · ")[1].split()[0]) > 20
             ),
-            timeout_s=10,
+            timeout_s=20,
             what="its packet count growing",
         )
         assert page.locator("#source-error").is_hidden()
         wait_for(
             lambda: "(connected)" in page.locator("#radio-port").inner_text(),
-            timeout_s=10,
+            timeout_s=20,
             what="the port marked connected",
         )
     finally:

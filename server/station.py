@@ -114,6 +114,8 @@ class Station:
         self.started_utc = utc_now()
         self.worker: EstimatorWorker | None = None
         self.checkpoints: CheckpointRunner | None = None
+        self.other_checkpoints: list[CheckpointRunner] = []
+        """The other vehicles' checkpoint runners (a replay's: fast seeks for each vehicle)."""
         """A replay's checkpoints over the whole file, made ahead of the cursor (fast seeks)."""
         self.viser_port: int | None = None
         self._stopping = threading.Event()
@@ -258,7 +260,7 @@ class Station:
         data = ReplayData.load(path)  # a bad file fails here, before anything stops
         with self._switching:
             self.replay.stop()
-            self.checkpoints.stop()
+            self._stop_runners()
             self.worker.stop()
             self.ingest.stop(drain_s=0.0)
             self.others.stop()
@@ -275,6 +277,12 @@ class Station:
             self._start_worker()
             self.others.start_workers()
         return self._after_control()
+
+    def _stop_runners(self) -> None:
+        for runner in [self.checkpoints, *self.other_checkpoints]:
+            if runner is not None:
+                runner.stop()
+        self.other_checkpoints = []
 
     def set_calibration(self, path: Path) -> None:
         """Make cal.json at ``path`` the active calibration (the estimator restarts with it)."""
@@ -303,8 +311,7 @@ class Station:
                     recorder.path.unlink(missing_ok=True)
                 else:
                     self._update_library(status="complete")
-        if self.checkpoints is not None:
-            self.checkpoints.stop()
+        self._stop_runners()
         if self.worker is not None:
             self.worker.stop()
         if self.ingest.forwarder is not None:
@@ -488,11 +495,13 @@ class Station:
         """Another vehicle's estimator worker: the primary's settings, no calibration (a cal.json is
         the primary's IMU's), fed by ``limit``/``wait`` (a replay's clock; None live)."""
         config = self.config
-        return EstimatorWorker(
+        runner: list[CheckpointRunner] = []  # a replay's (the whole file known): fast seeks
+        worker = EstimatorWorker(
             history,
             on_state=publisher.on_state,
             on_events=publisher.on_events,
             on_reset=publisher.on_reset,
+            on_ready=lambda: [r.start() for r in runner],
             on_plot=publisher.on_plot,
             factory=config.estimator_factory,
             config=config.estimator_config,
@@ -502,4 +511,16 @@ class Station:
             start_method=config.worker_start_method,
             emit_period_s=config.worker_emit_period_s,
             min_emit_period_s=config.worker_min_emit_period_s,
-        ).start()
+        )
+        if limit is not None:
+            runner.append(
+                CheckpointRunner(
+                    history,
+                    on_checkpoint=worker.store_checkpoint,
+                    factory=config.estimator_factory,
+                    config=config.estimator_config,
+                    start_method=config.worker_start_method,
+                )
+            )
+            self.other_checkpoints.extend(runner)
+        return worker.start()

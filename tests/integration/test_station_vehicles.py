@@ -85,6 +85,41 @@ def test_replay_of_booster_and_sustainer_estimates_each_on_its_own(tmp_path, fle
     assert status["events"]["apogee_m"] == pytest.approx(sustainer["apogee_m"], rel=0.05)
 
 
+def test_a_seek_in_a_two_vehicle_replay_resumes_each_vehicle_from_its_checkpoint_runner(
+    tmp_path, fleet
+) -> None:
+    """Each vehicle's estimator has a checkpoint runner (server/checkpoint_runner.py) over its own
+    samples: paused at the start, the runners fill each worker's checkpoints over the whole file,
+    and a seek far forward brings both vehicles' states at the cursor."""
+    config = StationConfig(
+        replay_file=fleet.tlog, flights_dir=tmp_path / "flights", start_paused=True, hindsight_events=False
+    )
+    with running_station(config) as gs:
+        st = gs.station
+        runners = [st.checkpoints, *st.other_checkpoints]
+        assert len(runners) == 2
+        wait_until(lambda: all(r.done for r in runners), timeout_s=120, what="both checkpoint runners done")
+        assert [r.note for r in runners] == [None, None]
+        other = st.others[(2, 1)]
+        assert other.worker.status()["checkpoints"] >= len(other.history) // 500 >= 2, (
+            "the runner's checkpoints are in the other vehicle's worker, which has run no sample yet"
+        )
+        reader = FrameReader(ws_url(gs))
+        try:
+            last_s = other.history.time_of(len(other.history) - 1)  # the booster's log ends first
+            cursor = 0.8 * last_s
+            assert httpx.post(gs.url + "api/replay/seek", json={"time_s": cursor}).status_code == 200
+            for key in (None, (2, 1)):
+                reader.wait_for(
+                    lambda f, k=key: (
+                        f["type"] == "state" and key_of(f) == k and abs(f["time_s"] - cursor) < 0.05
+                    ),
+                    timeout_s=30,
+                )
+        finally:
+            reader.close()
+
+
 @pytest.mark.slow
 def test_live_booster_and_sustainer_over_udp(tmp_path, fleet) -> None:
     sustainer, booster = fleet.flights[(1, 1)].truth.events, fleet.flights[(2, 1)].truth.events

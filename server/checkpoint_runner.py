@@ -45,7 +45,7 @@ busy by other programs a process at nice 10 gets a tenth of a core's share and w
 def runner_main(*args: Any) -> None:
     """The child: niced (:data:`NICE`) below the station's threads and its estimator worker, then the
     worker loop."""
-    with contextlib.suppress(OSError):
+    with contextlib.suppress(OSError, AttributeError):  # (no os.nice on Windows)
         os.nice(NICE)
     worker_main(*args)
 

@@ -40,7 +40,7 @@ def _worker_init() -> None:
     from server.worker import die_with_parent
 
     die_with_parent()
-    with contextlib.suppress(OSError):
+    with contextlib.suppress(OSError, AttributeError):  # (no os.nice on Windows)
         os.nice(10)  # below the station's own threads and its estimator
 
 

@@ -37,15 +37,16 @@ KINDS = ("udpin", "udpout", "tcp", "tcpin", "serial", "tlog")
 _WINDOWS_PORT = re.compile(r"^COM\d+(,|$)", re.IGNORECASE)
 _DEFAULT_BAUD = 57600
 _POLL_S = 0.2
-_CMSG_DROPS = socket.CMSG_SPACE(4)
+_LINUX = sys.platform.startswith("linux")
+_CMSG_DROPS = socket.CMSG_SPACE(4) if hasattr(socket, "CMSG_SPACE") else 0  # (not on Windows)
 RCVBUF_WANTED_BYTES = 32 * 1024 * 1024
 """Socket receive buffer asked for a UDP source. Linux charges each datagram its whole buffer
 (about 1.3 kB for a 60-byte MAVLink packet on loopback), so 32 MB hold ~25,000 datagrams: five
 seconds of a 10× replay of a 400 Hz flight. Linux's default (212,992 bytes) overflowed near 5k
 datagrams/s while the receive thread was busy (issue 14); 8 MB overflowed when the virtual
 machine was paused by its host for a second and the sender then caught up in one burst."""
-_SO_RCVBUFFORCE = getattr(socket, "SO_RCVBUFFORCE", 33 if os.uname().sysname == "Linux" else None)
-_SO_RXQ_OVFL = getattr(socket, "SO_RXQ_OVFL", 40 if os.uname().sysname == "Linux" else None)
+_SO_RCVBUFFORCE = getattr(socket, "SO_RCVBUFFORCE", 33 if _LINUX else None)
+_SO_RXQ_OVFL = getattr(socket, "SO_RXQ_OVFL", 40 if _LINUX else None)
 """Linux: each datagram read carries the socket's count of datagrams the kernel dropped."""
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import sys
 from pathlib import Path
 
 import httpx
@@ -68,7 +69,7 @@ def test_the_port_list_is_the_machines_serial_devices(tmp_path) -> None:
     with live_station(tmp_path) as gs:
         ports = httpx.get(gs.url + "api/serial/ports").json()["ports"]
     devices = {p["device"] for p in ports}
-    if os.uname().sysname == "Linux":
+    if sys.platform.startswith("linux"):
         assert all(is_serial_port(d) == os.path.realpath(d) for d in devices), ports
         usb = {f"/dev/{p.parent.name}" for p in Path("/sys/class/tty").glob("tty*/device")}
         usb = {d for d in usb if d.startswith(("/dev/ttyUSB", "/dev/ttyACM"))}

@@ -97,7 +97,7 @@ def test_the_3d_view_draws_both_rockets_side_by_side(browser, fleet_station):
         seen = []
 
         def two_rockets():
-            png = page.locator("#viser").screenshot()
+            png = page.locator("#viser").screenshot(timeout=90_000)  # (software WebGL: slow when busy)
             ours, theirs = int(rocket_mask(png).sum()), int(companion_mask(png).sum())
             seen.append((ours, theirs))
             return ours > 150 and theirs > 150 and (png, ours, theirs)

@@ -352,10 +352,12 @@ def index_frames(data: bytes | memoryview | np.ndarray, stats: TlogStats | None 
         i = cand.index_of(pos + 8)
         # in step: follow the chain of structurally sound records (up to `block` of them, a
         # length that doubles while the file is clean), then check their CRCs at once
-        chain = []
-        while i >= 0 and structural[i] and len(chain) < block:
-            chain.append(i)
+        chain: list[int] = []
+        append, left = chain.append, block
+        while i >= 0 and structural[i] and left:  # (the one Python step per frame: kept bare)
+            append(i)
             i = nxt[i]
+            left -= 1
         if chain:
             idx = np.array(chain, dtype=np.int64)
             good = cand.check(idx)

@@ -725,13 +725,15 @@ def _bulk_imu(groups, vehicle, imu_only: str | None, st: DecodeStats):
     ok = np.flatnonzero(full & finite)
 
     def columns(rows: np.ndarray):
-        sel = arr[ok[rows]]
-        acc = np.stack((sel["xacc"], sel["yacc"], sel["zacc"]), axis=1).astype(np.float64)
-        gyro = np.stack((sel["xgyro"], sel["ygyro"], sel["zgyro"]), axis=1).astype(np.float64)
-        mag = np.full((len(sel), 3), np.nan)
+        at = ok[rows]
+        acc, gyro, mag = np.empty((len(at), 3)), np.empty((len(at), 3)), np.full((len(at), 3), np.nan)
+        for c, axis in enumerate("xyz"):  # each field gathered straight into its float64 column
+            acc[:, c] = arr[axis + "acc"][at]
+            gyro[:, c] = arr[axis + "gyro"][at]
         if name == "HIGHRES_IMU":
-            has_mag = (sel["fields_updated"].astype(np.int64) & HIGHRES_IMU_MAG) == HIGHRES_IMU_MAG
-            mag[has_mag] = np.stack((sel["xmag"], sel["ymag"], sel["zmag"]), axis=1)[has_mag]
+            has_mag = (arr["fields_updated"][at].astype(np.int64) & HIGHRES_IMU_MAG) == HIGHRES_IMU_MAG
+            for c, axis in enumerate("xyz"):
+                mag[has_mag, c] = arr[axis + "mag"][at[has_mag]]
         else:
             acc *= MG_TO_MPS2
             gyro *= _MRAD

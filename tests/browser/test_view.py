@@ -15,7 +15,6 @@ from test_dashboard import post, status, text
 
 pytestmark = pytest.mark.browser
 
-PAD_S = 15.0
 """The simulated flight's time on the pad (browser_util.simulated_tlog)."""
 SHOWN = ("#v-altitude", "#v-vspeed", "#v-tilt", "#phase")
 
@@ -32,6 +31,7 @@ def station_and_view(tmp_path_factory):
             cwd=work,
         )
         assert station is not None
+        station.liftoff_s = json.loads((work / "truth.events.json").read_text())["liftoff_s"]
         view = start_station(["view", "--mqtt", broker.url + "/club"], cwd=work)
         assert view is not None
         try:
@@ -57,7 +57,7 @@ def test_view_shows_the_stations_state_and_its_3d_view(browser, station_and_view
     station_page = open_dashboard(browser, station)
     view_page = open_dashboard(browser, view)
     try:
-        post(station, "/api/replay/seek", {"time_s": PAD_S + 2.0})  # 2 s after liftoff
+        post(station, "/api/replay/seek", {"time_s": station.liftoff_s + 2.0})  # 2 s after liftoff
         post(station, "/api/replay/play")
 
         def in_flight() -> bool:  # the first states after a seek can be the pad's or the boost's first metres

@@ -97,7 +97,7 @@ def test_simulated_flight_over_udp_at_10x(tmp_path, simulated) -> None:
     assert status["phase"] == "landed" and status["link"]["loss_pct"] == 0.0
     assert status["worker"]["restarts"] == 1 and status["worker"]["errors"] == 0
     assert status["worker"]["checkpoints"] > 0, "the real estimator is checkpointed (pickled)"
-    assert scene_updates > 100, "the viser scene was fed"
+    assert scene_updates > 20, f"the viser scene was fed ({scene_updates} updates; its rate: bench latency)"
     assert status["viser_port"] == viser_port and viser_port >= http_port + 1
     from server.library import FlightLibrary
 

@@ -3,7 +3,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint bench system-deps clean
+.PHONY: demo test warm lint bench system-deps clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || python3 -m venv $(VENV)
@@ -14,15 +14,18 @@ $(STAMP): pyproject.toml
 system-deps:
 	bash .ci/system-deps
 
-demo: $(STAMP)
+# numba compiles each kernel at its first call (most of a minute on a fresh clone): pay it here,
+# not in the demo's first state or in whichever test runs first
+warm: $(STAMP)
 	$(PY) -m estimator.warmup
 	$(PY) -m replay.csv_text
+
+demo: warm
 	$(VENV)/bin/apogee demo
 
 test: $(STAMP) system-deps
 	$(VENV)/bin/ruff check .
-	$(PY) -m estimator.warmup
-	$(PY) -m replay.csv_text
+	$(MAKE) warm
 	$(VENV)/bin/pytest
 
 bench: $(STAMP)

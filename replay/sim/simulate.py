@@ -912,7 +912,7 @@ def receiver_lag_s(time_s: FloatArray, specific_force_b_mps2: FloatArray, gps: G
     above = np.linalg.norm(specific_force_b_mps2, axis=1) > gps.dynamic_limit_g * G0
     decay = np.exp(-np.diff(time_s, prepend=time_s[0]) / gps.dynamic_lag_time_s)
     tau = 0.0
-    for i in range(len(time_s)):  # (a few 10k samples: the loop is cheap beside the simulation)
+    for i in range(len(time_s)):  # (~100k truth samples in a 4-min flight: 40 ms, cheap beside it)
         target = gps.dynamic_lag_max_s if above[i] else 0.0
         tau = target + (tau - target) * decay[i]
         lag[i] = tau

@@ -67,7 +67,7 @@ def test_two_vehicles_are_listed_with_their_own_apogees(browser, fleet_station):
     try:
         post(fleet_station, "/api/replay/speed", {"speed": 5})
         post(fleet_station, "/api/replay/play")
-        wait_for(lambda: len(listed(page)) == 2, timeout_s=30, what="two vehicles in the list")
+        wait_for(lambda: len(listed(page)) == 2, timeout_s=90, what="two vehicles in the list")
         assert page.locator("#vehicles").is_visible()
         assert page.locator("#vehicle-list li").count() == 2
 

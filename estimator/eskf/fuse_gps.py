@@ -3,10 +3,13 @@
 Whether (PX4 ``gps_checks``): a fix is used only with ``fix_type >= gps_min_fix_type`` and at
 least ``gps_min_satellites`` satellites (255 = unknown passes) and a plausible speed.
 
-How (PX4 ``vel_pos_fusion``), per fix, with the fix valid ``gps_delay_s`` before its stamp:
+How (PX4 ``vel_pos_fusion``), per fix, with the fix valid τ̂ before its stamp — the receiver's lag,
+``gps_delay_s`` while it keeps up, estimated from the fixes themselves when it falls behind in a boost
+(:mod:`estimator.eskf.gps_lag`):
 
-    x_then = the state at t − delay (interpolated in the history ring of past p, v)
+    x_then = the state at t − τ̂ (interpolated in the history ring of past p, v)
     y_p = p_gps − p_then,  y_v = v_gps − v_then          innovations against the state of then
+    R_p,k = σ_k² + σ_τ² v_k²,  R_v,k = σ_vel² + σ_τ² a_k²     the lag's own uncertainty
     test_ratio = y² / (gate² S) per component;  N/E gated as a pair, D alone (PX4 EKF2)
     δx = K y applied to the state of now (the error is assumed constant over the delay)
 
@@ -56,6 +59,7 @@ jump by 3.7 km three times).
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import NamedTuple
 
 import numpy as np
@@ -63,6 +67,7 @@ from numba import njit
 
 from estimator.eskf.filter_state import FilterState, filter_state_around
 from estimator.eskf.fuse_common import FuseResult, fuse_scalar, inject, scalar_test_ratio
+from estimator.eskf.gps_lag import history_accel, predict_receiver_lag, update_receiver_lag
 from estimator.eskf.history import HIST_P, history_rotate_about_down, history_shift, history_state
 from estimator.eskf.memory import APOGEE, PAD
 from estimator.eskf.params import FilterParams
@@ -248,7 +253,8 @@ def fuse_gps_kernel(state: FilterState, t: float, fix: GpsFix, res: np.ndarray) 
         res[i, 2] = np.nan
         res[i, 3] = 0.0
     then = np.empty(6)
-    history_state(state.hist, state.mem, t - p.gps_delay_s, state.x, then)
+    lag, lag_var = predict_receiver_lag(state, t)
+    history_state(state.hist, state.mem, t - lag, state.x, then)
     vel = fix.vel_ned_mps
     have_vel = math.isfinite(vel[0]) and math.isfinite(vel[1]) and math.isfinite(vel[2])
     have_derived = math.isfinite(fix.vel_derived_ne_mps[0]) and math.isfinite(fix.vel_derived_ne_mps[1])
@@ -257,7 +263,7 @@ def fuse_gps_kernel(state: FilterState, t: float, fix: GpsFix, res: np.ndarray) 
     horizontal_ok = m.yaw_known == 1 or m.yaw_aligned == 1
     decoupled = m.yaw_aligned == YAW_DECOUPLED
     if not horizontal_ok and not decoupled and (have_vel or have_derived):
-        horizontal_ok = _heading_reset(state, t, fix, have_vel, then)
+        horizontal_ok = _heading_reset(state, t, fix, have_vel, lag, then)
     entering = False
     if not horizontal_ok and not decoupled:
         if not heading_unavailable(state.mem, t):
@@ -269,11 +275,21 @@ def fuse_gps_kernel(state: FilterState, t: float, fix: GpsFix, res: np.ndarray) 
         decoupled = True
         entering = True
 
+    if not fix.horizontal_only:
+        lag, lag_var = update_receiver_lag(
+            state, t, fix.pos_ned_m, fix.vel_ned_mps, fix.sigma_h_m, fix.sigma_v_m, fix.sigma_vel_mps
+        )
+        history_state(state.hist, state.mem, t - lag, state.x, then)
     use_derived = have_derived and not have_vel
+    then_v = then
+    if use_derived:
+        then_v = np.empty(6)
+        history_state(state.hist, state.mem, t - lag - fix.vel_derived_age_s, state.x, then_v)
     y = np.empty(6)
     r = np.empty(6)
     idx = np.empty(6, dtype=np.int64)
-    _innovations(state, t, fix, then, use_derived, y, r, idx)
+    _innovations(fix, then, then_v, use_derived, y, r, idx)
+    _add_lag_variance(state, t - lag, lag_var, then, r)
     if entering:
         return _enter_decoupled(state, t, y, r, idx, have_vel or use_derived)
     q_dt = 0.0
@@ -329,9 +345,12 @@ def fuse_gps_kernel(state: FilterState, t: float, fix: GpsFix, res: np.ndarray) 
 
 
 @njit(cache=True, inline="always")
-def _heading_reset(state: FilterState, t: float, fix: GpsFix, have_vel: bool, then: np.ndarray) -> bool:
+def _heading_reset(
+    state: FilterState, t: float, fix: GpsFix, have_vel: bool, lag: float, then: np.ndarray
+) -> bool:
     """Turn the whole solution onto the GPS heading once both horizontal speeds exceed
-    gps_yaw_align_speed_mps (module docstring); returns True when it did (``then`` re-read after)."""
+    gps_yaw_align_speed_mps (module docstring); returns True when it did (``then``, the state
+    ``lag`` before ``t``, re-read after)."""
     p = state.prm[0]
     then_v = then
     sigma_align = fix.sigma_vel_mps
@@ -341,7 +360,7 @@ def _heading_reset(state: FilterState, t: float, fix: GpsFix, have_vel: bool, th
         vg_n, vg_e = fix.vel_derived_ne_mps[0], fix.vel_derived_ne_mps[1]
         sigma_align = fix.sigma_vel_derived_mps
         then_v = np.empty(6)
-        history_state(state.hist, state.mem, t - p.gps_delay_s - fix.vel_derived_age_s, state.x, then_v)
+        history_state(state.hist, state.mem, t - lag - fix.vel_derived_age_s, state.x, then_v)
     vi_n, vi_e = then_v[3], then_v[4]
     si = math.hypot(vi_n, vi_e)
     sg = math.hypot(vg_n, vg_e)
@@ -349,7 +368,7 @@ def _heading_reset(state: FilterState, t: float, fix: GpsFix, have_vel: bool, th
         return False
     dpsi = math.atan2(vi_n * vg_e - vi_e * vg_n, vi_n * vg_n + vi_e * vg_e)
     _rotate_about_down(state, dpsi)
-    history_state(state.hist, state.mem, t - p.gps_delay_s, state.x, then)
+    history_state(state.hist, state.mem, t - lag, state.x, then)
     yaw_var = (sigma_align / sg) ** 2 + math.radians(1.0) ** 2
     P = state.P
     iz = DTHETA_I + 2
@@ -363,17 +382,16 @@ def _heading_reset(state: FilterState, t: float, fix: GpsFix, have_vel: bool, th
 
 @njit(cache=True, inline="always")
 def _innovations(
-    state: FilterState,
-    t: float,
     fix: GpsFix,
     then: np.ndarray,
+    then_v: np.ndarray,
     use_derived: bool,
     y: np.ndarray,
     r: np.ndarray,
     idx: np.ndarray,
 ) -> None:
     """y = z − x(then), r = σ², idx = the error-state index, per row p_N p_E p_D v_N v_E v_D; the
-    N/E velocity from consecutive fixes against the inertial velocity at its midpoint."""
+    N/E velocity from consecutive fixes against ``then_v``, the inertial velocity at its midpoint."""
     for k in range(3):
         y[k] = fix.pos_ned_m[k] - then[k]
         y[3 + k] = fix.vel_ned_mps[k] - then[3 + k]
@@ -383,15 +401,27 @@ def _innovations(
     for k in range(3):
         r[3 + k] = fix.sigma_vel_mps**2
     if use_derived:
-        then_v = np.empty(6)
-        delay = state.prm[0].gps_delay_s
-        history_state(state.hist, state.mem, t - delay - fix.vel_derived_age_s, state.x, then_v)
         for k in range(2):
             y[3 + k] = fix.vel_derived_ne_mps[k] - then_v[3 + k]
             r[3 + k] = fix.sigma_vel_derived_mps**2
     for k in range(3):
         idx[k] = DP_I + k
         idx[3 + k] = DV_I + k
+
+
+@njit(cache=True, inline="always")
+def _add_lag_variance(
+    state: FilterState, t_then: float, lag_var: float, then: np.ndarray, r: np.ndarray
+) -> None:
+    """r_k += σ_τ² v_k² (position rows) and σ_τ² a_k² (velocity rows): what the lag's uncertainty
+    σ_τ² makes of the state of then, v and a at ``t_then`` (the diagonal of σ_τ² v vᵀ, σ_τ² a aᵀ)."""
+    if not lag_var > 0.0:
+        return
+    acc = np.empty(3)
+    history_accel(state, t_then, acc)
+    for k in range(3):
+        r[k] += lag_var * then[3 + k] ** 2
+        r[3 + k] += lag_var * acc[k] ** 2
 
 
 @njit(cache=True, inline="always")
@@ -494,14 +524,15 @@ def fuse_gps(
     sigma_vel_derived_mps: float = math.nan,
     decoupled: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, list[FuseResult]]:
-    """Pure form without history (the fix is valid now): returns new ``(x, P, results)`` (6 rows).
+    """Pure form without history (the fix is valid now, no receiver lag): returns new
+    ``(x, P, results)`` (6 rows).
 
     ``vel_derived_ne_mps``: N/E velocity from consecutive fixes for a receiver that sends none
     (see :func:`derived_velocity`): the heading reset when ``heading_known`` is False, then fused as
     N/E velocity. ``decoupled``: the heading is unknown and the horizontal channel already GPS-driven
     (``yaw_aligned`` = YAW_DECOUPLED; the fix is fused N/E only with the yaw decoupled)."""
     try:
-        state = filter_state_around(x, P, params)
+        state = filter_state_around(x, P, replace(params, gps_lag_sigma_s=0.0))
     except ValueError as e:
         raise ValueError(f"fuse_gps: {e}") from None
     mem = state.mem

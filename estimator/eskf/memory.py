@@ -22,8 +22,9 @@ assert PHASES[APOGEE] is Phase.APOGEE and PHASES[LANDED] is Phase.LANDED
 
 MAX_STAGES = 8
 """At most this many burnouts are recorded."""
-HISTORY_LEN = 512
-"""Past states kept for latency-compensated GPS fusion (≥ 1.2 s at 400 Hz)."""
+HISTORY_LEN = 2048
+"""Past states kept for latency-compensated GPS fusion: ≥ 2 s at 1 kHz, 5 s at 400 Hz (a lagging
+receiver's fix is up to gps_lag_max_s old, its derived velocity up to 1.5 s more)."""
 HISTORY_COLS = 7
 """time_s, p_ned (3), v_ned (3)."""
 
@@ -106,6 +107,9 @@ _FIELDS: list[tuple] = [(name, np.int64) for name in COUNTERS] + [
     ("gps_last_t", np.float64),
     ("gps_ref_t", np.float64),
     ("gps_ref_ne", np.float64, (2,)),
+    ("gps_lag_s", np.float64),
+    ("gps_lag_var_s2", np.float64),
+    ("gps_lag_t", np.float64),
     # --- barometer ---
     ("pad_baro_n", np.float64),
     ("pad_baro_sum", np.float64),

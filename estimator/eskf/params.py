@@ -107,7 +107,18 @@ class FilterParams:
     gps_pos_sigma_v_m: float = 3.0
     gps_vel_sigma_mps: float = 0.3
     gps_delay_s: float = 0.1
-    """How long before its time stamp a fix was valid (s): fused against the state of then."""
+    """How long before its time stamp a fix was valid (s) when the receiver keeps up: the nominal lag
+    τ₀ of :mod:`estimator.eskf.gps_lag`, whose estimate the fix is fused with (the state of then)."""
+    gps_lag_sigma_s: float = 0.5
+    """1σ of the receiver's lag about gps_delay_s (s): a u-blox in a boost falls 0.2–0.8 s behind."""
+    gps_lag_time_s: float = 3.0
+    """Time constant of the lag's return to gps_delay_s between fixes (s)."""
+    gps_lag_rise_s: float = 1.0
+    """Boost time over which the lag's variance grows by gps_lag_sigma_s² (s)."""
+    gps_lag_max_s: float = 1.5
+    """The largest lag believed (s); a match beyond it is left to the gates."""
+    gps_lag_min_speed_mps: float = 50.0
+    """The lag is measured from fixes only above this inertial speed (m/s)."""
     gps_gate_sigma: float = 5.0
     gps_min_fix_type: float = 3.0
     gps_min_fix_type_2d: float = 2.0

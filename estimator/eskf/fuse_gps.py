@@ -67,7 +67,12 @@ from numba import njit
 
 from estimator.eskf.filter_state import FilterState, filter_state_around
 from estimator.eskf.fuse_common import FuseResult, fuse_scalar, inject, scalar_test_ratio
-from estimator.eskf.gps_lag import history_accel, predict_receiver_lag, update_receiver_lag
+from estimator.eskf.gps_lag import (
+    YAW_DECOUPLED_CODE,
+    history_accel,
+    predict_receiver_lag,
+    update_receiver_lag,
+)
 from estimator.eskf.history import HIST_P, history_rotate_about_down, history_shift, history_state
 from estimator.eskf.memory import APOGEE, PAD
 from estimator.eskf.params import FilterParams
@@ -84,7 +89,7 @@ GPS_PARTIAL = 5
 GPS_NO_HEADING = 6
 """Not fused: waiting for the heading reset (no launch azimuth configured)."""
 
-YAW_DECOUPLED = 2
+YAW_DECOUPLED = YAW_DECOUPLED_CODE
 """``yaw_aligned`` value: no heading, the horizontal channel is GPS-driven (module docstring)."""
 GPS_DECOUPLE_AFTER_LIFTOFF_S = 60.0
 """With a gyro but no heading reset this long after liftoff, the horizontal goes GPS-driven (s) —
@@ -254,6 +259,8 @@ def fuse_gps_kernel(state: FilterState, t: float, fix: GpsFix, res: np.ndarray) 
         res[i, 3] = 0.0
     then = np.empty(6)
     lag, lag_var = predict_receiver_lag(state, t)
+    if fix.horizontal_only:
+        lag, lag_var = p.gps_delay_s, 0.0  # a 2-D fix does not measure the lag: fused as before
     history_state(state.hist, state.mem, t - lag, state.x, then)
     vel = fix.vel_ned_mps
     have_vel = math.isfinite(vel[0]) and math.isfinite(vel[1]) and math.isfinite(vel[2])

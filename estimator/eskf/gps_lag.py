@@ -26,12 +26,15 @@ on the inertial track:
 τ_k is taken from the position only while the inertial speed is above ``gps_lag_min_speed_mps``
 (below it the along-track offset of a lag is within the fix's noise), from the velocity only while
 the along-track acceleration is above :data:`LAG_MIN_ALONG_ACCEL_MPS2`, from 3-D fixes, and only
-when it falls in
-[0, ``gps_lag_max_s``] within 3σ of the prediction (else the fix is an outlier the gates judge).
+when it falls in [0, ``gps_lag_max_s``] within 3σ of the prediction (else the fix is an outlier
+the gates judge).
+
 The assumption that makes τ observable from one fix: the inertial solution's along-track error is
 small beside v·τ (the accelerometer's axial integration; a 1 % scale error is 8 m after a 4 s
 boost). The fix's along-track information goes into τ, its cross-track part — the direction of the
-flight path, i.e. the tilt — into the state, which is what the fix says reliably.
+flight path, i.e. the tilt — into the state, which is what the fix says reliably. Once the
+accelerometer has clipped the assumption fails (a ±10 g part on a 13 g boost: 7 m/s and 30 m short
+at burnout, read as a 0.2 s lag that then kept the GPS height out): the lag is then τ₀.
 """
 
 from __future__ import annotations
@@ -52,6 +55,8 @@ LAG_MIN_DIRECTION_SPEED_MPS = 5.0
 """Below this inertial speed the along-track direction û is not defined well enough to measure along."""
 LAG_MIN_ALONG_ACCEL_MPS2 = 5.0
 """The fix's velocity measures the lag only while the along-track acceleration is at least this."""
+YAW_DECOUPLED_CODE = 2
+"""``yaw_aligned`` of a GPS-driven horizontal (fuse_gps.YAW_DECOUPLED, which imports this module)."""
 ACCEL_HALF_SPAN_S = 0.05
 """Half the span of the history's velocity difference that gives the acceleration (s)."""
 
@@ -72,6 +77,16 @@ def boost_time_between(mem: np.ndarray, t0: float, t1: float) -> float:
 
 
 @njit(cache=True)
+def lag_observable(mem: np.ndarray) -> bool:
+    """Whether the inertial track is a reference the lag can be measured against: a gyro that moved
+    (else there is no attitude: an axial-only IMU's track is its guess), a heading (not the
+    GPS-driven horizontal of :data:`estimator.eskf.fuse_gps.YAW_DECOUPLED`), an accelerometer that
+    never clipped. Where it is not, the lag is τ₀ exactly, as before this module."""
+    m = mem[0]
+    return m.gyro_moved == 1 and m.yaw_aligned != YAW_DECOUPLED_CODE and m.n_accel_clipped == 0
+
+
+@njit(cache=True)
 def predict_receiver_lag(state: FilterState, t: float) -> tuple[float, float]:
     """(τ̂, σ²) of the receiver's lag at ``t``: the prediction from the last fix measured (module
     docstring); before any, τ₀ known exactly until liftoff (on the pad the receiver keeps up)."""
@@ -79,6 +94,8 @@ def predict_receiver_lag(state: FilterState, t: float) -> tuple[float, float]:
     m = state.mem[0]
     tau0 = p.gps_delay_s
     cap = p.gps_lag_sigma_s**2
+    if not lag_observable(state.mem):
+        return tau0, 0.0
     if not (math.isfinite(m.gps_lag_s) and math.isfinite(m.gps_lag_t)):
         if not math.isfinite(m.liftoff_s):
             return tau0, 0.0
@@ -199,6 +216,11 @@ def update_receiver_lag(
     p = state.prm[0]
     m = state.mem[0]
     tau, var = predict_receiver_lag(state, t)
+    if not var > 0.0:
+        m.gps_lag_s = tau
+        m.gps_lag_var_s2 = var
+        m.gps_lag_t = t
+        return tau, var
     tau_k, var_k = along_track_lag(state, t, pos_ned_m, vel_ned_mps, sigma_h_m, sigma_v_m, sigma_vel_mps, tau)
     if math.isfinite(tau_k) and 0.0 <= tau_k <= p.gps_lag_max_s and (tau_k - tau) ** 2 <= 9.0 * (var + var_k):
         gain = var / (var + var_k)

@@ -26,7 +26,7 @@ from estimator.eskf.filter_state import FilterState, new_filter_state
 from estimator.eskf.memory import PHASES, counters, gps_origin_deg
 from estimator.eskf.output import imu_row
 from estimator.eskf.params import FilterParams
-from estimator.eskf.state_layout import BA_I, DBA_I, DSG_I, SG_I
+from estimator.eskf.state_layout import BA_I, DBA_I, DKB_I, DSG_I, KB_I, SG_I
 from estimator.eskf.step import baro_step, gps_step
 from estimator.estimate import ROW_HELD, ROW_NONE, ROW_PRE_ALIGN, ROW_STATE, Estimate, FlightEvents
 from estimator.math.euler import euler_from_quat
@@ -126,7 +126,8 @@ def run(
 def _hindsight_params(
     params: FilterParams, liftoff_s: float | None, x: np.ndarray, P: np.ndarray
 ) -> FilterParams | None:
-    """Initial accelerometer bias and roll-axis scale from a first pass, when it learnt them.
+    """Initial accelerometer bias, roll-axis scale and barometer scale from a first pass, when it
+    learnt them.
 
     ``liftoff_s`` is the first pass's liftoff; ``x``, ``P`` its state at landing (before any
     static update on the ground, where the rocket lies at an unknown attitude) or at the end of
@@ -145,6 +146,10 @@ def _hindsight_params(
         changes["accel_bias_y0_mps2"] = float(x[BA_I + 1])
         changes["accel_bias_z0_mps2"] = float(x[BA_I + 2])
         changes["accel_bias_sigma0_mps2"] = max(2.0 * float(ba_sigma.max()), 0.02)
+    kb_sigma = math.sqrt(max(P[DKB_I, DKB_I], 0.0))
+    if kb_sigma < 0.5 * params.baro_scale_sigma0:
+        changes["baro_scale0"] = float(x[KB_I])
+        changes["baro_scale_sigma0"] = max(2.0 * kb_sigma, 0.002)
     return replace(params, **changes) if changes else None
 
 

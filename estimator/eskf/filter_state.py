@@ -29,7 +29,7 @@ class FilterState(NamedTuple):
     """What the filter carries from one sample to the next (every array is changed in place)."""
 
     x: np.ndarray
-    """(NX,) nominal state: q_nb, v_ned, p_ned, b_g, b_a, s, b_baro."""
+    """(NX,) nominal state: q_nb, v_ned, p_ned, b_g, b_a, s, b_baro, k_baro."""
     P: np.ndarray
     """(NE, NE) covariance of the error state δx."""
     mem: np.ndarray

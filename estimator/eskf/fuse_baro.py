@@ -5,7 +5,10 @@ Implements the ISA troposphere (ICAO Doc 7488) relative to the pad:
     h_baro = (T_pad / L) · (1 − (p / p_pad)^(R L / g M)),   R L / g M = 0.190263,
     T_pad  = 288.15 K − L · h_ISA(p_pad),   L = 0.0065 K/m
 
-and fuses it as ``z = h_baro``, ``h(x) = −p_d + b_baro``, ``H = [0 … −1 (p_d) … 1 (b_baro)]``,
+and fuses it as ``z = h_baro``, ``h(x) = (1 + k_baro)(−p_d) + b_baro`` — the bias, and the scale error
+that a day off the ISA makes (ΔT/T: ±10 % at ±30 K) — ``H = [0 … −(1 + k_baro) (p_d) … 1 (b_baro),
+−p_d (k_baro)]``, k_baro a Schmidt "consider" state of this update (kept, not corrected: it is learnt
+from GPS height through its correlation with p_d, never from the inertial height alone),
 gated at ``baro_gate_sigma``, with the measurement 1σ of the flight phase (:func:`baro_sigma_m`:
 ``baro_sigma_m`` on the pad and going up, ``baro_sigma_descent_m`` from apogee on, widened by
 the static port's dynamic-pressure error at speed). Not fused going up while the estimated Mach
@@ -24,7 +27,7 @@ from numba import njit
 from estimator.eskf.filter_state import FilterState, filter_state_around
 from estimator.eskf.fuse_common import FuseResult, fuse_scalar, inject
 from estimator.eskf.params import FilterParams
-from estimator.eskf.state_layout import BB_I, DBB_I, DP_I, NE, P_I, V_I
+from estimator.eskf.state_layout import BB_I, DBB_I, DKB_I, DP_I, KB_I, NE, P_I, V_I
 from estimator.math.constants import (
     HEAT_CAPACITY_RATIO_AIR,
     ISA_LAPSE_K_PER_M,
@@ -171,14 +174,22 @@ def fuse_baro_kernel(
     if speed_gated:
         return BARO_SPEED_GATED
     dx = np.zeros(NE)
-    h_idx = np.empty(2, dtype=np.int64)
-    h_val = np.empty(2)
+    h_idx = np.empty(3, dtype=np.int64)
+    h_val = np.empty(3)
     h_idx[0] = DP_I + 2
-    h_val[0] = -1.0
+    h_val[0] = -(1.0 + x[KB_I])
     h_idx[1] = DBB_I
     h_val[1] = 1.0
-    y = altitude_m - (state_alt_m + x[BB_I])
+    h_idx[2] = DKB_I
+    h_val[2] = state_alt_m
+    y = altitude_m - ((1.0 + x[KB_I]) * state_alt_m + x[BB_I])
+    p_kk = P[DKB_I, DKB_I]
     if fuse_scalar(P, dx, h_idx, h_val, y, sigma_m**2, p.baro_gate_sigma, res):
+        # k_baro is a "consider" state here (Schmidt): its uncertainty widens S and the reading's
+        # correlation with p_d is kept, but the barometer never moves it or shrinks it — against
+        # the inertial height alone it would soak up the inertial error (a clipped boost: 5 %)
+        dx[DKB_I] = 0.0
+        P[DKB_I, DKB_I] = p_kk
         inject(x, dx)
         return BARO_FUSED
     return BARO_REJECTED

@@ -127,6 +127,9 @@ _FIELDS: list[tuple] = [(name, np.int64) for name in COUNTERS] + [
     ("baro_rate_h", np.float64),
     ("baro_rate_t", np.float64),
     ("baro_rate_mps", np.float64),
+    ("baro_scale_on", np.int64),
+    ("baro_scale_var", np.float64),
+    ("gps_height_t", np.float64),
     # --- history ring for delayed fusion ---
     ("hist_i", np.int64),
     ("hist_n", np.int64),

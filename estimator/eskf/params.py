@@ -47,6 +47,9 @@ class FilterParams:
     """Roll-axis gyro scale factor random walk (1/√s)."""
     baro_bias_walk_m_rts: float = 0.2
     """Barometric altitude bias random walk (m/√s)."""
+    baro_scale_walk_rts: float = 1.0e-4
+    """Barometric scale error random walk (1/√s): a lapse rate other than the ISA's makes the scale
+    change with height."""
 
     # --- initial uncertainties (1σ) ---
     tilt_sigma0_rad: float = math.radians(2.0)
@@ -68,6 +71,11 @@ class FilterParams:
     gyro_scale0: float = 0.0
     """Initial roll-axis gyro scale factor: 0, a calibration, or the hindsight pass's estimate."""
     baro_bias_sigma0_m: float = 2.0
+    baro_scale_sigma0: float = 0.06
+    """1σ of the barometer's scale error, from the first 3-D GPS fix fused (without GPS heights it is
+    not estimated): the ISA's error on days 10–30 K off it."""
+    baro_scale0: float = 0.0
+    """Initial barometer scale error: 0, or the hindsight pass's estimate."""
     estimate_gyro_scale: float = 1.0
     """1 = estimate the roll-axis gyro scale factor, 0 = hold it at 0."""
 

@@ -40,6 +40,7 @@ from estimator.eskf.state_layout import (
     DBA_I,
     DBB_I,
     DBG_I,
+    DKB_I,
     DP_I,
     DSG_I,
     DTHETA_I,
@@ -99,6 +100,8 @@ def predict_kernel(
     predict_state(state, f_prev, f_now, w_now, dt, f_ned_out)
     predict_covariance(state, w_now, f_ned_out, dt)
     add_process_noise(state.P, state.prm, dt, noise_mode, extra_var)
+    if state.mem[0].baro_scale_on == 1:  # learning (step.BARO_SCALE_LEARNING)
+        state.P[DKB_I, DKB_I] += state.prm[0].baro_scale_walk_rts ** 2 * dt
 
 
 @njit(cache=True, inline="always")

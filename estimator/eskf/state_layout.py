@@ -4,7 +4,7 @@ Two vectors (Solà, "Quaternion kinematics for the error-state Kalman filter", �
 
 - the **nominal state** ``x`` (length :data:`NX`): attitude quaternion ``q_nb``, velocity
   and position in local NED from the pad, gyro bias, accelerometer bias, the roll-axis gyro
-  scale factor and the barometer's altitude bias;
+  scale factor, the barometer's altitude bias and its scale error;
 - the **error state** ``δx`` (length :data:`NE`, the covariance ``P`` is ``NE × NE``): the same
   quantities, with the attitude error a 3-vector ``δθ`` in the *navigation* frame,
   ``q_true = Exp(δθ) ⊗ q_nb`` (a global error: its dynamics do not contain the 1000 °/s roll rate).
@@ -28,8 +28,11 @@ BA_I = 13
 SG_I = 16
 """roll-axis gyro scale factor s (dimensionless): ω_m·a = (1 + s) ω·a."""
 BB_I = 17
-"""barometric altitude bias (m): h_baro = −p_d + b_baro."""
-NX = 18
+"""barometric altitude bias (m): h_baro = (1 + k_baro)(−p_d) + b_baro."""
+KB_I = 18
+"""barometric altitude scale error k_baro (dimensionless): the ISA's error on a day that is not the
+ISA's (±30 K is ±10 %), learnt against GPS height and the inertial solution."""
+NX = 19
 
 Q = slice(Q_I, Q_I + 4)
 V = slice(V_I, V_I + 3)
@@ -38,6 +41,7 @@ BG = slice(BG_I, BG_I + 3)
 BA = slice(BA_I, BA_I + 3)
 SG = SG_I
 BB = BB_I
+KB = KB_I
 
 # --- error state δx (and the rows/columns of P) ----------------------------------------------
 DTHETA_I = 0
@@ -48,7 +52,8 @@ DBG_I = 9
 DBA_I = 12
 DSG_I = 15
 DBB_I = 16
-NE = 17
+DKB_I = 17
+NE = 18
 
 DTHETA = slice(DTHETA_I, DTHETA_I + 3)
 DV = slice(DV_I, DV_I + 3)
@@ -57,6 +62,7 @@ DBG = slice(DBG_I, DBG_I + 3)
 DBA = slice(DBA_I, DBA_I + 3)
 DSG = DSG_I
 DBB = DBB_I
+DKB = DKB_I
 
 ERROR_NAMES: tuple[str, ...] = (
     "dtheta_n",
@@ -76,6 +82,7 @@ ERROR_NAMES: tuple[str, ...] = (
     "dba_z",
     "dscale_roll",
     "dbaro_bias",
+    "dbaro_scale",
 )
 """A name for each row of the covariance, for messages and plots."""
 assert len(ERROR_NAMES) == NE

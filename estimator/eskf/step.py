@@ -64,10 +64,12 @@ from estimator.eskf.state_layout import (
     DBA_I,
     DBB_I,
     DBG_I,
+    DKB_I,
     DP_I,
     DSG_I,
     DTHETA_I,
     DV_I,
+    KB_I,
     NE,
     P_I,
     Q_I,
@@ -161,6 +163,9 @@ def _initialise(
         P[DBA_I + i, DBA_I + i] = p.accel_bias_sigma0_mps2**2
     P[DSG_I, DSG_I] = p.gyro_scale_sigma0**2 if p.estimate_gyro_scale > 0.5 else 1e-14
     P[DBB_I, DBB_I] = p.baro_bias_sigma0_m**2
+    x[KB_I] = p.baro_scale0
+    P[DKB_I, DKB_I] = 0.0  # estimated from the first 3-D GPS fix fused (gps_step)
+    m.baro_scale_on = 0
     m.aligned = 1
     m.st_n = 0
 
@@ -643,11 +648,49 @@ def gps_step(state: FilterState, gps, j: int, res: np.ndarray) -> int:
     sig_derived, age_derived = _velocity_from_fixes(state.mem, state.prm, t, ned, sig_h, vel, vel_derived)
     fix = GpsFix(ned, vel, sig_h, sig_v, sig_vel, two_d, vel_derived, sig_derived, age_derived)
     code = fuse_gps_kernel(state, t, fix, res)
+    if not two_d and res[2, 3] > 0.5 and p.baro_scale_sigma0 > 0.0:
+        _baro_scale_learnt(state, t)
     if code in (GPS_FUSED, GPS_PARTIAL):
         m.n_gps_fused += 1
     if code in (GPS_REJECTED, GPS_PARTIAL):
         m.n_gps_rejected += 1  # at least one component failed its gate
     return code
+
+
+BARO_SCALE_OFF = 0
+BARO_SCALE_LEARNING = 1
+BARO_SCALE_HELD = 2
+
+
+@njit(cache=True, inline="always")
+def _baro_scale_learnt(state: FilterState, t: float) -> None:
+    """A GPS height was fused at ``t``: the barometer's scale error k_baro is observable against GPS
+    heights — from the first, with 1σ baro_scale_sigma0; after a hold, with the variance it had."""
+    m = state.mem[0]
+    P = state.P
+    if m.baro_scale_on == BARO_SCALE_OFF:
+        P[DKB_I, DKB_I] = state.prm[0].baro_scale_sigma0 ** 2
+    elif m.baro_scale_on == BARO_SCALE_HELD:
+        P[DKB_I, DKB_I] = m.baro_scale_var
+    m.baro_scale_on = BARO_SCALE_LEARNING
+    m.gps_height_t = t
+
+
+@njit(cache=True, inline="always")
+def hold_baro_scale(state: FilterState, t: float) -> None:
+    """No GPS height fused for gps_reset_timeout_s while k_baro is learnt: hold it at its estimate
+    (its variance kept aside, its row and column of P zeroed), so that the barometer is fused at
+    full weight rather than as an altimeter uncertain by σ_k·h against the inertial height alone —
+    on TARS Intrepid III (no GPS in the coast) 6 % of 5 km let the inertial height run 900 m high."""
+    m = state.mem[0]
+    if m.baro_scale_on != BARO_SCALE_LEARNING or not t - m.gps_height_t > state.prm[0].gps_reset_timeout_s:
+        return
+    P = state.P
+    m.baro_scale_var = P[DKB_I, DKB_I]
+    for j in range(NE):
+        P[DKB_I, j] = 0.0
+        P[j, DKB_I] = 0.0
+    m.baro_scale_on = BARO_SCALE_HELD
 
 
 @njit(cache=True, inline="always")
@@ -785,8 +828,9 @@ def baro_step(state: FilterState, t: float, pressure_pa: float, res: np.ndarray)
         # no pad pressure (the log starts in flight): take this one as the reference
         m.p0_pa = pressure_pa
         m.t_pad_k = isa_pad_temperature_k(pressure_pa)
-        x[BB_I] = x[P_I + 2]
+        x[BB_I] = (1.0 + x[KB_I]) * x[P_I + 2]  # h_baro = 0 here: (1 + k)(−p_d) + b = 0
     h = altitude_above_pad_m(pressure_pa, m.p0_pa, m.t_pad_k)
+    hold_baro_scale(state, t)
     scatter = track_baro_scatter(m.baro_scatter, t, h, p.baro_scatter_time_s)
     gated = _baro_speed_gate(state, t)
     then = np.empty(6)
@@ -808,7 +852,7 @@ def baro_step(state: FilterState, t: float, pressure_pa: float, res: np.ndarray)
             m.baro_bad_h0 = h
         elif t - m.baro_bad_t0 > p.baro_reset_timeout_s and m.phase != PAD and m.phase != LANDED:
             rate = (h - m.baro_bad_h0) / (t - m.baro_bad_t0)  # the barometer's climb rate over the streak
-            _baro_reset(state, t, h - x[BB_I] - (-then[2]), rate, sigma)
+            _baro_reset(state, t, (h - x[BB_I]) / (1.0 + x[KB_I]) - (-then[2]), rate, sigma)
             m.baro_bad_t0 = math.nan
     elif code == BARO_SPEED_GATED:
         m.n_baro_speed_gated += 1

@@ -376,3 +376,25 @@ def test_position_without_gps_velocity_or_altitude_or_heading() -> None:
         f"horizontal error vs truth: max {np.max(err):.1f} m (allowed 25), at the end {err[-1]:.1f} m "
         f"(allowed 10); with no velocity derived from the fixes: max {np.max(err_free):.0f} m"
     )
+
+
+@pytest.mark.parametrize("offset_k", [-25.0, 25.0])
+def test_a_day_off_the_isa_is_learnt_against_gps_heights(offset_k: float) -> None:
+    """Issue 13: the barometer senses a day 25 K off the ISA (±8 % of "altitude"); the estimator
+    knows only the ISA and learns the scale error k_baro against the GPS heights
+    (estimator/eskf/fuse_baro.py). Without the state (σ_k = 0) the apogee is off by the ISA error."""
+    from replay.sim.rocket_config import AtmosphereConfig
+
+    cfg = load_preset("high-power")
+    rec = replace(cfg.recovery, drogue_cd_area_m2=0.02, main_cd_area_m2=0.0, landed_time_s=3.0)
+    cfg = replace(cfg, recovery=rec, atmosphere=AtmosphereConfig(temperature_offset_k=offset_k))
+    sim = simulate(cfg, seed=4, imu_rate_hz=100.0, pad_time_s=2.0)
+    truth = sim.truth.events
+    est_cfg = estimator_config_from_rocket(sim.config)
+    learnt = run(sim.log, config=est_cfg)
+    isa_only = run(sim.log, config=replace(est_cfg, params=replace(est_cfg.params, baro_scale_sigma0=0.0)))
+    err = abs(learnt.events.apogee_m - truth["apogee_m"]) / truth["apogee_m"]
+    err_isa = abs(isa_only.events.apogee_m - truth["apogee_m"]) / truth["apogee_m"]
+    assert err_isa > 0.03, f"the day should fool an ISA-only barometer: {100 * err_isa:.2f} %"
+    assert err < 0.005, f"apogee {100 * err:.2f} % off with k_baro learnt (ISA only: {100 * err_isa:.2f} %)"
+    assert abs(learnt.events.apogee_s - truth["apogee_s"]) < 0.1

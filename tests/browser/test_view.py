@@ -87,6 +87,7 @@ def test_view_shows_the_stations_state_and_its_3d_view(browser, station_and_view
         assert st["mode"] == "view" and st["mqtt"]["station"] == "pad" and st["mqtt"]["vehicle"] == "1-1"
         assert text(view_page, "#mode") == "view"
         frame = viser_frame(view_page)
+
         def rocket_drawn() -> int:  # (the first frames may show a sliver of it while the camera moves)
             n = rocket_pixel_count(view_page.locator("#viser").screenshot(timeout=90_000))
             return n if n > 150 else 0

@@ -20,7 +20,7 @@ from estimator.eskf.fuse_gps import GPS_RESET, GPS_ROWS, GpsFix, derived_velocit
 from estimator.eskf.fuse_static import fuse_static
 from estimator.eskf.memory import DROGUE, new_memory
 from estimator.eskf.params import FilterParams
-from estimator.eskf.state_layout import BA, BB, DBA, DBB, DP, DTHETA, DV, NE, NX, POS, Q, V
+from estimator.eskf.state_layout import BA, BB, DBA, DBB, DKB, DP, DTHETA, DV, NE, NX, POS, Q, V
 from estimator.eskf.step import watch_canopy_descent
 from estimator.math import quaternion as quat
 
@@ -36,6 +36,7 @@ def state(pos=(0.0, 0.0, -100.0), vel=(0.0, 0.0, -50.0)) -> tuple[np.ndarray, np
     P[DP, DP] = np.eye(3) * 4.0
     P[DV, DV] = np.eye(3) * 1.0
     P[DTHETA, DTHETA] = np.eye(3) * math.radians(1.0) ** 2
+    P[DKB, DKB] = 0.0  # the barometer's scale error, not estimated before GPS heights come
     return x, P
 
 
@@ -155,7 +156,9 @@ def test_baro_under_a_parachute_takes_its_descent_sigma() -> None:
     # WHEN fused as a descent reading (baro_sigma_descent_m = 5 m), THEN accepted, with a small gain
     x_d, _, res_d = fuse_baro(x, P, 112.0, FilterParams(), descending=True)
     assert res_d.accepted
-    assert res_d.innovation_var == pytest.approx(0.5**2 + 5.0**2 + P[DBB, DBB], rel=1e-6)
+    # S = σ_pd² + σ² + σ_b² + h² σ_k² (the scale error's share grows with the height)
+    s_expected = 0.5**2 + 5.0**2 + P[DBB, DBB] + 100.0**2 * P[DKB, DKB]
+    assert res_d.innovation_var == pytest.approx(s_expected, rel=1e-6)
     assert 100.0 < -x_d[POS][2] < 100.5
 
 

@@ -39,6 +39,8 @@ def boost_state(t_end: float, params: FilterParams, rate_hz: float = 400.0):
     m = state.mem[0]
     m["liftoff_s"] = 0.0
     m["phase"] = BOOST
+    m["gyro_moved"] = 1  # an attitude, and a heading: the track is a reference (gps_lag.lag_observable)
+    m["yaw_aligned"] = 1
     return state
 
 
@@ -75,6 +77,18 @@ def test_a_receiver_that_keeps_up_stays_at_the_nominal_delay() -> None:
     tau, _ = update_receiver_lag(state, 2.0, p_then, v_then, 1.5, 3.0, 0.3)
     # THEN the lag is the nominal delay
     assert abs(tau - 0.15) < 0.005, tau
+
+
+def test_against_a_track_that_is_no_reference_the_lag_is_the_nominal_delay() -> None:
+    # GIVEN the lagging fix of the first test, but an accelerometer that clipped in the boost
+    params = FilterParams(gps_delay_s=0.1)
+    state = boost_state(3.0, params)
+    state.mem[0]["n_accel_clipped"] = 12
+    p_then, v_then = track(3.0 - 0.6)
+    # WHEN measured
+    tau, var = update_receiver_lag(state, 3.0, p_then, v_then, 1.5, 3.0, 0.3)
+    # THEN not at all: the inertial track's own error would be read as a lag
+    assert tau == 0.1 and var == 0.0
 
 
 def test_on_the_pad_the_lag_is_the_nominal_delay_without_uncertainty() -> None:

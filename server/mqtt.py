@@ -209,15 +209,67 @@ class Connection:
         }
 
 
+PRIMARY = ""
+"""The primary vehicle's stream (its topic level is the primary's ``SYSID-COMPID``, once heard)."""
+
+
+def stream_of(vehicle: dict | tuple[int, int] | None) -> str:
+    """The stream of a frame's ``vehicle`` (None: the primary's; else its ``SYSID-COMPID``)."""
+    if vehicle is None:
+        return PRIMARY
+    if isinstance(vehicle, dict):
+        return f"{int(vehicle['system_id'])}-{int(vehicle['component_id'])}"
+    return vehicle_level(vehicle)
+
+
+class VehicleStream:
+    """One vehicle's topics: a latest-value slot per kind with its rate cap, and its counts."""
+
+    def __init__(self, rate_hz: float) -> None:
+        periods = {"state": 1.0 / rate_hz, "events": EVENTS_PERIOD_S}
+        self.slots: dict[str, RateCap] = {k: RateCap(periods.get(k, 0.0)) for k in KINDS}
+        self.next_s = dict.fromkeys(KINDS, -math.inf)
+        """Each kind's next release on its grid (see :meth:`period`)."""
+        self.retained: dict[str, Any] = {}
+        """The newest payload of each retained kind, offered again on each (re)connection."""
+        self.offered = 0
+        self.published = 0
+        self.replaced = 0
+        """Values replaced by a newer one before their period was up (the rate cap: newest wins)."""
+        self.dropped = 0
+        """Values not sent: no connection to the broker, or paho's queue full."""
+
+    def period(self, kind: str) -> float:
+        """The wait after the last release: to the next point of a fixed grid, one period apart.
+
+        A thread's timed wait ends late on a loaded machine (a 50 ms wait measured 130 ms here);
+        counting each period from the late release would add that lateness to every period (20/s
+        became 11-14/s). On the grid a late release is followed by a shorter wait (at least half a
+        period), so the rate holds.
+        """
+        last = self.slots[kind].last_s
+        return 0.0 if last == -math.inf else max(0.0, self.next_s[kind] - last)
+
+    def counts(self) -> dict:
+        return {
+            "offered": self.offered,
+            "published": self.published,
+            "replaced": self.replaced,
+            "dropped": self.dropped,
+        }
+
+
 class MqttPublisher(Connection):
-    """One station's flight to the broker; an output of :class:`server.publish.Publisher`.
+    """One station's flight to the broker, every vehicle under its own topics; an output of each
+    vehicle's :class:`server.publish.Publisher`.
 
     Args:
         broker: where to publish.
         station: the station's topic level (default: this machine's host name).
-        rate_hz: state frames per second at most (the newest state each period).
-        vehicle: returns the vehicle the frames are of, ``(sysid, compid)`` or None.
-        status: returns the station's ``/api/status`` body (link health and the summary come from it).
+        rate_hz: state frames per second at most, per vehicle (the newest state each period).
+        vehicle: returns the primary vehicle, ``(sysid, compid)`` or None (its topic level).
+        status: returns the station's ``/api/status`` body (link health and the summaries come from
+            it: the primary's from the body, each other vehicle's from its ``vehicles[]`` row).
     """
 
     name = "mqtt"
@@ -238,59 +290,79 @@ class MqttPublisher(Connection):
         self.rate_hz = float(rate_hz)
         self._vehicle = vehicle
         self._status = status
-        periods = {"state": 1.0 / rate_hz, "events": EVENTS_PERIOD_S}
-        self._slots: dict[str, RateCap] = {k: RateCap(periods.get(k, 0.0)) for k in KINDS}
-        self._next_s = dict.fromkeys(KINDS, -math.inf)
-        """Each kind's next release on its grid (see :meth:`_period`)."""
-        self._retained: dict[str, Any] = {}
-        """The newest payload of each retained kind, offered again on each (re)connection."""
+        self._streams: dict[str, VehicleStream] = {PRIMARY: VehicleStream(self.rate_hz)}
+        """Each vehicle's stream: the primary's, then each other vehicle's as first offered."""
         self._lock = threading.Lock()
         self._wake = threading.Event()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
-        self.offered = 0
-        self.published = 0
-        self.replaced = 0
-        """Values replaced by a newer one before their period was up (the rate cap: newest wins)."""
-        self.dropped = 0
-        """Values not sent: no connection to the broker, or paho's queue full."""
         self.bad_frames = 0
         self.online_topic = f"{broker.prefix}/{self.station}/online"
         self.client.max_queued_messages_set(QUEUE_LIMIT)
         self.client.will_set(self.online_topic, b"false", qos=1, retain=True)
 
-    def topic(self, kind: str) -> str:
-        return f"{self.broker.prefix}/{self.station}/{vehicle_level(self._vehicle())}/{kind}"
+    def level(self, stream: str) -> str:
+        """The topic level of a stream: the primary's ``SYSID-COMPID`` now, or the other vehicle's."""
+        return stream or vehicle_level(self._vehicle())
+
+    def topic(self, kind: str, stream: str = PRIMARY) -> str:
+        return f"{self.broker.prefix}/{self.station}/{self.level(stream)}/{kind}"
+
+    def _total(self, name: str) -> int:
+        return sum(getattr(s, name) for s in list(self._streams.values()))
+
+    @property
+    def offered(self) -> int:
+        return self._total("offered")
+
+    @property
+    def published(self) -> int:
+        return self._total("published")
+
+    @property
+    def replaced(self) -> int:
+        return self._total("replaced")
+
+    @property
+    def dropped(self) -> int:
+        return self._total("dropped")
 
     # -- the station's side: any thread, never blocks ------------------------------------------
     def publish(self, frame: dict) -> None:
         """A built frame (the hub's interface): events are published; other kinds are not."""
         if frame.get("type") == "events":
-            self._offer("events", frame)
+            self._offer(stream_of(frame.get("vehicle")), "events", frame)
 
     def publish_lazy(self, kind: str, build: Callable[[], dict]) -> None:
-        """A state frame to build only if it is sent (most are decimated away)."""
-        if kind == "state":
-            self._offer("state", build)
+        """A frame to build only if it is sent (most states are decimated away). ``kind`` is the
+        hub's slot: ``state``/``events`` for the primary, ``state@SYSID-COMPID``, … for another."""
+        base, _, stream = kind.partition("@")
+        if base in ("state", "events"):
+            self._offer(stream, base, build)
 
     def clear(self, kind: str) -> None:
+        base, _, stream = kind.partition("@")
         with self._lock:
-            if kind in self._slots:
-                self._slots[kind].clear()
+            target = self._streams.get(stream)
+            if target is not None and base in target.slots:
+                target.slots[base].clear()
 
-    def _offer(self, kind: str, value: Any) -> None:
+    def _offer(self, stream: str, kind: str, value: Any) -> None:
         with self._lock:
-            slot = self._slots[kind]
+            target = self._streams.get(stream)
+            if target is None:
+                target = self._streams[stream] = VehicleStream(self.rate_hz)
+            slot = target.slots[kind]
             replaced = slot.pending
             if replaced:
-                self.replaced += 1
+                target.replaced += 1
             slot.offer(value)
-            self.offered += 1
+            target.offered += 1
             if kind in RETAINED:
-                self._retained[kind] = value
+                target.retained[kind] = value
             # Wake the sender for a new value, or when this one may go now: its own timed wait can
             # end tens of ms late on a loaded machine (a 50 ms wait measured 130 ms here).
-            wake = not replaced or slot.wait_s(time.monotonic(), self._period(kind)) == 0
+            wake = not replaced or slot.wait_s(time.monotonic(), target.period(kind)) == 0
         if wake:
             self._wake.set()
 
@@ -314,8 +386,9 @@ class MqttPublisher(Connection):
     def connected_now(self) -> None:
         self.client.publish(self.online_topic, b"true", qos=1, retain=True)
         with self._lock:
-            for kind, value in self._retained.items():
-                self._slots[kind].offer(value)
+            for target in self._streams.values():
+                for kind, value in target.retained.items():
+                    target.slots[kind].offer(value)
         self._wake.set()
 
     def _run(self) -> None:
@@ -325,18 +398,20 @@ class MqttPublisher(Connection):
             if self._status is not None and now >= next_status:
                 next_status = now + STATUS_PERIOD_S
                 self._offer_status()
+            waits: list[float] = []
+            due: list[tuple[str, VehicleStream, str, Any]] = []
             with self._lock:
-                waits = [
-                    w for k, s in self._slots.items() if (w := s.wait_s(now, self._period(k))) is not None
-                ]
-                due = [
-                    (k, v) for k, s in self._slots.items() if (v := s.take(now, self._period(k))) is not None
-                ]
-                for kind, _ in due:
-                    period = self._slots[kind].period_s
-                    self._next_s[kind] = max(self._next_s[kind] + period, now + period / 2)
-            for kind, value in due:
-                self._send(kind, value)
+                for stream, target in self._streams.items():
+                    for kind, slot in target.slots.items():
+                        period = target.period(kind)
+                        if (w := slot.wait_s(now, period)) is not None:
+                            waits.append(w)
+                        if (v := slot.take(now, period)) is not None:
+                            due.append((stream, target, kind, v))
+                            step = slot.period_s
+                            target.next_s[kind] = max(target.next_s[kind] + step, now + step / 2)
+            for stream, target, kind, value in due:
+                self._send(stream, target, kind, value)
             if self._stop.is_set():
                 return
             wait = min([*waits, max(0.0, next_status - now)]) if not due else 0.0
@@ -344,55 +419,74 @@ class MqttPublisher(Connection):
                 self._wake.wait(wait)
                 self._wake.clear()
 
-    def _period(self, kind: str) -> float:
-        """The wait after the last release: to the next point of a fixed grid, one period apart.
-
-        A thread's timed wait ends late on a loaded machine (a 50 ms wait measured 130 ms here);
-        counting each period from the late release would add that lateness to every period (20/s
-        became 11-14/s). On the grid a late release is followed by a shorter wait (at least half a
-        period), so the rate holds.
-        """
-        last = self._slots[kind].last_s
-        return 0.0 if last == -math.inf else max(0.0, self._next_s[kind] - last)
-
     def _offer_status(self) -> None:
         try:
             body = self._status()
+            others = [
+                (vehicle_level((row["system_id"], row["component_id"])), row)
+                for row in body.get("vehicles") or []
+                if not row.get("primary")
+            ]
         except Exception:
             self.bad_frames += 1
             return
-        self._offer("link", json_safe(body.get("link") or {}))
-        self._offer("summary", json_safe(summary(body, station=self.station)))
+        link = body.get("link") or {}
+        self._offer(PRIMARY, "link", json_safe(link))
+        self._offer(PRIMARY, "summary", json_safe(summary(body, station=self.station)))
+        for stream, row in others:
+            self._offer(stream, "link", json_safe(vehicle_link(link, row)))
+            self._offer(stream, "summary", json_safe(summary(body, station=self.station, row=row)))
 
-    def _send(self, kind: str, value: Any) -> None:
+    def _send(self, stream: str, target: VehicleStream, kind: str, value: Any) -> None:
         try:
             payload = dumps(value() if callable(value) else value)
         except (ValueError, TypeError):
             self.bad_frames += 1
             return
         retain = kind in RETAINED
-        info = self.client.publish(self.topic(kind), payload, qos=1 if retain else 0, retain=retain)
-        if info.rc == paho.MQTT_ERR_SUCCESS:
-            self.published += 1
-        else:  # not connected (QoS 0 is not queued) or paho's queue is full: newer values will follow
-            self.dropped += 1
+        info = self.client.publish(self.topic(kind, stream), payload, qos=1 if retain else 0, retain=retain)
+        with self._lock:
+            if info.rc == paho.MQTT_ERR_SUCCESS:
+                target.published += 1
+            else:  # not connected (QoS 0 is not queued) or paho's queue is full: newer values will follow
+                target.dropped += 1
 
     def status(self) -> dict:
-        """``/api/status``'s ``mqtt``."""
+        """``/api/status``'s ``mqtt``: the totals over the vehicles, and each vehicle's."""
+        with self._lock:
+            streams = list(self._streams.items())
+        rows = [
+            {"topic": f"{self.broker.prefix}/{self.station}/{self.level(s)}/", "primary": s == PRIMARY}
+            | t.counts()
+            for s, t in streams
+        ]
         return self.connection_status() | {
-            "topic": f"{self.broker.prefix}/{self.station}/{vehicle_level(self._vehicle())}/",
+            "topic": rows[0]["topic"],
             "rate_hz": self.rate_hz,
-            "offered": self.offered,
-            "published": self.published,
-            "replaced": self.replaced,
-            "dropped": self.dropped,
+            "offered": sum(r["offered"] for r in rows),
+            "published": sum(r["published"] for r in rows),
+            "replaced": sum(r["replaced"] for r in rows),
+            "dropped": sum(r["dropped"] for r in rows),
             "bad_frames": self.bad_frames,
+            "vehicles": rows,
         }
 
 
-def summary(status: dict, *, station: str) -> dict:
-    """The flight so far, from a station's ``/api/status``: what the retained ``summary`` topic holds."""
-    vehicle = status.get("vehicle") or {}
+def vehicle_link(link: dict, row: dict) -> dict:
+    """Another vehicle's link health: the station's (one radio link, shared) with that vehicle's own
+    ``lost`` and ``loss_pct`` (its sender's row of ``senders``; the station's where it has none)."""
+    key = (row.get("system_id"), row.get("component_id"))
+    own = next((s for s in link.get("senders") or [] if (s["system_id"], s["component_id"]) == key), None)
+    return link if own is None else link | {"lost": own["lost"], "loss_pct": own["loss_pct"]}
+
+
+def summary(status: dict, *, station: str, row: dict | None = None) -> dict:
+    """The flight so far, from a station's ``/api/status``: what the retained ``summary`` topic holds.
+
+    ``row``: another vehicle's row of ``vehicles[]`` (its phase, time, maximum, events, GPS, and
+    the rocket axis :func:`publish_station` adds); None for the primary (the body's own fields)."""
+    own = status if row is None else row
+    vehicle = (status.get("vehicle") or {}) if row is None else row
     recording = status.get("recording") or {}
     replay = status.get("replay") or {}
     return {
@@ -401,24 +495,56 @@ def summary(status: dict, *, station: str) -> dict:
         "mode": status.get("mode"),
         "system_id": vehicle.get("system_id"),
         "component_id": vehicle.get("component_id"),
-        "phase": status.get("phase"),
-        "time_s": status.get("time_s"),
-        "max_altitude_m": status.get("max_altitude_m"),
-        "events": status.get("events") or {},
-        "gps": status.get("gps"),
-        "rocket_axis_b": status.get("rocket_axis_b"),
+        "primary": row is None,
+        "phase": own.get("phase"),
+        "time_s": own.get("time_s"),
+        "max_altitude_m": own.get("max_altitude_m"),
+        "events": own.get("events") or {},
+        "gps": own.get("gps"),
+        "rocket_axis_b": own.get("rocket_axis_b"),
         "file": replay.get("file") or recording.get("path"),
         "updated_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }
 
 
+MAX_SEEN = 64
+"""Vehicles (and other streams) a follower lists at most; more are counted, not listed."""
+
+
+def says_primary(kind: str, body: dict) -> bool | None:
+    """Whether a message says it is of the station's primary vehicle: its state and events frames
+    carry no ``vehicle`` (or null), its summary ``primary: true`` (a station that publishes one
+    vehicle only does not say: its summary is the primary's); None for link health (no mark)."""
+    if kind in ("state", "events"):
+        return body.get("vehicle") is None
+    if kind == "summary":
+        return bool(body.get("primary", True))
+    return None
+
+
+def as_followed(kind: str, body: dict) -> dict:
+    """The followed vehicle's frame as the view's own: without ``vehicle`` (the page shows only
+    frames without it on its dashboard, as the primary's; a state frame keeps ``vehicle: null``)."""
+    if body.get("vehicle") is None:
+        return body
+    frame = {k: v for k, v in body.items() if k != "vehicle"}
+    return frame | {"vehicle": None} if kind == "state" else frame
+
+
 class Follower(Connection):
-    """Subscribes to one station's vehicle; the first heard unless ``station``/``vehicle`` name one.
+    """Subscribes to one station's vehicle: the one named, else the station's primary.
+
+    A station publishes every vehicle it estimates under its own ``SYSID-COMPID`` level. With no
+    ``vehicle`` named the follower follows the first whose messages say it is the primary
+    (:func:`says_primary`), and the newest message of each kind it heard of that vehicle before is
+    handed on then. Only the followed vehicle's messages reach the hub and the scene — two
+    vehicles' frames are never mixed — as the view's own (:func:`as_followed`); every vehicle heard
+    is listed in :meth:`status` (``vehicles``).
 
     Args:
         broker: where the station publishes.
         station: the station's topic level, or None for the first station heard.
-        vehicle: ``SYSID-COMPID``, or None for the first vehicle heard.
+        vehicle: ``SYSID-COMPID``, or None for the station's primary.
     """
 
     def __init__(self, broker: Broker, *, station: str | None = None, vehicle: str | None = None) -> None:
@@ -435,6 +561,12 @@ class Follower(Connection):
         self.received = 0
         self.bad_messages = 0
         self.other_streams: set[str] = set()
+        self.unlisted = 0
+        """Streams and vehicles heard beyond :data:`MAX_SEEN` (counted, not listed)."""
+        self.seen: dict[str, dict] = {}
+        """Each vehicle of the followed station heard: messages, primary, phase, time_s."""
+        self._waiting: dict[str, dict[str, dict]] = {}
+        """Before a vehicle is chosen: the newest payload of each kind of each vehicle heard."""
         self.axis_b: tuple[float, ...] | None = None
         self._lock = threading.Lock()
         self.client.on_message = self._on_message
@@ -460,23 +592,63 @@ class Follower(Connection):
         if len(levels) != 3:
             return
         station, vehicle, kind = levels
-        with self._lock:
-            if self.station is None:
-                self.station = station
-            if self.vehicle is None and vehicle != vehicle_level(None):
-                self.vehicle = vehicle
-        if station != self.station or vehicle != self.vehicle:
-            self.other_streams.add(f"{station}/{vehicle}")
-            return
         try:
             body = json.loads(payload)
         except ValueError:
+            body = None
+        if not isinstance(body, dict):
             self.bad_messages += 1
             return
+        with self._lock:
+            if self.station is None:
+                self.station = station
+            if station != self.station:
+                self._other(f"{station}/{vehicle}")
+                return
+            primary = says_primary(kind, body)
+            self._note(vehicle, kind, body, primary)
+            backlog: dict[str, dict] = {}
+            if self.vehicle is None and vehicle != vehicle_level(None) and primary:
+                self.vehicle = vehicle
+                backlog = self._waiting.pop(vehicle, {})
+                self._waiting.clear()
+            if vehicle != self.vehicle:
+                self._other(f"{station}/{vehicle}")
+                if self.vehicle is None and vehicle in self.seen:
+                    self._waiting.setdefault(vehicle, {})[kind] = body
+                return
+        for k, b in backlog.items():
+            if k != kind:
+                self._accept(k, b)
+        self._accept(kind, body)
+
+    def _other(self, stream: str) -> None:
+        if stream in self.other_streams:
+            return
+        if len(self.other_streams) < MAX_SEEN:
+            self.other_streams.add(stream)
+        else:
+            self.unlisted += 1
+
+    def _note(self, vehicle: str, kind: str, body: dict, primary: bool | None) -> None:
+        """The vehicle in :attr:`seen` (under the lock)."""
+        row = self.seen.get(vehicle)
+        if row is None:
+            if len(self.seen) >= MAX_SEEN:
+                self.unlisted += 1
+                return
+            row = self.seen[vehicle] = {"messages": 0, "primary": None, "phase": None, "time_s": None}
+        row["messages"] += 1
+        if primary is not None:
+            row["primary"] = primary
+        if kind in ("state", "summary"):
+            row["phase"], row["time_s"] = body.get("phase"), body.get("time_s")
+
+    def _accept(self, kind: str, body: dict) -> None:
         self.received += 1
         self.latest[kind] = body
         try:
-            self._hand_on(kind, body)
+            self._hand_on(kind, as_followed(kind, body))
         except (KeyError, TypeError, ValueError):
             self.bad_messages += 1
 
@@ -496,6 +668,11 @@ class Follower(Connection):
                 scene.set_rocket_axis(self.axis_b)
 
     def status(self) -> dict:
+        with self._lock:
+            seen = [
+                {"vehicle": v, "followed": v == self.vehicle} | row for v, row in sorted(self.seen.items())
+            ]
+            others = sorted(self.other_streams)
         return self.connection_status() | {
             "subscription": self.subscription,
             "station": self.station,
@@ -503,17 +680,26 @@ class Follower(Connection):
             "station_online": self.online,
             "received": self.received,
             "bad_messages": self.bad_messages,
-            "other_streams": sorted(self.other_streams),
+            "other_streams": others,
+            "vehicles": seen,
+            "unlisted": self.unlisted,
         }
 
 
 def publish_station(
     station, broker: Broker, *, name: str | None = None, rate_hz: float = DEFAULT_RATE_HZ
 ) -> MqttPublisher:
-    """Start publishing a :class:`~server.station.Station`'s flight; ``stop()`` the result when done."""
+    """Start publishing a :class:`~server.station.Station`'s flight, every vehicle it estimates
+    (:meth:`~server.station.Station.add_output`); ``stop()`` the result when done."""
 
     def status() -> dict:
-        return station.status() | {"rocket_axis_b": station.publisher.axis_b}
+        body = station.status()
+        axes = {other.key: other.publisher.axis_b for other in station.others.values()}
+        rows = [
+            row | {"rocket_axis_b": axes.get((row["system_id"], row["component_id"]))}
+            for row in body.get("vehicles") or []
+        ]
+        return body | {"rocket_axis_b": station.publisher.axis_b, "vehicles": rows}
 
     publisher = MqttPublisher(
         broker,
@@ -522,5 +708,5 @@ def publish_station(
         vehicle=lambda: station.ingest.decoder.vehicle,
         status=status,
     )
-    station.publisher.outputs.append(publisher)
+    station.add_output(publisher)
     return publisher.start()

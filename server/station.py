@@ -137,6 +137,12 @@ class Station:
         self.publisher.scene = scene
         self.others.attach_scene(scene)
 
+    def add_output(self, output) -> None:
+        """One more output of every vehicle's frames beside the hub (``server.mqtt.MqttPublisher``):
+        the primary's, the other vehicles' now and those heard later."""
+        self.publisher.outputs.append(output)
+        self.others.add_output(output)
+
     # -- the parts, by the names the API and the tests use ----------------------------------------
     @property
     def sources(self):

@@ -70,6 +70,8 @@ class OtherVehicles:
         self.hub = None
         self.scene = None
         self.replay = None
+        self.outputs: list = []
+        """The outputs beside the hub every vehicle's publisher gets (:meth:`add_output`)."""
 
     # -- a mapping of the vehicles -----------------------------------------------------------------
     def __getitem__(self, key: tuple[int, int]) -> OtherVehicle:
@@ -92,6 +94,12 @@ class OtherVehicles:
         self.hub = hub
         for other in self.values():
             other.publisher.attach_hub(hub)
+
+    def add_output(self, output) -> None:
+        """An output (MQTT) for every vehicle's frames, those here and those added later."""
+        self.outputs.append(output)
+        for other in self.values():
+            other.publisher.outputs.append(output)
 
     def attach_scene(self, scene) -> None:
         self.scene = scene
@@ -167,6 +175,7 @@ class OtherVehicles:
         publisher = Publisher(
             feed, None, rocket_axis_b=self._axis_b, vehicle=key, reference_pad=self._primary_pad
         )
+        publisher.outputs.extend(self.outputs)
         if self.hub is not None:
             publisher.attach_hub(self.hub)
         if self.scene is not None:

@@ -126,6 +126,8 @@ class Subscribers:
 
         broker = parse_broker(url) if isinstance(url, str) else url
         self.received: list[list[tuple[float, bytes]]] = [[] for _ in range(n)]
+        self.topics: list[list[str]] = [[] for _ in range(n)]
+        """Each message's topic, beside ``received`` (a wildcard subscription's streams told apart)."""
         self.counts = [0] * n
         self.clients = []
         self._keep = keep_payload
@@ -144,6 +146,7 @@ class Subscribers:
             self.counts[i] += 1
             if self._keep:
                 self.received[i].append((time.monotonic(), msg.payload))
+                self.topics[i].append(msg.topic)
 
         return on_message
 

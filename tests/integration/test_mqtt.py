@@ -1,6 +1,8 @@
 """The flight through a real Mosquitto (tests/mqtt_broker.py): a replay fanned out to 200
 subscribers at the configured rate and in order; the retained events and summary; the broker
-killed and restarted mid-flight while the station's own frames and recording go on; credentials.
+killed and restarted mid-flight while the station's own frames and recording go on; credentials;
+two vehicles (booster and sustainer, replay/sim/fleet.py) each under its own topics, and
+`apogee view --vehicle` of the second serving that vehicle's states only.
 """
 
 from __future__ import annotations
@@ -15,10 +17,13 @@ import pytest
 from mavtools import read_tlog_raw, write_tlog
 from mqtt_broker import Mosquitto, Subscribers, read_subscribers, require_mosquitto, subscriber_process
 from stationkit import FrameReader, running_station, send_tlog, typical_rate_hz, wait_until, ws_url
+from test_serve_cli import start
 from test_station_live import boost_stream, live_config
 from test_station_replay import replay_config
 
+from replay.sim.fleet import booster_and_sustainer
 from server.mqtt import make_client, parse_broker, publish_station
+from server.station import StationConfig
 
 
 @pytest.fixture
@@ -26,6 +31,11 @@ def broker(tmp_path):
     require_mosquitto()
     with Mosquitto(tmp_path / "broker") as b:
         yield b
+
+
+@pytest.fixture(scope="module")
+def fleet(tmp_path_factory):
+    return booster_and_sustainer(tmp_path_factory.mktemp("fleet") / "fleet.tlog", imu_rate_hz=100.0)
 
 
 def states_of(received) -> list[tuple[float, dict]]:
@@ -143,6 +153,112 @@ def test_broker_killed_and_restarted_mid_flight(tmp_path, broker) -> None:
     assert status["dropped"] > 0, "the states made while the broker was down were dropped, and counted"
 
 
+def by_topic(subs: Subscribers) -> dict[str, list[dict]]:
+    """Each topic's JSON payloads in arrival order (one subscriber's)."""
+    got: dict[str, list[dict]] = {}
+    for topic, (_, payload) in zip(subs.topics[0], subs.received[0], strict=True):
+        if payload.startswith(b"{"):
+            got.setdefault(topic, []).append(json.loads(payload))
+    return got
+
+
+def test_two_vehicles_each_under_its_own_topics_and_the_view_of_the_second(tmp_path, broker, fleet) -> None:
+    """Booster (2-1) and sustainer (1-1, the primary) replayed at 4x: each vehicle's states under
+    its own topic, in order, at the configured rate, of its own flight (its truth's apogee, not the
+    other's); its events and summary retained; ``apogee view --vehicle 2-1`` serves the booster's
+    states only (the page's own: no ``vehicle``), ``apogee view`` without it the primary's."""
+    sustainer, booster = fleet.flights[(1, 1)].truth.events, fleet.flights[(2, 1)].truth.events
+    assert booster["apogee_m"] < 0.6 * sustainer["apogee_m"], "two flights told apart by their apogee"
+    speed = 4.0
+    watcher = Subscribers(broker.url, "apogee/pad/#", 1)
+    watcher.wait_connected()
+    views = []
+    config = StationConfig(
+        replay_file=fleet.tlog,
+        flights_dir=tmp_path / "flights",
+        speed=speed,
+        start_paused=True,
+        hindsight_events=False,
+    )
+    try:
+        with running_station(config) as gs:
+            publisher = publish_station(gs.station, parse_broker(broker.url), name="pad", rate_hz=20.0)
+            try:
+                for vehicle in (("--vehicle", "2-1"), ()):
+                    views.append(start("view", "--mqtt", broker.url, "--station", "pad", *vehicle))
+                for _, url in views:
+                    wait_until(
+                        lambda u=url: httpx.get(u + "api/status").json()["mqtt"]["connected"], 15, "the view"
+                    )
+                reader = FrameReader(views[0][1].replace("http://", "ws://") + "ws/telemetry")
+                wait_until(publisher.connected.is_set, 10, "the publisher to connect")
+                httpx.post(gs.url + "api/replay/play")
+                end_s = gs.station.replay.snapshot()["end_s"]
+                try:
+                    wait_until(lambda: gs.station.replay.snapshot()["cursor_s"] >= end_s - 0.01, 180, "the end")
+                except AssertionError as exc:
+                    raise AssertionError(f"{exc}: {gs.station.replay.snapshot()}, {publisher.status()}") from None
+                time.sleep(1.5)  # the last events, and one more status period for the summaries
+                status = httpx.get(gs.url + "api/status").json()["mqtt"]
+                view_status = [httpx.get(url + "api/status").json() for _, url in views]
+                view_states = reader.states()
+                reader.close()
+            finally:
+                publisher.stop()
+    finally:
+        watcher.close()
+        for proc, _ in views:
+            proc.terminate()
+            proc.wait(10)
+    got = by_topic(watcher)
+    vehicles = {(1, 1): sustainer, (2, 1): booster}
+    for (sys_id, comp_id), truth in vehicles.items():
+        level = f"apogee/pad/{sys_id}-{comp_id}/"
+        mark = None if (sys_id, comp_id) == (1, 1) else {"system_id": sys_id, "component_id": comp_id}
+        states = got.get(level + "state", [])
+        assert len(states) > 100, f"{level}state: {len(states)} states"
+        assert all(f["type"] == "state" and f["vehicle"] == mark for f in states), f"{level}: one vehicle's"
+        times = [f["time_s"] for f in states]
+        assert times == sorted(set(times)), f"{level}state out of order or repeated"
+        flying = [t for t in times if truth["liftoff_s"] < t < truth["landing_s"]]
+        rate = speed * typical_rate_hz(flying)  # (vehicle time runs 4x the wall clock)
+        assert 15.0 <= rate <= 21.0, f"{level}state: {rate:.1f} states/s, configured 20"
+        top = max(f["altitude_m"] for f in states)
+        assert top == pytest.approx(truth["apogee_m"], rel=0.05), f"{level}: its own flight's apogee"
+        events = got.get(level + "events", [])
+        assert events and all(e.get("vehicle") == mark for e in events)
+        assert events[-1]["events"]["apogee_m"] == pytest.approx(truth["apogee_m"], rel=0.05)
+        assert abs(events[-1]["events"]["liftoff_s"] - truth["liftoff_s"]) < 0.2
+        summary = got[level + "summary"][-1]
+        assert (summary["system_id"], summary["component_id"], summary["primary"]) == (
+            sys_id,
+            comp_id,
+            mark is None,
+        )
+        assert summary["max_altitude_m"] == pytest.approx(truth["apogee_m"], rel=0.05)
+        assert got.get(level + "link"), f"{level}link"
+    assert not [t for t in got if t.startswith("apogee/pad/") and t.count("/") == 3 and "-" not in t]
+    rows = {r["topic"]: r for r in status["vehicles"]}
+    assert set(rows) == {"apogee/pad/1-1/", "apogee/pad/2-1/"} and rows["apogee/pad/1-1/"]["primary"]
+    assert all(r["published"] > 100 for r in rows.values())
+    assert status["published"] == sum(r["published"] for r in rows.values())
+    # the view of the second vehicle: the booster's states only, each one the broker carried
+    booster_states = {f["time_s"]: f for f in got["apogee/pad/2-1/state"]}
+    assert len(view_states) > 50, f"the view of 2-1 served {len(view_states)} states"
+    for f in view_states:
+        assert f["vehicle"] is None, "the followed vehicle is the view's own (the dashboard shows it)"
+        assert f | {"vehicle": booster_states[f["time_s"]]["vehicle"]} == booster_states[f["time_s"]]
+    assert max(f["altitude_m"] for f in view_states) == pytest.approx(booster["apogee_m"], rel=0.05)
+    second, first = (s["mqtt"] for s in view_status)
+    assert second["vehicle"] == "2-1" and view_status[0]["vehicle"]["system_id"] == 2
+    assert first["vehicle"] == "1-1", "without --vehicle the view follows the station's primary"
+    for seen, followed in ((second, "2-1"), (first, "1-1")):
+        listed = {v["vehicle"]: v for v in seen["vehicles"]}
+        assert set(listed) >= {"1-1", "2-1"}, seen["vehicles"]
+        assert listed["1-1"]["primary"] is True and listed["2-1"]["primary"] is False
+        assert [v for v, row in listed.items() if row["followed"]] == [followed]
+
+
 def test_credentials_are_required_and_used(tmp_path) -> None:
     require_mosquitto()
     passwords = tmp_path / "passwd"
@@ -208,11 +324,12 @@ def test_tls_with_the_brokers_ca(tmp_path) -> None:
         ("http://host", "expected mqtt://HOST"),
         ("mqtt://host:99999", "port"),
         ("mqtt://host/a/+/b", "prefix"),
+        ("mqtt://host --vehicle 2/1", "expected SYSID-COMPID"),
     ],
 )
 def test_a_bad_broker_address_is_one_line(url, message) -> None:
     apogee = [sys.executable, "-m", "server.cli.main"]
-    r = subprocess.run([*apogee, "view", "--mqtt", url], capture_output=True, text=True, timeout=60)
+    r = subprocess.run([*apogee, "view", "--mqtt", *url.split()], capture_output=True, text=True, timeout=60)
     assert r.returncode == 1 and message in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
 
 

@@ -15,9 +15,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     add_mqtt_arguments(p, required=True)
     p.add_argument("--station", metavar="NAME", help="the station to follow (default: the first heard)")
-    p.add_argument(
-        "--vehicle", metavar="SYSID-COMPID", help="the vehicle to follow (default: the primary)"
-    )
+    p.add_argument("--vehicle", metavar="SYSID-COMPID", help="the vehicle to follow (default: the primary)")
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     p.add_argument("--port", type=int, default=8000, help="HTTP port (default 8000; 0 = any free)")
     p.add_argument("--no-viser", action="store_true", help="do not start the viser 3D scene")

@@ -193,11 +193,12 @@ def test_two_vehicles_each_under_its_own_topics_and_the_view_of_the_second(tmp_p
                 reader = FrameReader(views[0][1].replace("http://", "ws://") + "ws/telemetry")
                 wait_until(publisher.connected.is_set, 10, "the publisher to connect")
                 httpx.post(gs.url + "api/replay/play")
-                end_s = gs.station.replay.snapshot()["end_s"]
+                replay = gs.station.replay
+                end_s = replay.snapshot()["end_s"]
                 try:
-                    wait_until(lambda: gs.station.replay.snapshot()["cursor_s"] >= end_s - 0.01, 180, "the end")
+                    wait_until(lambda: replay.snapshot()["cursor_s"] >= end_s - 0.01, 180, "the end")
                 except AssertionError as exc:
-                    raise AssertionError(f"{exc}: {gs.station.replay.snapshot()}, {publisher.status()}") from None
+                    raise AssertionError(f"{exc}: {replay.snapshot()}, {publisher.status()}") from None
                 time.sleep(1.5)  # the last events, and one more status period for the summaries
                 status = httpx.get(gs.url + "api/status").json()["mqtt"]
                 view_status = [httpx.get(url + "api/status").json() for _, url in views]

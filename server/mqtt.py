@@ -53,6 +53,8 @@ STATUS_PERIOD_S = 1.0
 """How often link health and the summary are taken from the station and published."""
 KINDS = ("events", "summary", "link", "state")
 RETAINED = frozenset({"events", "summary"})
+COUNTS = ("offered", "published", "replaced", "dropped")
+"""Each vehicle's counts (``/api/status`` ``mqtt.vehicles[]``), and their totals."""
 _NAME_RE = re.compile(r"[^A-Za-z0-9_.-]+")
 
 
@@ -251,12 +253,17 @@ class VehicleStream:
         return 0.0 if last == -math.inf else max(0.0, self.next_s[kind] - last)
 
     def counts(self) -> dict:
-        return {
-            "offered": self.offered,
-            "published": self.published,
-            "replaced": self.replaced,
-            "dropped": self.dropped,
-        }
+        return {name: getattr(self, name) for name in COUNTS}
+
+
+class _Total:
+    """A count of the publisher's, summed over its vehicles' streams (``publisher.published``, …)."""
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.name = name
+
+    def __get__(self, publisher: MqttPublisher, owner: type | None = None) -> int:
+        return sum(getattr(s, self.name) for s in list(publisher._streams.values()))
 
 
 class MqttPublisher(Connection):
@@ -308,24 +315,10 @@ class MqttPublisher(Connection):
     def topic(self, kind: str, stream: str = PRIMARY) -> str:
         return f"{self.broker.prefix}/{self.station}/{self.level(stream)}/{kind}"
 
-    def _total(self, name: str) -> int:
-        return sum(getattr(s, name) for s in list(self._streams.values()))
-
-    @property
-    def offered(self) -> int:
-        return self._total("offered")
-
-    @property
-    def published(self) -> int:
-        return self._total("published")
-
-    @property
-    def replaced(self) -> int:
-        return self._total("replaced")
-
-    @property
-    def dropped(self) -> int:
-        return self._total("dropped")
+    offered = _Total()
+    published = _Total()
+    replaced = _Total()
+    dropped = _Total()
 
     # -- the station's side: any thread, never blocks ------------------------------------------
     def publish(self, frame: dict) -> None:
@@ -463,10 +456,7 @@ class MqttPublisher(Connection):
         return self.connection_status() | {
             "topic": rows[0]["topic"],
             "rate_hz": self.rate_hz,
-            "offered": sum(r["offered"] for r in rows),
-            "published": sum(r["published"] for r in rows),
-            "replaced": sum(r["replaced"] for r in rows),
-            "dropped": sum(r["dropped"] for r in rows),
+            **{name: sum(r[name] for r in rows) for name in COUNTS},
             "bad_frames": self.bad_frames,
             "vehicles": rows,
         }

@@ -23,6 +23,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import urllib.request
 from pathlib import Path
 
 import numpy as np
@@ -57,15 +58,25 @@ def start_station(tlog: Path, broker_url: str, work: Path) -> tuple[subprocess.P
     raise RuntimeError(f"{' '.join(cmd)} printed no URL")
 
 
-def measure_mqtt(url: str, n: int, seconds: float, station_pid: int, broker_pid: int) -> dict:
+def states_published(station_url: str) -> int:
+    """The state frames the station has published to the broker (``/api/status`` ``mqtt.vehicles``)."""
+    with urllib.request.urlopen(station_url + "api/status", timeout=10) as r:
+        rows = json.loads(r.read())["mqtt"]["vehicles"]
+    return sum(row["states"] for row in rows)
+
+
+def measure_mqtt(
+    url: str, n: int, seconds: float, station_pid: int, broker_pid: int, station_url: str
+) -> dict:
     subs = Subscribers(url, "apogee/bench/+/state", n, keep_payload=False)
     subs.wait_connected(60)
     time.sleep(1.0)
-    before = list(subs.counts)
+    before, p0 = list(subs.counts), states_published(station_url)
     c0, b0, m0, t0 = cpu_s(station_pid), cpu_s(broker_pid), time.process_time(), time.monotonic()
     time.sleep(seconds)
     after = list(subs.counts)
     c1, b1, m1, t1 = cpu_s(station_pid), cpu_s(broker_pid), time.process_time(), time.monotonic()
+    p1 = states_published(station_url)
     subs.close()
     rates = (np.array(after) - np.array(before)) / (t1 - t0)
     return {
@@ -73,6 +84,7 @@ def measure_mqtt(url: str, n: int, seconds: float, station_pid: int, broker_pid:
         "station_cpu": (c1 - c0) / (t1 - t0),
         "broker_cpu": (b1 - b0) / (t1 - t0),
         "readers_cpu": (m1 - m0) / (t1 - t0),
+        "sent": (p1 - p0) / (t1 - t0),
     }
 
 
@@ -142,9 +154,10 @@ def _run(url: str, broker: Mosquitto, station_pid: int, seconds: float) -> int:
         for n in counts:
             idle = idle_cpu(station_pid, seconds / 2)
             if kind == "mqtt":
-                r = measure_mqtt(broker.url, n, seconds, station_pid, broker.process.pid)
+                r = measure_mqtt(broker.url, n, seconds, station_pid, broker.process.pid, url)
                 label, extra = f"{n} MQTT subscribers", f"{r['broker_cpu']:11.3f}"
-                extra += f"   (the subscribers' own CPU {r['readers_cpu']:.2f})"
+                extra += f"   (states the station sent {r['sent']:.1f}/s; the subscribers' own CPU"
+                extra += f" {r['readers_cpu']:.2f})"
             else:
                 r = measure_ws(url, n, seconds, station_pid)
                 label, extra = f"{n} websocket clients", f"{'-':>11}"

@@ -240,6 +240,8 @@ class VehicleStream:
         """Values replaced by a newer one before their period was up (the rate cap: newest wins)."""
         self.dropped = 0
         """Values not sent: no connection to the broker, or paho's queue full."""
+        self.states = 0
+        """State frames sent (of ``published``)."""
 
     def period(self, kind: str) -> float:
         """The wait after the last release: to the next point of a fixed grid, one period apart.
@@ -253,7 +255,7 @@ class VehicleStream:
         return 0.0 if last == -math.inf else max(0.0, self.next_s[kind] - last)
 
     def counts(self) -> dict:
-        return {name: getattr(self, name) for name in COUNTS}
+        return {name: getattr(self, name) for name in COUNTS} | {"states": self.states}
 
 
 class _Total:
@@ -441,6 +443,7 @@ class MqttPublisher(Connection):
         with self._lock:
             if info.rc == paho.MQTT_ERR_SUCCESS:
                 target.published += 1
+                target.states += kind == "state"
             else:  # not connected (QoS 0 is not queued) or paho's queue is full: newer values will follow
                 target.dropped += 1
 

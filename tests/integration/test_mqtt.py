@@ -206,6 +206,8 @@ def test_two_vehicles_each_under_its_own_topics_and_the_view_of_the_second(tmp_p
                 reader.close()
             finally:
                 publisher.stop()
+        sent = publisher.status()
+        time.sleep(0.5)  # the broker's last deliveries
     finally:
         watcher.close()
         for proc, _ in views:
@@ -241,7 +243,9 @@ def test_two_vehicles_each_under_its_own_topics_and_the_view_of_the_second(tmp_p
     assert not [t for t in got if t.startswith("apogee/pad/") and t.count("/") == 3 and "-" not in t]
     rows = {r["topic"]: r for r in status["vehicles"]}
     assert set(rows) == {"apogee/pad/1-1/", "apogee/pad/2-1/"} and rows["apogee/pad/1-1/"]["primary"]
-    assert all(r["published"] > 100 for r in rows.values())
+    for row in sent["vehicles"]:
+        assert row["states"] == len(got[row["topic"] + "state"]), "every state sent was received"
+        assert row["published"] > row["states"] and row["dropped"] == 0
     assert status["published"] == sum(r["published"] for r in rows.values())
     # the view of the second vehicle: the booster's states only, each one the broker carried
     booster_states = {f["time_s"]: f for f in got["apogee/pad/2-1/state"]}

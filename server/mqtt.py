@@ -1,8 +1,9 @@
 """The flight through an MQTT broker: the broker's address, the client, the publisher, the follower.
 
 ``apogee serve|replay|demo --mqtt mqtt://HOST:PORT[/PREFIX]`` makes a :class:`MqttPublisher`, one
-more output of the station's :class:`~server.publish.Publisher` beside the websocket hub. Topics,
-per vehicle (``server/README.md``, "MQTT")::
+more output of each vehicle's :class:`~server.publish.Publisher` beside the websocket hub (the
+primary's and every other vehicle's the station estimates). Topics, per vehicle
+(``server/README.md``, "MQTT")::
 
     PREFIX/STATION/online                 "true", or "false" (retained; the broker's will on a lost link)
     PREFIX/STATION/SYSID-COMPID/state     state frames, the websocket's JSON, at --mqtt-rate (QoS 0)
@@ -10,14 +11,16 @@ per vehicle (``server/README.md``, "MQTT")::
     PREFIX/STATION/SYSID-COMPID/link      link health, /api/status's "link", 1 Hz (QoS 0)
     PREFIX/STATION/SYSID-COMPID/summary   the flight so far: phase, max altitude, events (retained, QoS 1)
 
-Publishing never waits: each kind is one latest-value slot with its rate cap
-(:class:`web.latest.RateCap`, the station's one such helper); an offer replaces the value not yet
-sent (counted in ``replaced``), a thread of its own sends (what it cannot send is counted in
-``dropped``). paho's outgoing queue is bounded too (``QUEUE_LIMIT``). A broker that is down or
+Publishing never waits: each kind of each vehicle (:class:`VehicleStream`) is one latest-value
+slot with its rate cap (:class:`web.latest.RateCap`, the station's one such helper); an offer
+replaces the value not yet sent (counted in ``replaced``), one thread of its own sends every
+vehicle's over one connection (what it cannot send is counted in ``dropped``), each count per
+vehicle. paho's outgoing queue is bounded too (``QUEUE_LIMIT``). A broker that is down or
 restarts is reconnected to by paho's network thread, with back-off from ``RECONNECT_MIN_S`` to
 ``RECONNECT_MAX_S``; the retained topics are sent again on each connection. Nothing here knows the
-station's parts: it is given a callable for the vehicle and one for the status. :class:`Follower`
-is the other end, ``apogee view`` (``server/view.py``).
+station's parts but in :func:`publish_station`: it is given a callable for the primary vehicle and
+one for the status. :class:`Follower` is the other end, ``apogee view`` (``server/view.py``): one
+vehicle of one station.
 """
 
 from __future__ import annotations

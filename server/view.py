@@ -1,9 +1,10 @@
 """``apogee view``: the dashboard and the 3D view of a flight another station publishes to MQTT.
 
 No radio, no estimator, read-only: a :class:`server.mqtt.Follower` subscribes to the broker's
-topics and hands each state frame to the same websocket hub and viser scene a
-station uses, so the same page shows it. :class:`ViewStation` stands where the app expects a
-station: ``/api/status`` answers from the retained summary and link health; every control
+topics and hands each state frame of one vehicle (``--vehicle``, else the station's primary) to the
+same websocket hub and viser scene a station uses, so the same page shows it.
+:class:`ViewStation` stands where the app expects a station: ``/api/status`` answers from the
+retained summary and link health; every control
 (``POST``/``DELETE``, the calibration, the replay cursor) answers 409.
 """
 

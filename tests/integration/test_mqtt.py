@@ -264,6 +264,48 @@ def test_two_vehicles_each_under_its_own_topics_and_the_view_of_the_second(tmp_p
         assert [v for v, row in listed.items() if row["followed"]] == [followed]
 
 
+@pytest.mark.slow
+def test_a_vehicle_heard_later_live_is_published_too(tmp_path, broker, fleet) -> None:
+    """Live, the booster (2-1) is adopted by the station after the publisher started: its own
+    topics get its states and its events, as the primary's get the sustainer's."""
+    sustainer, booster = fleet.flights[(1, 1)].truth.events, fleet.flights[(2, 1)].truth.events
+    watcher = Subscribers(broker.url, "apogee/pad/#", 1)
+    watcher.wait_connected()
+    try:
+        live = StationConfig(sources=("udpin:127.0.0.1:0",), flights_dir=tmp_path / "flights")
+        with running_station(live) as gs:
+            publisher = publish_station(gs.station, parse_broker(broker.url), name="pad", rate_hz=20.0)
+            try:
+                wait_until(publisher.connected.is_set, 10, "the publisher to connect")
+                sender = send_tlog(fleet.tlog, gs.station.sources[1].address[1], speed=5.0)
+                assert sender.wait(120) == 0
+                wait_until(
+                    lambda: (
+                        (2, 1) in gs.station.others
+                        and gs.station.others[(2, 1)].publisher.events.get("landing_s")
+                    ),
+                    60,
+                    "the booster's landing",
+                )
+                time.sleep(1.0)
+            finally:
+                publisher.stop()
+        time.sleep(0.5)
+    finally:
+        watcher.close()
+    got = by_topic(watcher)
+    for level, truth in (("1-1", sustainer), ("2-1", booster)):
+        states = got.get(f"apogee/pad/{level}/state", [])
+        assert len(states) > 50, f"{level}: {len(states)} states"
+        times = [f["time_s"] for f in states]
+        assert times == sorted(set(times)), f"{level}: out of order or repeated"
+        # (not the states' maximum: a vehicle adopted late catches up, and its states published at
+        # 20/s then skip seconds of its flight; its events have the apogee whatever the states skip)
+        events = got[f"apogee/pad/{level}/events"][-1]["events"]
+        assert events["apogee_m"] == pytest.approx(truth["apogee_m"], rel=0.05), level
+    assert {f["vehicle"]["system_id"] for f in got["apogee/pad/2-1/state"]} == {2}
+
+
 def test_credentials_are_required_and_used(tmp_path) -> None:
     require_mosquitto()
     passwords = tmp_path / "passwd"

@@ -4,8 +4,8 @@ No radio, no estimator, read-only: a :class:`server.mqtt.Follower` subscribes to
 topics and hands each state frame of one vehicle (``--vehicle``, else the station's primary) to the
 same websocket hub and viser scene a station uses, so the same page shows it.
 :class:`ViewStation` stands where the app expects a station: ``/api/status`` answers from the
-retained summary and link health; every control
-(``POST``/``DELETE``, the calibration, the replay cursor) answers 409.
+retained summary and link health; every control (``POST``/``DELETE``, the calibration, the replay
+cursor) answers 409.
 """
 
 from __future__ import annotations

@@ -532,10 +532,12 @@ class Follower(Connection):
 
     A station publishes every vehicle it estimates under its own ``SYSID-COMPID`` level. With no
     ``vehicle`` named the follower follows the first whose messages say it is the primary
-    (:func:`says_primary`), and the newest message of each kind it heard of that vehicle before is
-    handed on then. Only the followed vehicle's messages reach the hub and the scene — two
-    vehicles' frames are never mixed — as the view's own (:func:`as_followed`); every vehicle heard
-    is listed in :meth:`status` (``vehicles``).
+    (:func:`says_primary`) in a message the station sends now — not a retained one, which may be
+    of a vehicle the station had before (its summary comes every second) — and the newest message
+    of each kind it heard of that vehicle before (its retained events) is handed on then. Only the
+    followed vehicle's messages reach the hub and the scene — two vehicles' frames are never mixed
+    — as the view's own (:func:`as_followed`); every vehicle heard is listed in :meth:`status`
+    (``vehicles``).
 
     Args:
         broker: where the station publishes.
@@ -604,7 +606,9 @@ class Follower(Connection):
             primary = says_primary(kind, body)
             self._note(vehicle, kind, body, primary)
             backlog: dict[str, dict] = {}
-            if self.vehicle is None and vehicle != vehicle_level(None) and primary:
+            # chosen on a message sent now, not a retained one: the broker keeps the retained
+            # topics of a vehicle the station no longer has (another file replayed, a restart)
+            if self.vehicle is None and vehicle != vehicle_level(None) and primary and not msg.retain:
                 self.vehicle = vehicle
                 backlog = self._waiting.pop(vehicle, {})
                 self._waiting.clear()

@@ -15,9 +15,10 @@ from server.mqtt import Follower, parse_broker
 BOOSTER = {"system_id": 2, "component_id": 1}
 
 
-def message(topic: str, body) -> paho.MQTTMessage:
+def message(topic: str, body, *, retained: bool = False) -> paho.MQTTMessage:
     msg = paho.MQTTMessage(topic=topic.encode())
     msg.payload = body if isinstance(body, bytes) else json.dumps(body).encode()
+    msg.retain = retained
     return msg
 
 
@@ -25,15 +26,16 @@ def state(time_s: float, vehicle) -> dict:
     return {"type": "state", "time_s": time_s, "altitude_m": 10.0 * time_s, "vehicle": vehicle}
 
 
-# As a broker may deliver them to a new subscriber: the other vehicle's retained topics first.
+# As a broker may deliver them to a new subscriber: the retained topics first (the other
+# vehicle's before the primary's), then what the station sends now. (A third element: retained.)
 TWO_VEHICLES = [
-    ("apogee/pad/online", b"true"),
-    ("apogee/pad/0-0/events", {"type": "events", "events": {}}),  # before the primary was heard
-    ("apogee/pad/2-1/events", {"type": "events", "events": {"apogee_m": 108.0}, "vehicle": BOOSTER}),
-    ("apogee/pad/2-1/summary", {"type": "summary", "system_id": 2, "primary": False, "phase": "coast"}),
+    ("apogee/pad/online", b"true", True),
+    ("apogee/pad/0-0/events", {"type": "events", "events": {}}, True),  # before the primary was heard
+    ("apogee/pad/2-1/events", {"type": "events", "events": {"apogee_m": 108.0}, "vehicle": BOOSTER}, True),
+    ("apogee/pad/2-1/summary", {"type": "summary", "system_id": 2, "primary": False, "phase": "coast"}, True),
+    ("apogee/pad/1-1/events", {"type": "events", "events": {"apogee_m": 250.0}}, True),
     ("apogee/pad/2-1/state", state(1.0, BOOSTER)),
     ("apogee/pad/1-1/link", {"packets": 10, "loss_pct": 0.0}),
-    ("apogee/pad/1-1/events", {"type": "events", "events": {"apogee_m": 250.0}}),
     ("apogee/pad/1-1/state", state(2.0, None)),
     ("apogee/pad/2-1/state", state(3.0, BOOSTER)),
     ("apogee/other/1-1/state", state(4.0, None)),  # another station
@@ -46,8 +48,8 @@ def follow(vehicle: str | None, messages=TWO_VEHICLES) -> tuple[Follower, Teleme
     hub = TelemetryHub()
     follower.hub = hub
     states: list[dict] = []
-    for topic, body in messages:
-        follower.client.on_message(follower.client, None, message(topic, body))
+    for topic, body, *retained in messages:
+        follower.client.on_message(follower.client, None, message(topic, body, retained=bool(retained)))
         newest = hub.latest("state")
         if newest is not None and newest not in states:
             states.append(newest)
@@ -82,9 +84,23 @@ def test_the_vehicle_named_is_followed_and_handed_on_as_the_views_own() -> None:
 
 def test_a_station_that_does_not_say_which_is_primary_is_followed_by_its_summary() -> None:
     """A station publishing one vehicle only (before several were published) has no ``primary``."""
-    old = [("apogee/pad/1-1/summary", {"type": "summary", "system_id": 1, "phase": "pad"})]
+    old = [("apogee/pad/1-1/summary", {"type": "summary", "system_id": 1, "phase": "pad"}, True)]
     follower, _, _ = follow(None, old + [("apogee/pad/1-1/state", state(1.0, None))])
     assert follower.vehicle == "1-1" and follower.latest["summary"]["phase"] == "pad"
+
+
+def test_a_retained_primary_of_before_is_not_followed_when_the_station_now_has_another() -> None:
+    """The broker still holds the retained summary and events of 1-1 (the station's primary
+    before it replayed another file): the view follows 3-1, the primary it publishes now."""
+    stale = [
+        ("apogee/pad/1-1/events", {"type": "events", "events": {"apogee_m": 250.0}}, True),
+        ("apogee/pad/1-1/summary", {"type": "summary", "system_id": 1, "primary": True}, True),
+        ("apogee/pad/3-1/events", {"type": "events", "events": {"apogee_m": 80.0}}, True),
+    ]
+    now = [("apogee/pad/3-1/summary", {"type": "summary", "system_id": 3, "primary": True})]
+    follower, hub, states = follow(None, stale + now + [("apogee/pad/3-1/state", state(5.0, None))])
+    assert follower.vehicle == "3-1" and [s["time_s"] for s in states] == [5.0]
+    assert hub.latest("events")["events"] == {"apogee_m": 80.0}, "its retained events, handed on once chosen"
 
 
 def test_garbage_is_counted_and_chooses_nothing() -> None:

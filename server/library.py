@@ -61,17 +61,16 @@ def inside(folder: Path, path: Path) -> bool:
 def count_records(path: Path) -> tuple[int, float | None]:
     """(intact records, duration in s from the first record's timestamp to the last) of a tlog;
     (0, None) when it is missing or outside a regular file."""
-    from replay.mavio.tlog import iter_frames
+    from replay.mavio.frames import index_frames
+    from replay.mavio.tlog import map_file
 
     if not path.is_file():
         return 0, None
-    first = last = None
-    count = 0
-    for ts, *_ in iter_frames(path.read_bytes()):
-        first = ts if first is None else first
-        last = ts
-        count += 1
-    return count, None if first is None else max(0.0, (last - first) / 1e6)
+    with map_file(path) as data:  # (mapped and framed a segment at a time: no copy of the file)
+        stamps = index_frames(data).timestamp_us
+    if len(stamps) == 0:
+        return 0, None
+    return len(stamps), max(0.0, (int(stamps[-1]) - int(stamps[0])) / 1e6)
 
 
 def utc_now() -> dt.datetime:

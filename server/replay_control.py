@@ -24,7 +24,7 @@ from estimator.samples import ImuSample
 from replay.clock import ReplayClock
 from replay.mavio.decode import IMU_TYPES, Decoder
 from replay.mavio.sanity import SampleScreen
-from replay.mavio.tlog import TlogStats, read_tlog
+from replay.mavio.tlog import FileTooBig, TlogStats, read_tlog
 from server.framing import Packet, PacketParser
 from server.headless_events import HeadlessEvents
 from server.ingest import MAX_VEHICLES
@@ -63,31 +63,34 @@ class ReplayData:
         stimes: list[float] = []
         t_imu = -math.inf
         others: dict[tuple[int, int], tuple[Decoder, SampleScreen, list, list]] = {}
-        for record in read_tlog(path, stats=stats):
-            msg = record.msg
-            sample = decoder.decode(msg)
-            raws.append(record.raw)
-            for s in () if sample is None else screen.admit(sample):
-                if isinstance(s, ImuSample):  # (a forged time is never the replay clock's)
-                    t_imu = max(t_imu, s.time_s)
-                samples.append(s)
-                stimes.append(t_imu)
-            ptimes.append(t_imu)
-            sender = (msg.get_srcSystem(), msg.get_srcComponent())
-            if decoder.vehicle is not None and sender != decoder.vehicle:
-                other = others.get(sender)
-                if other is None and msg.get_type() in _IMU and 1 + len(others) < MAX_VEHICLES:
-                    other = others[sender] = (
-                        Decoder(system_id=sender[0], component_id=sender[1]),
-                        SampleScreen(),
-                        [],
-                        [],
-                    )
-                if other is not None:
-                    decoded = other[0].decode(msg)
-                    for s in () if decoded is None else other[1].admit(decoded):
-                        other[2].append(s)
-                        other[3].append(t_imu)
+        try:  # (every packet is held for seeks: a file of tens of millions of them may not fit)
+            for record in read_tlog(path, stats=stats):
+                msg = record.msg
+                sample = decoder.decode(msg)
+                raws.append(record.raw)
+                for s in () if sample is None else screen.admit(sample):
+                    if isinstance(s, ImuSample):  # (a forged time is never the replay clock's)
+                        t_imu = max(t_imu, s.time_s)
+                    samples.append(s)
+                    stimes.append(t_imu)
+                ptimes.append(t_imu)
+                sender = (msg.get_srcSystem(), msg.get_srcComponent())
+                if decoder.vehicle is not None and sender != decoder.vehicle:
+                    other = others.get(sender)
+                    if other is None and msg.get_type() in _IMU and 1 + len(others) < MAX_VEHICLES:
+                        other = others[sender] = (
+                            Decoder(system_id=sender[0], component_id=sender[1]),
+                            SampleScreen(),
+                            [],
+                            [],
+                        )
+                    if other is not None:
+                        decoded = other[0].decode(msg)
+                        for s in () if decoded is None else other[1].admit(decoded):
+                            other[2].append(s)
+                            other[3].append(t_imu)
+        except MemoryError as exc:
+            raise FileTooBig(path, path.stat().st_size, str(exc) or "out of memory") from None
         if not math.isfinite(t_imu):
             raise ValueError(
                 f"replay file {path}: no IMU messages of a vehicle ({stats.messages} messages read)"

@@ -8,7 +8,8 @@ signed flag, sender and record timestamp — no Python object per frame.
 How (the rules of the per-record reader it replaced, to the byte):
 
 1. Every magic byte (0xFE = MAVLink 1, 0xFD = MAVLink 2) is a candidate frame start; its header
-   (length, incompat flags, message id) and so its end are read for all candidates at once.
+   (length, incompat flags, message id) and so its end are read for all candidates of a segment
+   of the file (1 MiB) at once: memory is a segment's whatever the file's size or content.
 2. In step: from a record boundary the next frame is at +8; following each candidate's end
    (+8) gives the chain of in-step records. Each chain's CRCs — CRC-16/MCRF4XX (x25) over
    header-after-magic + payload + the message's CRC_EXTRA — are computed together, a byte
@@ -24,8 +25,9 @@ How (the rules of the per-record reader it replaced, to the byte):
 from __future__ import annotations
 
 import array
+import mmap
 import struct
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
@@ -130,6 +132,9 @@ class FrameIndex:
     def payload_end(self) -> np.ndarray:
         """Offset just past each payload (before the CRC and the signature)."""
         return self.end - np.where(self.signed, 2 + SIGNATURE_LEN, 2)
+
+
+_INDEX_FIELDS = tuple(f.name for f in fields(FrameIndex))
 
 
 class RecordClock:
@@ -250,13 +255,22 @@ def x25_crc(buf: np.ndarray, first: np.ndarray, length: np.ndarray, extra: np.nd
     return crc
 
 
+def _mapping(buf: np.ndarray) -> mmap.mmap | None:
+    """The read-only file mapping ``buf`` views from its first byte (``np.frombuffer(map)``), or None."""
+    base = getattr(buf.base, "obj", None)  # np.frombuffer(mmap) keeps a memoryview of the map
+    if not isinstance(base, mmap.mmap) or not hasattr(mmap, "MADV_DONTNEED") or len(base) != len(buf):
+        return None
+    return base
+
+
 class _Candidates:
     """Every magic byte of the buffer read as a frame header, with CRCs computed when needed."""
 
-    def __init__(self, buf: np.ndarray):
+    def __init__(self, buf: np.ndarray, lo: int = 0, hi: int | None = None):
         n = len(buf)
         self.n = n
-        pos = np.flatnonzero((buf == MAGIC_V2) | (buf == MAGIC_V1))
+        seg = buf[lo:hi]  # the magic bytes in [lo, hi); their frames may reach past hi
+        pos = np.flatnonzero((seg == MAGIC_V2) | (seg == MAGIC_V1)).astype(np.int64) + lo
         last = n - 1
 
         def at(offset: int) -> np.ndarray:
@@ -322,13 +336,34 @@ _LAST_BLOCK = 1 << 16
 """Records checked together in step: the first after a break, and the most."""
 
 
-def index_frames(data: bytes | memoryview | np.ndarray, stats: TlogStats | None = None) -> FrameIndex:
+SEGMENT_BYTES = 1 << 20
+"""Bytes of the file whose candidates are held at a time (:func:`index_frames`). A candidate's
+columns take ~170 B at their peak, so a file that is all magic bytes peaks near 0.2 GB whatever
+its size (one table over the whole file: 1.6 GB for 16 MB of 0xFD, a 256 MB upload 25 GB), and a
+real tlog's table is a segment's, not the file's (the 20-min 1 kHz flight, 100 MB: 578 -> 211 MB
+peak RSS, 0.96 -> 0.81 s CPU)."""
+_REACH = 2 * (8 + MAX_PACKET)
+"""Bytes past a record boundary that judging it may read: its frame and the next record's."""
+
+
+def index_frames(
+    data: bytes | memoryview | np.ndarray,
+    stats: TlogStats | None = None,
+    *,
+    segment_bytes: int = SEGMENT_BYTES,
+) -> FrameIndex:
     """Find every intact record of a tlog held in memory (see the module docstring).
+
+    The candidates are made a segment of the file at a time (``segment_bytes``, and the
+    :data:`_REACH` after it that judging its last record may read); the walk hands over to the
+    next segment at its first record boundary past the segment (or, while it scans for a good
+    frame, at the segment's end), so the result is the one table's over the whole file.
 
     Args:
         data: the file's bytes (``bytes``, an ``mmap``, or a uint8 array).
         stats: updated with messages, bad bytes, bad CRCs, resyncs, tail, timestamps, unknown
             messages and bytes_total (not ``by_type``/``yielded``).
+        segment_bytes: the segment's size (tests use small ones to cross many handovers).
 
     Returns:
         The frames as a :class:`FrameIndex`, in file order.
@@ -339,81 +374,127 @@ def index_frames(data: bytes | memoryview | np.ndarray, stats: TlogStats | None 
     st.bytes_total += n
     if n == 0:
         return _frame_index(buf, [], [])
-    cand = _Candidates(buf)
-    clock = RecordClock()
-    # per candidate, for the Python walk along the chain: 8 and 1 bytes each (lists: 36 and 8)
-    nxt = array.array("q", cand.next.astype(np.int64).tobytes())
-    structural = cand.known.tobytes()
-    parts: list[np.ndarray] = []
-    stamps: list[np.ndarray] = []
-    pos = 0
-    block = _FIRST_BLOCK
-    while pos < n:
-        i = cand.index_of(pos + 8)
-        # in step: follow the chain of structurally sound records (up to `block` of them, a
-        # length that doubles while the file is clean), then check their CRCs at once
-        chain: list[int] = []
-        append, left = chain.append, block
-        while i >= 0 and structural[i] and left:  # (the one Python step per frame: kept bare)
-            append(i)
-            i = nxt[i]
-            left -= 1
-        if chain:
-            idx = np.array(chain, dtype=np.int64)
-            good = cand.check(idx)
-            bad = np.flatnonzero(~good)
-            if len(bad):
-                idx = idx[: bad[0]]
-                block = _FIRST_BLOCK
-            if len(idx):
-                ts = _timestamps(buf, cand.pos[idx] - 8)
-                stamps.append(clock.chain(ts, cand.v2[idx], st))
-                parts.append(idx)
-                st.messages += len(idx)
-                pos = int(cand.end[idx[-1]])
-            if len(chain) == block and not len(bad):
-                block = min(2 * block, _LAST_BLOCK)
-                continue
-            i = cand.index_of(pos + 8)
-            if pos >= n:
-                break
-        # the record at pos is not an intact known frame in step: judge it alone
-        if i >= 0 and cand.ok[i]:
-            if cand.known[i]:
-                # a bad CRC (a good one would have continued the chain)
-                if not cand.good(i):
-                    st.bad_crc += 1
-            elif _confirmed_boundary(cand, i):
-                ts = clock.judge(_TS.unpack_from(buf, pos)[0], st)
-                stamps.append(np.array([ts], dtype=np.uint64))
-                parts.append(np.array([i]))
-                st.messages += 1
-                st.unknown_messages += 1
-                pos = int(cand.end[i])
-                continue
-        found = _resync(cand, pos)
-        if found < 0:
-            rest = n - pos
-            if rest <= 8 + MAX_PACKET:
-                st.truncated_tail_bytes += rest
-            else:
-                st.bad_bytes += rest
-                st.resyncs += 1
+    mapped = _mapping(buf) if n > 16 * segment_bytes else None
+    walk = _Walk(buf, st)
+    found: list[FrameIndex] = []
+    lo = 0
+    while True:
+        hi = n if n - lo <= segment_bytes + _REACH else lo + segment_bytes + _REACH
+        cand = _Candidates(buf, lo, hi)
+        walk.run(cand, n if hi == n else hi - _REACH)
+        found.append(_frame_index(buf, walk.parts, walk.stamps, cand))
+        walk.parts, walk.stamps = [], []
+        if hi == n:
             break
-        st.resyncs += 1
-        m = int(cand.pos[found])
-        if m - 8 >= pos:
-            st.bad_bytes += m - 8 - pos
-            ts = clock.judge(_TS.unpack_from(buf, m - 8)[0], st)
-        else:  # the frame starts before a whole timestamp fits: its timestamp is lost
-            st.bad_bytes += m - pos
-            st.bad_timestamps += 1
-            ts = clock.last if clock.last is not None else 0
-        stamps.append(np.array([ts], dtype=np.uint64))
-        parts.append(np.array([found]))
-        st.messages += 1
-        pos = int(cand.end[found])
-    return _frame_index(buf, parts, stamps, cand)
+        nxt = hi if walk.scanning else walk.pos  # (a scan has judged every candidate before hi)
+        if mapped is not None and nxt & ~(mmap.PAGESIZE - 1) > lo:  # a huge file: pages behind go back
+            edge = lo & ~(mmap.PAGESIZE - 1)
+            mapped.madvise(mmap.MADV_DONTNEED, edge, (nxt & ~(mmap.PAGESIZE - 1)) - edge)
+        lo = nxt
+    if len(found) == 1:
+        return found[0]
+    return FrameIndex(*(np.concatenate([getattr(f, name) for f in found]) for name in _INDEX_FIELDS))
+
+
+class _Walk:
+    """The walk along a tlog's records (see the module docstring), one segment's candidates at a time."""
+
+    def __init__(self, buf: np.ndarray, st: TlogStats):
+        self.buf, self.st = buf, st
+        self.clock = RecordClock()
+        self.pos = 0
+        """The next record boundary to judge (or, while :attr:`scanning`, where the scan began)."""
+        self.block = _FIRST_BLOCK
+        self.scanning = False
+        """The last segment ended in a scan for a good frame that found none before its end."""
+        self.parts: list[np.ndarray] = []
+        self.stamps: list[np.ndarray] = []
+
+    def run(self, cand: _Candidates, stop: int) -> None:
+        """Walk on from :attr:`pos` until a record boundary at or past ``stop`` (the file's end in
+        the last segment)."""
+        buf, st, clock = self.buf, self.st, self.clock
+        n = cand.n
+        parts, stamps = self.parts, self.stamps
+        # per candidate, for the Python walk along the chain: 8 and 1 bytes each (lists: 36 and 8)
+        nxt = array.array("q", cand.next.astype(np.int64).tobytes())
+        structural = cand.known.tobytes()
+        pos = self.pos
+        block = self.block
+        scanning = self.scanning
+        while pos < stop or scanning:
+            if not scanning:
+                i = cand.index_of(pos + 8)
+                # in step: follow the chain of structurally sound records (up to `block` of them, a
+                # length that doubles while the file is clean), then check their CRCs at once
+                chain: list[int] = []
+                append, left = chain.append, block
+                while i >= 0 and structural[i] and left:  # (the one Python step per frame: kept bare)
+                    append(i)
+                    i = nxt[i]
+                    left -= 1
+                if chain:
+                    idx = np.array(chain, dtype=np.int64)
+                    good = cand.check(idx)
+                    bad = np.flatnonzero(~good)
+                    if len(bad):
+                        idx = idx[: bad[0]]
+                        block = _FIRST_BLOCK
+                    if len(idx):
+                        ts = _timestamps(buf, cand.pos[idx] - 8)
+                        stamps.append(clock.chain(ts, cand.v2[idx], st))
+                        parts.append(idx)
+                        st.messages += len(idx)
+                        pos = int(cand.end[idx[-1]])
+                    if len(chain) == block and not len(bad):
+                        block = min(2 * block, _LAST_BLOCK)
+                        continue
+                    i = cand.index_of(pos + 8)
+                    if pos >= stop:
+                        break
+                # the record at pos is not an intact known frame in step: judge it alone
+                if i >= 0 and cand.ok[i]:
+                    if cand.known[i]:
+                        # a bad CRC (a good one would have continued the chain)
+                        if not cand.good(i):
+                            st.bad_crc += 1
+                    elif _confirmed_boundary(cand, i):
+                        ts = clock.judge(_TS.unpack_from(buf, pos)[0], st)
+                        stamps.append(np.array([ts], dtype=np.uint64))
+                        parts.append(np.array([i]))
+                        st.messages += 1
+                        st.unknown_messages += 1
+                        pos = int(cand.end[i])
+                        continue
+            found = _resync(cand, pos)
+            if found < 0:
+                if stop < n:  # the scan goes on in the next segment
+                    scanning = True
+                    break
+                scanning = False
+                rest = n - pos
+                if rest <= 8 + MAX_PACKET:
+                    st.truncated_tail_bytes += rest
+                else:
+                    st.bad_bytes += rest
+                    st.resyncs += 1
+                pos = n
+                break
+            scanning = False
+            st.resyncs += 1
+            m = int(cand.pos[found])
+            if m - 8 >= pos:
+                st.bad_bytes += m - 8 - pos
+                ts = clock.judge(_TS.unpack_from(buf, m - 8)[0], st)
+            else:  # the frame starts before a whole timestamp fits: its timestamp is lost
+                st.bad_bytes += m - pos
+                st.bad_timestamps += 1
+                ts = clock.last if clock.last is not None else 0
+            stamps.append(np.array([ts], dtype=np.uint64))
+            parts.append(np.array([found]))
+            st.messages += 1
+            pos = int(cand.end[found])
+        self.pos, self.block, self.scanning = pos, block, scanning
 
 
 def _timestamps(buf: np.ndarray, at: np.ndarray) -> np.ndarray:
@@ -432,16 +513,24 @@ def _confirmed_boundary(cand: _Candidates, i: int) -> bool:
 
 
 def _resync(cand: _Candidates, pos: int) -> int:
-    """First candidate at or after ``pos`` (other than the failed ``pos + 8``) with a good CRC, or -1."""
+    """First candidate at or after ``pos`` (other than the failed ``pos + 8``) with a good CRC, or -1.
+
+    The candidates are checked a block at a time (64, doubling to 16 Ki while nothing is found):
+    a file of garbage in which every byte starts a plausible frame (all 0xFE: a MAVLink 1 DEBUG
+    header of 254 bytes each) is scanned in seconds, where one check a candidate took 65 µs a byte.
+    """
     known = cand.known
     skip = pos + 8
     start = int(np.searchsorted(cand.pos, pos))
+    step = 64
     while start < len(known):
-        idx = start + np.flatnonzero(known[start : start + 64])
-        for i, at in zip(idx.tolist(), cand.pos[idx].tolist(), strict=True):
-            if at != skip and cand.good(i):
-                return i
-        start += 64
+        idx = start + np.flatnonzero(known[start : start + step])
+        if len(idx):
+            hit = np.flatnonzero(cand.check(idx) & (cand.pos[idx] != skip))
+            if len(hit):
+                return int(idx[hit[0]])
+        start += step
+        step = min(2 * step, 1 << 14)
     return -1
 
 

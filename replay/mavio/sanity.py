@@ -104,15 +104,21 @@ class ScreenCounts:
 
 
 # -- value ranges (pure, on arrays: one row per sample) ------------------------------------------------
+def _rows(x) -> np.ndarray:
+    """``x`` as a float (N, k) array, one row per sample (N = 0 too: ``reshape(0, -1)`` fails)."""
+    x = np.asarray(x, dtype=float)
+    return x.reshape(len(x), x.size // max(len(x), 1))
+
+
 def _within(x: np.ndarray, limit: float) -> np.ndarray:
     """Rows whose every component is finite with |x_i| ≤ limit."""
-    x = np.asarray(x, dtype=float).reshape(len(x), -1)
+    x = _rows(x)
     return np.all(np.abs(x) <= limit, axis=1)
 
 
 def imu_in_range(accel_mps2: np.ndarray, gyro_rps: np.ndarray, mag_gauss: np.ndarray) -> np.ndarray:
     """Rows (N, 3) with |a_i| ≤ 2000 m/s², |ω_i| ≤ 35 rad/s, |B_i| ≤ 16 gauss or B all NaN."""
-    mag = np.asarray(mag_gauss, dtype=float).reshape(len(mag_gauss), -1)
+    mag = _rows(mag_gauss)
     no_mag = np.all(np.isnan(mag), axis=1)
     return (
         _within(accel_mps2, ACCEL_LIMIT_MPS2)

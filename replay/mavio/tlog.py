@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import atexit
 import contextlib
+import errno
 import heapq
 import mmap
 import os
@@ -37,6 +38,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from replay.mavio.frames import SIGNATURE_LEN, FrameIndex, TlogStats, index_frames
 
 __all__ = [
+    "FileTooBig",
     "TlogRecord",
     "TlogStats",
     "TlogWriter",
@@ -307,15 +309,48 @@ def _rows(index: FrameIndex) -> Iterator[tuple[int, int, int, int, bool, bool]]:
     )
 
 
+class FileTooBig(ValueError):
+    """A file whose reading ran out of memory: one line naming it and its size, never a traceback.
+
+    The readers map the file (address space = its size) and hold its frames as columns (tens of
+    bytes per record); a file of millions of records needs that much memory or gets this error.
+    """
+
+    def __init__(self, path: str | os.PathLike[str], size: int, detail: str = "") -> None:
+        why = f" ({detail})" if detail else ""
+        super().__init__(
+            f"{os.fspath(path)}: a {size / 1e9:.2f} GB file is more than this process's memory can read{why}"
+        )
+
+
 @contextlib.contextmanager
 def map_file(path: str | os.PathLike[str]) -> Iterator[bytes | mmap.mmap]:
-    """The file's bytes, memory mapped read-only (an empty file: ``b""``)."""
+    """The file's bytes, memory mapped read-only (an empty file: ``b""``).
+
+    Raises:
+        FileTooBig: the mapping, or the reading inside the ``with`` block, ran out of memory.
+    """
     with open(path, "rb") as f:
-        if os.fstat(f.fileno()).st_size == 0:
+        size = os.fstat(f.fileno()).st_size
+        if size == 0:
             yield b""
             return
-        with mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as data:
+        try:
+            data = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
+        except OSError as exc:
+            if exc.errno != errno.ENOMEM:
+                raise
+            raise FileTooBig(path, size, "no address space to map it") from None
+        try:
             yield data
+        except MemoryError as exc:
+            # (the traceback's frames still view the map: it is closed when they go, not here)
+            raise FileTooBig(path, size, str(exc) or "out of memory") from None
+        except BaseException:
+            with contextlib.suppress(BufferError):  # views of it in the traceback: closed with them
+                data.close()
+            raise
+        data.close()
 
 
 def read_tlog(

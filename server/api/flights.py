@@ -176,13 +176,17 @@ async def upload_flight(
 
 
 def _inspect_tlog(path: Path) -> dict:
-    from replay.mavio.tlog import TlogStats, read_tlog
+    from replay.mavio.tlog import FileTooBig, TlogStats, read_tlog
 
     stats = TlogStats()
     first = last = None
-    for record in read_tlog(path, stats=stats):
-        if first is None:
-            first = record.timestamp_us
-        last = record.timestamp_us
+    try:
+        for record in read_tlog(path, stats=stats):
+            if first is None:
+                first = record.timestamp_us
+            last = record.timestamp_us
+    except FileTooBig:  # (its text names the server's path)
+        name = path.name.removesuffix(".part")
+        raise HTTPException(413, f"upload {name}: more than this station's memory can read") from None
     duration = None if first is None else max(0.0, (last - first) / 1e6)
     return {"messages": stats.messages, "bad_bytes": stats.bad_bytes, "duration_s": duration}

@@ -96,6 +96,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (CliError, ValueError, OSError) as exc:
         print(f"apogee: error: {exc}", file=sys.stderr)
         return 1
+    except MemoryError as exc:  # (a file too big for memory says so itself: tlog.FileTooBig, a ValueError)
+        print(f"apogee: error: out of memory{f' ({exc})' if str(exc) else ''}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -24,7 +24,7 @@ from estimator.samples import ImuSample
 from replay.clock import ReplayClock
 from replay.mavio.decode import IMU_TYPES, Decoder
 from replay.mavio.sanity import SampleScreen
-from replay.mavio.tlog import FileTooBig, TlogStats, read_tlog
+from replay.mavio.tlog import FileTooBig, TlogStats, read_tlog, why_not_a_file
 from server.framing import Packet, PacketParser
 from server.headless_events import HeadlessEvents
 from server.ingest import MAX_VEHICLES
@@ -52,8 +52,8 @@ class ReplayData:
     @staticmethod
     def load(path: Path) -> ReplayData:
         path = Path(path)
-        if not path.is_file():
-            raise ValueError(f"replay file {path}: no such file")
+        if (why := why_not_a_file(path)) is not None:
+            raise ValueError(f"replay file {path}: {why}")
         stats = TlogStats()
         decoder = Decoder()
         screen = SampleScreen()

@@ -43,6 +43,7 @@ __all__ = [
     "TlogStats",
     "TlogWriter",
     "iter_frames",
+    "why_not_a_file",
     "map_file",
     "merge_tlogs",
     "read_tlog",
@@ -307,6 +308,17 @@ def _rows(index: FrameIndex) -> Iterator[tuple[int, int, int, int, bool, bool]]:
         index.signed.tolist(),
         strict=True,
     )
+
+
+def why_not_a_file(path: str | os.PathLike[str]) -> str | None:
+    """Why ``path`` cannot be read as a tlog — "no such file", "a directory, not a file", "not a
+    regular file" (a device, a pipe) — or None when it is a regular file."""
+    p = Path(path)
+    if p.is_file():
+        return None
+    if p.is_dir():
+        return "a directory, not a file"
+    return "not a regular file" if p.exists() else "no such file"
 
 
 class FileTooBig(ValueError):

@@ -76,11 +76,12 @@ def run(args: argparse.Namespace) -> int:
     from estimator.calibration.session import solve_session
     from estimator.math.constants import STANDARD_GRAVITY_MPS2
     from replay.mavio.decode import read_sensor_log
+    from replay.mavio.tlog import why_not_a_file
 
     source = Path(args.file)
     out = Path(args.out)
-    if not source.is_file():
-        raise CliError(f"{source}: no such file")
+    if (why := why_not_a_file(source)) is not None:
+        raise CliError(f"{source}: {why}")
     if not out.parent.is_dir():
         raise CliError(f"{out}: directory {out.parent} does not exist")
     gravity = STANDARD_GRAVITY_MPS2 if args.gravity is None else args.gravity

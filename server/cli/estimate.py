@@ -49,10 +49,11 @@ def run(args: argparse.Namespace) -> int:
     )
     from replay.mavio.decode import DecodeStats
     from replay.mavio.sanity import ScreenCounts
+    from replay.mavio.tlog import why_not_a_file
 
     path = Path(args.file)
-    if not path.is_file():
-        raise CliError(f"{path}: no such file")
+    if (why := why_not_a_file(path)) is not None:
+        raise CliError(f"{path}: {why}")
     if args.axis is not None:
         parse_axis(args.axis, where="--axis")
     if args.config:

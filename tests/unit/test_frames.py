@@ -153,6 +153,42 @@ def test_any_mutation_costs_only_the_records_it_touches(tmp_path_factory, edits)
     assert not missing, f"{len(missing)} untouched records lost"
 
 
+@settings(max_examples=80, deadline=None)
+@given(
+    edits=st.lists(
+        st.tuples(
+            st.integers(0, 10**6),
+            st.sampled_from(["flip", "insert", "delete", "markers"]),
+            st.binary(min_size=1, max_size=600),
+        ),
+        max_size=8,
+    ),
+    segment=st.integers(1, 4000),
+)
+def test_segments_give_the_whole_files_index(edits, segment):
+    """The file framed a segment at a time (handovers at record boundaries, mid-chain and in the
+    middle of a scan through garbage) gives the index and the counts of one pass over it all."""
+    data = bytearray(b"".join(RECORDS) * 2)
+    for at, kind, blob in sorted(edits, reverse=True):
+        at %= len(data)
+        if kind == "flip":
+            data[at] ^= blob[0] | 1
+        elif kind == "insert":
+            data[at:at] = blob
+        elif kind == "markers":  # start markers in a row: a scan through candidates
+            data[at:at] = bytes([0xFD if blob[0] & 1 else 0xFE]) * len(blob)
+        else:
+            del data[at : at + len(blob)]
+    whole, split = TlogStats(), TlogStats()
+    one = index_frames(bytes(data), whole, segment_bytes=len(data))
+    many = index_frames(bytes(data), split, segment_bytes=segment)
+    for name in ("timestamp_us", "start", "end", "msgid", "v2", "signed", "sender"):
+        a, b = getattr(one, name), getattr(many, name)
+        assert a.dtype == b.dtype and np.array_equal(a, b), name
+    assert split == whole
+    assert len(one) > 0
+
+
 def _unsigned(packet: bytes) -> bytes:
     """The packet without its signature (the CRC does not cover it; a flip there is not detected)."""
     return packet[:-13] if packet[0] == 0xFD and packet[2] & 1 else packet

@@ -297,7 +297,7 @@ class Ingest:
         now = p.recv_time_s
         if self.live:  # (a replay re-sends packets after a seek: no duplicate check there)
             key = (p.system_id, p.component_id, p.seq, p.msg_id, hash(p.raw))
-            if not self.dedup.is_new(key, now):
+            if not self.dedup.is_new(key, now, p.source_id):
                 return
         else:
             # A seek (or a record the file lost, already counted as bad bytes): the sequence

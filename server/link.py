@@ -58,30 +58,40 @@ class SequenceTracker:
 
 
 class DuplicateFilter:
-    """Drops a packet heard again within ``window_s`` (two receivers hearing one rocket).
+    """Drops a packet heard again (two receivers hearing one rocket).
 
     The key is (system_id, component_id, seq, msg_id, hash of the packet bytes), so two different
-    packets that happen to share a sequence number are both kept.
+    packets that happen to share a sequence number are both kept. A key heard again within
+    ``window_s`` is a copy; heard first by another receiver, within ``copy_window_s`` — a second
+    receiver seconds behind (a relay over a slow link, the machine paused between two copies: a
+    2 s window alone recorded one copy in 27,497 twice). A sender's seq comes round every 256 of
+    its packets, so the same bytes from the same receiver after ``window_s`` are new (a
+    heartbeat that did not change).
     """
 
-    def __init__(self, *, window_s: float = 2.0, max_keys: int = 65536) -> None:
+    def __init__(self, *, window_s: float = 2.0, copy_window_s: float = 10.0, max_keys: int = 65536) -> None:
         self.window_s = window_s
+        self.copy_window_s = max(copy_window_s, window_s)
         self.max_keys = max_keys
-        self._seen: dict[tuple, float] = {}
+        self._seen: dict[tuple, tuple[float, int | None]] = {}
+        """key -> (when, which source heard it first)"""
         self._order: collections.deque[tuple[float, tuple]] = collections.deque()
         self.duplicates = 0
 
-    def is_new(self, key: tuple, now_s: float) -> bool:
+    def is_new(self, key: tuple, now_s: float, source_id: int | None = None) -> bool:
         order = self._order
         seen = self._seen
-        while order and (now_s - order[0][0] > self.window_s or len(order) > self.max_keys):
+        while order and (now_s - order[0][0] > self.copy_window_s or len(order) > self.max_keys):
             t, old = order.popleft()
-            if seen.get(old) == t:
+            if seen.get(old, (None,))[0] == t:
                 del seen[old]
-        if key in seen:
-            self.duplicates += 1
-            return False
-        seen[key] = now_s
+        heard = seen.get(key)
+        if heard is not None:
+            age = now_s - heard[0]
+            if age <= self.window_s or (heard[1] != source_id and age <= self.copy_window_s):
+                self.duplicates += 1
+                return False
+        seen[key] = (now_s, source_id)
         order.append((now_s, key))
         return True
 

@@ -155,8 +155,23 @@ def test_duplicate_filter_window() -> None:
     key = (1, 1, 5, 105, 123)
     assert f.is_new(key, 0.0)
     assert not f.is_new(key, 0.5)
-    assert f.is_new(key, 2.0), "a key outside the window is new again (seq wraps every 256 packets)"
+    assert f.is_new(key, 2.0), "a key outside the window is new again"
     assert f.duplicates == 1
+
+
+def test_a_copy_from_another_receiver_seconds_late_is_a_copy() -> None:
+    """Receiver 2 hears the packet 5 s after receiver 1 (main's 2 s window: recorded twice); the
+    same bytes from the same receiver after the 2 s window are new (a heartbeat that did not
+    change, its seq come round)."""
+    f = DuplicateFilter(window_s=2.0, copy_window_s=10.0)
+    key = (1, 1, 5, 105, 123)
+    assert f.is_new(key, 0.0, source_id=1)
+    assert not f.is_new(key, 0.5, source_id=1)
+    assert not f.is_new(key, 5.0, source_id=2), "another receiver's copy, 5 s late"
+    assert f.is_new(key, 5.0, source_id=1), "the same receiver, past the window: the sender's own"
+    assert not f.is_new(key, 14.0, source_id=2), "within 10 s of the last time it was new"
+    assert f.is_new(key, 15.1, source_id=2), "older than copy_window_s"
+    assert f.duplicates == 3
 
 
 def test_udpin_receives_datagrams_and_counts_garbage() -> None:

@@ -219,6 +219,29 @@ def test_worker_killed_mid_flight_restarts_and_recording_never_stops(tmp_path) -
     assert final["altitude_m"] == pytest.approx(-state.pos_ned_m[2], abs=1e-3), "caught up exactly"
 
 
+def test_a_second_receiver_seconds_behind_is_still_deduplicated(tmp_path) -> None:
+    """Receiver B hears every packet 2.5 s after receiver A (a relay over a slow link; or the
+    machine paused between two copies): each recorded once (main's 2 s window: every one twice)."""
+    config = live_config(tmp_path, "udpin:127.0.0.1:0", "udpin:127.0.0.1:0")
+    packets = [raw for _, raw in pad_stream(0.5)]
+    with running_station(config) as gs:
+        a, b = (gs.station.sources[i].address[1] for i in (1, 2))
+        tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        for raw in packets:
+            tx.sendto(raw, ("127.0.0.1", a))
+        wait_until(lambda: gs.station.dispatched == len(packets), what="A's packets")
+        time.sleep(2.5)
+        for raw in packets:
+            tx.sendto(raw, ("127.0.0.1", b))
+            time.sleep(0.0002)
+        dedup = gs.station.ingest.dedup
+        wait_until(lambda: dedup.duplicates + gs.station.dispatched >= 2 * len(packets), what="B's copies")
+        recording = gs.station.recorder.path
+        dispatched = gs.station.dispatched
+    assert dispatched == len(packets)
+    assert [raw for _, raw in read_tlog_raw(recording)] == packets, "each packet recorded once"
+
+
 def test_sources_api_connects_and_disconnects(tmp_path) -> None:
     with running_station(live_config(tmp_path)) as gs:
         c = httpx.Client(base_url=gs.url)

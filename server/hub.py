@@ -4,8 +4,11 @@ Each client has one *latest-value slot* per frame type (state, events, replay) i
 queue (:class:`web.latest.LatestByKey`): a publisher overwrites the slot, the client's sender
 takes whatever is newest when it is ready. So a client is decimated to what it can take (and to
 at most ``max_rate_hz`` state frames per second); one whose socket stops draining has its send
-time out after ``send_timeout_s`` and is dropped. Nothing a client does can stall the publisher,
-the other clients or ingest.
+time out after ``send_timeout_s`` and is dropped (counted in ``dropped_clients``). A send waits
+only once the buffers in flight are full (the client's kernel, this side's 64 KiB send buffer,
+uvicorn's write buffer): the drop comes ``send_timeout_s`` after that, not after the client's
+last read (server/README.md). Nothing a client does can stall the publisher, the other clients
+or ingest.
 
 Publishing is thread-safe (the estimator's receiver thread publishes) and wakes the clients at
 once: a client's state is sent the moment its period allows, never on a fixed tick. A frame's

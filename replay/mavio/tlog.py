@@ -374,7 +374,7 @@ def read_tlog(
     """Iterate the intact messages of a tlog in file order, skipping and counting corruption.
 
     Args:
-        path: the tlog file (read whole into memory; tlogs are tens of MB at most).
+        path: the tlog file (memory mapped, framed a segment at a time: :func:`map_file`).
         types: message type names to yield (``{"HIGHRES_IMU", "GPS_RAW_INT"}``); None = all.
             Frames of other types are CRC-checked and counted but not decoded.
         stats: filled in as the file is read (see :class:`TlogStats`).

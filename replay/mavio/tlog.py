@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import atexit
 import contextlib
+import errno
 import heapq
 import mmap
 import os
@@ -37,10 +38,12 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from replay.mavio.frames import SIGNATURE_LEN, FrameIndex, TlogStats, index_frames
 
 __all__ = [
+    "FileTooBig",
     "TlogRecord",
     "TlogStats",
     "TlogWriter",
     "iter_frames",
+    "why_not_a_file",
     "map_file",
     "merge_tlogs",
     "read_tlog",
@@ -307,15 +310,59 @@ def _rows(index: FrameIndex) -> Iterator[tuple[int, int, int, int, bool, bool]]:
     )
 
 
+def why_not_a_file(path: str | os.PathLike[str]) -> str | None:
+    """Why ``path`` cannot be read as a tlog — "no such file", "a directory, not a file", "not a
+    regular file" (a device, a pipe) — or None when it is a regular file."""
+    p = Path(path)
+    if p.is_file():
+        return None
+    if p.is_dir():
+        return "a directory, not a file"
+    return "not a regular file" if p.exists() else "no such file"
+
+
+class FileTooBig(ValueError):
+    """A file whose reading ran out of memory: one line naming it and its size, never a traceback.
+
+    The readers map the file (address space = its size) and hold its frames as columns (tens of
+    bytes per record); a file of millions of records needs that much memory or gets this error.
+    """
+
+    def __init__(self, path: str | os.PathLike[str], size: int, detail: str = "") -> None:
+        why = f" ({detail})" if detail else ""
+        super().__init__(
+            f"{os.fspath(path)}: a {size / 1e9:.2f} GB file is more than this process's memory can read{why}"
+        )
+
+
 @contextlib.contextmanager
 def map_file(path: str | os.PathLike[str]) -> Iterator[bytes | mmap.mmap]:
-    """The file's bytes, memory mapped read-only (an empty file: ``b""``)."""
+    """The file's bytes, memory mapped read-only (an empty file: ``b""``).
+
+    Raises:
+        FileTooBig: the mapping, or the reading inside the ``with`` block, ran out of memory.
+    """
     with open(path, "rb") as f:
-        if os.fstat(f.fileno()).st_size == 0:
+        size = os.fstat(f.fileno()).st_size
+        if size == 0:
             yield b""
             return
-        with mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as data:
+        try:
+            data = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
+        except OSError as exc:
+            if exc.errno != errno.ENOMEM:
+                raise
+            raise FileTooBig(path, size, "no address space to map it") from None
+        try:
             yield data
+        except MemoryError as exc:
+            # (the traceback's frames still view the map: it is closed when they go, not here)
+            raise FileTooBig(path, size, str(exc) or "out of memory") from None
+        except BaseException:
+            with contextlib.suppress(BufferError):  # views of it in the traceback: closed with them
+                data.close()
+            raise
+        data.close()
 
 
 def read_tlog(
@@ -327,7 +374,7 @@ def read_tlog(
     """Iterate the intact messages of a tlog in file order, skipping and counting corruption.
 
     Args:
-        path: the tlog file (read whole into memory; tlogs are tens of MB at most).
+        path: the tlog file (memory mapped, framed a segment at a time: :func:`map_file`).
         types: message type names to yield (``{"HIGHRES_IMU", "GPS_RAW_INT"}``); None = all.
             Frames of other types are CRC-checked and counted but not decoded.
         stats: filled in as the file is read (see :class:`TlogStats`).

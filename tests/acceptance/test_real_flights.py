@@ -256,8 +256,9 @@ def test_kairos_axes_gyro_tilt_follows_the_onboard_tilt_and_the_gps_path(tmp_pat
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="issue 13, the filter: the first GPS fix fused in flight (4.05 s, 9 g, the receiver's height "
-    "85 m below ours) turns the tilt 5.0° below the gyro's in one update; coast fixes pull it 0.5–2° more",
+    reason="issue 13, the filter: with the receiver's lag estimated (estimator/eskf/gps_lag.py) the tilt is "
+    "3.5° RMS off the onboard and 4.6° off the GPS path (5.7° and 7.9° before); from 16 s on the coast "
+    "fixes pull it 3–7° below the onboard tilt (docs/pitfalls.md, AltOS GPS fixes)",
 )
 def test_kairos_default_estimate_tilt_within_3_deg_of_onboard_and_gps(tmp_path: Path) -> None:
     rms_onboard, gps, _, _, _ = _kairos_estimate(tmp_path)

@@ -75,7 +75,7 @@ def estimator_config_from_rocket(
             math.radians(s.gyro.bias_random_walk_dps_per_rts), base.gyro_bias_walk_rps_rts
         ),
         accel_bias_walk_mps2_rts=max(s.accel.bias_random_walk_mps2_per_rts, base.accel_bias_walk_mps2_rts),
-        accel_range_mps2=s.accel.range_g * g0,
+        accel_range_mps2=max(s.accel.range_g, s.accel.highg_range_g) * g0,  # a high-g part takes over
         gyro_range_rps=math.radians(s.gyro.range_dps),
         gps_delay_s=s.gps.latency_s,
         gps_pos_sigma_h_m=max(math.hypot(s.gps.horizontal_sigma_m, s.gps.drift_sigma_m), 0.5),

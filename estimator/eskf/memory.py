@@ -130,6 +130,10 @@ _FIELDS: list[tuple] = [(name, np.int64) for name in COUNTERS] + [
     ("baro_scale_on", np.int64),
     ("baro_scale_var", np.float64),
     ("gps_height_t", np.float64),
+    # --- the rocket axis from the boost's thrust ---
+    ("thrust_f_sum", np.float64, (3,)),
+    ("thrust_f_n", np.int64),
+    ("axis_from_thrust", np.int64),
     # --- history ring for delayed fusion ---
     ("hist_i", np.int64),
     ("hist_n", np.int64),
@@ -198,6 +202,7 @@ def new_memory() -> np.ndarray:
         "w_ema",
         "st_f_sum",
         "st_w_sum",
+        "thrust_f_sum",
     ):
         mem[0][name] = 0.0
     for name in ("pad_bias_n", "pad_gps_n", "pad_gps_sum", "pad_baro_n", "pad_baro_sum", "max_speed_mps"):

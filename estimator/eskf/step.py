@@ -76,6 +76,7 @@ from estimator.eskf.state_layout import (
     SG_I,
     V_I,
 )
+from estimator.eskf.thrust_axis import settle_rocket_axis, sum_thrust_direction
 from estimator.math import nbmath
 from estimator.math.constants import EARTH_RATE_RPS, STANDARD_GRAVITY_MPS2
 from estimator.math.geodesy import ecef_to_ned_matrix, geodetic_to_ecef, normal_gravity_mps2
@@ -351,7 +352,12 @@ def imu_step(state: FilterState, t: float, f_m: np.ndarray, w_raw: np.ndarray) -
     _predict_step(state, t, f_m, w_m, dt, f_norm_raw, accel_clipped, gyro_clipped)
     axial, f_norm, w_norm = _corrected_magnitudes(state, f_m, w_m)
     _static_step(state, t, f_m, w_m, dt, f_norm, w_norm, accel_clipped)
+    phase_before = m.phase
+    if phase_before == BOOST:
+        sum_thrust_direction(state.mem, state.ws_v[15, :3], accel_clipped)  # f_m − b_a
     update_phase(state.mem, state.prm, t, state.x, axial, f_norm, w_norm, m.g0)
+    if phase_before == BOOST and m.phase == COAST:
+        settle_rocket_axis(state)
     _remember_sample(state.mem, t, f_m, w_m)
     m.last_axial_mps2 = axial
     return IMU_OK

@@ -398,3 +398,24 @@ def test_a_day_off_the_isa_is_learnt_against_gps_heights(offset_k: float) -> Non
     assert err_isa > 0.03, f"the day should fool an ISA-only barometer: {100 * err_isa:.2f} %"
     assert err < 0.005, f"apogee {100 * err:.2f} % off with k_baro learnt (ISA only: {100 * err_isa:.2f} %)"
     assert abs(learnt.events.apogee_s - truth["apogee_s"]) < 0.1
+
+
+def test_a_board_mounted_off_the_rocket_axis_is_measured_by_the_thrust() -> None:
+    """Issue 13: a flight computer turned 1.2° and 0.8° off the airframe's axis (a sled in a coupler).
+    The tilt is the rocket axis's; the estimator refines the named axis from the boost's specific
+    force (estimator/eskf/thrust_axis.py). Truth: the simulator's rocket axis in the IMU frame."""
+    cfg = load_preset("high-power")
+    rec = replace(cfg.recovery, drogue_cd_area_m2=0.02, main_cd_area_m2=0.0, landed_time_s=3.0)
+    cfg = replace(cfg, recovery=rec, sensors=replace(cfg.sensors, mounting_error_deg=(0.0, 1.2, -0.8)))
+    sim = simulate(cfg, seed=5, imu_rate_hz=100.0, pad_time_s=2.0)
+    est = run(sim.log, config=replace(estimator_config_from_rocket(sim.config), axis=None))
+    axis_err = math.degrees(math.acos(min(1.0, float(est.rocket_axis_b @ sim.truth.rocket_axis_b))))
+    named_err = math.degrees(
+        math.acos(min(1.0, float(np.round(sim.truth.rocket_axis_b) @ sim.truth.rocket_axis_b)))
+    )
+    assert named_err > 1.2, named_err
+    assert axis_err < 0.4, f"rocket axis {axis_err:.2f}° from the truth (named axis: {named_err:.2f}°)"
+    sel = boost_coast(sim)
+    after = sel & (sim.truth.time_s > sim.truth.events["burnout_s"][0])
+    tilt_err = np.abs(est.tilt_deg - sim.truth.tilt_deg())[after]
+    assert np.sqrt(np.mean(tilt_err**2)) < 0.5, f"tilt RMS {np.sqrt(np.mean(tilt_err**2)):.2f}° after burnout"

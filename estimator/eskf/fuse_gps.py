@@ -60,13 +60,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
-from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
 from estimator.eskf.filter_state import FilterState, filter_state_around
 from estimator.eskf.fuse_common import FuseResult, fuse_scalar, inject, scalar_test_ratio
+from estimator.eskf.gps_fix import GpsFix
 from estimator.eskf.gps_lag import (
     YAW_DECOUPLED_CODE,
     history_accel,
@@ -105,26 +105,6 @@ GPS_DECOUPLED_MAX_DT_S = 30.0
 
 GPS_ROWS = 6
 """Rows of the result array: position N, E, D, velocity N, E, D."""
-
-
-class GpsFix(NamedTuple):
-    """One fix as the fusion takes it: converted to NED from the pad, with its 1σ."""
-
-    pos_ned_m: np.ndarray
-    """(3,) position from the pad (m)."""
-    vel_ned_mps: np.ndarray
-    """(3,) receiver velocity (m/s); NaN when it sends none."""
-    sigma_h_m: float
-    sigma_v_m: float
-    sigma_vel_mps: float
-    horizontal_only: bool
-    """A 2-D fix (no altitude): only the N/E position and velocity are fused."""
-    vel_derived_ne_mps: np.ndarray
-    """(2,) N/E velocity from consecutive fixes when the receiver sends none (NaN when none):
-    used for the heading reset and fused as the N/E velocity."""
-    sigma_vel_derived_mps: float
-    vel_derived_age_s: float
-    """… valid this long before the fix."""
 
 
 @njit(cache=True)
@@ -283,9 +263,7 @@ def fuse_gps_kernel(state: FilterState, t: float, fix: GpsFix, res: np.ndarray) 
         entering = True
 
     if not fix.horizontal_only:
-        lag, lag_var = update_receiver_lag(
-            state, t, fix.pos_ned_m, fix.vel_ned_mps, fix.sigma_h_m, fix.sigma_v_m, fix.sigma_vel_mps
-        )
+        lag, lag_var = update_receiver_lag(state, t, fix)
         history_state(state.hist, state.mem, t - lag, state.x, then)
     use_derived = have_derived and not have_vel
     then_v = then

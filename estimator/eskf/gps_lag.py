@@ -45,6 +45,7 @@ import numpy as np
 from numba import njit
 
 from estimator.eskf.filter_state import FilterState
+from estimator.eskf.gps_fix import GpsFix
 from estimator.eskf.history import history_state
 from estimator.eskf.memory import BOOST, MAX_STAGES
 from estimator.eskf.state_layout import DP_I, DV_I
@@ -120,20 +121,12 @@ def history_accel(state: FilterState, t: float, out: np.ndarray) -> None:
 
 
 @njit(cache=True)
-def along_track_lag(
-    state: FilterState,
-    t: float,
-    pos_ned_m: np.ndarray,
-    vel_ned_mps: np.ndarray,
-    sigma_h_m: float,
-    sigma_v_m: float,
-    sigma_vel_mps: float,
-    tau: float,
-) -> tuple[float, float]:
+def along_track_lag(state: FilterState, t: float, fix: GpsFix, tau: float) -> tuple[float, float]:
     """(τ_k, σ_k²): the lag at which the fix lies on the inertial track (module docstring), from its
     position (slope û·v) and, when the receiver sends one, its velocity (slope û·a: in a boost it
     pins τ to milliseconds), combined by their variances; (NaN, NaN) when neither can show it."""
     p = state.prm[0]
+    pos_ned_m, vel_ned_mps = fix.pos_ned_m, fix.vel_ned_mps
     then = np.empty(6)
     history_state(state.hist, state.mem, t - tau, state.x, then)
     speed = math.sqrt(then[3] ** 2 + then[4] ** 2 + then[5] ** 2)
@@ -160,7 +153,7 @@ def along_track_lag(
                 break
             tau_p -= r / slope
         if slope > 0.5 * p.gps_lag_min_speed_mps:
-            var_fix = (u[0] ** 2 + u[1] ** 2) * sigma_h_m**2 + u[2] ** 2 * sigma_v_m**2
+            var_fix = (u[0] ** 2 + u[1] ** 2) * fix.sigma_h_m**2 + u[2] ** 2 * fix.sigma_v_m**2
             var_p = (var_fix + _along_var(P, DP_I, u)) / slope**2
             info += 1.0 / var_p
             weighted += tau_p / var_p
@@ -183,7 +176,7 @@ def along_track_lag(
                 break
             tau_v -= r / a_along
         if ok:
-            var_v = (sigma_vel_mps**2 + _along_var(P, DV_I, u)) / a_along**2
+            var_v = (fix.sigma_vel_mps**2 + _along_var(P, DV_I, u)) / a_along**2
             info += 1.0 / var_v
             weighted += tau_v / var_v
     if info == 0.0:
@@ -202,15 +195,7 @@ def _along_var(P: np.ndarray, base: int, u: np.ndarray) -> float:
 
 
 @njit(cache=True)
-def update_receiver_lag(
-    state: FilterState,
-    t: float,
-    pos_ned_m: np.ndarray,
-    vel_ned_mps: np.ndarray,
-    sigma_h_m: float,
-    sigma_v_m: float,
-    sigma_vel_mps: float,
-) -> tuple[float, float]:
+def update_receiver_lag(state: FilterState, t: float, fix: GpsFix) -> tuple[float, float]:
     """Predict the lag to ``t``, measure it from this 3-D fix and update it (module docstring);
     the memory keeps (τ̂, σ², t). Returns (τ̂, σ²) to fuse the fix with."""
     p = state.prm[0]
@@ -221,7 +206,7 @@ def update_receiver_lag(
         m.gps_lag_var_s2 = var
         m.gps_lag_t = t
         return tau, var
-    tau_k, var_k = along_track_lag(state, t, pos_ned_m, vel_ned_mps, sigma_h_m, sigma_v_m, sigma_vel_mps, tau)
+    tau_k, var_k = along_track_lag(state, t, fix, tau)
     if math.isfinite(tau_k) and 0.0 <= tau_k <= p.gps_lag_max_s and (tau_k - tau) ** 2 <= 9.0 * (var + var_k):
         gain = var / (var + var_k)
         tau += gain * (tau_k - tau)

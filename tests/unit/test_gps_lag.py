@@ -8,6 +8,7 @@ import math
 import numpy as np
 
 from estimator.eskf.filter_state import filter_state_around
+from estimator.eskf.gps_fix import GpsFix
 from estimator.eskf.gps_lag import predict_receiver_lag, update_receiver_lag
 from estimator.eskf.history import history_push
 from estimator.eskf.memory import BOOST, COAST
@@ -23,6 +24,11 @@ UP_SLANT = np.array([0.5, 0.0, -math.sqrt(3.0) / 2.0])
 def track(t: float) -> tuple[np.ndarray, np.ndarray]:
     """(p, v) NED of a rocket accelerating from rest at t = 0 along ``UP_SLANT``."""
     return 0.5 * ACCEL * t * t * UP_SLANT, ACCEL * t * UP_SLANT
+
+
+def fix(pos: np.ndarray, vel: np.ndarray) -> GpsFix:
+    """A 3-D fix at ``pos``, ``vel`` (NaN: none), σ 1.5 m / 3 m / 0.3 m/s."""
+    return GpsFix(pos, vel, 1.5, 3.0, 0.3, False, np.full(2, np.nan), np.nan, 0.0)
 
 
 def boost_state(t_end: float, params: FilterParams, rate_hz: float = 400.0):
@@ -50,7 +56,7 @@ def test_a_lagging_fix_is_measured_at_its_lag_from_position_and_velocity() -> No
     state = boost_state(3.0, params)
     p_then, v_then = track(3.0 - 0.6)
     # WHEN the lag is measured from it
-    tau, var = update_receiver_lag(state, 3.0, p_then, v_then, 1.5, 3.0, 0.3)
+    tau, var = update_receiver_lag(state, 3.0, fix(p_then, v_then))
     # THEN the estimate is the fix's lag, far from the nominal 0.1 s, and confident
     assert abs(tau - 0.6) < 0.01, tau
     assert math.sqrt(var) < 0.01, var
@@ -62,7 +68,7 @@ def test_without_velocity_the_position_alone_measures_the_lag() -> None:
     state = boost_state(3.0, params)
     p_then, _ = track(3.0 - 0.6)
     # WHEN measured from its position only
-    tau, var = update_receiver_lag(state, 3.0, p_then, np.full(3, np.nan), 1.5, 3.0, 0.3)
+    tau, var = update_receiver_lag(state, 3.0, fix(p_then, np.full(3, np.nan)))
     # THEN still the lag, to the fix's noise over the speed (1.5–3 m at 192 m/s)
     assert abs(tau - 0.6) < 0.05, tau
     assert math.sqrt(var) < 0.05, var
@@ -74,7 +80,7 @@ def test_a_receiver_that_keeps_up_stays_at_the_nominal_delay() -> None:
     state = boost_state(2.0, params)
     p_then, v_then = track(2.0 - 0.15)
     # WHEN measured
-    tau, _ = update_receiver_lag(state, 2.0, p_then, v_then, 1.5, 3.0, 0.3)
+    tau, _ = update_receiver_lag(state, 2.0, fix(p_then, v_then))
     # THEN the lag is the nominal delay
     assert abs(tau - 0.15) < 0.005, tau
 
@@ -86,7 +92,7 @@ def test_against_a_track_that_is_no_reference_the_lag_is_the_nominal_delay() -> 
     state.mem[0]["n_accel_clipped"] = 12
     p_then, v_then = track(3.0 - 0.6)
     # WHEN measured
-    tau, var = update_receiver_lag(state, 3.0, p_then, v_then, 1.5, 3.0, 0.3)
+    tau, var = update_receiver_lag(state, 3.0, fix(p_then, v_then))
     # THEN not at all: the inertial track's own error would be read as a lag
     assert tau == 0.1 and var == 0.0
 
@@ -108,7 +114,7 @@ def test_after_burnout_the_lag_returns_to_the_nominal_delay_with_its_time_consta
     params = FilterParams(gps_delay_s=0.1, gps_lag_time_s=3.0)
     state = boost_state(3.0, params)
     p_then, v_then = track(3.0 - 0.6)
-    tau, var = update_receiver_lag(state, 3.0, p_then, v_then, 1.5, 3.0, 0.3)
+    tau, var = update_receiver_lag(state, 3.0, fix(p_then, v_then))
     m = state.mem[0]
     m["phase"] = COAST
     m["n_burnout"] = 1

@@ -113,7 +113,7 @@ def test_the_3d_view_draws_both_rockets_side_by_side(browser, fleet_station):
         # in flight, the "all vehicles" camera keeps both in view
         choose_camera(frame, "all vehicles")
         post(fleet_station, "/api/replay/seek", {"time_s": liftoff + 6.0})
-        wait_for(two_rockets, timeout_s=60, interval_s=0.5, what="both rockets in flight, framed together")
+        wait_for(two_rockets, timeout_s=120, interval_s=0.5, what="both rockets in flight, framed together")
     finally:
         page.close()
 

@@ -1,11 +1,12 @@
 """The receiver's lag: how far behind the rocket a GNSS fix is, estimated fix by fix.
 
 A receiver's own navigation filter falls behind under high dynamics: the Kairos booster's u-blox
-(a TeleMega, 24 g) was 0.22 s behind 1 s after liftoff, 0.6 s at 3 s, 0.8 s at 5–6 s and back to
-≈ 0.1 s in coast (docs/pitfalls.md, "GNSS in the boost"). A fix stamped ``t`` then describes the
-rocket at ``t − τ`` with τ well above the fixed ``gps_delay_s``; fused as if τ were that delay, its
-along-track deficit v·(τ − delay) — 150 m at 300 m/s and 0.6 s — reads as an attitude error (the
-rocket "must" have been tilted further to be that low) and turned Kairos's tilt 5° in one update.
+(a TeleMega, 24 g), as this module estimates it, was 0.44 s behind 3 s after liftoff, 0.49 s at
+4–5 s, 0.2 s at 9 s and 0.11 s at 15 s (docs/pitfalls.md, "AltOS GPS fixes"). A fix stamped ``t``
+then describes the rocket at ``t − τ`` with τ well above the fixed ``gps_delay_s``; fused as if τ
+were that delay, its along-track deficit v·(τ − delay) — 120 m at 300 m/s and 0.4 s — reads as an
+attitude error (the rocket "must" have been tilted further to be that low): it turned Kairos's
+tilt 5.7° in one update.
 
 Model: τ returns to τ₀ = ``gps_delay_s`` with time constant T = ``gps_lag_time_s`` and is free to
 move only while the motor burns (the dynamics that make a receiver fall behind): its variance grows
@@ -32,9 +33,10 @@ the gates judge).
 The assumption that makes τ observable from one fix: the inertial solution's along-track error is
 small beside v·τ (the accelerometer's axial integration; a 1 % scale error is 8 m after a 4 s
 boost). The fix's along-track information goes into τ, its cross-track part — the direction of the
-flight path, i.e. the tilt — into the state, which is what the fix says reliably. Once the
-accelerometer has clipped the assumption fails (a ±10 g part on a 13 g boost: 7 m/s and 30 m short
-at burnout, read as a 0.2 s lag that then kept the GPS height out): the lag is then τ₀.
+flight path, i.e. the tilt — into the state, which is what the fix says reliably. Where the track
+is no reference the lag is τ₀ (:func:`lag_observable`): once the accelerometer has clipped (a ±10 g
+part on a 13 g boost: 7 m/s and 30 m short at burnout, read as a 0.2 s lag that then kept the GPS
+height out), without a gyro, or with the horizontal GPS-driven.
 """
 
 from __future__ import annotations

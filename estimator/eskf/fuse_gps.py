@@ -67,14 +67,9 @@ from numba import njit
 from estimator.eskf.filter_state import FilterState, filter_state_around
 from estimator.eskf.fuse_common import FuseResult, fuse_scalar, inject, scalar_test_ratio
 from estimator.eskf.gps_fix import GpsFix
-from estimator.eskf.gps_lag import (
-    YAW_DECOUPLED_CODE,
-    history_accel,
-    predict_receiver_lag,
-    update_receiver_lag,
-)
+from estimator.eskf.gps_lag import history_accel, predict_receiver_lag, update_receiver_lag
 from estimator.eskf.history import HIST_P, history_rotate_about_down, history_shift, history_state
-from estimator.eskf.memory import APOGEE, PAD
+from estimator.eskf.memory import APOGEE, PAD, YAW_DECOUPLED
 from estimator.eskf.params import FilterParams
 from estimator.eskf.state_layout import DP_I, DTHETA_I, DV_I, NE, P_I, Q_I, V_I
 from estimator.math import nbmath
@@ -89,8 +84,6 @@ GPS_PARTIAL = 5
 GPS_NO_HEADING = 6
 """Not fused: waiting for the heading reset (no launch azimuth configured)."""
 
-YAW_DECOUPLED = YAW_DECOUPLED_CODE
-"""``yaw_aligned`` value: no heading, the horizontal channel is GPS-driven (module docstring)."""
 GPS_DECOUPLE_AFTER_LIFTOFF_S = 60.0
 """With a gyro but no heading reset this long after liftoff, the horizontal goes GPS-driven (s) —
 a backstop: apogee (or no gyro at all) normally decides it first."""

@@ -49,7 +49,7 @@ from numba import njit
 from estimator.eskf.filter_state import FilterState
 from estimator.eskf.gps_fix import GpsFix
 from estimator.eskf.history import history_state
-from estimator.eskf.memory import BOOST, MAX_STAGES
+from estimator.eskf.memory import BOOST, MAX_STAGES, YAW_DECOUPLED
 from estimator.eskf.state_layout import DP_I, DV_I
 
 LAG_NEWTON_STEPS = 2
@@ -58,8 +58,6 @@ LAG_MIN_DIRECTION_SPEED_MPS = 5.0
 """Below this inertial speed the along-track direction û is not defined well enough to measure along."""
 LAG_MIN_ALONG_ACCEL_MPS2 = 5.0
 """The fix's velocity measures the lag only while the along-track acceleration is at least this."""
-YAW_DECOUPLED_CODE = 2
-"""``yaw_aligned`` of a GPS-driven horizontal (fuse_gps.YAW_DECOUPLED, which imports this module)."""
 ACCEL_HALF_SPAN_S = 0.05
 """Half the span of the history's velocity difference that gives the acceleration (s)."""
 
@@ -83,10 +81,10 @@ def boost_time_between(mem: np.ndarray, t0: float, t1: float) -> float:
 def lag_observable(mem: np.ndarray) -> bool:
     """Whether the inertial track is a reference the lag can be measured against: a gyro that moved
     (else there is no attitude: an axial-only IMU's track is its guess), a heading (not the
-    GPS-driven horizontal of :data:`estimator.eskf.fuse_gps.YAW_DECOUPLED`), an accelerometer that
+    GPS-driven horizontal of :data:`estimator.eskf.memory.YAW_DECOUPLED`), an accelerometer that
     never clipped. Where it is not, the lag is τ₀ exactly, as before this module."""
     m = mem[0]
-    return m.gyro_moved == 1 and m.yaw_aligned != YAW_DECOUPLED_CODE and m.n_accel_clipped == 0
+    return m.gyro_moved == 1 and m.yaw_aligned != YAW_DECOUPLED and m.n_accel_clipped == 0
 
 
 @njit(cache=True)

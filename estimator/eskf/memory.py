@@ -18,6 +18,10 @@ from estimator.state import Phase
 
 PHASES: tuple[Phase, ...] = tuple(Phase)
 PAD, BOOST, COAST, APOGEE, DROGUE, MAIN, LANDED = range(7)
+YAW_DECOUPLED = 2
+"""``yaw_aligned`` value: no heading, the horizontal channel is GPS-driven (estimator/eskf/fuse_gps.py)."""
+BARO_SCALE_OFF, BARO_SCALE_LEARNING, BARO_SCALE_HELD = range(3)
+"""``baro_scale_on``: k_baro not estimated (no GPS height yet), learnt, held (step.hold_baro_scale)."""
 assert PHASES[APOGEE] is Phase.APOGEE and PHASES[LANDED] is Phase.LANDED
 
 MAX_STAGES = 8
@@ -133,7 +137,6 @@ _FIELDS: list[tuple] = [(name, np.int64) for name in COUNTERS] + [
     # --- the rocket axis from the boost's thrust ---
     ("thrust_f_sum", np.float64, (3,)),
     ("thrust_f_n", np.int64),
-    ("axis_from_thrust", np.int64),
     # --- history ring for delayed fusion ---
     ("hist_i", np.int64),
     ("hist_n", np.int64),

@@ -33,6 +33,7 @@ import numpy as np
 from numba import njit
 
 from estimator.eskf.filter_state import FilterState, filter_state_around
+from estimator.eskf.memory import BARO_SCALE_LEARNING, BARO_SCALE_OFF
 from estimator.eskf.params import ATTITUDE_CONING, ATTITUDE_FIRST_ORDER, FilterParams
 from estimator.eskf.state_layout import (
     BA_I,
@@ -99,9 +100,7 @@ def predict_kernel(
     """
     predict_state(state, f_prev, f_now, w_now, dt, f_ned_out)
     predict_covariance(state, w_now, f_ned_out, dt)
-    add_process_noise(state.P, state.prm, dt, noise_mode, extra_var)
-    if state.mem[0].baro_scale_on == 1:  # learning (step.BARO_SCALE_LEARNING)
-        state.P[DKB_I, DKB_I] += state.prm[0].baro_scale_walk_rts ** 2 * dt
+    add_process_noise(state.P, state.prm, dt, noise_mode, extra_var, state.mem[0].baro_scale_on)
 
 
 @njit(cache=True, inline="always")
@@ -244,10 +243,16 @@ def predict_covariance(state: FilterState, w_now: np.ndarray, f_ned: np.ndarray,
 
 @njit(cache=True, inline="always")
 def add_process_noise(
-    P: np.ndarray, prm: np.ndarray, dt: float, noise_mode: int, extra_var: tuple[float, float]
+    P: np.ndarray,
+    prm: np.ndarray,
+    dt: float,
+    noise_mode: int,
+    extra_var: tuple[float, float],
+    baro_scale_on: int = BARO_SCALE_OFF,
 ) -> None:
     """P ← P + Q (module docstring; the densities of ``noise_mode``, plus ``extra_var`` = (attitude,
-    velocity) variance for this step), then symmetrised against round-off."""
+    velocity) variance for this step; k_baro's walk while ``baro_scale_on`` is learning), then
+    symmetrised against round-off."""
     p = prm[0]
     if noise_mode == NOISE_PAD:
         sg = p.gyro_noise_rps_rthz
@@ -267,6 +272,8 @@ def add_process_noise(
     if p.estimate_gyro_scale > 0.5:
         P[DSG_I, DSG_I] += p.gyro_scale_walk_rts**2 * dt
     P[DBB_I, DBB_I] += p.baro_bias_walk_m_rts**2 * dt
+    if baro_scale_on == BARO_SCALE_LEARNING:  # k_baro walks only while GPS heights teach it
+        P[DKB_I, DKB_I] += p.baro_scale_walk_rts**2 * dt
     n = P.shape[0]
     for i in range(n):
         for j in range(i + 1, n):

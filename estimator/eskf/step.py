@@ -54,7 +54,18 @@ from estimator.eskf.fuse_gps import (
 )
 from estimator.eskf.fuse_static import STATIC_ROWS, fuse_static_kernel
 from estimator.eskf.history import HIST_P, HIST_V, history_push, history_shift, history_state
-from estimator.eskf.memory import APOGEE, BOOST, COAST, DROGUE, LANDED, MAIN, PAD
+from estimator.eskf.memory import (
+    APOGEE,
+    BARO_SCALE_HELD,
+    BARO_SCALE_LEARNING,
+    BARO_SCALE_OFF,
+    BOOST,
+    COAST,
+    DROGUE,
+    LANDED,
+    MAIN,
+    PAD,
+)
 from estimator.eskf.phases import update_phase
 from estimator.eskf.predict import NOISE_BOOST, NOISE_FLIGHT, NOISE_PAD, predict_kernel
 from estimator.eskf.state_layout import (
@@ -166,7 +177,7 @@ def _initialise(
     P[DBB_I, DBB_I] = p.baro_bias_sigma0_m**2
     x[KB_I] = p.baro_scale0
     P[DKB_I, DKB_I] = 0.0  # estimated from the first 3-D GPS fix fused (gps_step)
-    m.baro_scale_on = 0
+    m.baro_scale_on = BARO_SCALE_OFF
     m.aligned = 1
     m.st_n = 0
 
@@ -661,11 +672,6 @@ def gps_step(state: FilterState, gps, j: int, res: np.ndarray) -> int:
     if code in (GPS_REJECTED, GPS_PARTIAL):
         m.n_gps_rejected += 1  # at least one component failed its gate
     return code
-
-
-BARO_SCALE_OFF = 0
-BARO_SCALE_LEARNING = 1
-BARO_SCALE_HELD = 2
 
 
 @njit(cache=True, inline="always")

@@ -68,5 +68,4 @@ def settle_rocket_axis(state: FilterState) -> bool:
         return False
     for i in range(3):
         a[i] = s[i] / n
-    m.axis_from_thrust = 1
     return True

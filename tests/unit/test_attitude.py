@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from scipy.integrate import solve_ivp
@@ -136,6 +136,8 @@ def test_seed_step_turns_by_twice_atan_of_half_the_angle(q: np.ndarray, w: np.nd
 @given(quats, rates, st.floats(1e-4, 0.1))
 @settings(max_examples=50, deadline=None)
 def test_constant_rate_is_exact_for_every_accurate_method(q: np.ndarray, w: np.ndarray, dt: float) -> None:
+    # (a rate turning more than 180° in one interval is aliased, and refused: another test)
+    assume(float(np.linalg.norm(w)) * dt < 0.99 * np.pi)
     expected = quat.multiply(q, Rotation.from_rotvec(w * dt).as_quat(scalar_first=True))
     assert float(quat.angle_between(propagate_exact(q, w, w, dt), expected)) < 1e-9
     assert float(quat.angle_between(propagate_exact(q, w, w, dt, coning=True), expected)) < 1e-9

@@ -23,10 +23,11 @@ from numba import njit
 from estimator.config import EstimatorConfig
 from estimator.eskf.columns import Inputs, Outputs, inputs_from_log, new_cursor, new_outputs
 from estimator.eskf.filter_state import FilterState, new_filter_state
-from estimator.eskf.memory import PHASES, counters, gps_origin_deg
+from estimator.eskf.fuse_mag import declination_from_fix
+from estimator.eskf.memory import MAG_OFF, MAG_ON, PHASES, counters, gps_origin_deg
 from estimator.eskf.output import imu_row
 from estimator.eskf.params import FilterParams
-from estimator.eskf.state_layout import BA_I, DBA_I, DKB_I, DSG_I, KB_I, SG_I
+from estimator.eskf.state_layout import BA_I, DBA_I, DKB_I, DMB_I, DMN_I, DSG_I, KB_I, MB_I, MN_I, SG_I
 from estimator.eskf.step import baro_step, gps_step
 from estimator.estimate import ROW_HELD, ROW_NONE, ROW_PRE_ALIGN, ROW_STATE, Estimate, FlightEvents
 from estimator.math.euler import euler_from_quat
@@ -106,7 +107,7 @@ def run(
     landed = cursor[0]["landed"] == 1
     x_end, P_end = (out.landed_x, out.landed_P) if landed else (state.x, state.P)
     liftoff_s = FlightEvents.from_memory(state.mem).liftoff_s
-    refined = _hindsight_params(config.kernel_params(), liftoff_s, x_end, P_end)
+    refined = _hindsight_params(config.kernel_params(), liftoff_s, x_end, P_end, int(state.mem[0]["mag_on"]))
     if refined is None:
         if progress is not None:
             progress(1.0)
@@ -124,10 +125,11 @@ def run(
 
 
 def _hindsight_params(
-    params: FilterParams, liftoff_s: float | None, x: np.ndarray, P: np.ndarray
+    params: FilterParams, liftoff_s: float | None, x: np.ndarray, P: np.ndarray, mag_on: int = MAG_OFF
 ) -> FilterParams | None:
     """Initial accelerometer bias, roll-axis scale and barometer scale from a first pass, when it
-    learnt them.
+    learnt them; and the Earth's field and the hard iron, when the magnetometer was fused (``mag_on``):
+    the second pass then has its heading on the pad (fuse_mag), if they leave one.
 
     ``liftoff_s`` is the first pass's liftoff; ``x``, ``P`` its state at landing (before any
     static update on the ground, where the rocket lies at an unknown attitude) or at the end of
@@ -150,6 +152,15 @@ def _hindsight_params(
     if kb_sigma < 0.5 * params.baro_scale_sigma0:
         changes["baro_scale0"] = float(x[KB_I])
         changes["baro_scale_sigma0"] = max(2.0 * kb_sigma, 0.002)
+    if mag_on == MAG_ON and params.use_magnetometer > 0.5:
+        sigma_h = np.sqrt(np.maximum(np.diag(P)[DMB_I : DMB_I + 3], 0.0))
+        sigma_mn = float(np.sqrt(np.maximum(np.diag(P)[DMN_I : DMN_I + 3], 0.0)).max())
+        for k, axis in enumerate("xyz"):
+            changes[f"mag_hard_iron_{axis}0_gauss"] = float(x[MB_I + k])
+            changes[f"mag_hard_iron_sigma_{axis}0_gauss"] = max(2.0 * float(sigma_h[k]), 0.005)
+        for k, axis in enumerate("ned"):
+            changes[f"mag_field_{axis}0_gauss"] = float(x[MN_I + k])
+        changes["mag_field_sigma0_gauss"] = max(2.0 * sigma_mn, 0.005)
     return replace(params, **changes) if changes else None
 
 
@@ -162,6 +173,7 @@ def _pass(log: SensorLog, config: EstimatorConfig, progress) -> tuple[FilterStat
     """One causal pass over the log: the filter state at the end, the cursor, the output columns."""
     state = new_filter_state(config)
     inputs = inputs_from_log(log, config)
+    _declination(state, inputs)
     n = len(inputs.imu.time_s)
     out = new_outputs(n, len(inputs.gps.time_s), len(inputs.baro.time_s))
     cursor = new_cursor()
@@ -175,6 +187,17 @@ def _pass(log: SensorLog, config: EstimatorConfig, progress) -> tuple[FilterStat
         if stop >= n:
             break
     return state, cursor, out
+
+
+def _declination(state: FilterState, inputs: Inputs) -> None:
+    """The WMM declination at the first 3-D fix, as the live Estimator takes it (fuse_mag), when the
+    IMU has a magnetometer."""
+    gps = inputs.gps
+    if not np.isfinite(inputs.imu.mag_gauss).any():
+        return
+    for j in np.flatnonzero(gps.fix_type >= state.prm[0]["gps_min_fix_type"]):
+        if declination_from_fix(state.prm, gps.lat_deg[j], gps.lon_deg[j], gps.alt_m[j], gps.fix_type[j]):
+            return
 
 
 def _assemble(

@@ -212,7 +212,7 @@ def run_first_order(
         bias, q0, axis, g0, max(params.gyro_noise_rps_rthz, 1e-4) * 10.0, SEED_ACCEL_SIGMA_MPS2
     )
     first_order_kernel(
-        ImuColumns(t, f, w), start, ThrustTable(grid, tom), params.to_record(), mem,
+        ImuColumns(t, f, w, np.full_like(f, np.nan)), start, ThrustTable(grid, tom), params.to_record(), mem,
         FirstOrderColumns(out_q, out_p, out_v, out_phase, out_axial),
     )  # fmt: skip
     if progress is not None:

@@ -28,6 +28,8 @@ class ImuColumns(NamedTuple):
     """(N, 3) specific force, body (m/s²)."""
     gyro_rps: np.ndarray
     """(N, 3) angular rate, body (rad/s)."""
+    mag_gauss: np.ndarray
+    """(N, 3) magnetic field, body (gauss); NaN rows: no reading (or no magnetometer)."""
 
 
 class GpsColumns(NamedTuple):
@@ -142,6 +144,7 @@ def inputs_from_log(log: SensorLog, config: EstimatorConfig) -> Inputs:
             np.ascontiguousarray(log.imu_time_s, dtype=f64),
             np.ascontiguousarray(log.accel_mps2, dtype=f64),
             np.ascontiguousarray(log.gyro_rps, dtype=f64),
+            np.ascontiguousarray(log.mag_gauss, dtype=f64),
         ),
         gps=GpsColumns(
             np.ascontiguousarray(log.gps_time_s, dtype=f64),
@@ -164,7 +167,7 @@ def inputs_from_log(log: SensorLog, config: EstimatorConfig) -> Inputs:
 
 
 def empty_imu(n: int) -> ImuColumns:
-    return ImuColumns(np.zeros(n), np.zeros((n, 3)), np.zeros((n, 3)))
+    return ImuColumns(np.zeros(n), np.zeros((n, 3)), np.zeros((n, 3)), np.full((n, 3), np.nan))
 
 
 def empty_gps(n: int) -> GpsColumns:

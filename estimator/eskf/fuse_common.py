@@ -10,7 +10,7 @@ sensor's noise is diagonal), which needs no matrix inverse:
 
 then the error is injected into the nominal state and reset (Solà §6.2, §6.3):
 
-    q ← Exp(δθ) ⊗ q   (δθ in NED),   v, p, b_g, b_a, s, b_baro, k_baro ← + δ…,   δx ← 0
+    q ← Exp(δθ) ⊗ q   (δθ in NED),   v, p, b_g, b_a, s, b_baro, k_baro, m_n, h_mag ← + δ…,   δx ← 0
 """
 
 from __future__ import annotations
@@ -29,11 +29,15 @@ from estimator.eskf.state_layout import (
     DBB_I,
     DBG_I,
     DKB_I,
+    DMB_I,
+    DMN_I,
     DP_I,
     DSG_I,
     DTHETA_I,
     DV_I,
     KB_I,
+    MB_I,
+    MN_I,
     NE,
     P_I,
     Q_I,
@@ -146,6 +150,9 @@ def inject(x: np.ndarray, dx: np.ndarray) -> None:
     x[SG_I] += dx[DSG_I]
     x[BB_I] += dx[DBB_I]
     x[KB_I] += dx[DKB_I]
+    for i in range(3):
+        x[MN_I + i] += dx[DMN_I + i]
+        x[MB_I + i] += dx[DMB_I + i]
     for i in range(NE):
         dx[i] = 0.0
 

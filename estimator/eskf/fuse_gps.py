@@ -71,7 +71,7 @@ from estimator.eskf.gps_lag import history_accel, predict_receiver_lag, update_r
 from estimator.eskf.history import HIST_P, history_rotate_about_down, history_shift, history_state
 from estimator.eskf.memory import APOGEE, PAD, YAW_DECOUPLED
 from estimator.eskf.params import FilterParams
-from estimator.eskf.state_layout import DP_I, DTHETA_I, DV_I, NE, P_I, Q_I, V_I
+from estimator.eskf.state_layout import DP_I, DTHETA_I, DV_I, MN_I, NE, P_I, Q_I, V_I
 from estimator.math import nbmath
 
 GPS_FUSED = 0
@@ -127,8 +127,9 @@ def derived_velocity(
 
 
 @njit(cache=True)
-def _rotate_about_down(state: FilterState, dpsi: float) -> None:
-    """Turn attitude, horizontal velocity, position and the history ring by Δψ about NED down."""
+def turn_solution_about_down(state: FilterState, dpsi: float) -> None:
+    """Turn attitude, horizontal velocity, position, the Earth's magnetic field state and the history
+    ring by Δψ about NED down."""
     x = state.x
     q = x[Q_I : Q_I + 4].copy()
     qn = np.empty(4)
@@ -137,7 +138,7 @@ def _rotate_about_down(state: FilterState, dpsi: float) -> None:
         x[Q_I + i] = qn[i]
     c = math.cos(dpsi)
     s = math.sin(dpsi)
-    for base in (P_I, V_I):
+    for base in (P_I, V_I, MN_I):
         n_ = x[base]
         e_ = x[base + 1]
         x[base] = c * n_ - s * e_
@@ -345,7 +346,7 @@ def _heading_reset(
     if not (si > p.gps_yaw_align_speed_mps and sg > p.gps_yaw_align_speed_mps):
         return False
     dpsi = math.atan2(vi_n * vg_e - vi_e * vg_n, vi_n * vg_n + vi_e * vg_e)
-    _rotate_about_down(state, dpsi)
+    turn_solution_about_down(state, dpsi)
     history_state(state.hist, state.mem, t - lag, state.x, then)
     yaw_var = (sigma_align / sg) ** 2 + math.radians(1.0) ** 2
     P = state.P

@@ -22,6 +22,8 @@ YAW_DECOUPLED = 2
 """``yaw_aligned`` value: no heading, the horizontal channel is GPS-driven (estimator/eskf/fuse_gps.py)."""
 BARO_SCALE_OFF, BARO_SCALE_LEARNING, BARO_SCALE_HELD = range(3)
 """``baro_scale_on``: k_baro not estimated (no GPS height yet), learnt, held (step.hold_baro_scale)."""
+MAG_OFF, MAG_ON = range(2)
+"""``mag_on``: the magnetometer's states not started (no heading yet, or no magnetometer), fused."""
 assert PHASES[APOGEE] is Phase.APOGEE and PHASES[LANDED] is Phase.LANDED
 
 MAX_STAGES = 8
@@ -57,6 +59,10 @@ COUNTERS: tuple[str, ...] = (
     "n_align_in_boost",
     "n_gps_2d",
     "n_baro_reset",
+    "n_mag",
+    "n_mag_fused",
+    "n_mag_rejected",
+    "n_mag_bad",
 )
 """Counters reported to the user (see :attr:`Estimate.counters`)."""
 
@@ -134,6 +140,9 @@ _FIELDS: list[tuple] = [(name, np.int64) for name in COUNTERS] + [
     ("baro_scale_on", np.int64),
     ("baro_scale_var", np.float64),
     ("gps_height_t", np.float64),
+    # --- magnetometer ---
+    ("mag_on", np.int64),
+    ("mag_t", np.float64),
     # --- the rocket axis from the boost's thrust ---
     ("thrust_f_sum", np.float64, (3,)),
     ("thrust_f_n", np.int64),

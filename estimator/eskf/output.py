@@ -17,6 +17,7 @@ from numba import njit
 
 from estimator.eskf.columns import ImuColumns, Outputs, ThrustTable
 from estimator.eskf.filter_state import FilterState
+from estimator.eskf.fuse_mag import mag_step
 from estimator.eskf.memory import LANDED
 from estimator.eskf.state_layout import BA_I, BG_I, DP_I, DTHETA_I, DV_I, P_I, Q_I, V_I
 from estimator.eskf.step import IMU_ALIGNED, IMU_NOT_ALIGNED, IMU_OK, IMU_SKIP_NAN, imu_step
@@ -28,7 +29,8 @@ from estimator.math import nbmath
 def imu_row(
     state: FilterState, imu: ImuColumns, i: int, thrust: ThrustTable, out: Outputs, cursor: np.ndarray
 ) -> int:
-    """One IMU sample through the filter, recorded in row ``i``; returns the row's ROW_* kind.
+    """One IMU sample (and its magnetometer reading, if any) through the filter, recorded in row
+    ``i``; returns the row's ROW_* kind.
 
     ``cursor`` (:data:`~estimator.eskf.columns.CURSOR_DTYPE`) keeps the row that completed the
     alignment, the time of the last row, and the state at landing (before the static updates on the
@@ -41,6 +43,8 @@ def imu_row(
     w_m = imu.gyro_rps[i]
     phase_before = m.phase
     code = imu_step(state, t, f_m, w_m)
+    if code in (IMU_OK, IMU_ALIGNED):
+        mag_step(state, t, imu.mag_gauss[i])
     if m.phase == LANDED and phase_before != LANDED and c.landed == 0:
         out.landed_x[:] = state.x
         out.landed_P[:, :] = state.P

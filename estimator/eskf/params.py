@@ -206,6 +206,47 @@ class FilterParams:
     clip_gyro_sigma_rps: float = 1.0
     """Extra attitude noise (rad/s for the step) injected when the gyro clipped."""
 
+    # --- magnetometer (estimator/eskf/fuse_mag.py) ---
+    use_magnetometer: float = 1.0
+    """1 = fuse the magnetometer where the IMU has one, 0 = ignore it."""
+    mag_noise_gauss: float = 0.05
+    """1σ per axis of a reading about R̂ᵀ m_n + h (gauss): the noise and what the model leaves out —
+    soft iron (a few % of the ~0.5 G field), the wiring's currents."""
+    mag_hard_iron_sigma0_gauss: float = 0.25
+    """1σ per axis of the hard iron before the flight has turned the board (gauss): a board's own
+    magnetised parts reach tenths of a gauss, as large as the Earth's horizontal field."""
+    mag_field_walk_gauss_rts: float = 1.0e-4
+    """Random walk of the Earth's field state (gauss/√s): the field changes little over a flight."""
+    mag_hard_iron_walk_gauss_rts: float = 1.0e-4
+    """Random walk of the hard iron (gauss/√s)."""
+    mag_interval_s: float = 0.2
+    """Readings are fused at most this often (s); those between are skipped."""
+    mag_gate_sigma: float = 5.0
+    mag_declination_rad: float = math.nan
+    """The pad's magnetic declination (rad east of true north); NaN = the World Magnetic Model's at the
+    first GPS fix (estimator/math/geomag.py), or none without GPS (the heading is then held, not true)."""
+    mag_declination_sigma_rad: float = math.radians(2.5)
+    """1σ of that declination: the model's error and a site's crustal anomaly."""
+    mag_field_n0_gauss: float = math.nan
+    """The Earth's field in NED (gauss) and the hard iron (gauss, body) when known before the flight —
+    the hindsight pass's from the first, or a calibration: the magnetometer then gives the heading on
+    the pad (fuse_mag). NaN = unknown: learnt in flight."""
+    mag_field_e0_gauss: float = math.nan
+    mag_field_d0_gauss: float = math.nan
+    mag_hard_iron_x0_gauss: float = 0.0
+    mag_hard_iron_y0_gauss: float = 0.0
+    mag_hard_iron_z0_gauss: float = 0.0
+    mag_field_sigma0_gauss: float = 0.01
+    """1σ per axis of that field (gauss)."""
+    mag_hard_iron_sigma_x0_gauss: float = 0.01
+    """1σ of that hard iron per body axis (gauss): along a rocket's axis it stays unknown in a flight
+    that only rolls, harmless on the pad where that axis is vertical."""
+    mag_hard_iron_sigma_y0_gauss: float = 0.01
+    mag_hard_iron_sigma_z0_gauss: float = 0.01
+    mag_min_field_gauss: float = 0.05
+    """A reading whose magnitude is outside [this, mag_max_field_gauss] is no Earth field (gauss)."""
+    mag_max_field_gauss: float = 4.0
+
     # --- phases ---
     liftoff_accel_mps2: float = 20.0
     """Axial specific force above this (m/s², ≈ 2 g) for ``liftoff_confirm_s`` confirms liftoff."""

@@ -19,7 +19,8 @@ roll rate does not appear in Φ), to first order in Δt:
 
     δθ' = −R δb_g − R a (aᵀω_m) δs          δv' = −[R f]× δθ − R δb_a          δp' = δv
     P ← Φ P Φᵀ + Q,   Φ = I + F Δt,
-    Q = diag(σ_g² Δt I₃, σ_a² Δt I₃, 0, σ_bg² Δt I₃, σ_ba² Δt I₃, σ_s² Δt, σ_bb² Δt)
+    Q = diag(σ_g² Δt I₃, σ_a² Δt I₃, 0, σ_bg² Δt I₃, σ_ba² Δt I₃, σ_s² Δt, σ_bb² Δt, σ_kb² Δt,
+             σ_mn² Δt I₃, σ_h² Δt I₃)   (k_baro's and the magnetometer's only once they are on)
 
 Φ is sparse (identity plus five blocks), so Φ P Φᵀ is formed in place, row- and then
 column-block-wise, in ``O(9·NE)`` instead of ``O(NE³)``.
@@ -33,7 +34,7 @@ import numpy as np
 from numba import njit
 
 from estimator.eskf.filter_state import FilterState, filter_state_around
-from estimator.eskf.memory import BARO_SCALE_LEARNING, BARO_SCALE_OFF
+from estimator.eskf.memory import BARO_SCALE_LEARNING, BARO_SCALE_OFF, MAG_OFF, MAG_ON
 from estimator.eskf.params import ATTITUDE_CONING, ATTITUDE_FIRST_ORDER, FilterParams
 from estimator.eskf.state_layout import (
     BA_I,
@@ -42,6 +43,8 @@ from estimator.eskf.state_layout import (
     DBB_I,
     DBG_I,
     DKB_I,
+    DMB_I,
+    DMN_I,
     DP_I,
     DSG_I,
     DTHETA_I,
@@ -100,7 +103,9 @@ def predict_kernel(
     """
     predict_state(state, f_prev, f_now, w_now, dt, f_ned_out)
     predict_covariance(state, w_now, f_ned_out, dt)
-    add_process_noise(state.P, state.prm, dt, noise_mode, extra_var, state.mem[0].baro_scale_on)
+    add_process_noise(
+        state.P, state.prm, dt, noise_mode, extra_var, state.mem[0].baro_scale_on, state.mem[0].mag_on
+    )
 
 
 @njit(cache=True, inline="always")
@@ -249,9 +254,11 @@ def add_process_noise(
     noise_mode: int,
     extra_var: tuple[float, float],
     baro_scale_on: int = BARO_SCALE_OFF,
+    mag_on: int = MAG_OFF,
 ) -> None:
     """P ← P + Q (module docstring; the densities of ``noise_mode``, plus ``extra_var`` = (attitude,
-    velocity) variance for this step; k_baro's walk while ``baro_scale_on`` is learning), then
+    velocity) variance for this step; k_baro's walk while ``baro_scale_on`` is learning; the
+    magnetometer's field and hard iron walks once ``mag_on``), then
     symmetrised against round-off."""
     p = prm[0]
     if noise_mode == NOISE_PAD:
@@ -274,6 +281,10 @@ def add_process_noise(
     P[DBB_I, DBB_I] += p.baro_bias_walk_m_rts**2 * dt
     if baro_scale_on == BARO_SCALE_LEARNING:  # k_baro walks only while GPS heights teach it
         P[DKB_I, DKB_I] += p.baro_scale_walk_rts**2 * dt
+    if mag_on == MAG_ON:
+        for i in range(3):
+            P[DMN_I + i, DMN_I + i] += p.mag_field_walk_gauss_rts**2 * dt
+            P[DMB_I + i, DMB_I + i] += p.mag_hard_iron_walk_gauss_rts**2 * dt
     n = P.shape[0]
     for i in range(n):
         for j in range(i + 1, n):

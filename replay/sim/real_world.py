@@ -14,7 +14,9 @@ and the same ``rng`` state gives the same draw. The ranges, and what they stand 
   the draws a receiver whose solution falls behind above 4 g (``GpsConfig.dynamic_limit_g``: up to
   1 s, as the Kairos TeleMega's u-blox did in its 9 g boost);
 - IMU: a low-g accelerometer of ±8, ±16 or ±24 g with a ±200 g one beside it, the board turned
-  by N(0, 1°) per axis, a magnetometer with hard iron N(0, 0.15 G) and 5 % soft iron;
+  by N(0, 1°) per axis, a magnetometer with hard iron N(0, 0.15 G) and 5 % soft iron in the
+  pad's field (the World Magnetic Model's, ±5 % in intensity, ±1° in dip, ±2° in declination:
+  a site's crustal anomaly and the model's own error);
 - the rows: 20–100 Hz, each interval jittered 5–30 %, gaps of 10–130 ms at 0.1–1 per second.
 """
 
@@ -24,6 +26,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from estimator.math.geomag import earth_field
 from replay.sim.rocket_config import (
     AtmosphereConfig,
     MagConfig,
@@ -76,10 +79,12 @@ def real_world(config: RocketConfig, rng: np.random.Generator) -> RocketConfig:
         highg_noise_density_mps2_per_rthz=0.05,
         highg_bias_mps2=tuple(float(v) for v in rng.normal(0.0, 0.3, 3)),
     )
-    mag = MagConfig(
-        field_gauss=float(u(0.25, 0.6)),
-        inclination_deg=float(u(30.0, 70.0)),
-        declination_deg=float(u(-15.0, 15.0)),
+    pad = config.launch
+    wmm = earth_field(pad.pad_lat_deg, pad.pad_lon_deg, pad.pad_alt_m)
+    mag = MagConfig(  # the pad's WMM field and a site's crustal anomaly (the draws keep their order)
+        field_gauss=wmm.intensity_gauss * float(u(0.95, 1.05)),
+        inclination_deg=wmm.inclination_deg + float(u(-1.0, 1.0)),
+        declination_deg=wmm.declination_deg + float(u(-2.0, 2.0)),
         hard_iron_gauss=tuple(float(v) for v in rng.normal(0.0, 0.15, 3)),
         scale_error=tuple(float(v) for v in rng.normal(0.0, 0.05, 3)),
         soft_iron_skew=0.03,

@@ -19,7 +19,6 @@ from estimator.config import EstimatorConfig
 from estimator.eskf.columns import empty_gps, empty_imu, new_cursor, new_outputs, thrust_table
 from estimator.eskf.filter_state import new_filter_state
 from estimator.eskf.fuse_common import FuseResult
-from estimator.eskf.fuse_mag import declination_from_fix
 from estimator.eskf.memory import PHASES, counters, gps_origin_deg
 from estimator.eskf.output import imu_row
 from estimator.eskf.state_layout import BA_I, BG_I, SG_I
@@ -60,8 +59,6 @@ class Estimator:
         self.last_gps: list[FuseResult] = []
         """The last fix's fuse results (p_N, p_E, p_D, v_N, v_E, v_D)."""
         self.last_baro: FuseResult | None = None
-        self._declination_known = False
-        """The params' magnetic declination is set or was looked up at the first 3-D fix (fuse_mag)."""
 
     # --- checkpoints (the server's worker pickles the estimator) ---------------------------------
     def __getstate__(self) -> dict:
@@ -143,10 +140,6 @@ class Estimator:
         g.h_acc_m[0] = s.h_acc_m
         g.v_acc_m[0] = s.v_acc_m
         g.vel_acc_mps[0] = s.vel_acc_mps
-        if not self._declination_known:
-            self._declination_known = declination_from_fix(
-                self._state.prm, s.lat_deg, s.lon_deg, s.alt_m, s.fix_type
-            )
         res = self._out.gps_fuse[0]
         self._compiled()[1](self._state, g, 0, res)
         self.last_gps = [FuseResult.from_row(r) for r in res]

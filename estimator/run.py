@@ -23,7 +23,6 @@ from numba import njit
 from estimator.config import EstimatorConfig
 from estimator.eskf.columns import Inputs, Outputs, inputs_from_log, new_cursor, new_outputs
 from estimator.eskf.filter_state import FilterState, new_filter_state
-from estimator.eskf.fuse_mag import declination_from_fix
 from estimator.eskf.memory import MAG_OFF, MAG_ON, PHASES, counters, gps_origin_deg
 from estimator.eskf.output import imu_row
 from estimator.eskf.params import FilterParams
@@ -173,7 +172,6 @@ def _pass(log: SensorLog, config: EstimatorConfig, progress) -> tuple[FilterStat
     """One causal pass over the log: the filter state at the end, the cursor, the output columns."""
     state = new_filter_state(config)
     inputs = inputs_from_log(log, config)
-    _declination(state, inputs)
     n = len(inputs.imu.time_s)
     out = new_outputs(n, len(inputs.gps.time_s), len(inputs.baro.time_s))
     cursor = new_cursor()
@@ -187,17 +185,6 @@ def _pass(log: SensorLog, config: EstimatorConfig, progress) -> tuple[FilterStat
         if stop >= n:
             break
     return state, cursor, out
-
-
-def _declination(state: FilterState, inputs: Inputs) -> None:
-    """The WMM declination at the first 3-D fix, as the live Estimator takes it (fuse_mag), when the
-    IMU has a magnetometer."""
-    gps = inputs.gps
-    if not np.isfinite(inputs.imu.mag_gauss).any():
-        return
-    for j in np.flatnonzero(gps.fix_type >= state.prm[0]["gps_min_fix_type"]):
-        if declination_from_fix(state.prm, gps.lat_deg[j], gps.lon_deg[j], gps.alt_m[j], gps.fix_type[j]):
-            return
 
 
 def _assemble(

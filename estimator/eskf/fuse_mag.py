@@ -21,9 +21,12 @@ prior, correlated with δθ and δh)::
 
     δm_n = −[R̂ m_b]× δθ − R̂ δh + R̂ n,   P_mn,mn = [u]× P_θθ [u]×ᵀ + R̂ (P_hh + σ²I) R̂ᵀ, u = R̂ m_b
 
-With the pad's declination D known (the World Magnetic Model's at the first GPS fix, or set), the
-field's horizontal direction is fused once as it starts (``atan2(m_E, m_N) = D``): the heading is
-then a true one as soon as the hard iron is known, not only the one the GPS reset left.
+The heading it holds is the one it started with: the field's horizontal direction is a state, not
+the declination of a model. (Tried: fusing the World Magnetic Model's declination as the states
+start, PX4's ``fuseDeclination``, made the live heading on the real-world set of
+``bench estimator_accuracy`` worse — 2.8–9.4° at apogee on three high-power flights against
+0.8–1.4° without — because the soft iron the model leaves out, 5 % of a field whose horizontal
+part is 0.14–0.3 G, is 5–15° of absolute heading, more than the GPS reset leaves.)
 
 A field and hard iron known before the flight (the hindsight pass's, learnt by the first; or a
 calibration) start the states on the pad instead, and turn the solution onto the heading the
@@ -107,8 +110,6 @@ def mag_step(state: FilterState, t: float, m_b: np.ndarray) -> int:
         return MAG_SKIPPED
     if m.mag_on != MAG_ON:
         _start(state, R, m_b)
-        if math.isfinite(p.mag_declination_rad):
-            _fuse_declination(state)
         m.mag_on = MAG_ON
         return MAG_STARTED
     return _fuse(state, R, m_b)
@@ -225,29 +226,6 @@ def _start(state: FilterState, R: np.ndarray, m_b: np.ndarray) -> None:
 
 
 @njit(cache=True)
-def _fuse_declination(state: FilterState) -> None:
-    """The field's horizontal direction is the declination (PX4 EKF2's fuseDeclination), once, as
-    the states start: ``z = D``, ``h = atan2(m_E, m_N)``, ``H_mn = (−m_E, m_N, 0) / (m_N² + m_E²)``."""
-    x, P, p = state.x, state.P, state.prm[0]
-    mn_n, mn_e = x[MN_I], x[MN_I + 1]
-    h2 = mn_n * mn_n + mn_e * mn_e
-    if h2 < p.mag_min_field_gauss**2 * 0.04:
-        return  # (near a magnetic pole the horizontal field is no direction)
-    y = p.mag_declination_rad - math.atan2(mn_e, mn_n)
-    y = math.atan2(math.sin(y), math.cos(y))
-    h_idx = np.empty(2, dtype=np.int64)
-    h_val = np.empty(2)
-    h_idx[0] = DMN_I
-    h_val[0] = -mn_e / h2
-    h_idx[1] = DMN_I + 1
-    h_val[1] = mn_n / h2
-    dx = np.zeros(NE)
-    res = np.empty(4)
-    fuse_scalar(P, dx, h_idx, h_val, y, p.mag_declination_sigma_rad**2, math.inf, res)
-    inject(x, dx)
-
-
-@njit(cache=True)
 def mag_prediction(
     R: np.ndarray, m_n: np.ndarray, h: np.ndarray, pred: np.ndarray, H_theta: np.ndarray
 ) -> None:
@@ -306,20 +284,3 @@ def _fuse(state: FilterState, R: np.ndarray, m_b: np.ndarray) -> int:
     m.n_mag_fused += 1
     return MAG_FUSED
 
-
-def declination_from_fix(
-    prm: np.ndarray, lat_deg: float, lon_deg: float, alt_m: float, fix_type: float
-) -> bool:
-    """Fill an unknown ``mag_declination_rad`` of the params record ``prm`` from the World Magnetic
-    Model at a 3-D GPS fix (the first one, live and headless alike); returns True once it is known."""
-    p = prm[0]
-    if math.isfinite(p["mag_declination_rad"]):
-        return True
-    if not (fix_type >= p["gps_min_fix_type"] and math.isfinite(lat_deg) and math.isfinite(lon_deg)):
-        return False
-    if not (math.isfinite(alt_m) and abs(alt_m) < 1e5):
-        alt_m = 0.0
-    from estimator.math.geomag import declination_rad  # (pygeomag: only for a flight with a fix)
-
-    p["mag_declination_rad"] = declination_rad(lat_deg, lon_deg, alt_m)
-    return True

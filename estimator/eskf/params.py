@@ -222,11 +222,6 @@ class FilterParams:
     mag_interval_s: float = 0.2
     """Readings are fused at most this often (s); those between are skipped."""
     mag_gate_sigma: float = 5.0
-    mag_declination_rad: float = math.nan
-    """The pad's magnetic declination (rad east of true north); NaN = the World Magnetic Model's at the
-    first GPS fix (estimator/math/geomag.py), or none without GPS (the heading is then held, not true)."""
-    mag_declination_sigma_rad: float = math.radians(2.5)
-    """1σ of that declination: the model's error and a site's crustal anomaly."""
     mag_field_n0_gauss: float = math.nan
     """The Earth's field in NED (gauss) and the hard iron (gauss, body) when known before the flight —
     the hindsight pass's from the first, or a calibration: the magnetometer then gives the heading on

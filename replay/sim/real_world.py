@@ -26,7 +26,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from estimator.math.geomag import earth_field
+from replay.sim.geomag import earth_field
 from replay.sim.rocket_config import (
     AtmosphereConfig,
     MagConfig,

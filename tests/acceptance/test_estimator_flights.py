@@ -419,3 +419,35 @@ def test_a_board_mounted_off_the_rocket_axis_is_measured_by_the_thrust() -> None
     after = sel & (sim.truth.time_s > sim.truth.events["burnout_s"][0])
     tilt_err = np.abs(est.tilt_deg - sim.truth.tilt_deg())[after]
     assert np.sqrt(np.mean(tilt_err**2)) < 0.5, f"tilt RMS {np.sqrt(np.mean(tilt_err**2)):.2f}° after burnout"
+
+
+def test_the_magnetometer_holds_the_live_heading_of_a_spinning_rocket() -> None:
+    """Issue 13: a high-power rocket rolling at up to 1000 °/s, its telemetry as the world sends it
+    (replay/sim/real_world.py: 20–100 Hz jittered rows, a board turned off the axis, a magnetometer
+    with hard and soft iron in the pad's WMM field). Nearly vertical, its heading is its roll angle:
+    the live filter without the magnetometer lets it run 30–35° off in the coast. Truth: the
+    simulator's attitude."""
+    from replay.sim.real_world import SIM_IMU_RATE_HZ, real_world
+
+    cfg = load_preset("high-power")
+    cfg = replace(
+        cfg, recovery=replace(cfg.recovery, drogue_cd_area_m2=0.02, main_cd_area_m2=0.0, landed_time_s=3.0)
+    )
+    cfg = real_world(cfg, np.random.default_rng(503))
+    sim = simulate(cfg, seed=503, imu_rate_hz=SIM_IMU_RATE_HZ, pad_time_s=2.0, axis="+x")
+    config = replace(estimator_config_from_rocket(sim.config), axis=None)
+    ev = sim.truth.events
+    coast = (sim.truth.time_s > ev["burnout_s"][0] + 1.0) & (sim.truth.time_s <= ev["apogee_s"])
+
+    def heading_error_deg(use_magnetometer: float) -> np.ndarray:
+        est = run(sim.log, config=replace(config, params=replace(config.params, use_magnetometer=use_magnetometer)),
+                  hindsight=False)  # fmt: skip
+        m = min(len(est.q_nb), len(sim.truth.q_nb))
+        err = quat.log(quat.multiply(sim.truth.q_nb[:m], quat.conjugate(est.q_nb[:m])))  # NED rotation vector
+        assert est.counters["n_mag_fused"] > (50 if use_magnetometer else -1)
+        return np.abs(np.degrees(err[:, 2]))[coast[:m]]
+
+    without, with_mag = heading_error_deg(0.0), heading_error_deg(1.0)
+    assert without.max() > 15.0, f"the gyro alone should lose the heading here: max {without.max():.1f}°"
+    assert with_mag.max() < 8.0, f"heading error in the coast up to {with_mag.max():.1f}° with the magnetometer"
+    assert np.sqrt(np.mean(with_mag**2)) < 0.5 * np.sqrt(np.mean(without**2))

@@ -13,7 +13,7 @@ REPO = Path(__file__).resolve().parents[2]
 PROJECT = ("estimator", "replay", "server", "web", "bench")
 
 ALLOWED = {
-    "estimator": {"estimator", "numpy", "numba", "scipy", "pygeomag"},
+    "estimator": {"estimator", "numpy", "numba", "scipy"},
     "replay": {"estimator", "replay", "numpy", "numba", "pymavlink", "scipy", "tqdm", "pygeomag"},
     "web": {"estimator", "web", "numpy", "viser"},
 }

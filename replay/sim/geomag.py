@@ -1,10 +1,10 @@
-"""The Earth's magnetic field at the pad from the World Magnetic Model (WMM2025, NOAA).
+"""The Earth's magnetic field at the pad from the World Magnetic Model (WMM2025, NOAA): the field a
+simulated magnetometer sits in (replay/sim/real_world.py).
 
-A magnetometer measures the field's direction, whose horizontal part points to magnetic north;
-true north is the declination D away (east positive). The WMM gives D to about 0.5° outside
-the polar regions (its error model: 0.3–0.6° at mid latitudes; local crustal anomalies add
-more at some sites). The model's synthesis is pygeomag's port of NOAA's code, with the
-WMM2025 coefficients it ships.
+The field's horizontal part points to magnetic north, the declination D (east positive) from
+true north; it dips below the horizontal by the inclination. The WMM gives D to about 0.5°
+outside the polar regions (local crustal anomalies add more at some sites). The synthesis is
+pygeomag's port of NOAA's code, with the WMM2025 coefficients it ships.
 """
 
 from __future__ import annotations
@@ -60,16 +60,3 @@ def earth_field(
     nt_to_gauss = 1e-5
     return EarthField(r.x * nt_to_gauss, r.y * nt_to_gauss, r.z * nt_to_gauss, r.d, r.i)
 
-
-def declination_rad(lat_deg: float, lon_deg: float, alt_m: float = 0.0) -> float:
-    """The WMM declination (rad east of true north) at a GPS fix rounded to 0.01° and 100 m (the field
-    changes by far less over that), or NaN where there is none to give (not a place on Earth, or
-    inside the model's blackout zone around a magnetic pole, where the horizontal field is under
-    2000 nT and no compass points)."""
-    try:
-        f = earth_field(round(lat_deg, 2), round(lon_deg, 2), round(alt_m, -2))
-    except (ValueError, ZeroDivisionError):
-        return math.nan
-    if math.hypot(f.north_gauss, f.east_gauss) < 0.02:
-        return math.nan
-    return math.radians(f.declination_deg)

@@ -283,4 +283,3 @@ def _fuse(state: FilterState, R: np.ndarray, m_b: np.ndarray) -> int:
     inject(x, dx)
     m.n_mag_fused += 1
     return MAG_FUSED
-

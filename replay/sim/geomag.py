@@ -59,4 +59,3 @@ def earth_field(
     r = _model().calculate(glat=lat_deg, glon=lon, alt=alt_m / 1000.0, time=year)
     nt_to_gauss = 1e-5
     return EarthField(r.x * nt_to_gauss, r.y * nt_to_gauss, r.z * nt_to_gauss, r.d, r.i)
-

@@ -440,8 +440,8 @@ def test_the_magnetometer_holds_the_live_heading_of_a_spinning_rocket() -> None:
     coast = (sim.truth.time_s > ev["burnout_s"][0] + 1.0) & (sim.truth.time_s <= ev["apogee_s"])
 
     def heading_error_deg(use_magnetometer: float) -> np.ndarray:
-        est = run(sim.log, config=replace(config, params=replace(config.params, use_magnetometer=use_magnetometer)),
-                  hindsight=False)  # fmt: skip
+        params = replace(config.params, use_magnetometer=use_magnetometer)
+        est = run(sim.log, config=replace(config, params=params), hindsight=False)
         m = min(len(est.q_nb), len(sim.truth.q_nb))
         err = quat.log(quat.multiply(sim.truth.q_nb[:m], quat.conjugate(est.q_nb[:m])))  # NED rotation vector
         assert est.counters["n_mag_fused"] > (50 if use_magnetometer else -1)
@@ -449,5 +449,5 @@ def test_the_magnetometer_holds_the_live_heading_of_a_spinning_rocket() -> None:
 
     without, with_mag = heading_error_deg(0.0), heading_error_deg(1.0)
     assert without.max() > 15.0, f"the gyro alone should lose the heading here: max {without.max():.1f}°"
-    assert with_mag.max() < 8.0, f"heading error in the coast up to {with_mag.max():.1f}° with the magnetometer"
+    assert with_mag.max() < 8.0, f"heading error in the coast up to {with_mag.max():.1f}° with a magnetometer"
     assert np.sqrt(np.mean(with_mag**2)) < 0.5 * np.sqrt(np.mean(without**2))

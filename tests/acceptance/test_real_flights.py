@@ -254,17 +254,27 @@ def test_kairos_axes_gyro_tilt_follows_the_onboard_tilt_and_the_gps_path(tmp_pat
 
 
 @pytest.mark.slow
+def test_kairos_default_estimate_tilt_within_3_deg_of_onboard(tmp_path: Path) -> None:
+    """Issue 13: the TeleMega's own tilt as the reference, liftoff to apogee. 18° RMS at first (the
+    AltOS axes), 5.7° with them right, 3.5° with the receiver's lag estimated, 2.8° with the
+    magnetometer fused (estimator/eskf/fuse_mag.py: the heading of the roll it holds)."""
+    rms_onboard, _, _, _, _ = _kairos_estimate(tmp_path)
+    assert rms_onboard <= KAIROS_TILT_TOL_DEG, (
+        f"tilt {rms_onboard:.2f}° RMS off the onboard (allowed {KAIROS_TILT_TOL_DEG}°)"
+    )
+
+
+@pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="issue 13, the filter: with the receiver's lag estimated (estimator/eskf/gps_lag.py) the tilt is "
-    "3.5° RMS off the onboard and 4.6° off the GPS path (5.7° and 7.9° before); from 16 s on the coast "
-    "fixes pull it 3–7° below the onboard tilt (docs/pitfalls.md, AltOS GPS fixes)",
+    reason="issue 13, the filter: 4.6° RMS off the GPS flight path in the fast coast (7.9° before the "
+    "receiver's lag was estimated); the onboard tilt itself is 2.8° off it. From 16 s on the coast fixes "
+    "pull ours 3–7° below the onboard tilt (docs/pitfalls.md, AltOS GPS fixes)",
 )
-def test_kairos_default_estimate_tilt_within_3_deg_of_onboard_and_gps(tmp_path: Path) -> None:
-    rms_onboard, gps, _, _, _ = _kairos_estimate(tmp_path)
-    assert rms_onboard <= KAIROS_TILT_TOL_DEG and gps.tilt_rms_deg <= KAIROS_TILT_TOL_DEG, (
-        f"tilt {rms_onboard:.2f}° RMS off the onboard, {gps.tilt_rms_deg:.2f}° off the GPS path "
-        f"(allowed {KAIROS_TILT_TOL_DEG}°)"
+def test_kairos_default_estimate_tilt_within_3_deg_of_the_gps_path(tmp_path: Path) -> None:
+    _, gps, _, _, _ = _kairos_estimate(tmp_path)
+    assert gps.tilt_rms_deg <= KAIROS_TILT_TOL_DEG, (
+        f"tilt {gps.tilt_rms_deg:.2f}° RMS off the GPS path (allowed {KAIROS_TILT_TOL_DEG}°)"
     )
 
 

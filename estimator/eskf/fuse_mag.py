@@ -171,6 +171,7 @@ def _heading_from_field(state: FilterState, R: np.ndarray, m_b: np.ndarray) -> b
         P[DMN_I + i, DMN_I + i] = s_mn2
         P[DMB_I + i, DMB_I + i] = s_h2[i]
     m.yaw_known = 1
+    m.yaw_from_mag = 1
     return True
 
 

@@ -142,6 +142,7 @@ _FIELDS: list[tuple] = [(name, np.int64) for name in COUNTERS] + [
     ("gps_height_t", np.float64),
     # --- magnetometer ---
     ("mag_on", np.int64),
+    ("yaw_from_mag", np.int64),
     ("mag_t", np.float64),
     # --- the rocket axis from the boost's thrust ---
     ("thrust_f_sum", np.float64, (3,)),

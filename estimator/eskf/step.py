@@ -595,7 +595,7 @@ def _static_step(
         for i in range(3):
             f_mean[i] = m.st_f_sum[i] / m.st_n
             w_mean[i] = m.st_w_sum[i] / m.st_n
-        az = state.azimuth_rad if m.yaw_known == 1 else math.nan
+        az = state.azimuth_rad if m.yaw_known == 1 and m.yaw_from_mag == 0 else math.nan
         if m.yaw_aligned == YAW_DECOUPLED:
             # the horizontal track is GPS's, not the attitude's: a zero velocity on the
             # ground must not turn the attitude through it

@@ -40,7 +40,8 @@ same for the axial part. A flight with no heading (the GPS-driven horizontal, YA
 starts it. A reading is fused only when finite and of a believable magnitude
 (mag_min_field_gauss … mag_max_field_gauss: a magnetometer saturated by the motor's steel or the
 wiring is no field), at most every mag_interval_s, all three axes or none (gated on each axis's
-innovation before any is fused).
+innovation before any is fused); a magnetometer whose readings keep failing the gate is given up
+for the flight (MAG_GIVE_UP_FRACTION).
 """
 
 from __future__ import annotations
@@ -53,7 +54,7 @@ from numba import njit
 from estimator.eskf.filter_state import FilterState
 from estimator.eskf.fuse_common import fuse_scalar, inject, scalar_test_ratio
 from estimator.eskf.fuse_gps import turn_solution_about_down
-from estimator.eskf.memory import MAG_ON, PAD, YAW_DECOUPLED
+from estimator.eskf.memory import MAG_GIVEN_UP, MAG_ON, PAD, YAW_DECOUPLED
 from estimator.eskf.state_layout import DMB_I, DMN_I, DTHETA_I, MB_I, MN_I, NE, Q_I
 from estimator.math import nbmath
 
@@ -65,6 +66,13 @@ MAG_BAD = 2
 MAG_REJECTED = 3
 MAG_STARTED = 4
 """The first reading after the heading became known: the states started from it."""
+
+MAG_GIVE_UP_FRACTION = 0.5
+"""Once this fraction of the recent readings (an average over MAG_GIVE_UP_READINGS) fails the gate,
+the magnetometer is given up for the flight: its readings do not fit the model — axes other than
+the IMU's, a hard iron beyond the prior, a field the motor or the wiring makes — and the few that
+pass would steer the attitude at random."""
+MAG_GIVE_UP_READINGS = 20
 
 MAX_HEADING_SIGMA_RAD = math.radians(30.0)
 """A heading from a known field is taken on the pad when its 1σ is below this: with that σ the GPS
@@ -83,7 +91,7 @@ def mag_step(state: FilterState, t: float, m_b: np.ndarray) -> int:
     """One magnetometer reading (gauss, body) at vehicle time ``t``; returns a MAG_* code."""
     m = state.mem[0]
     p = state.prm[0]
-    if p.use_magnetometer < 0.5 or m.aligned != 1:
+    if p.use_magnetometer < 0.5 or m.aligned != 1 or m.mag_on == MAG_GIVEN_UP:
         return MAG_SKIPPED
     if m_b[0] != m_b[0] and m_b[1] != m_b[1] and m_b[2] != m_b[2]:
         return MAG_SKIPPED  # no reading on this IMU row (or no magnetometer)
@@ -273,11 +281,18 @@ def _fuse(state: FilterState, R: np.ndarray, m_b: np.ndarray) -> int:
         h_val[k, 6] = 1.0
     r = p.mag_noise_gauss**2
     dx = np.zeros(NE)
+    rejected = False
     for k in range(3):
         _, _, ratio = scalar_test_ratio(P, dx, h_idx[k], h_val[k], y[k], r, p.mag_gate_sigma)
         if not ratio <= 1.0:
-            m.n_mag_rejected += 1
-            return MAG_REJECTED
+            rejected = True
+    m.mag_reject_ema += ((1.0 if rejected else 0.0) - m.mag_reject_ema) / MAG_GIVE_UP_READINGS
+    if rejected:
+        m.n_mag_rejected += 1
+        if m.n_mag >= MAG_GIVE_UP_READINGS and m.mag_reject_ema > MAG_GIVE_UP_FRACTION:
+            m.mag_on = MAG_GIVEN_UP
+            m.n_mag_given_up += 1
+        return MAG_REJECTED
     res = np.empty(4)
     for k in range(3):
         fuse_scalar(P, dx, h_idx[k], h_val[k], y[k], r, math.inf, res)

@@ -22,8 +22,9 @@ YAW_DECOUPLED = 2
 """``yaw_aligned`` value: no heading, the horizontal channel is GPS-driven (estimator/eskf/fuse_gps.py)."""
 BARO_SCALE_OFF, BARO_SCALE_LEARNING, BARO_SCALE_HELD = range(3)
 """``baro_scale_on``: k_baro not estimated (no GPS height yet), learnt, held (step.hold_baro_scale)."""
-MAG_OFF, MAG_ON = range(2)
-"""``mag_on``: the magnetometer's states not started (no heading yet, or no magnetometer), fused."""
+MAG_OFF, MAG_ON, MAG_GIVEN_UP = range(3)
+"""``mag_on``: the magnetometer's states not started (no heading yet, or no magnetometer), fused, or
+given up (its readings did not fit the model: fuse_mag.MAG_GIVE_UP_FRACTION)."""
 assert PHASES[APOGEE] is Phase.APOGEE and PHASES[LANDED] is Phase.LANDED
 
 MAX_STAGES = 8
@@ -63,6 +64,7 @@ COUNTERS: tuple[str, ...] = (
     "n_mag_fused",
     "n_mag_rejected",
     "n_mag_bad",
+    "n_mag_given_up",
 )
 """Counters reported to the user (see :attr:`Estimate.counters`)."""
 
@@ -143,6 +145,7 @@ _FIELDS: list[tuple] = [(name, np.int64) for name in COUNTERS] + [
     # --- magnetometer ---
     ("mag_on", np.int64),
     ("yaw_from_mag", np.int64),
+    ("mag_reject_ema", np.float64),
     ("mag_t", np.float64),
     # --- the rocket axis from the boost's thrust ---
     ("thrust_f_sum", np.float64, (3,)),
@@ -216,6 +219,7 @@ def new_memory() -> np.ndarray:
         "st_f_sum",
         "st_w_sum",
         "thrust_f_sum",
+        "mag_reject_ema",
     ):
         mem[0][name] = 0.0
     for name in ("pad_bias_n", "pad_gps_n", "pad_gps_sum", "pad_baro_n", "pad_baro_sum", "max_speed_mps"):

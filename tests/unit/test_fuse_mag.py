@@ -16,7 +16,7 @@ from estimator.eskf.fuse_mag import (
     mag_prediction,
     mag_step,
 )
-from estimator.eskf.memory import MAG_ON, YAW_DECOUPLED
+from estimator.eskf.memory import MAG_GIVEN_UP, MAG_ON, YAW_DECOUPLED
 from estimator.eskf.params import FilterParams
 from estimator.eskf.state_layout import DMB, DMN, DTHETA, MB, MN, NE, NX, Q
 from estimator.math import quaternion as quat
@@ -134,3 +134,21 @@ def test_no_heading_no_field_and_readings_closer_than_the_interval_skipped() -> 
     assert mag_step(state, 1.0, reading(q)) == MAG_STARTED
     assert mag_step(state, 1.0 + 0.5 * FilterParams().mag_interval_s, reading(q)) == MAG_SKIPPED
     assert mag_step(state, 1.0 + 1.01 * FilterParams().mag_interval_s, reading(q)) == MAG_FUSED
+
+
+def test_a_magnetometer_whose_readings_keep_failing_the_gate_is_given_up() -> None:
+    # GIVEN a started magnetometer whose readings then stop fitting (a field 90° off in heading,
+    # as axes other than the IMU's would give while the rocket turns)
+    q = quat.exp(np.array([0.05, 0.02, 1.0]))
+    state = flying_state(q)
+    assert mag_step(state, 1.0, reading(q)) == MAG_STARTED
+    turned = quat.multiply(quat.exp(np.array([0.0, 0.0, math.pi / 2])), q)
+    interval = 1.01 * FilterParams().mag_interval_s
+    codes = [mag_step(state, 2.0 + k * interval, reading(turned, hard=np.zeros(3))) for k in range(40)]
+    # THEN after a few rejections it is given up for the flight, and a good reading is no longer fused
+    m = state.mem[0]
+    assert m["mag_on"] == MAG_GIVEN_UP and m["n_mag_given_up"] == 1
+    assert codes.count(MAG_REJECTED) < 25 and codes[-1] == MAG_SKIPPED
+    x0 = state.x.copy()
+    assert mag_step(state, 20.0, reading(q)) == MAG_SKIPPED
+    assert np.array_equal(state.x, x0)

@@ -70,9 +70,9 @@ def create_app(
         app.include_router(module.router, prefix="/api")
 
     @app.websocket("/ws/telemetry")
-    async def telemetry(websocket: WebSocket, rate_hz: float | None = None) -> None:
+    async def telemetry(websocket: WebSocket, rate_hz: float | None = None, ack: bool = False) -> None:
         await websocket.accept()  # Host and Origin were checked by the guard (server/security.py)
-        await hub.serve(websocket, rate_hz=rate_hz)
+        await hub.serve(websocket, rate_hz=rate_hz, ack=ack)
 
     index = settings.static_dir / "index.html"
 

@@ -6,9 +6,13 @@ takes whatever is newest when it is ready. So a client is decimated to what it c
 at most ``max_rate_hz`` state frames per second); one whose socket stops draining has its send
 time out after ``send_timeout_s`` and is dropped (counted in ``dropped_clients``). A send waits
 only once the buffers in flight are full (the client's kernel, this side's 64 KiB send buffer,
-uvicorn's write buffer): the drop comes ``send_timeout_s`` after that, not after the client's
-last read (server/README.md). Nothing a client does can stall the publisher, the other clients
-or ingest.
+uvicorn's write buffer): that drop comes ``send_timeout_s`` after those are full, not after the
+client's last read. A client that acknowledges what it received (``?ack=1``, then ``{"type":
+"ack", "frames": N}`` — the page does) is flow-controlled instead: at most ``ACK_WINDOW_FRAMES``
+frames unacknowledged are in flight (past that it waits, its slots keep the newest), and it is
+dropped once it has had frames unacknowledged for ``send_timeout_s`` without an acknowledgement
+that moves on — 2 s after it stops reading, whatever the buffers on the way hold
+(server/README.md). Nothing a client does can stall the publisher, the other clients or ingest.
 
 Publishing is thread-safe (the estimator's receiver thread publishes) and wakes the clients at
 once: a client's state is sent the moment its period allows, never on a fixed tick. A frame's
@@ -30,6 +34,10 @@ from dataclasses import dataclass, field
 from starlette.websockets import WebSocket, WebSocketDisconnect
 
 from web.latest import LatestByKey
+
+ACK_WINDOW_FRAMES = 64
+"""Frames an acknowledging client may have unacknowledged; past that the hub sends it nothing more
+until it acknowledges (a second of states at 60 Hz: many round trips of a LAN or a phone's link)."""
 
 KINDS = ("events", "replay", "history", "state")  # rare ones first; history before the states it precedes
 # Other vehicles' frames have slots of their own, ``state@SYS-COMP`` (capped as ``state``), ``events@…``,
@@ -69,6 +77,26 @@ class _Client:
     wake: asyncio.Event = field(default_factory=asyncio.Event)
     sent: int = 0
     connected_s: float = field(default_factory=time.monotonic)
+    acks: bool = False
+    """The client acknowledges the frames it received (``?ack=1``): flow-controlled, see the module."""
+    acked: int = 0
+    progress_s: float = 0.0
+    """When the client last made progress: the acknowledgement that moved ``acked`` on, or the send
+    that left it behind after it had acknowledged everything."""
+    acked_wake: asyncio.Event = field(default_factory=asyncio.Event)
+
+    def unacked(self) -> int:
+        return self.sent - self.acked if self.acks else 0
+
+    def acknowledge(self, frames: object, now_s: float) -> None:
+        """Take an acknowledgement of ``frames`` received in all (a count; anything else is ignored)."""
+        if not self.acks or isinstance(frames, bool) or not isinstance(frames, int):
+            return
+        frames = min(frames, self.sent)
+        if frames > self.acked:
+            self.acked = frames
+            self.progress_s = now_s
+            self.acked_wake.set()
 
 
 class TelemetryHub:
@@ -89,6 +117,8 @@ class TelemetryHub:
         self.dropped_clients = 0
         self.bad_frames = 0
         """Lazy frames whose builder failed (skipped, the client goes on)."""
+        self.acks_received = 0
+        """Acknowledgements that moved a client on (``?ack=1`` clients: the page)."""
 
     @property
     def clients(self) -> int:
@@ -151,10 +181,12 @@ class TelemetryHub:
             "dropped_clients": self.dropped_clients,
             "bad_frames": self.bad_frames,
             "max_rate_hz": self.max_rate_hz,
+            "acking_clients": sum(1 for c in self._clients.values() if c.acks),
+            "acks": self.acks_received,
         }
 
-    async def serve(self, websocket: WebSocket, *, rate_hz: float | None = None) -> None:
-        """Run one accepted client until it disconnects or is dropped."""
+    async def serve(self, websocket: WebSocket, *, rate_hz: float | None = None, ack: bool = False) -> None:
+        """Run one accepted client until it disconnects or is dropped; ``ack``: it acknowledges frames."""
         if self._loop is None:
             self._loop = asyncio.get_running_loop()
         rate = self.max_rate_hz if rate_hz is None else max(0.5, min(float(rate_hz), self.max_rate_hz))
@@ -162,7 +194,7 @@ class TelemetryHub:
             {kind: 1.0 / rate if kind == "state" else 0.0 for kind in KINDS},
             default_period_s=lambda kind: 1.0 / rate if kind.startswith("state@") else 0.0,
         )
-        client = _Client(self._next_id, websocket, slots)
+        client = _Client(self._next_id, websocket, slots, acks=ack)
         self._next_id += 1
         with self._lock:
             latest = dict(self._latest)
@@ -181,27 +213,49 @@ class TelemetryHub:
             reader.cancel()
 
     async def _read(self, client: _Client) -> None:
-        """Drain what the client sends (nothing is expected); returns when it disconnects."""
+        """Take the client's acknowledgements (nothing else is expected); returns when it disconnects."""
         try:
             while True:
                 message = await client.websocket.receive()
                 if message["type"] == "websocket.disconnect":
                     return
+                text = message.get("text")
+                if client.acks and text and len(text) < 200:
+                    try:
+                        ack = json.loads(text)
+                    except ValueError:
+                        continue
+                    if isinstance(ack, dict) and ack.get("type") == "ack":
+                        before = client.acked
+                        client.acknowledge(ack.get("frames"), time.monotonic())
+                        self.acks_received += client.acked > before
         except (WebSocketDisconnect, RuntimeError):
             return
 
     async def _send_loop(self, client: _Client, reader: asyncio.Task) -> None:
         while not reader.done():
-            wait_s = client.slots.wait_s(time.monotonic())
+            now = time.monotonic()
+            deadline_s = None
+            if client.unacked():  # an acknowledging client behind: it must move on within the timeout
+                deadline_s = client.progress_s + self.send_timeout_s - now
+                if deadline_s <= 0:
+                    self.dropped_clients += 1
+                    await self._close(client.websocket, 1013)
+                    return
+            if client.unacked() >= ACK_WINDOW_FRAMES:  # its window is full: wait for its acknowledgement
+                client.acked_wake.clear()
+                if not await self._wait(client.acked_wake, reader, deadline_s):
+                    return
+                continue
+            wait_s = client.slots.wait_s(now)
             if wait_s is None:  # nothing pending: sleep until a frame is published or the client goes
-                waiter = asyncio.ensure_future(client.wake.wait())
-                done, _ = await asyncio.wait({waiter, reader}, return_when=asyncio.FIRST_COMPLETED)
-                if reader in done:
-                    waiter.cancel()
+                if not await self._wait(client.wake, reader, deadline_s):
                     return
                 client.wake.clear()
-            elif wait_s > 0:  # the state's period is not up: the slot may be overwritten meanwhile
-                await asyncio.sleep(wait_s)
+                continue
+            if wait_s > 0:  # the state's period is not up: the slot may be overwritten meanwhile
+                await asyncio.sleep(wait_s if deadline_s is None else min(wait_s, deadline_s))
+                continue
             for _kind, frame in client.slots.take_due(time.monotonic()):
                 try:
                     text = frame.text
@@ -216,7 +270,18 @@ class TelemetryHub:
                     return
                 except (WebSocketDisconnect, RuntimeError, OSError):
                     return
+                if client.unacked() == 0:
+                    client.progress_s = time.monotonic()
                 client.sent += 1
+
+    @staticmethod
+    async def _wait(event: asyncio.Event, reader: asyncio.Task, timeout_s: float | None) -> bool:
+        """Wait for ``event`` (or ``timeout_s``); False when the client disconnected meanwhile."""
+        waiter = asyncio.ensure_future(event.wait())
+        done, _ = await asyncio.wait({waiter, reader}, timeout=timeout_s, return_when=asyncio.FIRST_COMPLETED)
+        if waiter not in done:
+            waiter.cancel()
+        return reader not in done
 
     @staticmethod
     async def _close(websocket: WebSocket, code: int) -> None:

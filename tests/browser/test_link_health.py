@@ -58,3 +58,52 @@ def test_a_stopped_sender_turns_the_badge_to_link_lost(launch_browser, tmp_path)
         sender.kill()
         sender.wait(5)
         st.stop()
+
+
+def test_the_page_acknowledges_frames_and_a_frozen_page_is_dropped_then_reconnects(launch_browser, tmp_path):
+    """The page connects with ``?ack=1`` and acknowledges every frame: while it runs it is never
+    dropped (hub.dropped_clients 0 over 8 s of live states); its main thread paused (the debugger's
+    pause, a frozen tab: messages are no longer taken) → the hub drops it ~2 s later, counted; resumed,
+    the page reconnects and receives again."""
+    import httpx
+
+    tlog = simulated_tlog(tmp_path)
+    port = free_udp_port()
+    st = start_live_station(port, tmp_path)
+    sender = subprocess.Popen(
+        [sys.executable, str(MAVTOOLS), "send", str(tlog), f"udp:127.0.0.1:{port}"], stdout=subprocess.DEVNULL
+    )
+    http = httpx.Client(base_url=st.url, timeout=10)
+    hub = lambda: http.get("/api/status").json()["hub"]  # noqa: E731
+    try:
+        page = launch_browser().new_page()
+        page.goto(st.url)
+        frames = lambda: page.evaluate("window.apogee.wsFrames")  # noqa: E731
+        wait_for(lambda: frames() > 50, timeout_s=60, what="frames in the page")
+        wait_for(lambda: hub()["acking_clients"] == 1, what="the page acknowledges")
+        before, acks = frames(), hub()["acks"]
+        time.sleep(8.0)
+        status = hub()
+        assert status["dropped_clients"] == 0, f"a live page is not dropped: {status}"
+        assert frames() > before + 100, "the page keeps receiving"
+        assert status["acks"] > acks + 100, status
+
+        cdp = page.context.new_cdp_session(page)
+        cdp.send("Debugger.enable")
+        cdp.send("Debugger.pause")
+        paused = time.monotonic()
+        dropped = lambda: hub()["dropped_clients"] == 1  # noqa: E731
+        wait_for(dropped, timeout_s=15, interval_s=0.05, what="the frozen page dropped")
+        dropped_after_s = time.monotonic() - paused
+        cdp.send("Debugger.resume")
+        resumed_frames = frames()
+        wait_for(lambda: frames() > resumed_frames + 50, timeout_s=20, what="frames again after reconnecting")
+        assert hub()["acking_clients"] == 1 and hub()["clients"] == 1
+        print(f"frozen page dropped after {dropped_after_s:.2f} s")
+        # 2 s is the rule (+ the pause taking effect, the machine's own pauses); before: 4.4 s and more
+        assert dropped_after_s < 4.5, f"dropped after {dropped_after_s:.2f} s"
+    finally:
+        sender.kill()
+        sender.wait(5)
+        http.close()
+        st.stop()

@@ -62,7 +62,12 @@ def ws_url(gs, query: str = "") -> str:
 class FrameReader:
     """Reads a websocket on a thread and keeps (arrival time, frame) pairs."""
 
-    def __init__(self, url: str, **connect_kwargs) -> None:
+    def __init__(self, url: str, *, ack_every_s: float | None = None, **connect_kwargs) -> None:
+        """``ack_every_s``: connect with ``?ack=1`` and acknowledge what was received at most that often
+        (0: every frame, as the page does)."""
+        if ack_every_s is not None:
+            url += ("&" if "?" in url else "?") + "ack=1"
+        self.ack_every_s = ack_every_s
         self.ws = connect(url, open_timeout=10, max_size=2**22, **connect_kwargs)
         self.frames: list[tuple[float, dict]] = []
         self._stop = threading.Event()
@@ -70,14 +75,23 @@ class FrameReader:
         self.thread.start()
 
     def _run(self) -> None:
+        acked_s = 0.0
         while not self._stop.is_set():
             try:
                 text = self.ws.recv(timeout=0.2)
             except TimeoutError:
-                continue
+                text = None
             except Exception:
                 return
-            self.frames.append((time.monotonic(), json.loads(text)))
+            now = time.monotonic()
+            if text is not None:
+                self.frames.append((now, json.loads(text)))
+            if self.ack_every_s is not None and now - acked_s >= self.ack_every_s:
+                try:
+                    self.ws.send(json.dumps({"type": "ack", "frames": len(self.frames)}))
+                except Exception:
+                    return
+                acked_s = now
 
     def states(self) -> list[dict]:
         return [f for _, f in self.frames if f["type"] == "state"]
@@ -101,10 +115,14 @@ class FrameReader:
             self.ws.close()
 
 
-def stuck_websocket(host: str, port: int, path: str = "/ws/telemetry") -> socket.socket:
-    """Open a websocket by hand and never read from it (a frozen browser tab)."""
+def stuck_websocket(
+    host: str, port: int, path: str = "/ws/telemetry", *, rcvbuf: int | None = 4096
+) -> socket.socket:
+    """Open a websocket by hand and never read from it (a frozen browser tab); ``rcvbuf`` None: the
+    kernel's own receive buffer (autotuned, megabytes)."""
     s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-    s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+    if rcvbuf is not None:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, rcvbuf)
     s.connect((host, port))
     key = base64.b64encode(os.urandom(16)).decode()
     s.sendall(

@@ -67,6 +67,52 @@ def test_a_stalled_websocket_client_is_dropped_after_the_send_timeout(tmp_path) 
     assert dropped_after_s < 10.0, f"dropped after {dropped_after_s:.1f} s"  # measured 5.8 s; main: ~44 s
 
 
+def test_an_acknowledging_client_that_stalls_is_dropped_2_s_after_it_stops_reading(tmp_path) -> None:
+    """A client that acknowledges (``?ack=1``, as the page does) and then never reads, with the
+    kernel's autotuned receive buffer (megabytes: it would absorb frames for many seconds): dropped
+    and counted ~2 s after its first unacknowledged frame. Clients that read go on — one that
+    acknowledges every frame, one that acknowledges only every second (slow, never 2 s without
+    progress: decimated by its window, not dropped), one that never acknowledges (the old contract)."""
+    from server.hub import ACK_WINDOW_FRAMES
+
+    tlog = tmp_path / "send.tlog"
+    write_tlog(tlog, boost_stream(25.0))
+    config = StationConfig(
+        sources=("udpin:127.0.0.1:0",), flights_dir=tmp_path / "flights", estimator_factory=TOY
+    )
+    with running_station(config) as gs:
+        hub = gs.app.state.hub
+        sender = send_tlog(tlog, gs.station.sources[1].address[1], speed=1.0)
+        url = ws_url(gs)
+        page_like = FrameReader(url, ack_every_s=0.0)
+        slow = FrameReader(url, ack_every_s=1.0)
+        legacy = FrameReader(url)
+        wait_until(lambda: len(page_like.states()) > 10, what="states flowing")
+        stuck = stuck_websocket("127.0.0.1", gs.port, "/ws/telemetry?ack=1", rcvbuf=None)
+        wait_until(lambda: hub.clients == 4, what="4 clients")
+        t0 = time.monotonic()
+        wait_until(lambda: hub.dropped_clients >= 1, timeout_s=15.0, what="the stalled client dropped")
+        dropped_after_s = time.monotonic() - t0
+        wait_until(lambda: hub.clients == 3, timeout_s=3.0, what="the stalled client gone")
+        counts = [len(r.states()) for r in (page_like, slow, legacy)]
+        time.sleep(3.0)  # more than the timeout: the slow acknowledger must not be dropped
+        status = hub.status()
+        grew = [len(r.states()) - n for r, n in zip((page_like, slow, legacy), counts, strict=True)]
+        for r in (page_like, slow, legacy):
+            r.close()
+        stuck.close()
+        sender.kill()
+        sender.wait()
+    print(f"stalled acknowledging client dropped after {dropped_after_s:.2f} s; states in 3 s after: {grew}")
+    assert hub.dropped_clients == 1, "only the stalled client is dropped"
+    assert all(g > 0 for g in grew), f"clients that read still get states: {grew}"
+    assert status["acking_clients"] == 2 and status["acks"] > 0, status
+    assert grew[1] <= 3 * ACK_WINDOW_FRAMES + 3, f"the slow client is held to its window: {grew[1]}"
+    # 2 s is the rule; the machine's pauses (1-2 s, docs) may add to it. main: the kernel's buffers
+    # took frames in for far longer (a 4 KiB buffer: 4.4-5.8 s; the autotuned one here: > 15 s).
+    assert 1.5 <= dropped_after_s < 4.5, f"dropped after {dropped_after_s:.2f} s"
+
+
 def test_a_csv_export_is_computed_once_per_revision_off_the_live_path(tmp_path) -> None:
     """4 parallel downloads of one flight's CSV: one computation, in the export process, the
     others wait for it; a 5th is served from disk; the file growing is a new revision."""

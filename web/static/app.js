@@ -452,7 +452,11 @@
 
   function connect() {
     const proto = location.protocol === "https:" ? "wss" : "ws";
-    const ws = new WebSocket(`${proto}://${location.host}/ws/telemetry`);
+    // ack=1: the page acknowledges every frame it took ({"type":"ack","frames":N}, N in all on this
+    // connection); the hub keeps at most 64 unacknowledged in flight and drops the page 2 s after it
+    // stops taking them (a frozen tab), whatever the network's buffers hold (server/hub.py).
+    const ws = new WebSocket(`${proto}://${location.host}/ws/telemetry?ack=1`);
+    let received = 0;
     ws.onopen = () => {
       stats.connected = true;
       drawHealth();
@@ -463,6 +467,8 @@
       setTimeout(connect, 1000);
     };
     ws.onmessage = (ev) => {
+      received++;
+      if (ws.readyState === WebSocket.OPEN) ws.send(`{"type":"ack","frames":${received}}`);
       stats.wsFrames++;
       stats.wsBytes += ev.data.length;
       let m;

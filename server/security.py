@@ -119,12 +119,14 @@ def refusal(
     *,
     settings: Settings,
     names: frozenset[str],
+    websocket_token: bool = False,
 ) -> tuple[int, str] | None:
     """Why a request must be refused as (HTTP status, one line), or None to let it through.
 
     Implements the policy of server/README.md, "Security": Host allow-list on every request;
     Origin (when sent) must be the page's own on every state-changing request and on the
-    websocket; off loopback the token on every state-changing request and every download.
+    websocket; off loopback the token on every state-changing request and every download, and on
+    the websocket when ``websocket_token`` (the 3D view's, which carries controls: server/viser_gate.py).
     """
     host = headers.get("host")
     if not host_allowed(host, names):
@@ -134,8 +136,12 @@ def refusal(
     origin = headers.get("origin")
     if changes_state and not origin_allowed(origin, host, settings.allowed_origins):
         return 403, f"Origin '{origin}' is another site: only this station's own page may control it"
-    if settings.token is not None and not websocket:
-        needs_token = (changes_state and path.startswith("/api/")) or _DOWNLOAD.match(path) is not None
+    if settings.token is not None and (websocket_token or not websocket):
+        needs_token = (
+            (websocket and websocket_token)
+            or (changes_state and path.startswith("/api/"))
+            or _DOWNLOAD.match(path) is not None
+        )
         if needs_token and not has_token(settings, headers, query):
             return 401, (
                 f"this server is bound to {settings.host}: control and downloads need the token printed "
@@ -147,10 +153,11 @@ def refusal(
 class RequestGuard:
     """ASGI middleware applying :func:`refusal` to every HTTP request and websocket handshake."""
 
-    def __init__(self, app: ASGIApp, *, settings: Settings) -> None:
+    def __init__(self, app: ASGIApp, *, settings: Settings, websocket_token: bool = False) -> None:
         self.app = app
         self.settings = settings
         self.names = allowed_host_names(settings)
+        self.websocket_token = websocket_token
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] not in ("http", "websocket"):
@@ -165,6 +172,7 @@ class RequestGuard:
             scope.get("query_string", b"").decode("latin-1"),
             settings=self.settings,
             names=self.names,
+            websocket_token=self.websocket_token,
         )
         if verdict is None:
             await self.app(scope, receive, send)

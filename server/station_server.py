@@ -6,6 +6,7 @@ SIGTERM shut down cleanly) and by tests and benchmarks (``start_background()`` o
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import gc
 import signal
 import socket
@@ -17,8 +18,9 @@ from typing import Any, TextIO
 import uvicorn
 
 from server.app import create_app
-from server.settings import Settings
+from server.settings import Settings, make_token, token_needed
 from server.station import Station, StationConfig
+from server.viser_gate import ByPort, viser_gate
 
 SWITCH_INTERVAL_S = 0.001
 
@@ -57,9 +59,11 @@ class StationServer:
     Args:
         config: what to ingest or replay.
         host, port: where to serve (port 0 = any free port; the real one is :attr:`port`).
-        viser: start the viser server and the 3D scene (port = HTTP port + 1 unless busy).
-        viser_host: where viser listens: loopback unless asked otherwise — viser has no token, so
+        viser: start the viser server and the 3D scene (its public port = HTTP port + 1 unless busy).
+        viser_host: where the 3D view's port listens: loopback unless asked otherwise, so
             ``host="0.0.0.0"`` alone does not open the 3D scene (and its controls) to the network.
+            viser itself always listens on loopback, on a port of its own; the public port is the
+            gate of server/viser_gate.py (Host, Origin, and off loopback the token).
         settings: extra :class:`Settings` fields (upload limit, websocket rate, ...).
     """
 
@@ -83,6 +87,7 @@ class StationServer:
         sys.setswitchinterval(SWITCH_INTERVAL_S)
         self._sock = bind_http_socket(host, port)
         self.port = self._sock.getsockname()[1]
+        self._viser_sock: socket.socket | None = None
         self.host = host
         self.viser_host = viser_host
         self._out = out or sys.stdout
@@ -92,14 +97,27 @@ class StationServer:
         self._thread: threading.Thread | None = None
         self._stopped = False
         try:
-            viser_port = self._start_viser(config) if viser else None
+            upstream_port = self._start_viser(config) if viser else None
+            viser_port = self._bind_viser_port() if viser else None
             self.settings = Settings.for_bind(host, self.port, viser_port=viser_port, **settings)
+            if viser and token_needed(viser_host) and self.settings.token is None:
+                # The 3D view off loopback needs the token; the page's own port shares it (its cookie).
+                self.settings = dataclasses.replace(self.settings, token=make_token())
             self.station.viser_port = viser_port
             self.station.start()
         except BaseException:
             self._cleanup()
             raise
         self.app = create_app(station=self.station, settings=self.settings, on_startup=self._announce)
+        self._asgi = self.app
+        if upstream_port is not None and viser_port is not None:
+            gate_settings = dataclasses.replace(
+                self.settings,
+                host=viser_host,
+                port=viser_port,
+                token=self.settings.token if token_needed(viser_host) else None,
+            )
+            self._asgi = ByPort(self.app, {viser_port: viser_gate(upstream_port, gate_settings)})
         self._ready = threading.Event()
         # Everything made so far (modules, dialect classes, numpy, FastAPI, viser) lives as long as the
         # process: keep it out of the cyclic collector's full passes, which otherwise pause every thread
@@ -115,12 +133,22 @@ class StationServer:
     def token(self) -> str | None:
         return self.settings.token
 
+    def _bind_viser_port(self) -> int:
+        """The 3D view's public socket: the HTTP port + 1, or the next free one, or any."""
+        for port in [p for p in range(self.port + 1, self.port + 21) if p <= 65535] + [0]:
+            try:
+                self._viser_sock = bind_http_socket(self.viser_host, port)
+            except OSError:
+                continue
+            return int(self._viser_sock.getsockname()[1])
+        raise OSError(f"cannot listen on {self.viser_host} for the 3D view")
+
     def _start_viser(self, config: StationConfig) -> int:
+        """viser on a loopback port of its own (the gate relays it); returns that port."""
         import viser
 
-        port = self.port + 1 if self.port < 65535 else 0
         with contextlib.redirect_stdout(sys.stderr):  # viser's banner would come before our URL line
-            self.viser_server = viser.ViserServer(host=self.viser_host, port=port, verbose=False)
+            self.viser_server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
         from web.scene import RocketScene
 
         try:
@@ -150,7 +178,7 @@ class StationServer:
 
     def _uvicorn(self) -> uvicorn.Server:
         config = uvicorn.Config(
-            self.app,
+            self._asgi,
             log_level="warning",
             access_log=False,
             lifespan="on",
@@ -158,6 +186,9 @@ class StationServer:
         )
         self._server = uvicorn.Server(config)
         return self._server
+
+    def _sockets(self) -> list[socket.socket]:
+        return [self._sock] + ([self._viser_sock] if self._viser_sock is not None else [])
 
     # -- foreground (the CLI) ------------------------------------------------------------------
     def run(self) -> int:
@@ -168,7 +199,7 @@ class StationServer:
 
         previous = signal.signal(signal.SIGTERM, terminate)
         try:
-            self._uvicorn().run(sockets=[self._sock])
+            self._uvicorn().run(sockets=self._sockets())
         except (KeyboardInterrupt, _Terminated):
             pass
         finally:
@@ -180,7 +211,7 @@ class StationServer:
     def start_background(self, timeout_s: float = 30.0) -> StationServer:
         server = self._uvicorn()
         self._thread = threading.Thread(
-            target=server.run, kwargs={"sockets": [self._sock]}, name="uvicorn", daemon=True
+            target=server.run, kwargs={"sockets": self._sockets()}, name="uvicorn", daemon=True
         )
         self._thread.start()
         if not self._ready.wait(timeout_s):
@@ -215,5 +246,6 @@ class StationServer:
         if self.viser_server is not None:
             with contextlib.suppress(Exception), contextlib.redirect_stdout(sys.stderr):
                 self.viser_server.stop()
-        with contextlib.suppress(OSError):
-            self._sock.close()
+        for sock in self._sockets():
+            with contextlib.suppress(OSError):
+                sock.close()

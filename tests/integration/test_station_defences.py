@@ -31,9 +31,11 @@ def test_viser_binds_loopback_when_the_page_binds_every_address(tmp_path) -> Non
     config = StationConfig(sources=("udpin:127.0.0.1:0",), flights_dir=tmp_path / "flights")
     with running_station(config, host="0.0.0.0", viser=True) as gs:
         assert listening_addresses(gs.port) == {"0.0.0.0"}
-        assert listening_addresses(gs.settings.viser_port) == {"127.0.0.1"}, "viser has no token"
+        assert listening_addresses(gs.settings.viser_port) == {"127.0.0.1"}, "the 3D view stays local"
+        assert listening_addresses(gs.viser_server.get_port()) == {"127.0.0.1"}
     with running_station(config, host="0.0.0.0", viser=True, viser_host="0.0.0.0") as gs:
-        assert listening_addresses(gs.settings.viser_port) == {"0.0.0.0"}
+        assert listening_addresses(gs.settings.viser_port) == {"0.0.0.0"}, "its gate (test_viser_gate)"
+        assert listening_addresses(gs.viser_server.get_port()) == {"127.0.0.1"}, "viser itself never"
 
 
 def test_a_stalled_websocket_client_is_dropped_after_the_send_timeout(tmp_path) -> None:

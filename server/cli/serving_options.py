@@ -37,7 +37,8 @@ def add_serving_arguments(parser: argparse.ArgumentParser) -> None:
         "--viser-host",
         default="127.0.0.1",
         metavar="ADDR",
-        help="address the viser 3D scene binds (default 127.0.0.1 whatever --host is: viser has no token)",
+        help="address the 3D view's port binds (default 127.0.0.1 whatever --host is; off loopback its "
+        "websocket needs the token)",
     )
     parser.add_argument(
         "--allow-host",

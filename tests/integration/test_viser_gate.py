@@ -29,7 +29,9 @@ def get(port: int, path: str = "/", headers: dict | None = None) -> tuple[int, b
     return r.status, body, {k.lower(): v for k, v in r.getheaders()}
 
 
-def viser_messages(port: int, *, query: str = "", origin: str | None = None, headers: dict | None = None) -> int:
+def viser_messages(
+    port: int, *, query: str = "", origin: str | None = None, headers: dict | None = None
+) -> int:
     """Open the 3D view's websocket as viser's client does; the number of messages in 3 s."""
     origin = origin or f"http://127.0.0.1:{port}"
     with connect(

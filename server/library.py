@@ -61,16 +61,19 @@ def inside(folder: Path, path: Path) -> bool:
 def count_records(path: Path) -> tuple[int, float | None]:
     """(intact records, duration in s from the first record's timestamp to the last) of a tlog;
     (0, None) when it is missing or outside a regular file."""
-    from replay.mavio.frames import index_frames
-    from replay.mavio.tlog import map_file
+    from replay.mavio.frames import frame_windows
 
     if not path.is_file():
         return 0, None
-    with map_file(path) as data:  # (mapped and framed a segment at a time: no copy of the file)
-        stamps = index_frames(data).timestamp_us
-    if len(stamps) == 0:
+    count, first, last = 0, None, None
+    for _, _, index in frame_windows(path):  # (a window at a time: memory bounded whatever the size)
+        if len(index):
+            count += len(index)
+            first = int(index.timestamp_us[0]) if first is None else first
+            last = int(index.timestamp_us[-1])
+    if first is None or last is None:
         return 0, None
-    return len(stamps), max(0.0, (int(stamps[-1]) - int(stamps[0])) / 1e6)
+    return count, max(0.0, (last - first) / 1e6)
 
 
 def utc_now() -> dt.datetime:

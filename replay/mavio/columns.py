@@ -12,14 +12,22 @@ from __future__ import annotations
 import functools
 import os
 import re
+from dataclasses import dataclass
 
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from replay.mavio.frames import FrameIndex, TlogStats, index_frames
-from replay.mavio.tlog import map_file
+from replay.mavio.frames import FrameIndex, TlogStats, frame_windows
+from replay.mavio.tlog import FileTooBig
 
-__all__ = ["message_dtype", "payload_columns", "payloads_by_sender", "read_message_columns"]
+__all__ = [
+    "FileColumns",
+    "collect_payloads",
+    "message_dtype",
+    "payload_columns",
+    "payloads_by_sender",
+    "read_message_columns",
+]
 
 _STRUCT_TO_NUMPY = {
     "Q": "<u8",
@@ -118,21 +126,87 @@ def payloads_by_sender(
     return out
 
 
+@dataclass(slots=True)
+class FileColumns:
+    """A tlog's payloads of some message types, grouped by sender, and what the whole file held."""
+
+    groups: dict[tuple[tuple[int, int], str], tuple[np.ndarray, np.ndarray]]
+    """``{((system id, component id), name): (structured array, file-order frame numbers)}``."""
+    frames: int
+    """Intact frames in the file."""
+    by_sender: dict[tuple[int, int], int]
+    """Frames per sender."""
+    first_of: dict[int, tuple[int, tuple[int, int]]]
+    """Per message id: (file-order number, sender) of its first frame."""
+
+    def first_sender(self, msgids) -> tuple[int, int] | None:
+        """The sender of the first frame (in file order) whose id is one of ``msgids``."""
+        hits = [self.first_of[i] for i in msgids if i in self.first_of]
+        return min(hits)[1] if hits else None
+
+
+def collect_payloads(
+    path: str | os.PathLike[str],
+    names: set[str] | frozenset[str],
+    stats: TlogStats | None = None,
+    *,
+    segment_bytes: int | None = None,
+) -> FileColumns:
+    """The payloads of message types ``names`` in a tlog, read a window at a time.
+
+    The file is framed window by window (:func:`replay.mavio.frames.frame_windows`: memory bounded
+    whatever the file's size, corruption skipped and counted in ``stats``); each window's payloads
+    of the wanted types become columns (:func:`payloads_by_sender`) before the next is read, and
+    only those columns are kept — what the file holds of the wanted types, not the file.
+    """
+    try:
+        return _collect_payloads(path, names, stats, segment_bytes)
+    except MemoryError as exc:  # the wanted columns did not fit: said in one line naming the file
+        raise FileTooBig(path, os.stat(path).st_size, str(exc) or "out of memory") from None
+
+
+def _collect_payloads(path, names, stats, segment_bytes) -> FileColumns:
+    kwargs = {} if segment_bytes is None else {"segment_bytes": segment_bytes}
+    parts: dict[tuple[tuple[int, int], str], list[tuple[np.ndarray, np.ndarray]]] = {}
+    by_sender: dict[tuple[int, int], int] = {}
+    first_of: dict[int, tuple[int, tuple[int, int]]] = {}
+    frames = 0
+    for window, _base, index in frame_windows(path, stats, **kwargs):
+        if len(index) == 0:
+            continue
+        for key, (arr, order) in payloads_by_sender(window, index, names).items():
+            parts.setdefault(key, []).append((arr, order + frames))
+        senders, counts = np.unique(index.sender, return_counts=True)
+        for sender, count in zip(senders.tolist(), counts.tolist(), strict=True):
+            key = (sender >> 8, sender & 0xFF)
+            by_sender[key] = by_sender.get(key, 0) + count
+        ids, first = np.unique(index.msgid, return_index=True)
+        for msgid, k in zip(ids.tolist(), first.tolist(), strict=True):
+            if msgid not in first_of:
+                sender = int(index.sender[k])
+                first_of[msgid] = (frames + k, (sender >> 8, sender & 0xFF))
+        frames += len(index)
+    groups = {}
+    for key, chunks in parts.items():
+        if len(chunks) == 1:
+            groups[key] = chunks[0]
+        else:
+            groups[key] = (np.concatenate([a for a, _ in chunks]), np.concatenate([o for _, o in chunks]))
+        chunks.clear()
+    return FileColumns(groups, frames, by_sender, first_of)
+
+
 def read_message_columns(
     path: str | os.PathLike[str], names: set[str], *, stats: TlogStats | None = None
 ) -> dict[str, np.ndarray]:
     """The messages of types ``names`` in a tlog, every sender's, as one structured array per type.
 
-    The file is memory mapped and framed with numpy (:func:`replay.mavio.frames.index_frames`,
-    corruption skipped and counted in ``stats``); each array is in file order. A type absent from
-    the file has an empty array.
+    The file is read a window at a time (:func:`collect_payloads`, corruption skipped and counted
+    in ``stats``); each array is in file order. A type absent from the file has an empty array.
     """
     for name in names:
         message_dtype(name)  # a clear error for a name outside the dialect
-    with map_file(path) as data:
-        buf = np.frombuffer(data, dtype=np.uint8) if len(data) else np.zeros(0, dtype=np.uint8)
-        groups = payloads_by_sender(buf, index_frames(buf, stats), names)
-        del buf
+    groups = collect_payloads(path, names, stats).groups
     out = {}
     for name in names:
         parts = [(arr, order) for (_, kind), (arr, order) in groups.items() if kind == name]

@@ -52,11 +52,10 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from estimator.math.constants import STANDARD_GRAVITY_MPS2
 from estimator.samples import BaroSample, GpsSample, ImuSample, Sample, SensorLog
-from replay.mavio.columns import message_dtype, payloads_by_sender
+from replay.mavio.columns import collect_payloads, message_dtype
 from replay.mavio.encode import HIGHRES_IMU_MAG
-from replay.mavio.frames import index_frames
 from replay.mavio.sanity import AHEAD_S, ahead_of_clock
-from replay.mavio.tlog import TlogStats, map_file
+from replay.mavio.tlog import TlogStats
 
 __all__ = [
     "DecodeStats",
@@ -509,30 +508,19 @@ def _collect(path: str | os.PathLike[str], wanted: set[str], progress: bool, sta
 
     Returns ``(groups, first_imu_sender, first_sensor_sender, counts)`` where groups maps
     ``(sender, name)`` to ``(structured array, file-order index array)`` and counts gives the
-    messages per sender. Frames and payloads with numpy (:func:`replay.mavio.frames.index_frames`,
-    :func:`replay.mavio.columns.payloads_by_sender`), no Python work per frame.
+    messages per sender. The file is read a window at a time, frames and payloads with numpy
+    (:func:`replay.mavio.columns.collect_payloads`): memory is the wanted columns', not the file's.
     """
     tstats = TlogStats()
     stats.tlog = tstats
     bar = _Progress(progress, f"reading {os.fspath(path)}", 1)
-    with map_file(path) as data:
-        buf = np.frombuffer(data, dtype=np.uint8) if len(data) else np.zeros(0, dtype=np.uint8)
-        index = index_frames(buf, tstats)
-        groups = payloads_by_sender(buf, index, wanted & set(_BULK_ID.values()))
-        del buf
+    found = collect_payloads(path, wanted & set(_BULK_ID.values()), tstats)
     bar.close()
-    senders, counts = np.unique(index.sender, return_counts=True)
-    by_sender = {(s >> 8, s & 0xFF): c for s, c in zip(senders.tolist(), counts.tolist(), strict=True)}
-
-    def first_sender(msgids) -> tuple[int, int] | None:
-        hit = np.flatnonzero(np.isin(index.msgid, list(msgids)))
-        return None if len(hit) == 0 else (int(index.sender[hit[0]]) >> 8, int(index.sender[hit[0]]) & 0xFF)
-
     ids = {name: i for i, name in _BULK_ID.items() if name in wanted}
-    first_imu = first_sender(i for name, i in ids.items() if i in _IMU_MSGIDS)
-    first_sensor = first_sender(i for name, i in ids.items() if name in _SENSOR_TYPES)
-    stats.messages += len(index)
-    return groups, first_imu, first_sensor, by_sender
+    first_imu = found.first_sender(i for name, i in ids.items() if i in _IMU_MSGIDS)
+    first_sensor = found.first_sender(i for name, i in ids.items() if name in _SENSOR_TYPES)
+    stats.messages += found.frames
+    return found.groups, first_imu, first_sensor, found.by_sender
 
 
 def _columns(
@@ -624,7 +612,8 @@ def read_sensor_log(
 ) -> SensorLog:
     """Read a tlog's sensor streams of one vehicle into columns, fast.
 
-    Frames the file once (:func:`replay.mavio.frames.index_frames`, CRC-checked, corruption skipped),
+    Frames the file once, a window at a time (:func:`replay.mavio.frames.frame_windows`, CRC-checked,
+    corruption skipped),
     keeps the packed payloads of the sensor messages, and decodes each (sender, type) group with
     one numpy ``frombuffer`` — no message object per sample. Rules as in the module docstring
     (the same as :class:`Decoder`), with hindsight: the IMU stream is the best one in the file.

@@ -25,14 +25,15 @@ How (the rules of the per-record reader it replaced, to the byte):
 from __future__ import annotations
 
 import array
-import mmap
+import os
 import struct
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, fields
 
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-__all__ = ["FrameIndex", "RecordClock", "TlogStats", "index_frames", "x25_crc", "CRC_EXTRA"]
+__all__ = ["FrameIndex", "RecordClock", "TlogStats", "frame_windows", "index_frames", "x25_crc", "CRC_EXTRA"]
 
 MAGIC_V1 = 0xFE
 MAGIC_V2 = 0xFD
@@ -255,14 +256,6 @@ def x25_crc(buf: np.ndarray, first: np.ndarray, length: np.ndarray, extra: np.nd
     return crc
 
 
-def _mapping(buf: np.ndarray) -> mmap.mmap | None:
-    """The read-only file mapping ``buf`` views from its first byte (``np.frombuffer(map)``), or None."""
-    base = getattr(buf.base, "obj", None)  # np.frombuffer(mmap) keeps a memoryview of the map
-    if not isinstance(base, mmap.mmap) or not hasattr(mmap, "MADV_DONTNEED") or len(base) != len(buf):
-        return None
-    return base
-
-
 class _Candidates:
     """Every magic byte of the buffer read as a frame header, with CRCs computed when needed."""
 
@@ -354,10 +347,8 @@ def index_frames(
 ) -> FrameIndex:
     """Find every intact record of a tlog held in memory (see the module docstring).
 
-    The candidates are made a segment of the file at a time (``segment_bytes``, and the
-    :data:`_REACH` after it that judging its last record may read); the walk hands over to the
-    next segment at its first record boundary past the segment (or, while it scans for a good
-    frame, at the segment's end), so the result is the one table's over the whole file.
+    The walk of :func:`frame_windows` over the buffer's own bytes (each window a view, no copy),
+    its windows' frames put together with offsets into ``data``.
 
     Args:
         data: the file's bytes (``bytes``, an ``mmap``, or a uint8 array).
@@ -368,47 +359,109 @@ def index_frames(
     Returns:
         The frames as a :class:`FrameIndex`, in file order.
     """
-    st = stats if stats is not None else TlogStats()
     buf = np.frombuffer(data, dtype=np.uint8) if not isinstance(data, np.ndarray) else data
-    n = len(buf)
-    st.bytes_total += n
-    if n == 0:
-        return _frame_index(buf, [], [])
-    mapped = _mapping(buf) if n > 16 * segment_bytes else None
-    walk = _Walk(buf, st)
-    found: list[FrameIndex] = []
-    lo = 0
-    while True:
-        hi = n if n - lo <= segment_bytes + _REACH else lo + segment_bytes + _REACH
-        cand = _Candidates(buf, lo, hi)
-        walk.run(cand, n if hi == n else hi - _REACH)
-        found.append(_frame_index(buf, walk.parts, walk.stamps, cand))
-        walk.parts, walk.stamps = [], []
-        if hi == n:
-            break
-        nxt = hi if walk.scanning else walk.pos  # (a scan has judged every candidate before hi)
-        if mapped is not None and nxt & ~(mmap.PAGESIZE - 1) > lo:  # a huge file: pages behind go back
-            edge = lo & ~(mmap.PAGESIZE - 1)
-            mapped.madvise(mmap.MADV_DONTNEED, edge, (nxt & ~(mmap.PAGESIZE - 1)) - edge)
-        lo = nxt
+    found = [
+        _shifted(index, base)
+        for _, base, index in _windows(lambda at, size: buf[at : at + size], len(buf), stats, segment_bytes)
+    ]
     if len(found) == 1:
         return found[0]
     return FrameIndex(*(np.concatenate([getattr(f, name) for f in found]) for name in _INDEX_FIELDS))
 
 
+def frame_windows(
+    path: str | os.PathLike[str], stats: TlogStats | None = None, *, segment_bytes: int = SEGMENT_BYTES
+) -> Iterator[tuple[np.ndarray, int, FrameIndex]]:
+    """Frame a tlog file read a window at a time: memory bounded whatever the file's size.
+
+    Yields ``(window, base, index)`` per segment of the file: ``window`` the bytes of the file from
+    offset ``base`` (the segment, 8 bytes before it and the :data:`_REACH` after it that judging
+    its last records reads), ``index`` the intact records that the walk found in this segment with
+    ``start``/``end`` offsets into ``window`` (add ``base`` for the file's). A frame that straddles
+    two segments is in the window of the segment its record starts in, whole. The frames, in file
+    order over all windows, are :func:`index_frames`'s of the whole file, record for record.
+
+    Args:
+        path: the tlog.
+        stats: as :func:`index_frames`'s, filled in as the windows are read.
+        segment_bytes: bytes of the file walked per window (1 MiB; tests use small ones).
+    """
+    with open(path, "rb") as f:
+        size = os.fstat(f.fileno()).st_size
+
+        def read(at: int, length: int) -> np.ndarray:
+            f.seek(at)
+            got = f.read(length)
+            if len(got) != length:
+                raise OSError(f"{os.fspath(path)}: changed while read (expected {length} bytes at {at})")
+            return np.frombuffer(got, dtype=np.uint8)
+
+        yield from _windows(read, size, stats, segment_bytes)
+
+
+def _windows(
+    read: Callable[[int, int], np.ndarray], size: int, stats: TlogStats | None, segment_bytes: int
+) -> Iterator[tuple[np.ndarray, int, FrameIndex]]:
+    """The walk along a file of ``size`` bytes, ``read(offset, length)`` a window at a time.
+
+    Each window holds the segment ``[lo, lo + segment_bytes + _REACH)`` whose magic bytes are the
+    candidates, the 8 bytes before ``lo`` (a frame found by a scan at ``lo`` has its timestamp there)
+    and the :data:`_REACH` after the segment (the candidates' frames and their next records' reach
+    that far): every candidate is judged with the bytes it would have in the whole file. The walk
+    hands over to the next window at its first record boundary past the segment (or, while it scans
+    for a good frame, at the segment's end).
+    """
+    st = stats if stats is not None else TlogStats()
+    st.bytes_total += size
+    if size == 0:
+        yield np.zeros(0, dtype=np.uint8), 0, _frame_index(None, [], [])
+        return
+    walk = _Walk(st)
+    lo = 0
+    while True:
+        last = size - lo <= segment_bytes + _REACH
+        hi = size if last else lo + segment_bytes + _REACH
+        base = max(0, lo - 8)
+        window = read(base, (size if last else min(size, hi + _REACH)) - base)
+        walk.move_to(window, base)
+        cand = _Candidates(window, lo - base, hi - base)
+        walk.run(cand, (size if last else hi - _REACH) - base)
+        yield window, base, _frame_index(window, walk.parts, walk.stamps, cand)
+        walk.parts, walk.stamps = [], []
+        if last:
+            return
+        # (a scan has judged every candidate before hi)
+        lo = base + (hi - base if walk.scanning else walk.pos)
+
+
+def _shifted(index: FrameIndex, base: int) -> FrameIndex:
+    if base == 0:
+        return index
+    start, end = index.start + base, index.end + base
+    return FrameIndex(index.timestamp_us, start, end, index.msgid, index.v2, index.signed, index.sender)
+
+
 class _Walk:
     """The walk along a tlog's records (see the module docstring), one segment's candidates at a time."""
 
-    def __init__(self, buf: np.ndarray, st: TlogStats):
-        self.buf, self.st = buf, st
+    def __init__(self, st: TlogStats):
+        self.buf: np.ndarray = np.zeros(0, dtype=np.uint8)
+        self.base = 0
+        self.st = st
         self.clock = RecordClock()
         self.pos = 0
-        """The next record boundary to judge (or, while :attr:`scanning`, where the scan began)."""
+        """The next record boundary to judge (or, while :attr:`scanning`, where the scan began), as an
+        offset into the window :attr:`buf` (negative: a scan that began in an earlier window)."""
         self.block = _FIRST_BLOCK
         self.scanning = False
         """The last segment ended in a scan for a good frame that found none before its end."""
         self.parts: list[np.ndarray] = []
         self.stamps: list[np.ndarray] = []
+
+    def move_to(self, window: np.ndarray, base: int) -> None:
+        """Walk on in ``window``, the file's bytes from offset ``base``."""
+        self.pos -= base - self.base
+        self.buf, self.base = window, base
 
     def run(self, cand: _Candidates, stop: int) -> None:
         """Walk on from :attr:`pos` until a record boundary at or past ``stop`` (the file's end in

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import atexit
 import contextlib
-import errno
 import heapq
 import mmap
 import os
@@ -35,7 +34,7 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from replay.mavio.frames import SIGNATURE_LEN, FrameIndex, TlogStats, index_frames
+from replay.mavio.frames import SIGNATURE_LEN, FrameIndex, TlogStats, frame_windows, index_frames
 
 __all__ = [
     "FileTooBig",
@@ -44,7 +43,6 @@ __all__ = [
     "TlogWriter",
     "iter_frames",
     "why_not_a_file",
-    "map_file",
     "merge_tlogs",
     "read_tlog",
     "mavlink_crc",
@@ -324,8 +322,10 @@ def why_not_a_file(path: str | os.PathLike[str]) -> str | None:
 class FileTooBig(ValueError):
     """A file whose reading ran out of memory: one line naming it and its size, never a traceback.
 
-    The readers map the file (address space = its size) and hold its frames as columns (tens of
-    bytes per record); a file of millions of records needs that much memory or gets this error.
+    The readers read a file a window at a time (its size costs no memory), but what they keep of it
+    does: the bulk reader's columns of the sensor messages (the estimate, calibrate: ~the size of
+    those messages), the replay's every packet (for seeks: ~the file's size again). A file of that
+    much more than the process's memory gets this error.
     """
 
     def __init__(self, path: str | os.PathLike[str], size: int, detail: str = "") -> None:
@@ -333,36 +333,6 @@ class FileTooBig(ValueError):
         super().__init__(
             f"{os.fspath(path)}: a {size / 1e9:.2f} GB file is more than this process's memory can read{why}"
         )
-
-
-@contextlib.contextmanager
-def map_file(path: str | os.PathLike[str]) -> Iterator[bytes | mmap.mmap]:
-    """The file's bytes, memory mapped read-only (an empty file: ``b""``).
-
-    Raises:
-        FileTooBig: the mapping, or the reading inside the ``with`` block, ran out of memory.
-    """
-    with open(path, "rb") as f:
-        size = os.fstat(f.fileno()).st_size
-        if size == 0:
-            yield b""
-            return
-        try:
-            data = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
-        except OSError as exc:
-            if exc.errno != errno.ENOMEM:
-                raise
-            raise FileTooBig(path, size, "no address space to map it") from None
-        try:
-            yield data
-        except MemoryError as exc:
-            # (the traceback's frames still view the map: it is closed when they go, not here)
-            raise FileTooBig(path, size, str(exc) or "out of memory") from None
-        except BaseException:
-            with contextlib.suppress(BufferError):  # views of it in the traceback: closed with them
-                data.close()
-            raise
-        data.close()
 
 
 def read_tlog(
@@ -374,7 +344,8 @@ def read_tlog(
     """Iterate the intact messages of a tlog in file order, skipping and counting corruption.
 
     Args:
-        path: the tlog file (memory mapped, framed a segment at a time: :func:`map_file`).
+        path: the tlog file (read and framed a window at a time: memory bounded whatever its size,
+            :func:`replay.mavio.frames.frame_windows`).
         types: message type names to yield (``{"HIGHRES_IMU", "GPS_RAW_INT"}``); None = all.
             Frames of other types are CRC-checked and counted but not decoded.
         stats: filled in as the file is read (see :class:`TlogStats`).
@@ -400,26 +371,29 @@ def read_tlog(
             )
         wanted = {i for i, name in _NAME_BY_ID.items() if name in types}
         wanted_unknown = {int(t[8:]) for t in types if t.startswith("UNKNOWN_") and t[8:].isdigit()}
-    with map_file(path) as data:
-        index = index_frames(data, st)
-        builder = _MessageBuilder()
-        by_type = st.by_type
-        names = _NAME_BY_ID
-        build = builder.build
-        for ts, start, end, msgid, v2, signed in _rows(index):
-            name = names.get(msgid)
-            if name is None:
-                name = f"UNKNOWN_{msgid}"
-                if wanted is not None and msgid not in wanted_unknown:
+    builder = _MessageBuilder()
+    by_type = st.by_type
+    names = _NAME_BY_ID
+    build = builder.build
+    try:
+        for window, _base, index in frame_windows(path, st):
+            data = window.tobytes() if len(index) else b""  # (slices of bytes are bytes)
+            for ts, start, end, msgid, v2, signed in _rows(index):
+                name = names.get(msgid)
+                if name is None:
+                    name = f"UNKNOWN_{msgid}"
+                    if wanted is not None and msgid not in wanted_unknown:
+                        by_type[name] = by_type.get(name, 0) + 1
+                        continue
+                elif wanted is not None and msgid not in wanted:
                     by_type[name] = by_type.get(name, 0) + 1
                     continue
-            elif wanted is not None and msgid not in wanted:
                 by_type[name] = by_type.get(name, 0) + 1
-                continue
-            by_type[name] = by_type.get(name, 0) + 1
-            raw = data[start:end]
-            st.yielded += 1
-            yield TlogRecord(ts, build(raw, msgid, v2, signed), raw)
+                raw = data[start:end]
+                st.yielded += 1
+                yield TlogRecord(ts, build(raw, msgid, v2, signed), raw)
+    except MemoryError as exc:
+        raise FileTooBig(path, os.stat(path).st_size, str(exc) or "out of memory") from None
 
 
 def merge_tlogs(paths: Sequence[str | os.PathLike[str]], out: str | os.PathLike[str]) -> int:

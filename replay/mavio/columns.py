@@ -76,7 +76,7 @@ def payload_columns(data: np.ndarray, index: FrameIndex, name: str) -> np.ndarra
     """The payloads of the frames in ``index`` (all of message ``name``) as one structured array.
 
     Args:
-        data: the file's bytes (uint8 array; a memory map is fine).
+        data: the file's bytes, or a window of them (uint8 array; ``index``'s offsets into it).
         index: the frames, e.g. ``index_frames(...)`` filtered to one message id.
         name: their message type.
     """

@@ -1,15 +1,19 @@
-"""Finding the intact MAVLink frames of a tlog held in memory (or memory mapped), with numpy.
+"""Finding the intact MAVLink frames of a tlog, a window of the file at a time, with numpy.
 
 A tlog is ``[u64 big-endian µs][raw MAVLink packet]`` records with no index (see
-:mod:`replay.mavio.tlog`). :func:`index_frames` finds every intact record and returns them as
-columns (:class:`FrameIndex`): start and end of each packet, message id, MAVLink version,
-signed flag, sender and record timestamp — no Python object per frame.
+:mod:`replay.mavio.tlog`). :func:`frame_windows` reads a file ~1 MiB at a time and yields each
+window's intact records; :func:`index_frames` does the same walk over bytes held in memory and
+returns them all. Either way as columns (:class:`FrameIndex`): start and end of each packet,
+message id, MAVLink version, signed flag, sender and record timestamp — no Python object per
+frame, and memory a window's whatever the file's size.
 
 How (the rules of the per-record reader it replaced, to the byte):
 
 1. Every magic byte (0xFE = MAVLink 1, 0xFD = MAVLink 2) is a candidate frame start; its header
    (length, incompat flags, message id) and so its end are read for all candidates of a segment
-   of the file (1 MiB) at once: memory is a segment's whatever the file's size or content.
+   of the file (1 MiB) at once: memory is a segment's whatever the file's size or content. The
+   window read holds the segment, the 8 bytes before it and the reach after it (a frame and the
+   next record's), so a frame across the segment's end is judged whole, as in one pass.
 2. In step: from a record boundary the next frame is at +8; following each candidate's end
    (+8) gives the chain of in-step records. Each chain's CRCs — CRC-16/MCRF4XX (x25) over
    header-after-magic + payload + the message's CRC_EXTRA — are computed together, a byte

@@ -76,10 +76,46 @@ def test_a_sparse_gigabyte_is_one_line(tmp_path: Path, kind: str) -> None:
     assert "no IMU" in line or "more than this process's memory can read" in line, line
 
 
-def test_a_file_bigger_than_the_address_space_is_named_too_big(tmp_path: Path) -> None:
+def test_a_file_bigger_than_the_address_space_is_read_a_window_at_a_time(tmp_path: Path) -> None:
+    """4 GiB of zeros under a 1.5 GB address space: read through (main: mapped whole, so 'more than
+    this process's memory can read'); nothing in it, said in one line."""
     path = sparse(tmp_path / "huge.tlog", 4 << 30)
     line = one_error_line(run_capped(*command("estimate", path, tmp_path)), path)
-    assert "4.29 GB file is more than this process's memory can read" in line, line
+    assert "no IMU" in line, line
+
+
+def test_a_flight_with_gigabytes_of_garbage_inside_reads_as_the_flight(tmp_path: Path) -> None:
+    """A real (simulated) flight's records cut in two by a 3 GiB hole of zeros: under the 1.5 GB
+    address space `apogee estimate` reads it in windows and its est.csv is the flight's, byte for
+    byte (the hole counted as bad bytes); main: the file could not be mapped."""
+    flight = tmp_path / "flight.tlog"
+    subprocess.run(
+        [str(APOGEE), "simulate", "--out", str(flight), "--truth", str(tmp_path / "truth.csv"), "--preset", "model"],
+        check=True,
+        capture_output=True,
+        timeout=300,
+    )
+    data = flight.read_bytes()
+    from replay.mavio.frames import index_frames
+
+    index = index_frames(data)
+    cut = int(index.start[len(index) // 2]) - 8  # a record boundary mid-flight
+    holed = tmp_path / "holed.tlog"
+    with open(holed, "wb") as f:
+        f.write(data[:cut])
+        f.seek(cut + (3 << 30))  # a sparse hole: no disk used
+        f.write(data[cut:])
+    assert holed.stat().st_size > 3 << 30
+    outs = []
+    for path in (flight, holed):
+        out = tmp_path / f"out-{path.stem}"
+        out.mkdir()
+        result = run_capped("estimate", str(path), "--out", str(out / "est.csv"))
+        assert result.returncode == 0 and "Traceback" not in result.stderr, result.stderr[-3000:]
+        outs.append(sorted(out.iterdir()))
+    assert [p.name for p in outs[0]] == [p.name for p in outs[1]] and outs[0]
+    for a, b in zip(*outs, strict=True):
+        assert a.read_bytes() == b.read_bytes(), f"{a.name} differs"
 
 
 @pytest.mark.parametrize("kind", ["estimate", "replay"])

@@ -189,6 +189,71 @@ def test_segments_give_the_whole_files_index(edits, segment):
     assert len(one) > 0
 
 
+@settings(max_examples=40, deadline=None)
+@given(
+    edits=st.lists(
+        st.tuples(
+            st.integers(0, 10**6),
+            st.sampled_from(["flip", "insert", "markers"]),
+            st.binary(min_size=1, max_size=600),
+        ),
+        max_size=6,
+    ),
+    segment=st.integers(1, 3000),
+)
+def test_a_file_read_a_window_at_a_time_gives_the_whole_files_index(tmp_path_factory, edits, segment):
+    """frame_windows reads the file itself, a window at a time: each window no bigger than its
+    segment and reach, and over all windows the frames of one pass over the bytes (file offsets =
+    window offsets + base), counts included."""
+    from replay.mavio.frames import _REACH, frame_windows
+
+    data = bytearray(b"".join(RECORDS) * 2)
+    for at, kind, blob in sorted(edits, reverse=True):
+        at %= len(data)
+        if kind == "flip":
+            data[at] ^= blob[0] | 1
+        elif kind == "insert":
+            data[at:at] = blob
+        else:
+            data[at:at] = bytes([0xFD if blob[0] & 1 else 0xFE]) * len(blob)
+    path = tmp_path_factory.mktemp("windows") / "f.tlog"
+    path.write_bytes(bytes(data))
+    whole, windowed = TlogStats(), TlogStats()
+    one = index_frames(bytes(data), whole, segment_bytes=len(data))
+    starts, ends, stamps, packets = [], [], [], []
+    for window, base, index in frame_windows(path, windowed, segment_bytes=segment):
+        assert len(window) <= 8 + segment + 2 * _REACH
+        assert bytes(window) == bytes(data[base : base + len(window)])
+        starts.append(index.start + base)
+        ends.append(index.end + base)
+        stamps.append(index.timestamp_us)
+        packets += [bytes(window[a:b]) for a, b in zip(index.start.tolist(), index.end.tolist(), strict=True)]
+    assert np.array_equal(np.concatenate(starts), one.start) and np.array_equal(np.concatenate(ends), one.end)
+    assert np.array_equal(np.concatenate(stamps), one.timestamp_us)
+    assert packets == [bytes(data[a:b]) for a, b in zip(one.start.tolist(), one.end.tolist(), strict=True)]
+    assert windowed == whole
+
+
+def test_a_scan_that_meets_a_frame_across_a_window_edge_finds_it(tmp_path):
+    """Garbage (no start byte) up to each offset around the first window's edge, then records: the
+    scan for a good frame crosses the edge, and the frame it meets — straddling the edge, or just
+    past it with its timestamp before it — is found as in one pass."""
+    from replay.mavio.frames import _REACH, frame_windows
+
+    segment = 700
+    edge = segment + _REACH  # where the first window's candidates end
+    records = b"".join(RECORDS[:20])
+    path = tmp_path / "f.tlog"
+    for garbage in range(edge - 320, edge + 12):
+        data = b"\x00" * garbage + records
+        path.write_bytes(data)
+        whole, windowed = TlogStats(), TlogStats()
+        one = index_frames(data, whole, segment_bytes=len(data))
+        got = np.concatenate([i.start + b for _, b, i in frame_windows(path, windowed, segment_bytes=segment)])
+        assert np.array_equal(got, one.start), garbage
+        assert windowed == whole, garbage
+
+
 def _unsigned(packet: bytes) -> bytes:
     """The packet without its signature (the CRC does not cover it; a flip there is not detected)."""
     return packet[:-13] if packet[0] == 0xFD and packet[2] & 1 else packet

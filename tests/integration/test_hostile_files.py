@@ -90,7 +90,7 @@ def test_a_flight_with_gigabytes_of_garbage_inside_reads_as_the_flight(tmp_path:
     byte (the hole counted as bad bytes); main: the file could not be mapped."""
     flight = tmp_path / "flight.tlog"
     subprocess.run(
-        [str(APOGEE), "simulate", "--out", str(flight), "--truth", str(tmp_path / "truth.csv"), "--preset", "model"],
+        [str(APOGEE), "simulate", "--preset", "model", "--out", str(flight), "--truth", str(flight) + ".csv"],
         check=True,
         capture_output=True,
         timeout=300,

@@ -249,7 +249,8 @@ def test_a_scan_that_meets_a_frame_across_a_window_edge_finds_it(tmp_path):
         path.write_bytes(data)
         whole, windowed = TlogStats(), TlogStats()
         one = index_frames(data, whole, segment_bytes=len(data))
-        got = np.concatenate([i.start + b for _, b, i in frame_windows(path, windowed, segment_bytes=segment)])
+        windows = frame_windows(path, windowed, segment_bytes=segment)
+        got = np.concatenate([index.start + base for _, base, index in windows])
         assert np.array_equal(got, one.start), garbage
         assert windowed == whole, garbage
 

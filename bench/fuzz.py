@@ -165,6 +165,14 @@ def main(argv: list[str] | None = None) -> int:
     events = status.get("events") or {}
     print(f"  sent {sent:,} datagrams in {seconds:.1f} s: {sent / seconds:,.0f} datagrams/s handled")
     print(f"  kernel receive-buffer drops (RcvbufErrors): {drops}; buffer {source.get('rcvbuf_bytes')} B")
+    own = source.get("kernel_drops")
+    lost = len(sent_set) - kept
+    if own is not None:  # the station's socket's own count (SO_RXQ_OVFL): the machine's other sockets aside
+        share = len(sent_set) / max(1, sent)
+        print(
+            f"  the station's socket: {own:,} datagrams dropped by the kernel; valid frames lost {lost:,}, "
+            f"~{own * share:,.0f} of them in those drops (valid share of the datagrams {100 * share:.1f} %)"
+        )
     print(f"  fake packets recorded: {fakes}   (goal 0)")
     print(
         f"  valid frames recorded: {kept:,} of {len(sent_set):,} = {100.0 * kept / len(sent_set):.3f} %"

@@ -11,8 +11,9 @@ client's last read. A client that acknowledges what it received (``?ack=1``, the
 "ack", "frames": N}`` — the page does) is flow-controlled instead: at most ``ACK_WINDOW_FRAMES``
 frames unacknowledged are in flight (past that it waits, its slots keep the newest), and it is
 dropped once it has had frames unacknowledged for ``send_timeout_s`` without an acknowledgement
-that moves on — 2 s after it stops reading, whatever the buffers on the way hold
-(server/README.md). Nothing a client does can stall the publisher, the other clients or ingest.
+that moves on (plus the oldest such frame's time on a slow link, :data:`SLOW_LINK_BYTES_PER_S`) —
+2 s after it stops reading, whatever the buffers on the way hold (server/README.md). Nothing a
+client does can stall the publisher, the other clients or ingest.
 
 Publishing is thread-safe (the estimator's receiver thread publishes) and wakes the clients at
 once: a client's state is sent the moment its period allows, never on a fixed tick. A frame's
@@ -28,6 +29,7 @@ import contextlib
 import json
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -38,6 +40,10 @@ from web.latest import LatestByKey
 ACK_WINDOW_FRAMES = 64
 """Frames an acknowledging client may have unacknowledged; past that the hub sends it nothing more
 until it acknowledges (a second of states at 60 Hz: many round trips of a LAN or a phone's link)."""
+SLOW_LINK_BYTES_PER_S = 32 * 1024
+"""The slowest link a client may be on (a phone's poor 3G, 256 kbit/s): the next frame it must take
+adds its own size at this rate to the send timeout (a 300 kB history frame: 9 s more), so a slow
+link taking a big frame is not a stall; a state frame (~1.5 kB) adds 0.05 s."""
 
 KINDS = ("events", "replay", "history", "state")  # rare ones first; history before the states it precedes
 # Other vehicles' frames have slots of their own, ``state@SYS-COMP`` (capped as ``state``), ``events@…``,
@@ -84,9 +90,17 @@ class _Client:
     """When the client last made progress: the acknowledgement that moved ``acked`` on, or the send
     that left it behind after it had acknowledged everything."""
     acked_wake: asyncio.Event = field(default_factory=asyncio.Event)
+    inflight: deque[int] = field(default_factory=deque)
+    """The sizes (bytes) of the frames sent and not yet acknowledged, oldest first."""
 
     def unacked(self) -> int:
         return self.sent - self.acked if self.acks else 0
+
+    def deadline_s(self, timeout_s: float) -> float:
+        """When this acknowledging client, behind, is a stall: the timeout after its last progress,
+        plus the time the oldest frame it has not acknowledged takes on a slow link."""
+        first = self.inflight[0] if self.inflight else 0
+        return self.progress_s + timeout_s + first / SLOW_LINK_BYTES_PER_S
 
     def acknowledge(self, frames: object, now_s: float) -> None:
         """Take an acknowledgement of ``frames`` received in all (a count; anything else is ignored)."""
@@ -94,6 +108,8 @@ class _Client:
             return
         frames = min(frames, self.sent)
         if frames > self.acked:
+            for _ in range(frames - self.acked):
+                self.inflight.popleft()
             self.acked = frames
             self.progress_s = now_s
             self.acked_wake.set()
@@ -237,7 +253,7 @@ class TelemetryHub:
             now = time.monotonic()
             deadline_s = None
             if client.unacked():  # an acknowledging client behind: it must move on within the timeout
-                deadline_s = client.progress_s + self.send_timeout_s - now
+                deadline_s = client.deadline_s(self.send_timeout_s) - now
                 if deadline_s <= 0:
                     self.dropped_clients += 1
                     await self._close(client.websocket, 1013)
@@ -270,8 +286,10 @@ class TelemetryHub:
                     return
                 except (WebSocketDisconnect, RuntimeError, OSError):
                     return
-                if client.unacked() == 0:
-                    client.progress_s = time.monotonic()
+                if client.acks:
+                    if client.unacked() == 0:
+                        client.progress_s = time.monotonic()
+                    client.inflight.append(len(text))
                 client.sent += 1
 
     @staticmethod

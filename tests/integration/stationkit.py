@@ -134,6 +134,62 @@ def stuck_websocket(
     return s
 
 
+class SlowReader:
+    """A websocket client by hand on a slow link: it reads at most ``bytes_per_s`` (a small receive
+    buffer, so the kernel does not take more for it) and acknowledges each whole frame (``?ack=1``)."""
+
+    def __init__(self, host: str, port: int, *, bytes_per_s: float, path: str = "/ws/telemetry?ack=1"):
+        self.sock = stuck_websocket(host, port, path, rcvbuf=4096)
+        self.bytes_per_s = bytes_per_s
+        self.frames: list[str] = []
+        self.closed = False
+        self._stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _recv(self, buf: bytearray, n: int) -> None:
+        while len(buf) < n and not self._stop.is_set():
+            chunk = self.sock.recv(min(1024, n - len(buf)))
+            if not chunk:
+                raise ConnectionError("closed")
+            buf += chunk
+            time.sleep(len(chunk) / self.bytes_per_s)
+
+    def _run(self) -> None:
+        buf = bytearray()
+        try:
+            self._recv(buf, 4)
+            while b"\r\n\r\n" not in buf:
+                self._recv(buf, len(buf) + 1)
+            del buf[: buf.index(b"\r\n\r\n") + 4]
+            while not self._stop.is_set():
+                self._recv(buf, 2)
+                opcode, size = buf[0] & 0x0F, buf[1] & 0x7F
+                head = 2 + {126: 2, 127: 8}.get(size, 0)
+                self._recv(buf, head)
+                if size >= 126:
+                    size = int.from_bytes(buf[2:head], "big")
+                self._recv(buf, head + size)
+                payload = bytes(buf[head : head + size])
+                del buf[: head + size]
+                if opcode == 8:
+                    raise ConnectionError("closed by the server")
+                if opcode == 1:
+                    self.frames.append(payload.decode())
+                    ack = json.dumps({"type": "ack", "frames": len(self.frames)}).encode()
+                    mask = os.urandom(4)
+                    masked = bytes(b ^ mask[i % 4] for i, b in enumerate(ack))
+                    self.sock.sendall(bytes([0x81, 0x80 | len(ack)]) + mask + masked)
+        except (ConnectionError, OSError):
+            self.closed = True
+
+    def close(self) -> None:
+        self._stop.set()
+        with contextlib.suppress(OSError):
+            self.sock.close()
+        self.thread.join(2)
+
+
 def typical_rate_hz(times_s) -> float:
     """1 / the median interval between arrivals: the rate a client sees while the machine runs.
 

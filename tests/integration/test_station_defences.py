@@ -8,7 +8,16 @@ import socket
 import time
 
 from mavtools import write_tlog
-from stationkit import TOY, FrameReader, running_station, send_tlog, stuck_websocket, wait_until, ws_url
+from stationkit import (
+    TOY,
+    FrameReader,
+    SlowReader,
+    running_station,
+    send_tlog,
+    stuck_websocket,
+    wait_until,
+    ws_url,
+)
 from test_station_live import boost_stream
 
 from server.station import StationConfig
@@ -113,6 +122,31 @@ def test_an_acknowledging_client_that_stalls_is_dropped_2_s_after_it_stops_readi
     # 2 s is the rule; the machine's pauses (1-2 s, docs) may add to it. main: the kernel's buffers
     # took frames in for far longer (a 4 KiB buffer: 4.4-5.8 s; the autotuned one here: > 15 s).
     assert 1.5 <= dropped_after_s < 4.5, f"dropped after {dropped_after_s:.2f} s"
+
+
+def test_an_acknowledging_client_on_a_slow_link_takes_a_big_frame_without_being_dropped(tmp_path) -> None:
+    """A client reading at 48 kB/s (slower than the frame in 2 s, faster than the slowest link the
+    hub allows for, 32 kB/s) greeted with a 160 kB frame: it takes 3.3 s to arrive whole and be
+    acknowledged — not a stall (the frame's time on a slow link is added to the timeout); it then
+    gets states (without that allowance: dropped after 2 s, then again at each reconnect)."""
+    config = StationConfig(
+        sources=("udpin:127.0.0.1:0",), flights_dir=tmp_path / "flights", estimator_factory=TOY
+    )
+    tlog = tmp_path / "send.tlog"
+    write_tlog(tlog, boost_stream(20.0))
+    with running_station(config) as gs:
+        hub = gs.app.state.hub
+        hub.greet("history", lambda: {"type": "history", "source": "live", "time_s": [0.5] * 40_000})
+        sender = send_tlog(tlog, gs.station.sources[1].address[1], speed=1.0)
+        slow = SlowReader("127.0.0.1", gs.port, bytes_per_s=48_000)
+        wait_until(lambda: any('"history"' in f for f in slow.frames), timeout_s=20, what="the big frame")
+        wait_until(lambda: any('"state"' in f for f in slow.frames), timeout_s=10, what="states after it")
+        assert hub.dropped_clients == 0 and not slow.closed
+        slow.close()
+        sender.kill()
+        sender.wait()
+    history = next(f for f in slow.frames if '"history"' in f)
+    assert len(history) > 150_000, len(history)  # 3.3 s at 48 kB/s
 
 
 def test_a_csv_export_is_computed_once_per_revision_off_the_live_path(tmp_path) -> None:

@@ -3,6 +3,7 @@ a hung estimator worker."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import socket
 import time
@@ -36,6 +37,24 @@ def listening_addresses(port: int) -> set[str]:
     return found
 
 
+@contextlib.contextmanager
+def sending_a_boost(tmp_path, seconds: float):
+    """A live station (the toy estimator) on loopback, a boost of ``seconds`` sent to its UDP source
+    at its own pace meanwhile."""
+    tlog = tmp_path / "send.tlog"
+    write_tlog(tlog, boost_stream(seconds))
+    config = StationConfig(
+        sources=("udpin:127.0.0.1:0",), flights_dir=tmp_path / "flights", estimator_factory=TOY
+    )
+    with running_station(config) as gs:
+        sender = send_tlog(tlog, gs.station.sources[1].address[1], speed=1.0)
+        try:
+            yield gs
+        finally:
+            sender.kill()
+            sender.wait()
+
+
 def test_viser_binds_loopback_when_the_page_binds_every_address(tmp_path) -> None:
     config = StationConfig(sources=("udpin:127.0.0.1:0",), flights_dir=tmp_path / "flights")
     with running_station(config, host="0.0.0.0", viser=True) as gs:
@@ -51,15 +70,9 @@ def test_a_stalled_websocket_client_is_dropped_after_the_send_timeout(tmp_path) 
     """A client that never reads: dropped within the 2 s send timeout (+ the time its 64 KiB send
     buffer takes to fill), counted; before, the kernel's autotuned buffers took frames in for ~44 s
     until uvicorn's own ping timeout, uncounted."""
-    tlog = tmp_path / "send.tlog"
-    write_tlog(tlog, boost_stream(20.0))
-    config = StationConfig(
-        sources=("udpin:127.0.0.1:0",), flights_dir=tmp_path / "flights", estimator_factory=TOY
-    )
-    with running_station(config) as gs:
+    with sending_a_boost(tmp_path, 20.0) as gs:
         hub = gs.app.state.hub
         assert hub.send_timeout_s == 2.0
-        sender = send_tlog(tlog, gs.station.sources[1].address[1], speed=1.0)
         reader = FrameReader(ws_url(gs))  # a client that reads goes on
         stuck = stuck_websocket("127.0.0.1", gs.port)
         wait_until(lambda: hub.clients == 2, what="2 clients")
@@ -72,8 +85,6 @@ def test_a_stalled_websocket_client_is_dropped_after_the_send_timeout(tmp_path) 
         assert len(reader.states()) > n, "the reading client still gets states"
         reader.close()
         stuck.close()
-        sender.kill()
-        sender.wait()
     print(f"stalled client dropped after {dropped_after_s:.1f} s")
     assert dropped_after_s < 10.0, f"dropped after {dropped_after_s:.1f} s"  # measured 5.8 s; main: ~44 s
 
@@ -86,14 +97,8 @@ def test_an_acknowledging_client_that_stalls_is_dropped_2_s_after_it_stops_readi
     progress: decimated by its window, not dropped), one that never acknowledges (the old contract)."""
     from server.hub import ACK_WINDOW_FRAMES
 
-    tlog = tmp_path / "send.tlog"
-    write_tlog(tlog, boost_stream(25.0))
-    config = StationConfig(
-        sources=("udpin:127.0.0.1:0",), flights_dir=tmp_path / "flights", estimator_factory=TOY
-    )
-    with running_station(config) as gs:
+    with sending_a_boost(tmp_path, 25.0) as gs:
         hub = gs.app.state.hub
-        sender = send_tlog(tlog, gs.station.sources[1].address[1], speed=1.0)
         url = ws_url(gs)
         page_like = FrameReader(url, ack_every_s=0.0)
         slow = FrameReader(url, ack_every_s=1.0)
@@ -112,8 +117,6 @@ def test_an_acknowledging_client_that_stalls_is_dropped_2_s_after_it_stops_readi
         for r in (page_like, slow, legacy):
             r.close()
         stuck.close()
-        sender.kill()
-        sender.wait()
     print(f"stalled acknowledging client dropped after {dropped_after_s:.2f} s; states in 3 s after: {grew}")
     assert hub.dropped_clients == 1, "only the stalled client is dropped"
     assert all(g > 0 for g in grew), f"clients that read still get states: {grew}"
@@ -129,22 +132,14 @@ def test_an_acknowledging_client_on_a_slow_link_takes_a_big_frame_without_being_
     hub allows for, 32 kB/s) greeted with a 160 kB frame: it takes 3.3 s to arrive whole and be
     acknowledged — not a stall (the frame's time on a slow link is added to the timeout); it then
     gets states (without that allowance: dropped after 2 s, then again at each reconnect)."""
-    config = StationConfig(
-        sources=("udpin:127.0.0.1:0",), flights_dir=tmp_path / "flights", estimator_factory=TOY
-    )
-    tlog = tmp_path / "send.tlog"
-    write_tlog(tlog, boost_stream(20.0))
-    with running_station(config) as gs:
+    with sending_a_boost(tmp_path, 20.0) as gs:
         hub = gs.app.state.hub
         hub.greet("history", lambda: {"type": "history", "source": "live", "time_s": [0.5] * 40_000})
-        sender = send_tlog(tlog, gs.station.sources[1].address[1], speed=1.0)
         slow = SlowReader("127.0.0.1", gs.port, bytes_per_s=48_000)
         wait_until(lambda: any('"history"' in f for f in slow.frames), timeout_s=20, what="the big frame")
         wait_until(lambda: any('"state"' in f for f in slow.frames), timeout_s=10, what="states after it")
         assert hub.dropped_clients == 0 and not slow.closed
         slow.close()
-        sender.kill()
-        sender.wait()
     history = next(f for f in slow.frames if '"history"' in f)
     assert len(history) > 150_000, len(history)  # 3.3 s at 48 kB/s
 

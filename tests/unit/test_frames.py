@@ -11,10 +11,12 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from replay.mavio.encode import MavlinkEncoder
-from replay.mavio.frames import CRC_EXTRA, TlogStats, index_frames, x25_crc
+from replay.mavio.frames import CRC_EXTRA, MAX_PACKET, TlogStats, frame_windows, index_frames, x25_crc
 from replay.mavio.tlog import read_tlog
 
 T0_US = 1_780_272_000_000_000
+REACH = 2 * (8 + MAX_PACKET)
+"""How far past a segment the frame finder reads (a frame and the next record's)."""
 
 
 def _records() -> list[bytes]:
@@ -153,21 +155,18 @@ def test_any_mutation_costs_only_the_records_it_touches(tmp_path_factory, edits)
     assert not missing, f"{len(missing)} untouched records lost"
 
 
-@settings(max_examples=80, deadline=None)
-@given(
-    edits=st.lists(
-        st.tuples(
-            st.integers(0, 10**6),
-            st.sampled_from(["flip", "insert", "delete", "markers"]),
-            st.binary(min_size=1, max_size=600),
-        ),
-        max_size=8,
+EDITS = st.lists(
+    st.tuples(
+        st.integers(0, 10**6),
+        st.sampled_from(["flip", "insert", "delete", "markers"]),
+        st.binary(min_size=1, max_size=600),
     ),
-    segment=st.integers(1, 4000),
+    max_size=8,
 )
-def test_segments_give_the_whole_files_index(edits, segment):
-    """The file framed a segment at a time (handovers at record boundaries, mid-chain and in the
-    middle of a scan through garbage) gives the index and the counts of one pass over it all."""
+"""Edits of a tlog of :data:`RECORDS` (twice): bytes flipped, inserted, deleted, runs of start markers."""
+
+
+def _edited(edits) -> bytes:
     data = bytearray(b"".join(RECORDS) * 2)
     for at, kind, blob in sorted(edits, reverse=True):
         at %= len(data)
@@ -179,6 +178,15 @@ def test_segments_give_the_whole_files_index(edits, segment):
             data[at:at] = bytes([0xFD if blob[0] & 1 else 0xFE]) * len(blob)
         else:
             del data[at : at + len(blob)]
+    return bytes(data)
+
+
+@settings(max_examples=80, deadline=None)
+@given(edits=EDITS, segment=st.integers(1, 4000))
+def test_segments_give_the_whole_files_index(edits, segment):
+    """The file framed a segment at a time (handovers at record boundaries, mid-chain and in the
+    middle of a scan through garbage) gives the index and the counts of one pass over it all."""
+    data = _edited(edits)
     whole, split = TlogStats(), TlogStats()
     one = index_frames(bytes(data), whole, segment_bytes=len(data))
     many = index_frames(bytes(data), split, segment_bytes=segment)
@@ -190,39 +198,19 @@ def test_segments_give_the_whole_files_index(edits, segment):
 
 
 @settings(max_examples=40, deadline=None)
-@given(
-    edits=st.lists(
-        st.tuples(
-            st.integers(0, 10**6),
-            st.sampled_from(["flip", "insert", "markers"]),
-            st.binary(min_size=1, max_size=600),
-        ),
-        max_size=6,
-    ),
-    segment=st.integers(1, 3000),
-)
+@given(edits=EDITS, segment=st.integers(1, 3000))
 def test_a_file_read_a_window_at_a_time_gives_the_whole_files_index(tmp_path_factory, edits, segment):
     """frame_windows reads the file itself, a window at a time: each window no bigger than its
     segment and reach, and over all windows the frames of one pass over the bytes (file offsets =
     window offsets + base), counts included."""
-    from replay.mavio.frames import _REACH, frame_windows
-
-    data = bytearray(b"".join(RECORDS) * 2)
-    for at, kind, blob in sorted(edits, reverse=True):
-        at %= len(data)
-        if kind == "flip":
-            data[at] ^= blob[0] | 1
-        elif kind == "insert":
-            data[at:at] = blob
-        else:
-            data[at:at] = bytes([0xFD if blob[0] & 1 else 0xFE]) * len(blob)
+    data = _edited(edits)
     path = tmp_path_factory.mktemp("windows") / "f.tlog"
     path.write_bytes(bytes(data))
     whole, windowed = TlogStats(), TlogStats()
     one = index_frames(bytes(data), whole, segment_bytes=len(data))
     starts, ends, stamps, packets = [], [], [], []
     for window, base, index in frame_windows(path, windowed, segment_bytes=segment):
-        assert len(window) <= 8 + segment + 2 * _REACH
+        assert len(window) <= 8 + segment + 2 * REACH
         assert bytes(window) == bytes(data[base : base + len(window)])
         starts.append(index.start + base)
         ends.append(index.end + base)
@@ -238,10 +226,8 @@ def test_a_scan_that_meets_a_frame_across_a_window_edge_finds_it(tmp_path):
     """Garbage (no start byte) up to each offset around the first window's edge, then records: the
     scan for a good frame crosses the edge, and the frame it meets — straddling the edge, or just
     past it with its timestamp before it — is found as in one pass."""
-    from replay.mavio.frames import _REACH, frame_windows
-
     segment = 700
-    edge = segment + _REACH  # where the first window's candidates end
+    edge = segment + REACH  # where the first window's candidates end
     records = b"".join(RECORDS[:20])
     path = tmp_path / "f.tlog"
     for garbage in range(edge - 320, edge + 12):

@@ -40,6 +40,10 @@ from web.latest import LatestByKey
 ACK_WINDOW_FRAMES = 64
 """Frames an acknowledging client may have unacknowledged; past that the hub sends it nothing more
 until it acknowledges (a second of states at 60 Hz: many round trips of a LAN or a phone's link)."""
+AWAKE_TICK_S = 0.1
+"""The hub's awake clock ticks this often while it has clients; a tick counts at most 3 of these,
+so a stretch in which the server itself did not run (the host paused the machine, a laptop's lid
+shut) is not a client's stall: every acknowledging client would otherwise be dropped at once."""
 SLOW_LINK_BYTES_PER_S = 32 * 1024
 """The slowest link a client may be on (a phone's poor 3G, 256 kbit/s): the next frame it must take
 adds its own size at this rate to the send timeout (a 300 kB history frame: 9 s more), so a slow
@@ -87,8 +91,9 @@ class _Client:
     """The client acknowledges the frames it received (``?ack=1``): flow-controlled, see the module."""
     acked: int = 0
     progress_s: float = 0.0
-    """When the client last made progress: the acknowledgement that moved ``acked`` on, or the send
-    that left it behind after it had acknowledged everything."""
+    """When (on the hub's awake clock, :meth:`TelemetryHub.awake_s`) the client last made progress:
+    the acknowledgement that moved ``acked`` on, or the send that left it behind after it had
+    acknowledged everything."""
     acked_wake: asyncio.Event = field(default_factory=asyncio.Event)
     inflight: deque[int] = field(default_factory=deque)
     """The sizes (bytes) of the frames sent and not yet acknowledged, oldest first."""
@@ -135,6 +140,9 @@ class TelemetryHub:
         """Lazy frames whose builder failed (skipped, the client goes on)."""
         self.acks_received = 0
         """Acknowledgements that moved a client on (``?ack=1`` clients: the page)."""
+        self._awake_s = 0.0
+        self._tick_s = time.monotonic()
+        self._ticker: asyncio.TimerHandle | None = None
 
     @property
     def clients(self) -> int:
@@ -190,6 +198,19 @@ class TelemetryHub:
             client.slots.offer(kind, frame)
             client.wake.set()
 
+    def awake_s(self) -> float:
+        """Seconds the hub has been running while it had clients, pauses of the machine left out
+        (:data:`AWAKE_TICK_S`): the clock of the acknowledging clients' timeouts."""
+        return self._awake_s + min(time.monotonic() - self._tick_s, 3 * AWAKE_TICK_S)
+
+    def _tick(self) -> None:
+        now = time.monotonic()
+        self._awake_s += min(now - self._tick_s, 3 * AWAKE_TICK_S)
+        self._tick_s = now
+        self._ticker = None
+        if self._clients and self._loop is not None:
+            self._ticker = self._loop.call_later(AWAKE_TICK_S, self._tick)
+
     def status(self) -> dict:
         return {
             "clients": len(self._clients),
@@ -221,6 +242,8 @@ class TelemetryHub:
         if latest or self._greetings:
             client.wake.set()
         self._clients[client.id] = client
+        if self._ticker is None:
+            self._tick()
         reader = asyncio.create_task(self._read(client))
         try:
             await self._send_loop(client, reader)
@@ -243,7 +266,7 @@ class TelemetryHub:
                         continue
                     if isinstance(ack, dict) and ack.get("type") == "ack":
                         before = client.acked
-                        client.acknowledge(ack.get("frames"), time.monotonic())
+                        client.acknowledge(ack.get("frames"), self.awake_s())
                         self.acks_received += client.acked > before
         except (WebSocketDisconnect, RuntimeError):
             return
@@ -253,7 +276,7 @@ class TelemetryHub:
             now = time.monotonic()
             deadline_s = None
             if client.unacked():  # an acknowledging client behind: it must move on within the timeout
-                deadline_s = client.deadline_s(self.send_timeout_s) - now
+                deadline_s = client.deadline_s(self.send_timeout_s) - self.awake_s()
                 if deadline_s <= 0:
                     self.dropped_clients += 1
                     await self._close(client.websocket, 1013)
@@ -288,7 +311,7 @@ class TelemetryHub:
                     return
                 if client.acks:
                     if client.unacked() == 0:
-                        client.progress_s = time.monotonic()
+                        client.progress_s = self.awake_s()
                     client.inflight.append(len(text))
                 client.sent += 1
 

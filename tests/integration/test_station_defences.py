@@ -127,6 +127,36 @@ def test_an_acknowledging_client_that_stalls_is_dropped_2_s_after_it_stops_readi
     assert 1.5 <= dropped_after_s < 4.5, f"dropped after {dropped_after_s:.2f} s"
 
 
+def test_a_pause_of_the_server_itself_drops_no_acknowledging_client(tmp_path) -> None:
+    """The server's event loop held for 3 s (as when the host pauses the machine, which these VMs'
+    host does for 1-2 s every ~10 s): clients that acknowledged everything they got are not stalls
+    — none is dropped, and they get states after it. Without the hub's awake clock, 3 s past every
+    deadline on waking: each dropped."""
+    with sending_a_boost(tmp_path, 20.0) as gs:
+        hub = gs.app.state.hub
+        readers = [FrameReader(ws_url(gs), ack_every_s=0.0) for _ in range(3)]
+        wait_until(lambda: all(len(r.states()) > 20 for r in readers), what="states flowing")
+        loop = hub._loop
+
+        def freeze() -> None:  # once a frame is out and not yet acknowledged: 3 s of nothing
+            if any(c.unacked() for c in hub._clients.values()):
+                time.sleep(3.0)
+            else:
+                loop.call_soon(freeze)
+
+        for _ in range(2):
+            loop.call_soon_threadsafe(freeze)
+            time.sleep(3.5)
+        counts = [len(r.states()) for r in readers]
+        time.sleep(1.0)
+        grew = [len(r.states()) - n for r, n in zip(readers, counts, strict=True)]
+        dropped = hub.dropped_clients
+        for r in readers:
+            r.close()
+    assert dropped == 0, f"{dropped} clients dropped for the server's own pause"
+    assert all(g > 0 for g in grew), grew
+
+
 def test_an_acknowledging_client_on_a_slow_link_takes_a_big_frame_without_being_dropped(tmp_path) -> None:
     """A client reading at 48 kB/s (slower than the frame in 2 s, faster than the slowest link the
     hub allows for, 32 kB/s) greeted with a 160 kB frame: it takes 3.3 s to arrive whole and be

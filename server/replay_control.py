@@ -30,6 +30,32 @@ from server.headless_events import HeadlessEvents
 from server.ingest import MAX_VEHICLES
 from server.worker import SampleHistory
 
+KEEP_FREE_BYTES = 256 * 1024 * 1024
+"""Memory a replay's loading leaves the machine (:meth:`ReplayData.load`)."""
+
+
+def available_memory_bytes() -> int | None:
+    """The machine's memory available to new allocations (Linux ``MemAvailable``), None where unknown."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        return None
+    return None
+
+
+def _check_memory(path: Path, held: int, keep_free_bytes: int) -> None:
+    free = available_memory_bytes()
+    if free is not None and free < keep_free_bytes:
+        raise FileTooBig(
+            path,
+            path.stat().st_size,
+            f"replaying holds every packet: {held:,} held, {free / 1e6:.0f} MB of memory left; "
+            "'apogee estimate' reads a file of any size",
+        )
+
 
 @dataclass(slots=True)
 class ReplayData:
@@ -50,7 +76,14 @@ class ReplayData:
     it lies in the file — what the clock releases them by."""
 
     @staticmethod
-    def load(path: Path) -> ReplayData:
+    def load(path: Path, *, keep_free_bytes: int = KEEP_FREE_BYTES) -> ReplayData:
+        """Read a tlog for replay: every packet and sample is held (seeks go anywhere).
+
+        Raises:
+            FileTooBig: holding it would leave the machine less than ``keep_free_bytes`` of memory
+                (checked as it is read, every 65,536 packets: one line, before the kernel's
+                out-of-memory killer picks a process), or an allocation failed.
+        """
         path = Path(path)
         if (why := why_not_a_file(path)) is not None:
             raise ValueError(f"replay file {path}: {why}")
@@ -68,6 +101,8 @@ class ReplayData:
                 msg = record.msg
                 sample = decoder.decode(msg)
                 raws.append(record.raw)
+                if not len(raws) & 0xFFFF:
+                    _check_memory(path, len(raws), keep_free_bytes)
                 for s in () if sample is None else screen.admit(sample):
                     if isinstance(s, ImuSample):  # (a forged time is never the replay clock's)
                         t_imu = max(t_imu, s.time_s)

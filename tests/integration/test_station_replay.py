@@ -238,3 +238,23 @@ def test_the_replay_clock_waits_for_the_estimator_to_warm_up(tmp_path, flight) -
     assert running["waiting_for_estimator"] is False and running["cursor_s"] > running["start_s"]
     first = reader.states()[0]["time_s"]
     assert first < 1.0, f"the first state is at {first} s: the start was played before the estimator"
+
+
+def test_a_replay_too_big_for_the_machines_memory_stops_in_one_line(tmp_path) -> None:
+    """A replay holds every packet (seeks go anywhere); loading checks the machine's memory as it
+    goes (every 65,536 packets) and stops with one line naming the file when less than it must
+    leave would remain — here, asked to leave 1 PB free, at the first check (main: read on until
+    the kernel's out-of-memory killer ends a process)."""
+    from test_station_live import boost_stream
+
+    from replay.mavio.tlog import FileTooBig
+    from server.replay_control import ReplayData, available_memory_bytes
+
+    flight = tmp_path / "long.tlog"
+    write_tlog(flight, boost_stream(150.0))  # ~70k packets
+    assert available_memory_bytes() is not None, "Linux's /proc/meminfo"
+    with pytest.raises(FileTooBig) as caught:
+        ReplayData.load(flight, keep_free_bytes=1 << 50)
+    text = str(caught.value)
+    assert str(flight) in text and "65,536 held" in text and "\n" not in text, text
+    assert len(ReplayData.load(flight).raws) > 65_536, "the default leaves 256 MB: it loads"

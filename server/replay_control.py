@@ -164,7 +164,8 @@ class ReplayFeeder:
 
     def stop(self) -> None:
         self._stop.set()
-        self._thread.join(2.0)
+        if self._thread.is_alive():  # (a station whose start failed stops a feeder never started)
+            self._thread.join(2.0)
 
     def _run(self) -> None:
         times = self.data.packet_time_s

@@ -62,7 +62,12 @@ def ws_url(gs, query: str = "") -> str:
 class FrameReader:
     """Reads a websocket on a thread and keeps (arrival time, frame) pairs."""
 
-    def __init__(self, url: str, **connect_kwargs) -> None:
+    def __init__(self, url: str, *, ack_every_s: float | None = None, **connect_kwargs) -> None:
+        """``ack_every_s``: connect with ``?ack=1`` and acknowledge what was received at most that often
+        (0: every frame, as the page does)."""
+        if ack_every_s is not None:
+            url += ("&" if "?" in url else "?") + "ack=1"
+        self.ack_every_s = ack_every_s
         self.ws = connect(url, open_timeout=10, max_size=2**22, **connect_kwargs)
         self.frames: list[tuple[float, dict]] = []
         self._stop = threading.Event()
@@ -70,14 +75,23 @@ class FrameReader:
         self.thread.start()
 
     def _run(self) -> None:
+        acked_s = 0.0
         while not self._stop.is_set():
             try:
                 text = self.ws.recv(timeout=0.2)
             except TimeoutError:
-                continue
+                text = None
             except Exception:
                 return
-            self.frames.append((time.monotonic(), json.loads(text)))
+            now = time.monotonic()
+            if text is not None:
+                self.frames.append((now, json.loads(text)))
+            if self.ack_every_s is not None and now - acked_s >= self.ack_every_s:
+                try:
+                    self.ws.send(json.dumps({"type": "ack", "frames": len(self.frames)}))
+                except Exception:
+                    return
+                acked_s = now
 
     def states(self) -> list[dict]:
         return [f for _, f in self.frames if f["type"] == "state"]
@@ -101,10 +115,14 @@ class FrameReader:
             self.ws.close()
 
 
-def stuck_websocket(host: str, port: int, path: str = "/ws/telemetry") -> socket.socket:
-    """Open a websocket by hand and never read from it (a frozen browser tab)."""
+def stuck_websocket(
+    host: str, port: int, path: str = "/ws/telemetry", *, rcvbuf: int | None = 4096
+) -> socket.socket:
+    """Open a websocket by hand and never read from it (a frozen browser tab); ``rcvbuf`` None: the
+    kernel's own receive buffer (autotuned, megabytes)."""
     s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-    s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+    if rcvbuf is not None:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, rcvbuf)
     s.connect((host, port))
     key = base64.b64encode(os.urandom(16)).decode()
     s.sendall(
@@ -114,6 +132,62 @@ def stuck_websocket(host: str, port: int, path: str = "/ws/telemetry") -> socket
         ).encode()
     )
     return s
+
+
+class SlowReader:
+    """A websocket client by hand on a slow link: it reads at most ``bytes_per_s`` (a small receive
+    buffer, so the kernel does not take more for it) and acknowledges each whole frame (``?ack=1``)."""
+
+    def __init__(self, host: str, port: int, *, bytes_per_s: float, path: str = "/ws/telemetry?ack=1"):
+        self.sock = stuck_websocket(host, port, path, rcvbuf=4096)
+        self.bytes_per_s = bytes_per_s
+        self.frames: list[str] = []
+        self.closed = False
+        self._stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _recv(self, buf: bytearray, n: int) -> None:
+        while len(buf) < n and not self._stop.is_set():
+            chunk = self.sock.recv(min(1024, n - len(buf)))
+            if not chunk:
+                raise ConnectionError("closed")
+            buf += chunk
+            time.sleep(len(chunk) / self.bytes_per_s)
+
+    def _run(self) -> None:
+        buf = bytearray()
+        try:
+            self._recv(buf, 4)
+            while b"\r\n\r\n" not in buf:
+                self._recv(buf, len(buf) + 1)
+            del buf[: buf.index(b"\r\n\r\n") + 4]
+            while not self._stop.is_set():
+                self._recv(buf, 2)
+                opcode, size = buf[0] & 0x0F, buf[1] & 0x7F
+                head = 2 + {126: 2, 127: 8}.get(size, 0)
+                self._recv(buf, head)
+                if size >= 126:
+                    size = int.from_bytes(buf[2:head], "big")
+                self._recv(buf, head + size)
+                payload = bytes(buf[head : head + size])
+                del buf[: head + size]
+                if opcode == 8:
+                    raise ConnectionError("closed by the server")
+                if opcode == 1:
+                    self.frames.append(payload.decode())
+                    ack = json.dumps({"type": "ack", "frames": len(self.frames)}).encode()
+                    mask = os.urandom(4)
+                    masked = bytes(b ^ mask[i % 4] for i, b in enumerate(ack))
+                    self.sock.sendall(bytes([0x81, 0x80 | len(ack)]) + mask + masked)
+        except (ConnectionError, OSError):
+            self.closed = True
+
+    def close(self) -> None:
+        self._stop.set()
+        with contextlib.suppress(OSError):
+            self.sock.close()
+        self.thread.join(2)
 
 
 def typical_rate_hz(times_s) -> float:

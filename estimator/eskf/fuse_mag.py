@@ -7,6 +7,11 @@ iron ``h`` (fixed in the body) as states::
     H_θ = Rᵀ [m_n]×    H_mn = Rᵀ    H_h = I     (R = Exp(δθ) R̂: Rᵀ m_n ≈ R̂ᵀ m_n + R̂ᵀ [m_n]× δθ)
     r   = σ_mag²                              mag_noise_gauss: noise and the soft iron left out
 
+fused for the heading only: the tilt columns of H_θ (δθ_N, δθ_E) are left out of the update and
+their variance added to r (``r_k = σ_mag² + H_k,tilt P_tilt H_k,tiltᵀ``) — gravity, the thrust and
+GPS know the tilt, and the soft iron the model leaves out would bias it (on the real-world set
+the worst tilt max 1.74° → 1.31°; Kairos, whose magnetometer does not fit, 3.1° → 2.7°).
+
 Why a rocket needs it: nearly vertical, its heading is its roll angle, which the gyro alone
 integrates with the roll-rate's scale error (a 1 % error at 3 rev/s is 11 °/s), and GPS sees
 only slowly (the horizontal velocity of a vertical climb is the wind's). Measured on the
@@ -279,11 +284,20 @@ def _fuse(state: FilterState, R: np.ndarray, m_b: np.ndarray) -> int:
             h_val[k, 3 + i] = R[i, k]
         h_idx[k, 6] = DMB_I + k
         h_val[k, 6] = 1.0
-    r = p.mag_noise_gauss**2
+    # heading only: the tilt's part of H_θ is taken out of the update and its variance into r
+    # (gravity and GPS know the tilt; the soft iron left out would bias it)
+    r = np.empty(3)
+    for k in range(3):
+        r[k] = p.mag_noise_gauss**2
+        for i in range(2):
+            for j in range(2):
+                r[k] += h_val[k, i] * P[DTHETA_I + i, DTHETA_I + j] * h_val[k, j]
+        h_val[k, 0] = 0.0
+        h_val[k, 1] = 0.0
     dx = np.zeros(NE)
     rejected = False
     for k in range(3):
-        _, _, ratio = scalar_test_ratio(P, dx, h_idx[k], h_val[k], y[k], r, p.mag_gate_sigma)
+        _, _, ratio = scalar_test_ratio(P, dx, h_idx[k], h_val[k], y[k], r[k], p.mag_gate_sigma)
         if not ratio <= 1.0:
             rejected = True
     m.mag_reject_ema += ((1.0 if rejected else 0.0) - m.mag_reject_ema) / MAG_GIVE_UP_READINGS
@@ -295,7 +309,7 @@ def _fuse(state: FilterState, R: np.ndarray, m_b: np.ndarray) -> int:
         return MAG_REJECTED
     res = np.empty(4)
     for k in range(3):
-        fuse_scalar(P, dx, h_idx[k], h_val[k], y[k], r, math.inf, res)
+        fuse_scalar(P, dx, h_idx[k], h_val[k], y[k], r[k], math.inf, res)
     inject(x, dx)
     m.n_mag_fused += 1
     return MAG_FUSED

@@ -254,14 +254,11 @@ def test_kairos_axes_gyro_tilt_follows_the_onboard_tilt_and_the_gps_path(tmp_pat
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 13, the filter: 3.1° RMS (18° at first, 5.7° with the AltOS axes right, 3.5° with the "
-    "receiver's lag estimated); the magnetometer does not fit its IMU's axes on this flight and is given "
-    "up after 30 fused readings (docs/pitfalls.md, magnetometers on rockets)",
-)
 def test_kairos_default_estimate_tilt_within_3_deg_of_onboard(tmp_path: Path) -> None:
-    """Issue 13: the TeleMega's own tilt as the reference, liftoff to apogee."""
+    """Issue 13: the TeleMega's own tilt as the reference, liftoff to apogee: 18° RMS at first, 5.7°
+    with the AltOS axes right, 3.5° with the receiver's lag estimated, 2.7° now. Its magnetometer
+    does not fit its IMU's axes (docs/pitfalls.md, magnetometers on rockets) and is given up after
+    30 readings; those move the result within 2.6–3.4° as the magnetometer's σ moves by ±30 %."""
     rms_onboard, _, _, _, _ = _kairos_estimate(tmp_path)
     assert rms_onboard <= KAIROS_TILT_TOL_DEG, (
         f"tilt {rms_onboard:.2f}° RMS off the onboard (allowed {KAIROS_TILT_TOL_DEG}°)"
@@ -271,7 +268,7 @@ def test_kairos_default_estimate_tilt_within_3_deg_of_onboard(tmp_path: Path) ->
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="issue 13, the filter: 4.6° RMS off the GPS flight path in the fast coast (7.9° before the "
+    reason="issue 13, the filter: 4.4° RMS off the GPS flight path in the fast coast (7.9° before the "
     "receiver's lag was estimated); the onboard tilt itself is 2.8° off it. From 16 s on the coast fixes "
     "pull ours 3–7° below the onboard tilt (docs/pitfalls.md, AltOS GPS fixes)",
 )

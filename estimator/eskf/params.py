@@ -173,9 +173,13 @@ class FilterParams:
     baro_reset_timeout_s: float = 2.0
     """After this long with every baro reading rejected by its gate (PX4's height reset), the height
     is reset to the barometer and the vertical velocity to the barometric rate; counted n_baro_reset."""
-    baro_speed_gate_max_s: float = 30.0
+    baro_speed_gate_max_s: float = 13.0
     """The speed gate (baro_max_mach) holds at most this long in one go (s): a filter whose speed
-    ran away must not lock the barometer out for the rest of the flight."""
+    ran away must not lock the barometer out for the rest of the flight. (TARS Intrepid III, its IMU
+    at 38 Hz: the inertial speed ran ~50 m/s high through the coast and held a 30 s gate for 22 s,
+    the height 1100 m above the barometer before the reset — a max height of 5527 m against a GPS
+    apogee of 4418 m; with 13 s, 4385 m. After it the dynamic-pressure 1σ still weighs a fast
+    barometer down: baro_dynamic_pressure_error.)"""
 
     # --- static (pad/landed) updates ---
     static_window_s: float = 0.1

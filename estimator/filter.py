@@ -12,7 +12,6 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
-import numba
 import numpy as np
 
 from estimator.config import EstimatorConfig
@@ -27,6 +26,12 @@ from estimator.estimate import ROW_STATE, FlightEvents
 from estimator.samples import BaroSample, GpsSample, ImuSample, Sample, SensorLog
 from estimator.state import FlightState, Phase
 from estimator.synthetic import synthetic_flight
+
+
+def native_calls() -> list[tuple[Callable, tuple]]:
+    """The kernels a live estimator calls from Python, with arguments of its types (for
+    :mod:`estimator.native.build`)."""
+    return Estimator(EstimatorConfig(axis="+x"))._kernel_calls()
 
 
 class Estimator:
@@ -71,22 +76,31 @@ class Estimator:
         self.__dict__.update(state)
         self._thrust = thrust_table(self.config)
 
+    def _kernel_calls(self) -> list[tuple[Callable, tuple]]:
+        """imu_row, gps_step and baro_step with arguments of the types this estimator calls them with."""
+        s, out = self._state, self._out
+        return [
+            (imu_row, (s, self._imu, 0, self._thrust, out, self._cursor)),
+            (gps_step, (s, self._gps, 0, out.gps_fuse[0])),
+            (baro_step, (s, 0.0, 0.0, out.baro_fuse[0])),
+        ]
+
     def _compiled(self) -> tuple[Callable, Callable, Callable]:
         """imu_row, gps_step and baro_step compiled for this estimator's argument types, to call without
-        numba's per-call type dispatch: for a named tuple holding record arrays (the memory, the params)
-        that dispatch falls back to Python and costs ~20 µs a call, more than the filter step itself.
-        The arguments keep their types (the estimator owns its arrays and passes floats as floats)."""
+        a per-call type dispatch: for a named tuple holding record arrays (the memory, the params)
+        numba's dispatch falls back to Python and costs ~20 µs a call, more than the filter step itself.
+        The build's functions (:mod:`estimator.native`) when it has them, else numba's. The arguments
+        keep their types (the estimator owns its arrays and passes floats as floats)."""
         if self._kernels is None:
-            s, out = self._state, self._out
+            calls = self._kernel_calls()
+            native = [getattr(kernel, "compiled_for", lambda _: None)(args) for kernel, args in calls]
+            if all(f is not None for f in native):
+                self._kernels = tuple(native)
+            else:
+                import numba
 
-            def compiled(kernel, *args) -> Callable:
-                return kernel.compile(tuple(numba.typeof(a) for a in args))
-
-            self._kernels = (
-                compiled(imu_row, s, self._imu, 0, self._thrust, out, self._cursor),
-                compiled(gps_step, s, self._gps, 0, out.gps_fuse[0]),
-                compiled(baro_step, s, 0.0, 0.0, out.baro_fuse[0]),
-            )
+                typed = [(kernel, tuple(map(numba.typeof, args))) for kernel, args in calls]
+                self._kernels = tuple(kernel.compile(types) for kernel, types in typed)
         return self._kernels
 
     @classmethod

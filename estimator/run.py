@@ -18,7 +18,6 @@ from collections.abc import Callable
 from dataclasses import replace
 
 import numpy as np
-from numba import njit
 
 from estimator.config import EstimatorConfig
 from estimator.eskf.columns import Inputs, Outputs, inputs_from_log, new_cursor, new_outputs
@@ -29,6 +28,7 @@ from estimator.eskf.params import FilterParams
 from estimator.eskf.state_layout import BA_I, DBA_I, DKB_I, DSG_I, KB_I, SG_I
 from estimator.eskf.step import baro_step, gps_step
 from estimator.estimate import ROW_HELD, ROW_NONE, ROW_PRE_ALIGN, ROW_STATE, Estimate, FlightEvents
+from estimator.jit import njit
 from estimator.math.euler import euler_from_quat
 from estimator.samples import SensorLog
 
@@ -158,13 +158,25 @@ def _run_once(log: SensorLog, config: EstimatorConfig, progress) -> Estimate:
     return _assemble(log, config, *_pass(log, config, progress))
 
 
+def _start(log: SensorLog, config: EstimatorConfig) -> tuple[FilterState, Inputs, Outputs, np.ndarray]:
+    """run_kernel's arguments before a pass: a new filter, the log's columns, empty outputs, the cursor."""
+    inputs = inputs_from_log(log, config)
+    out = new_outputs(len(inputs.imu.time_s), len(inputs.gps.time_s), len(inputs.baro.time_s))
+    return new_filter_state(config), inputs, out, new_cursor()
+
+
+def native_calls() -> list[tuple[Callable, tuple]]:
+    """The kernel this module calls from Python, with arguments as :func:`_pass` makes them
+    (for :mod:`estimator.native.build`)."""
+    from estimator.synthetic import synthetic_flight
+
+    return [(run_kernel, (*_start(synthetic_flight(), EstimatorConfig(axis="+x")), 0))]
+
+
 def _pass(log: SensorLog, config: EstimatorConfig, progress) -> tuple[FilterState, np.ndarray, Outputs]:
     """One causal pass over the log: the filter state at the end, the cursor, the output columns."""
-    state = new_filter_state(config)
-    inputs = inputs_from_log(log, config)
+    state, inputs, out, cursor = _start(log, config)
     n = len(inputs.imu.time_s)
-    out = new_outputs(n, len(inputs.gps.time_s), len(inputs.baro.time_s))
-    cursor = new_cursor()
     chunk = n if progress is None else max(20_000, n // 50)
     stop = 0
     while True:

@@ -31,7 +31,8 @@ import math
 from typing import BinaryIO
 
 import numpy as np
-from numba import njit
+
+from estimator.jit import njit
 
 REPR = 0
 """Column kind: Python's ``repr`` of the float (``time_s`` of est.csv)."""
@@ -464,6 +465,15 @@ def csv_rows(columns: list[np.ndarray], kinds: list[int]) -> bytes:
 
 
 __all__ = ["BLOCK_ROWS", "REPR", "TEXT", "CsvBlock", "csv_rows", "warm_up"]
+
+
+def native_calls() -> list[tuple]:
+    """The kernel :class:`CsvBlock` calls, with arguments of the types it makes (est.csv's: float and
+    text columns), for ``python -m estimator.native.build``."""
+    block = CsvBlock([np.array([0.5, -1e-7]), np.array(["a", "b"])], [REPR, TEXT])
+    out, hard = np.empty(2 * block.row_max, dtype=np.uint8), np.empty(64, dtype=np.int64)
+    args = (block.kinds, np.empty((2, 1)), block.codes[0:2], block.table, block.table_start, out, hard)
+    return [(_rows_kernel, args)]
 
 
 def warm_up() -> None:

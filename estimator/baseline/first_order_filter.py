@@ -21,7 +21,6 @@ from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
 from estimator.config import EstimatorConfig
 from estimator.eskf.alignment import detect_axis, initial_attitude, pad_window
@@ -30,6 +29,7 @@ from estimator.eskf.memory import PAD, PHASES, counters, new_memory
 from estimator.eskf.phases import update_phase
 from estimator.eskf.state_layout import NX, P_I, Q_I, V_I
 from estimator.estimate import Estimate, FlightEvents
+from estimator.jit import njit
 from estimator.math import nbmath
 from estimator.math import quaternion as quat
 from estimator.math.constants import STANDARD_GRAVITY_MPS2

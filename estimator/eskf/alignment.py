@@ -18,8 +18,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from estimator.jit import njit
 from estimator.math.constants import STANDARD_GRAVITY_MPS2
 from estimator.rocket_axis import parse_axis
 

@@ -22,12 +22,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from estimator.eskf.filter_state import FilterState, filter_state_around
 from estimator.eskf.fuse_common import FuseResult, fuse_scalar, inject
 from estimator.eskf.params import FilterParams
 from estimator.eskf.state_layout import BB_I, DBB_I, DKB_I, DP_I, KB_I, NE, P_I, V_I
+from estimator.jit import njit
 from estimator.math.constants import (
     HEAT_CAPACITY_RATIO_AIR,
     ISA_LAPSE_K_PER_M,

@@ -19,7 +19,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
 from estimator.eskf.state_layout import (
     BA_I,
@@ -40,6 +39,7 @@ from estimator.eskf.state_layout import (
     SG_I,
     V_I,
 )
+from estimator.jit import njit
 from estimator.math import nbmath
 
 RESULT_FIELDS = 4

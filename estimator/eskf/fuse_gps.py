@@ -62,7 +62,6 @@ import math
 from dataclasses import replace
 
 import numpy as np
-from numba import njit
 
 from estimator.eskf.filter_state import FilterState, filter_state_around
 from estimator.eskf.fuse_common import FuseResult, fuse_scalar, inject, scalar_test_ratio
@@ -72,6 +71,7 @@ from estimator.eskf.history import HIST_P, history_rotate_about_down, history_sh
 from estimator.eskf.memory import APOGEE, PAD, YAW_DECOUPLED
 from estimator.eskf.params import FilterParams
 from estimator.eskf.state_layout import DP_I, DTHETA_I, DV_I, NE, P_I, Q_I, V_I
+from estimator.jit import njit
 from estimator.math import nbmath
 
 GPS_FUSED = 0

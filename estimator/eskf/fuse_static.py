@@ -23,13 +23,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from estimator.eskf.alignment import MIN_LEAN_FOR_AZIMUTH_RAD
 from estimator.eskf.filter_state import FilterState, filter_state_around
 from estimator.eskf.fuse_common import FuseResult, fuse_scalar, inject
 from estimator.eskf.params import FilterParams
 from estimator.eskf.state_layout import BA_I, BG_I, DBA_I, DBG_I, DP_I, DTHETA_I, DV_I, NE, P_I, Q_I, V_I
+from estimator.jit import njit
 from estimator.math import nbmath
 from estimator.math.constants import STANDARD_GRAVITY_MPS2
 

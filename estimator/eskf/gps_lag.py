@@ -44,13 +44,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from estimator.eskf.filter_state import FilterState
 from estimator.eskf.gps_fix import GpsFix
 from estimator.eskf.history import history_state
 from estimator.eskf.memory import BOOST, MAX_STAGES, YAW_DECOUPLED
 from estimator.eskf.state_layout import DP_I, DV_I
+from estimator.jit import njit
 
 LAG_NEWTON_STEPS = 2
 """Newton steps of the along-track match (the track is nearly straight over a second: two suffice)."""

@@ -13,10 +13,10 @@ The ring is a (:data:`HISTORY_LEN`, :data:`HISTORY_COLS`) array; its head (``his
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from estimator.eskf.memory import HISTORY_COLS, HISTORY_LEN
 from estimator.eskf.state_layout import P_I, V_I
+from estimator.jit import njit
 
 HIST_T = 0
 """Column of the time (s)."""

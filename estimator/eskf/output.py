@@ -13,7 +13,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from estimator.eskf.columns import ImuColumns, Outputs, ThrustTable
 from estimator.eskf.filter_state import FilterState
@@ -21,6 +20,7 @@ from estimator.eskf.memory import LANDED
 from estimator.eskf.state_layout import BA_I, BG_I, DP_I, DTHETA_I, DV_I, P_I, Q_I, V_I
 from estimator.eskf.step import IMU_ALIGNED, IMU_NOT_ALIGNED, IMU_OK, IMU_SKIP_NAN, imu_step
 from estimator.estimate import ROW_HELD, ROW_NONE, ROW_PRE_ALIGN, ROW_STATE
+from estimator.jit import njit
 from estimator.math import nbmath
 
 

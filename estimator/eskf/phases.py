@@ -47,10 +47,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from estimator.eskf.memory import APOGEE, BOOST, COAST, DROGUE, LANDED, MAIN, MAX_STAGES, PAD
 from estimator.eskf.state_layout import P_I, V_I
+from estimator.jit import njit
 
 DEPLOY_DROGUE_ACCEL_MPS2 = 1.5
 """A parachute opening in free fall shows as |f| rising this far above its free-fall floor (m/s²)."""

@@ -30,7 +30,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from estimator.eskf.filter_state import FilterState, filter_state_around
 from estimator.eskf.memory import BARO_SCALE_LEARNING, BARO_SCALE_OFF
@@ -52,6 +51,7 @@ from estimator.eskf.state_layout import (
     SG_I,
     V_I,
 )
+from estimator.jit import njit
 from estimator.math import nbmath
 from estimator.math.constants import EARTH_RADIUS_M, STANDARD_GRAVITY_MPS2
 

@@ -26,7 +26,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from estimator.eskf.alignment import detect_axis_kernel, initial_attitude_kernel
 from estimator.eskf.filter_state import FilterState
@@ -88,6 +87,7 @@ from estimator.eskf.state_layout import (
     V_I,
 )
 from estimator.eskf.thrust_axis import settle_rocket_axis, sum_thrust_direction
+from estimator.jit import njit
 from estimator.math import nbmath
 from estimator.math.constants import EARTH_RATE_RPS, STANDARD_GRAVITY_MPS2
 from estimator.math.geodesy import ecef_to_ned_matrix, geodetic_to_ecef, normal_gravity_mps2

@@ -23,9 +23,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from estimator.eskf.filter_state import FilterState
+from estimator.jit import njit
 
 THRUST_AXIS_MIN_G = 3.0
 """Boost samples with a specific force above this many g are summed (the thrust dominates)."""

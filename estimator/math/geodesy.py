@@ -10,7 +10,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+
+from estimator.jit import njit
 
 WGS84_A_M = 6378137.0
 WGS84_E2 = 6.69437999014e-3

@@ -3,7 +3,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test warm lint bench system-deps clean
+.PHONY: demo test native warm lint bench system-deps clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || python3 -m venv $(VENV)
@@ -14,13 +14,19 @@ $(STAMP): pyproject.toml
 system-deps:
 	bash .ci/system-deps
 
-# numba compiles each kernel at its first call (most of a minute on a fresh clone): pay it here,
-# not in the demo's first state or in whichever test runs first
-warm: $(STAMP)
-	$(PY) -m estimator.warmup
-	$(PY) -m replay.csv_text
+# the kernels Python calls, compiled ahead of time into an extension module (about a minute, once per
+# version of the estimator's sources; estimator/native): apogee estimate, the station and its worker
+# then run without numba. Without it (a failed build) numba compiles them at their first call.
+native: $(STAMP)
+	-$(PY) -m estimator.native.build
 
-demo: warm
+# numba's cache of every kernel (most of a minute on a fresh clone), for what calls kernels with other
+# argument types than the build's (the tests' pure forms): paid here, not in whichever test runs first
+warm: native
+	APOGEE_NATIVE=0 $(PY) -m estimator.warmup
+	APOGEE_NATIVE=0 $(PY) -m replay.csv_text
+
+demo: native
 	$(VENV)/bin/apogee demo
 
 test: $(STAMP) system-deps

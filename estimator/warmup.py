@@ -3,14 +3,16 @@
 numba compiles a kernel at its first call and caches the machine code on disk (see
 ``estimator/__init__.py``: one cache folder per version of the sources). On a fresh checkout that
 first call costs most of a minute (measured: the first state of ``apogee demo`` 55 s after start,
-6 s once cached), and it would fall on the first thing a team does — open the demo, replay a
-flight. The project's set-up (``make``) runs this once, so the cost is paid while installing.
+6 s once cached), and it would fall on the first thing that calls it. The project's set-up
+(``make warm``) runs this once, with ``APOGEE_NATIVE=0`` so that numba compiles even when the
+kernels' ahead-of-time build (:mod:`estimator.native`) exists: the build covers the calls the
+project makes (the headless run, the live estimator, est.csv), numba's cache the rest (the tests'
+calls of the pure forms, other argument types, the seed filter).
 
 It runs the estimator the three ways the project does — headless with hindsight
 (:func:`estimator.run.run`), live (:class:`estimator.filter.Estimator`), and the seed's filter —
 over a short synthetic vertical flight that reaches every phase: pad, boost, coast, apogee,
-drogue.
-"""
+drogue."""
 
 from __future__ import annotations
 

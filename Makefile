@@ -27,7 +27,7 @@ warm: native
 	APOGEE_NATIVE=0 $(PY) -m replay.csv_text
 
 demo: native
-	$(VENV)/bin/apogee demo
+	$(VENV)/bin/apogee demo $(DEMO_ARGS)
 
 test: $(STAMP) system-deps
 	$(VENV)/bin/ruff check .

@@ -7,7 +7,9 @@ of these as a child process (wall clock, minimum and median of ``--repeat`` runs
 child's maximum RSS from ``os.wait4``):
 
 - ours: the CLI as a user runs it, ``apogee estimate FILE --out est.csv`` (est.csv and
-  est.events.json written, summary printed; numba kernels loaded from the cache);
+  est.events.json written, summary printed), with the kernels' ahead-of-time build
+  (:mod:`estimator.native`, no numba in the process) when ``make native`` made one for these
+  sources, and again with ``APOGEE_NATIVE=0`` (numba's JIT, kernels loaded from its cache);
 - pymavlink: ``mavutil.mavlink_connection(FILE)`` and a ``recv_match()`` loop until None — merely
   reading the file, no estimate;
 - ahrs: ``ahrs.filters.EKF`` (gyro + accelerometer quaternion EKF) on the file's IMU samples; the
@@ -15,8 +17,8 @@ child's maximum RSS from ``os.wait4``):
   ``--long-ahrs``: ~200 µs a sample, minutes a run).
 
 Then where our time goes, in one child: interpreter + imports, reading the file, the estimator
-(its first call includes loading numba's cache: the difference to a second call on the same
-samples), writing est.csv.
+(its first call includes loading the kernels — numba's cache or the build: the difference to a
+second call on the same samples), writing est.csv.
 
 Run: ``python -m bench estimate_file`` (or ``python -m bench.estimate_file --repeat 3
 --long-repeat 3 --long-ahrs``, ``--no-long``).
@@ -76,15 +78,16 @@ t4 = time.perf_counter()
 write_estimate_csv(est, sys.argv[2])
 t5 = time.perf_counter()
 print(json.dumps({"imports": t1 - t0, "read": t2 - t1, "estimate (1st call)": t3 - t2,
-                  "estimate (2nd call)": t4 - t3, "write est.csv": t5 - t4}))
+                  "estimate (2nd call)": t4 - t3, "write est.csv": t5 - t4,
+                  "numba imported": "numba" in sys.modules}))
 """
 
 
-def _child(cmd: list[str]) -> tuple[float, float, str]:
+def _child(cmd: list[str], env: dict[str, str] | None = None) -> tuple[float, float, str]:
     """Run ``cmd``; (wall s, its max RSS MB from ``os.wait4``, stdout). Raises when it fails."""
     with tempfile.TemporaryFile("w+") as out_f, tempfile.TemporaryFile("w+") as err_f:
         t0 = time.perf_counter()
-        proc = subprocess.Popen(cmd, stdout=out_f, stderr=err_f, text=True)
+        proc = subprocess.Popen(cmd, stdout=out_f, stderr=err_f, text=True, env=env)
         _, status, usage = os.wait4(proc.pid, 0)
         wall = time.perf_counter() - t0
         proc.returncode = os.waitstatus_to_exitcode(status)
@@ -96,10 +99,10 @@ def _child(cmd: list[str]) -> tuple[float, float, str]:
     return wall, usage.ru_maxrss / 1024.0, out
 
 
-def _times(cmd: list[str], repeat: int) -> tuple[list[float], float, str]:
+def _times(cmd: list[str], repeat: int, env: dict[str, str] | None = None) -> tuple[list[float], float, str]:
     walls, rss, out = [], 0.0, ""
     for _ in range(repeat):
-        wall, r, out = _child(cmd)
+        wall, r, out = _child(cmd, env)
         walls.append(wall)
         rss = max(rss, r)
     return walls, rss, out
@@ -124,8 +127,10 @@ def _bench_file(path: Path, out_dir: Path, repeat: int, ahrs_repeat: int) -> dic
     size_mb = path.stat().st_size / 1e6
     est = out_dir / f"{path.stem}.est.csv"
     ours_cmd = [str(APOGEE), "estimate", str(path), "--out", str(est)]
-    _child(ours_cmd)  # warm: numba cache written if this tree's kernels were never compiled
+    jit_env = {**os.environ, "APOGEE_NATIVE": "0"}
+    _child(ours_cmd, jit_env)  # warm: numba cache written if this tree's kernels were never compiled
     ours, ours_rss, summary = _times(ours_cmd, repeat)
+    jit, jit_rss, _ = _times(ours_cmd, repeat, jit_env)
     theirs, theirs_rss, count = _times([sys.executable, "-c", _PYMAVLINK_READ, str(path)], repeat)
     ahrs_times, ahrs_rss = [], 0.0
     for _ in range(ahrs_repeat):
@@ -136,6 +141,7 @@ def _bench_file(path: Path, out_dir: Path, repeat: int, ahrs_repeat: int) -> dic
     print(f"\n{path.name}: {size_mb:.1f} MB, {int(count):,} messages, {imu} IMU rows")
     print(f"{'':44s} {'min s':>8s} {'median':>8s} {'n':>3s} {'RSS MB':>8s} {'ours ×':>9s}")
     print(_row("ours: apogee estimate FILE --out est.csv", ours, ours_rss, None))
+    print(_row("ours with APOGEE_NATIVE=0 (numba's JIT)", jit, jit_rss, min(ours)))
     print(_row("pymavlink: mavlink_connection + recv_match", theirs, theirs_rss, min(ours)))
     if ahrs_times:
         print(_row("ahrs.filters.EKF on the samples (filter only)", ahrs_times, ahrs_rss, min(ours)))
@@ -152,12 +158,14 @@ def _bench_file(path: Path, out_dir: Path, repeat: int, ahrs_repeat: int) -> dic
 def _phases(path: Path, out_dir: Path) -> None:
     _, _, out = _child([sys.executable, "-c", _PHASES, str(path), str(out_dir / "phases.csv")])
     phases = json.loads(out)
+    numba_imported = phases.pop("numba imported")
     total = sum(v for k, v in phases.items() if k != "estimate (2nd call)")
-    numba = phases["estimate (1st call)"] - phases["estimate (2nd call)"]
-    print(f"\nwhere our time goes ({path.name}, one child, {total:.2f} s in all):")
+    loading = phases["estimate (1st call)"] - phases["estimate (2nd call)"]
+    kernels = "numba's JIT, from its cache" if numba_imported else "the native build, numba never imported"
+    print(f"\nwhere our time goes ({path.name}, one child, {total:.2f} s in all; kernels: {kernels}):")
     for key, value in phases.items():
         print(f"  {key:24s} {value:6.2f} s")
-    print(f"  {'numba cache loading':24s} {numba:6.2f} s (1st call − 2nd call of the estimator)")
+    print(f"  {'kernel loading':24s} {loading:6.2f} s (1st call − 2nd call of the estimator)")
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import functools
 import sys
+from types import ModuleType
 
 from estimator import native
 
@@ -34,16 +35,15 @@ class Kernel:
         self._dispatcher = None
         functools.update_wrapper(self, py_func)
 
-    def __call__(self, *args):
-        if self._dispatcher is None and self._name in _BUILD.names():
-            compiled = _BUILD.lookup(self._name, args)
-            if compiled is not None:
-                return compiled(*args)
-        return self.dispatcher()(*args)
+    def __call__(self, *args, **kwargs):
+        compiled = None if kwargs else self.compiled_for(args)
+        if compiled is not None:
+            return compiled(*args)
+        return self.dispatcher()(*args, **kwargs)
 
     def compiled_for(self, args: tuple):
         """The build's function for these argument types, or None (the caller asks numba)."""
-        if self._dispatcher is not None or self._name not in _BUILD.names():
+        if self._dispatcher is not None or self._name not in _BUILD.names:
             return None
         return _BUILD.lookup(self._name, args)
 
@@ -75,9 +75,9 @@ def _use_numba() -> None:
             kernel._dispatcher = numba_njit(**kernel._options)(kernel._py_func)
         made[id(kernel)] = kernel._dispatcher
     for module in list(sys.modules.values()):
-        namespace = getattr(module, "__dict__", None)
-        if not isinstance(namespace, dict):
+        if not isinstance(module, ModuleType):
             continue
+        namespace = module.__dict__
         for key, value in list(namespace.items()):
             if type(value) is Kernel and id(value) in made:
                 namespace[key] = made[id(value)]

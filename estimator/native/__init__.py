@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import hashlib
 import importlib.machinery
-import importlib.metadata
 import importlib.util
 import json
 import os
@@ -54,11 +53,16 @@ def file_digest(path: Path) -> str:
 
 
 def toolchain() -> dict[str, str]:
-    """What a build's machine code depends on besides the sources: Python's ABI, numpy, numba."""
+    """What a build's machine code depends on besides the sources: Python's ABI, numpy, numba
+    (numba's version from its installed metadata's folder name: ``importlib.metadata`` and numba
+    itself cost ~0.1 s and ~0.3 s to import)."""
+    spec = importlib.util.find_spec("numba")
+    site = Path(spec.origin).resolve().parents[1] if spec is not None and spec.origin else None
+    found = sorted(p.name for p in site.glob("numba-*.dist-info")) if site is not None else []
     return {
         "python": importlib.machinery.EXTENSION_SUFFIXES[0],
         "numpy": np.__version__,
-        "numba": importlib.metadata.version("numba"),
+        "numba": found[-1].removeprefix("numba-").removesuffix(".dist-info") if found else "none",
     }
 
 
@@ -101,10 +105,9 @@ class NativeKernels:
         self._entries: dict[str, list[tuple[str, str]]] = {}
         for entry in manifest["kernels"]:
             self._entries.setdefault(entry["name"], []).append((entry["spec"], entry["symbol"]))
+        self.names = frozenset(self._entries)
+        """The kernels built (``module:qualname``)."""
         self._module: ModuleType | None = None
-
-    def names(self) -> set[str]:
-        return set(self._entries)
 
     def lookup(self, name: str, args: tuple):
         """The compiled function for kernel ``name`` called with ``args``, or None (not built for

@@ -156,3 +156,29 @@ def test_a_stale_or_switched_off_build_is_never_used(build, tmp_path, monkeypatc
     assert with_manifest(lambda m: None) is not None
     monkeypatch.setenv(native.ENV_SWITCH, "0")
     assert native.find() is None
+
+
+def test_every_kernel_takes_its_decorator_from_estimator_jit() -> None:
+    """A module decorating with numba's own njit would import numba in every process, and its kernels,
+    compiled by numba where the build is in use, could not call the build's kernels (numba cannot type
+    an :class:`estimator.jit.Kernel`): the decorator comes from estimator.jit, numba is imported only
+    by it, by the build, lazily by the live estimator's fallback and by the cache's set-up when numba
+    is already in."""
+    import ast
+
+    repo = Path(__file__).resolve().parents[2]
+    allowed = {f"estimator/{name}" for name in ("__init__.py", "jit.py", "filter.py", "native/build.py")}
+    bad = []
+    for path in sorted([*(repo / "estimator").rglob("*.py"), *(repo / "replay").rglob("*.py")]):
+        rel = path.relative_to(repo).as_posix()
+        for node in ast.walk(ast.parse(path.read_text(), filename=rel)):
+            names = []
+            if isinstance(node, ast.Import):
+                names = [alias.name for alias in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                names = [node.module]
+            if any(name.split(".")[0] == "numba" for name in names) and rel not in allowed:
+                bad.append(f"{rel}:{node.lineno}")
+    assert not bad, (
+        "numba imported outside estimator.jit (use `from estimator.jit import njit`): " + ", ".join(bad)
+    )

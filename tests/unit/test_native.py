@@ -81,7 +81,7 @@ def test_the_build_holds_the_kernels_python_calls(build: native.NativeKernels) -
         "estimator.eskf.step:gps_step",
         "estimator.eskf.step:baro_step",
         "replay.csv_text:_rows_kernel",
-    } <= build.names()
+    } <= build.names
 
 
 def test_headless_estimate_with_the_build_is_the_jit_estimate_byte_for_byte(build, flight, tmp_path) -> None:

@@ -45,6 +45,18 @@ def _sources(modules: list) -> dict[str, str]:
     return out
 
 
+def _entry(kernel, n_args: int):
+    """A function of ``n_args`` arguments that calls ``kernel`` (numba's dispatcher) with them.
+
+    What the build exports: the kernel itself is compiled through its dispatcher, as the JIT
+    compiles a callee, so a kernel that is also a callee of another (``imu_row`` of
+    ``run_kernel``) is compiled once, not once per role, and numba's cache gets it too."""
+    names = ", ".join(f"a{i}" for i in range(n_args))
+    namespace = {"kernel": kernel}
+    exec(f"def entry({names}):\n    return kernel({names})\n", namespace)  # noqa: S102 — our own text
+    return namespace["entry"]
+
+
 def build(module_names: tuple[str, ...] = MODULES, report=print) -> Path:
     """Build the extension module for these sources; returns its folder."""
     import numba
@@ -62,7 +74,7 @@ def build(module_names: tuple[str, ...] = MODULES, report=print) -> Path:
         for i, (kernel, args) in enumerate(calls):
             symbol = f"k{i}"
             types = tuple(numba.typeof(a) for a in args)
-            cc.export(symbol, types)(kernel.py_func)
+            cc.export(symbol, types)(_entry(kernel, len(args)))
             name = native.kernel_name(kernel.py_func)
             kernels.append({"name": name, "symbol": symbol, "spec": json.dumps(native.argument_spec(args))})
             report(f"  native build: {name}")

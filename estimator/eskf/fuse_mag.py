@@ -54,13 +54,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from estimator.eskf.filter_state import FilterState
 from estimator.eskf.fuse_common import fuse_scalar, inject, scalar_test_ratio
 from estimator.eskf.fuse_gps import turn_solution_about_down
 from estimator.eskf.memory import MAG_GIVEN_UP, MAG_ON, PAD, YAW_DECOUPLED
 from estimator.eskf.state_layout import DMB_I, DMN_I, DTHETA_I, MB_I, MN_I, NE, Q_I
+from estimator.jit import njit
 from estimator.math import nbmath
 
 MAG_FUSED = 0

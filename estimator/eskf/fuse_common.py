@@ -67,6 +67,16 @@ class FuseResult:
         return cls(float(row[0]), float(row[1]), float(row[2]), bool(row[3] > 0.5))
 
 
+@njit(cache=True, inline="always")
+def active_size(P: np.ndarray) -> int:
+    """The rows of P in use: NE, or the states before the magnetometer's (DMN_I) while those are
+    not started — their rows and columns are then all zero, and every product with them is zero
+    (the cost of a step falls by (24/18)² on a flight without a magnetometer)."""
+    if P[DMN_I, DMN_I] == 0.0 and P[DMB_I, DMB_I] == 0.0:
+        return DMN_I
+    return NE
+
+
 @njit(cache=True)
 def scalar_test_ratio(
     P: np.ndarray, dx: np.ndarray, h_idx: np.ndarray, h_val: np.ndarray, y: float, r: float, gate: float
@@ -88,8 +98,8 @@ def scalar_test_ratio(
 def scalar_update(
     P: np.ndarray, dx: np.ndarray, h_idx: np.ndarray, h_val: np.ndarray, y_eff: float, s: float
 ) -> None:
-    """δx ← δx + K y, P ← P − K (P Hᵀ)ᵀ with K = P Hᵀ / S (in place)."""
-    n = P.shape[0]
+    """δx ← δx + K y, P ← P − K (P Hᵀ)ᵀ with K = P Hᵀ / S (in place), over P's rows in use."""
+    n = active_size(P)
     pht = np.zeros(n)
     for a in range(h_idx.shape[0]):
         ia = h_idx[a]

@@ -33,6 +33,7 @@ import math
 import numpy as np
 
 from estimator.eskf.filter_state import FilterState, filter_state_around
+from estimator.eskf.fuse_common import active_size
 from estimator.eskf.memory import BARO_SCALE_LEARNING, BARO_SCALE_OFF, MAG_OFF, MAG_ON
 from estimator.eskf.params import ATTITUDE_CONING, ATTITUDE_FIRST_ORDER, FilterParams
 from estimator.eskf.state_layout import (
@@ -48,7 +49,6 @@ from estimator.eskf.state_layout import (
     DSG_I,
     DTHETA_I,
     DV_I,
-    NE,
     P_I,
     Q_I,
     SG_I,
@@ -216,8 +216,8 @@ def predict_covariance(state: FilterState, w_now: np.ndarray, f_ned: np.ndarray,
 
     # In place, in an order that reads every block before it is overwritten: the p rows need the old
     # v rows, the v rows the old θ rows, the θ rows only b_g and s (never updated here). Rows first
-    # (P ← Φ P), then the same on columns (P ← P Φᵀ).
-    n = NE
+    # (P ← Φ P), then the same on columns (P ← P Φᵀ); over the rows in use (fuse_common.active_size).
+    n = active_size(P)
     for j in range(n):
         for i in range(3):
             P[DP_I + i, j] += dt * P[DV_I + i, j]
@@ -285,7 +285,7 @@ def add_process_noise(
         for i in range(3):
             P[DMN_I + i, DMN_I + i] += p.mag_field_walk_gauss_rts**2 * dt
             P[DMB_I + i, DMB_I + i] += p.mag_hard_iron_walk_gauss_rts**2 * dt
-    n = P.shape[0]
+    n = active_size(P)
     for i in range(n):
         for j in range(i + 1, n):
             s = 0.5 * (P[i, j] + P[j, i])

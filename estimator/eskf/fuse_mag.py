@@ -33,8 +33,8 @@ start, PX4's ``fuseDeclination``, made the live heading on the real-world set of
 0.8–1.4° without — because the soft iron the model leaves out, 5 % of a field whose horizontal
 part is 0.14–0.3 G, is 5–15° of absolute heading, more than the GPS reset leaves.)
 
-A field and hard iron known before the flight (the hindsight pass's, learnt by the first; or a
-calibration) start the states on the pad instead, and turn the solution onto the heading the
+A field and hard iron known before the flight (the hindsight pass's, learnt by the first pass, or
+set in FilterParams) start the states on the pad instead, and turn the solution onto the heading the
 reading then gives (``_heading_from_field``): the heading is known from the pad — better than
 from a launch azimuth, which reads it from the direction the rail leans (a 3° lean measured to
 1° — the board's mounting, the accelerometer's bias — is 20–40° of heading).
@@ -198,13 +198,9 @@ def _start(state: FilterState, R: np.ndarray, m_b: np.ndarray) -> None:
         x[MN_I + i] = u[i]
         x[MB_I + i] = 0.0
     # J = ∂m_n/∂δθ = −[u]×  (3×3), ∂m_n/∂δh = −R
-    J = np.zeros((3, 3))
-    J[0, 1] = u[2]
-    J[0, 2] = -u[1]
-    J[1, 0] = -u[2]
-    J[1, 2] = u[0]
-    J[2, 0] = u[1]
-    J[2, 1] = -u[0]
+    J = np.empty((3, 3))
+    nbmath.skew(u, J)
+    J *= -1.0
     s_h2 = p.mag_hard_iron_sigma0_gauss**2
     s_n2 = p.mag_noise_gauss**2
     for i in range(NE):
@@ -240,18 +236,32 @@ def _start(state: FilterState, R: np.ndarray, m_b: np.ndarray) -> None:
 
 
 @njit(cache=True)
+def _give_up(state: FilterState) -> None:
+    """No more readings for this flight: the field and hard iron are marginalised out (their rows and
+    columns of P zeroed, which leaves every other state's distribution as it is), so the filter runs
+    at the cost of one without a magnetometer again (fuse_common.active_size)."""
+    x, P = state.x, state.P
+    m = state.mem[0]
+    for i in range(3):
+        x[MN_I + i] = 0.0
+        x[MB_I + i] = 0.0
+        for j in range(NE):
+            P[DMN_I + i, j] = 0.0
+            P[j, DMN_I + i] = 0.0
+            P[DMB_I + i, j] = 0.0
+            P[j, DMB_I + i] = 0.0
+    m.mag_on = MAG_GIVEN_UP
+    m.n_mag_given_up += 1
+
+
+@njit(cache=True)
 def mag_prediction(
     R: np.ndarray, m_n: np.ndarray, h: np.ndarray, pred: np.ndarray, H_theta: np.ndarray
 ) -> None:
     """The reading the state predicts, ``pred = R̂ᵀ m_n + h`` (3,), and its attitude Jacobian
     ``H_θ = R̂ᵀ [m_n]×`` (3, 3) (module docstring; the field's is R̂ᵀ, the hard iron's I)."""
-    skew = np.zeros((3, 3))
-    skew[0, 1] = -m_n[2]
-    skew[0, 2] = m_n[1]
-    skew[1, 0] = m_n[2]
-    skew[1, 2] = -m_n[0]
-    skew[2, 0] = -m_n[1]
-    skew[2, 1] = m_n[0]
+    skew = np.empty((3, 3))
+    nbmath.skew(m_n, skew)
     for k in range(3):
         acc = h[k]
         for i in range(3):
@@ -304,8 +314,7 @@ def _fuse(state: FilterState, R: np.ndarray, m_b: np.ndarray) -> int:
     if rejected:
         m.n_mag_rejected += 1
         if m.n_mag >= MAG_GIVE_UP_READINGS and m.mag_reject_ema > MAG_GIVE_UP_FRACTION:
-            m.mag_on = MAG_GIVEN_UP
-            m.n_mag_given_up += 1
+            _give_up(state)
         return MAG_REJECTED
     res = np.empty(4)
     for k in range(3):

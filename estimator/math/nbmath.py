@@ -77,6 +77,20 @@ def mat_vec(R: np.ndarray, v: np.ndarray, out: np.ndarray) -> None:
 
 
 @njit(cache=True)
+def skew(v: np.ndarray, out: np.ndarray) -> None:
+    """out = [v]×, the cross-product matrix: [v]× w = v × w."""
+    out[0, 0] = 0.0
+    out[0, 1] = -v[2]
+    out[0, 2] = v[1]
+    out[1, 0] = v[2]
+    out[1, 1] = 0.0
+    out[1, 2] = -v[0]
+    out[2, 0] = -v[1]
+    out[2, 1] = v[0]
+    out[2, 2] = 0.0
+
+
+@njit(cache=True)
 def mat_t_vec(R: np.ndarray, v: np.ndarray, out: np.ndarray) -> None:
     """out = Rᵀ v (3×3 transposed times 3)."""
     for i in range(3):

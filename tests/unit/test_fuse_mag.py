@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from estimator.eskf.filter_state import filter_state_around
+from estimator.eskf.fuse_common import active_size
 from estimator.eskf.fuse_mag import (
     MAG_BAD,
     MAG_FUSED,
@@ -148,6 +149,9 @@ def test_a_magnetometer_whose_readings_keep_failing_the_gate_is_given_up() -> No
     # THEN after a few rejections it is given up for the flight, and a good reading is no longer fused
     m = state.mem[0]
     assert m["mag_on"] == MAG_GIVEN_UP and m["n_mag_given_up"] == 1
+    # its states marginalised out: the filter is one without a magnetometer again
+    assert not state.P[DMN].any() and not state.P[:, DMB].any()
+    assert active_size(state.P) == DMN.start
     assert codes.count(MAG_REJECTED) < 25 and codes[-1] == MAG_SKIPPED
     x0 = state.x.copy()
     assert mag_step(state, 20.0, reading(q)) == MAG_SKIPPED

@@ -35,3 +35,13 @@ def test_twins_agree_with_the_quaternion_module(r1, r2) -> None:
     assert np.allclose(mv, quat.rotate(q, v), atol=1e-12)
     nbmath.mat_t_vec(R, mv, out[:3])
     assert np.allclose(out[:3], v, atol=1e-12)
+
+
+def test_skew_is_the_cross_product() -> None:
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        v, w = rng.normal(size=3), rng.normal(size=3)
+        S = np.empty((3, 3))
+        nbmath.skew(v, S)
+        assert np.allclose(S @ w, np.cross(v, w), atol=1e-12)
+        assert np.allclose(S, -S.T)
